@@ -1,0 +1,174 @@
+"""Typed, validated parameter sets: the one home of every default.
+
+Each part of the core declares its parameters as a frozen dataclass whose fields are made with
+:func:`spec` (default, unit, allowed range, doc). :func:`validate` turns a mapping (from YAML, or
+from ROS parameters) into an instance, checking every value and reporting *all* problems at once
+with the names of the offending fields. Nodes call the same function in their validate step, so a
+value the core would reject is rejected by the node too, with the same message.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any, Mapping, TypeVar
+
+import yaml
+
+T = TypeVar("T")
+
+
+class ParameterError(ValueError):
+    """A parameter set was refused; the message names every offending field."""
+
+
+def spec(default, *, unit: str = "", doc: str = "", lo=None, hi=None, lo_open: bool = False,
+         hi_open: bool = False, choices=None):
+    """A dataclass field with its unit, doc and allowed range (``lo``/``hi``, open or closed)."""
+    meta = dict(unit=unit, doc=doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=choices)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def positive(default, *, unit: str = "", doc: str = "", hi=None):
+    """Shorthand for a strictly positive float."""
+    return spec(float(default), unit=unit, doc=doc, lo=0.0, lo_open=True, hi=hi)
+
+
+def _field_type(f: dataclasses.Field):
+    t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+    return {"float": float, "int": int, "bool": bool, "str": str}.get(t, object)
+
+
+def _check(f: dataclasses.Field, value: Any) -> tuple[Any, str | None]:
+    """Coerce ``value`` to the field's type and check its range; return (value, problem)."""
+    kind = _field_type(f)
+    m = f.metadata
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return value, f"must be a number, got {value!r}"
+        value = float(value)
+        if not math.isfinite(value):
+            return value, f"must be finite, got {value!r}"
+    elif kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            else:
+                return value, f"must be an integer, got {value!r}"
+    elif kind is bool:
+        if not isinstance(value, bool):
+            return value, f"must be true or false, got {value!r}"
+    elif kind is str:
+        if not isinstance(value, str):
+            return value, f"must be a string, got {value!r}"
+    if m.get("choices") is not None and value not in m["choices"]:
+        return value, f"must be one of {list(m['choices'])}, got {value!r}"
+    lo, hi = m.get("lo"), m.get("hi")
+    if lo is not None and (value <= lo if m.get("lo_open") else value < lo):
+        return value, f"must be {'>' if m.get('lo_open') else '>='} {lo}, got {value!r}"
+    if hi is not None and (value >= hi if m.get("hi_open") else value > hi):
+        return value, f"must be {'<' if m.get('hi_open') else '<='} {hi}, got {value!r}"
+    return value, None
+
+
+def validate(cls: type[T], values: Mapping[str, Any], *, where: str = "",
+             base: T | None = None, require_all: bool = False) -> T:
+    """Build a ``cls`` from ``values``, checking every field; raise one error naming all problems.
+
+    ``base`` supplies the values not given (default: the dataclass defaults). With
+    ``require_all`` a missing field is an error (presets must be complete). Unknown keys are
+    errors: a typo must never be silently ignored on a 105 kg robot.
+    """
+    if not isinstance(values, Mapping):
+        raise ParameterError(f"{where or cls.__name__}: expected a mapping of parameters, "
+                             f"got {type(values).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    problems = [f"unknown parameter '{k}'" for k in values if k not in fields]
+    out = {}
+    for name, f in fields.items():
+        if name in values:
+            value, problem = _check(f, values[name])
+            if problem:
+                problems.append(f"'{name}' {problem}")
+            out[name] = value
+        elif require_all:
+            problems.append(f"missing parameter '{name}'")
+        elif base is not None:
+            out[name] = getattr(base, name)
+    if not problems:
+        try:
+            instance = cls(**out)
+        except (ValueError, TypeError) as exc:  # cross-field checks in __post_init__
+            problems.append(str(exc))
+    if problems:
+        label = where or cls.__name__
+        raise ParameterError(f"{label}: " + "; ".join(problems))
+    return instance
+
+
+def as_dict(instance) -> dict[str, Any]:
+    """The fields of a parameter dataclass as a plain dict."""
+    return dataclasses.asdict(instance)
+
+
+def describe(cls) -> list[dict[str, Any]]:
+    """Name, default, unit, range and doc of each field (for docs and ROS declarations)."""
+    rows = []
+    for f in dataclasses.fields(cls):
+        m = dict(f.metadata)
+        rows.append(dict(name=f.name, default=f.default, type=_field_type(f).__name__, **m))
+    return rows
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Read a YAML file, turning every failure into a ParameterError that names the file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ParameterError(f"cannot read '{path}': {exc.strerror or exc}") from exc
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"'{path}' is not valid YAML: {exc}") from exc
+
+
+def ros_parameters(document: Any, node_name: str, *, where: str = "") -> dict[str, Any]:
+    """The ``ros__parameters`` of ``node_name`` in a ROS parameter YAML, merged over ``/**``.
+
+    Nested mappings are flattened with dots, the way ROS names them (``linear.k1``).
+    """
+    if not isinstance(document, Mapping):
+        raise ParameterError(f"{where}: a ROS parameter file must be a mapping of node names")
+    merged: dict[str, Any] = {}
+    found = False
+    for key in ("/**", node_name, "/" + node_name.lstrip("/")):
+        section = document.get(key)
+        if section is None:
+            continue
+        if not isinstance(section, Mapping) or not isinstance(section.get("ros__parameters"), Mapping):
+            raise ParameterError(f"{where}: section '{key}' has no 'ros__parameters' mapping")
+        merged.update(flatten(section["ros__parameters"]))
+        found = found or key != "/**"
+    if not found and not merged:
+        raise ParameterError(f"{where}: no section for node '{node_name}' (nor '/**')")
+    return merged
+
+
+def flatten(mapping: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """{'linear': {'k1': 1}} -> {'linear.k1': 1}."""
+    out: dict[str, Any] = {}
+    for key, value in mapping.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def sub_mapping(flat: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+    """{'linear.k1': 1, 'x': 2}, 'linear' -> {'k1': 1}."""
+    p = prefix + "."
+    return {k[len(p):]: v for k, v in flat.items() if k.startswith(p)}

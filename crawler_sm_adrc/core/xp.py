@@ -1,0 +1,93 @@
+"""One set of equations for one robot (Python floats) and for a swarm (numpy arrays).
+
+The control step of a single robot must run in tens of microseconds, where numpy's per-call
+overhead on tiny arrays dominates; the tuner needs the same equations over arrays of particles.
+So every equation in the core is written once against a small namespace ``xp`` and evaluated
+either with :data:`SCALAR` (``math`` on floats) or with numpy (arrays of any shape).
+``namespace(*values)`` picks the right one.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class _ScalarNamespace:
+    """The subset of numpy's functions the core uses, on Python floats, via ``math``."""
+
+    pi = math.pi
+    inf = math.inf
+    abs = staticmethod(abs)
+    sqrt = staticmethod(math.sqrt)
+    exp = staticmethod(math.exp)
+    tanh = staticmethod(math.tanh)
+    sin = staticmethod(math.sin)
+    cos = staticmethod(math.cos)
+    tan = staticmethod(math.tan)
+    arctan = staticmethod(math.atan)
+    arctan2 = staticmethod(math.atan2)
+    hypot = staticmethod(math.hypot)
+    isfinite = staticmethod(math.isfinite)
+    floor = staticmethod(math.floor)
+
+    @staticmethod
+    def sign(x):
+        return (x > 0.0) - (x < 0.0) + 0.0
+
+    @staticmethod
+    def where(cond, a, b):
+        return a if cond else b
+
+    @staticmethod
+    def minimum(a, b):
+        return a if a < b else b
+
+    @staticmethod
+    def maximum(a, b):
+        return a if a > b else b
+
+    @staticmethod
+    def clip(x, lo, hi):
+        return lo if x < lo else (hi if x > hi else x)
+
+    @staticmethod
+    def asarray(x):
+        return float(x)
+
+    @staticmethod
+    def zeros_like(x):
+        return 0.0
+
+    @staticmethod
+    def full_like(x, value):
+        return float(value)
+
+    @staticmethod
+    def logical_and(a, b):
+        return bool(a and b)
+
+    @staticmethod
+    def logical_or(a, b):
+        return bool(a or b)
+
+    @staticmethod
+    def logical_not(a):
+        return not a
+
+
+SCALAR = _ScalarNamespace()
+
+
+def namespace(*values):
+    """``numpy`` if any value is an ndarray, else the scalar namespace."""
+    for value in values:
+        if isinstance(value, np.ndarray):
+            return np
+    return SCALAR
+
+
+def wrap_angle(xp, angle):
+    """Wrap an angle to (-pi, pi]."""
+    return xp.arctan2(xp.sin(angle), xp.cos(angle))
