@@ -1,0 +1,44 @@
+# The README's two commands, each setting up .venv from PyPI on a fresh clone:
+#   make demo [ARGS="..."]          the main job (crawler_demo)
+#   make test [PYTEST_ARGS="..."]   the whole test suite
+# and `make bench` (every benchmarks/*.py), `make venv` (only the set-up).
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+ARGS ?=
+PYTEST_ARGS ?=
+
+# DDS stays on this machine for every target (nodes, tests, demo, benchmarks).
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+# The ROS wheels install an ament prefix (share/ament_index) into the venv; ament_index_python
+# finds it, and this package's share directory, only through AMENT_PREFIX_PATH.
+export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
+
+# Re-installs only when what it installs from changes; otherwise `make venv` does nothing.
+STAMP := $(VENV)/.crawler_sm_adrc-installed
+
+.PHONY: venv demo test bench clean-venv
+
+venv: $(STAMP)
+
+# Editable install: core/resources.py then finds config/ in this checkout, and edits to the code
+# need no reinstall (a new console script in setup.py re-runs this rule).
+$(STAMP): requirements-dev.txt setup.py setup.cfg pyproject.toml package.xml
+	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install -r requirements-dev.txt
+	$(VENV)/bin/python -m pip install -e '.[tools]'
+	touch $@
+
+demo: $(STAMP)
+	$(VENV)/bin/crawler_demo $(ARGS)
+
+test: $(STAMP)
+	$(VENV)/bin/python -m pytest test $(PYTEST_ARGS)
+
+bench: $(STAMP)
+	@shopt -s nullglob; files=(benchmarks/*.py); \
+	if [ $${#files[@]} -eq 0 ]; then echo "no benchmarks in benchmarks/"; fi; \
+	for f in "$${files[@]}"; do echo "== $$f"; $(VENV)/bin/python "$$f" || exit 1; done
+
+clean-venv:
+	rm -rf $(VENV)

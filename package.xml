@@ -1,0 +1,40 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>crawler_sm_adrc</name>
+  <version>0.1.0</version>
+  <description>
+    SPSO-tuned sliding-mode ADRC (SM-ADRC) trajectory tracking for a tracked field robot:
+    guidance, velocity controller, simulator and CAN bridge nodes over a ROS-free numpy core.
+  </description>
+  <!-- No real address exists for this project yet; the reserved .invalid TLD (RFC 2606) never
+       routes, so nothing is sent to a stranger's domain. Replace it when the project has one. -->
+  <maintainer email="maintainers@crawler-sm-adrc.invalid">crawler_sm_adrc maintainers</maintainer>
+  <license>MIT</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-can</exec_depend>
+  <!-- rosdistro has no apt key for cantools, only the pip key python3-cantools-pip
+       (rosdep/python.yaml): `rosdep install` then runs `pip install cantools`. -->
+  <exec_depend>python3-cantools-pip</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
