@@ -167,7 +167,8 @@ class ParameterGate:
         rows = [r for r in P.describe(cls) if r["name"] not in exclude]
         fixed = {f.name: getattr(base, f.name) for f in dataclasses.fields(cls)
                  if f.name in exclude} if base is not None else {}
-        values: dict[str, Any] = {}
+        overrides = getattr(node, "_parameter_overrides", {})
+        defaults, given = {}, {}
         for row in rows:
             field = row["name"]
             ros_type = _ROS_TYPES.get(row["type"])
@@ -179,12 +180,19 @@ class ParameterGate:
             if ros_type is Parameter.Type.DOUBLE:
                 default = float(default)
                 _coerce_override(node, name)
+            defaults[field] = default
+            if name in overrides:
+                given[field] = overrides[name].value
+        # The core's check first, so a bad startup value gets the same message as a bad set.
+        instance = P.validate(cls, {**fixed, **defaults, **given}, where=self._where(prefix))
+        for row in rows:
+            field = row["name"]
+            name = f"{prefix}.{field}" if prefix else field
             try:
-                p = node.declare_parameter(name, default, descriptor_for(row, read_only=field in read_only))
+                node.declare_parameter(name, defaults[field],
+                                       descriptor_for(row, read_only=field in read_only))
             except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
                 raise P.ParameterError(f"{node.get_name()}: parameter '{name}': {exc}") from exc
-            values[field] = p.value
-        instance = P.validate(cls, {**fixed, **values}, where=self._where(prefix))
         with self._lock:
             self._groups[prefix] = cls
             self._applied[prefix] = instance
@@ -369,6 +377,17 @@ class WholeSetParameterService(ParameterService):
                     result = SetParametersResult(successful=False, reason=str(exc))
                 response.results.append(result)
         return response
+
+    def _set_parameters_atomically_callback(self, request, response):
+        node = self._get_node()
+        gate: ParameterGate = node.parameter_gate
+        parameters = [gate.coerce(Parameter.from_parameter_msg(p)) for p in request.parameters]
+        reason = gate.refuse_reason(parameters)  # the core's wording, before rclpy's range check
+        if reason:
+            node.get_logger().warning(f"parameter set refused whole: {reason}")
+            response.result = SetParametersResult(successful=False, reason=f"refused whole: {reason}")
+            return response
+        return super()._set_parameters_atomically_callback(request, response)
 
 
 # --------------------------------------------------------------------------------------------

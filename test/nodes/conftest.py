@@ -7,9 +7,12 @@ spun from the test thread (``Harness.spin_until``), which keeps the order of eve
 from __future__ import annotations
 
 import os
+import sys
 import time
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # before rclpy loads DDS
+# As the Makefile does: the venv is the ament prefix (rclpy's message packages, our share dir).
+os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
