@@ -1,0 +1,100 @@
+"""Evaluate a swarm in chunks over a pool of processes: the ``evaluate`` seam of ``optimise``.
+
+The swarm's P positions are split into chunks of rows; each chunk goes to the objective in a
+worker process; the fitness chunks are joined in order. Any object with ``map(fn, iterable)``
+(a ``concurrent.futures`` executor, a cluster client's executor) can replace the local pool.
+The objective must treat rows independently: then the result equals one serial call.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import pickle
+import signal
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, Callable
+
+import numpy as np
+
+from ..core.params import ParameterError
+
+
+def _ignore_sigint() -> None:
+    # Ctrl-C goes to the whole process group; only the parent should react (and stop cleanly).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class ChunkedPoolEvaluator:
+    """Callable (P, D) -> (P,) that maps chunks of rows over an executor.
+
+    workers: processes of the local pool (None: all cores). chunk_size: rows per task (None: the
+    swarm divided evenly over the workers). executor: use this instead of a local pool (it is not
+    shut down by :meth:`close`). The local pool uses the 'spawn' start method, so the objective
+    must be picklable (a module-level function, or an instance of a module-level class), and is
+    started on the first call. Use as a context manager, or call :meth:`close`.
+    """
+
+    def __init__(self, objective: Callable[[np.ndarray], np.ndarray], workers: int | None = None,
+                 chunk_size: int | None = None, executor: Any = None):
+        if not callable(objective):
+            raise ValueError("ChunkedPoolEvaluator: objective must be callable")
+        for name, value in (("workers", workers), ("chunk_size", chunk_size)):
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise ParameterError(f"ChunkedPoolEvaluator: '{name}' must be None or a positive "
+                                     f"integer, got {value!r}")
+        if executor is not None and not callable(getattr(executor, "map", None)):
+            raise ValueError("ChunkedPoolEvaluator: executor must have a map(fn, iterable) method")
+        if executor is None:
+            try:
+                pickle.dumps(objective)
+            except Exception as exc:
+                raise ValueError("ChunkedPoolEvaluator: the objective must be picklable to run in "
+                                 f"worker processes (a module-level function or class): {exc}") from exc
+        self.objective = objective
+        self.workers = workers or os.cpu_count() or 1
+        self.chunk_size = chunk_size
+        self._executor = executor
+        self._owned = executor is None
+
+    def _pool(self):
+        if self._executor is None:
+            self._executor = ProcessPoolExecutor(max_workers=self.workers,
+                                                 mp_context=multiprocessing.get_context("spawn"),
+                                                 initializer=_ignore_sigint)
+        return self._executor
+
+    def chunks(self, positions: np.ndarray) -> list[np.ndarray]:
+        """The row chunks the swarm is split into, in order."""
+        p = positions.shape[0]
+        size = self.chunk_size or math.ceil(p / self.workers)
+        return [positions[i:i + size] for i in range(0, p, size)]
+
+    def __call__(self, positions: np.ndarray) -> np.ndarray:
+        positions = np.asarray(positions, dtype=float)
+        if positions.ndim != 2:
+            raise ValueError(f"positions must be (P, D), got shape {positions.shape}")
+        parts = self.chunks(positions)
+        results = list(self._pool().map(self.objective, parts))
+        out = []
+        for part, fit in zip(parts, results):
+            fit = np.asarray(fit, dtype=float)
+            if fit.shape != (part.shape[0],):
+                raise ValueError(f"the objective returned shape {fit.shape} for a chunk of shape "
+                                 f"{part.shape}; expected ({part.shape[0]},)")
+            out.append(fit)
+        return np.concatenate(out)
+
+    def close(self) -> None:
+        """Shut the local pool down (an executor passed in is left to its owner)."""
+        if self._owned and self._executor is not None:
+            self._executor.shutdown(wait=True)
+            self._executor = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
