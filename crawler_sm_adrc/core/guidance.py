@@ -1,0 +1,182 @@
+"""Vector-field guidance (paper §3.1, eq. 18-19) and the desired velocities (eq. 23).
+
+One :class:`Guidance` follows one path with one robot (floats: a step is a few microseconds) or a
+swarm (arrays (N,): each robot its own progress, reference point and done flag). Per step:
+
+1. nearest point P on the path, searched in an arc-length window around the last progress
+   (:func:`paths.project`): alpha, kappa and the signed lateral error y_e there;
+2. desired course, eq. 18 in its odd form ``delta_d = alpha - atan(l1 l2 y_e / (1 + l2 |y_e|))``
+   (the same as ``sign(y_e) atan(l1 l2 |y_e| / (1 + l2 |y_e|))`` for y_e != 0, and continuous
+   at 0), and heading ``theta_d = delta_d - phi`` (eq. 19);
+3. ``v_d = v0 cos(theta - alpha + phi) + k_s e_lon`` in [0, v_max] and
+   ``omega_d = kappa v + k_theta wrap(theta_d - theta)`` in [-omega_max, omega_max] (eq. 23).
+
+``k_s`` is not in the paper (0 reproduces it): it lets a robot that fell behind the reference
+point (slowed by eq. 23's cosine while correcting) catch up, and one ahead of it wait.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from . import xp as _xp
+from .params import as_dict, positive, spec, validate
+from .paths import Path, _project, window_size
+
+
+@dataclasses.dataclass(frozen=True)
+class GuidanceParams:
+    """Vector-field guidance and desired-velocity parameters (the one home of their defaults)."""
+
+    lambda1: float = positive(20.0, doc="eq. 18: approach-angle gain; far from the path the "
+                              "approach angle tends to atan(lambda1) (87 deg)")
+    lambda2: float = positive(0.3, unit="1/m", doc="eq. 18: lateral-error scale; near the path the "
+                              "approach angle is about lambda1*lambda2*y_e rad")
+    v0: float = positive(0.5, unit="m/s", doc="eq. 23: cruise speed along the path, and the speed "
+                         "of the reference point for the longitudinal error")
+    k_theta: float = positive(6.0, unit="1/s", doc="eq. 23: heading gain of omega_d (not in the paper; "
+                              "chosen by closed-loop tests, see docs/guidance.md)")
+    k_s: float = spec(0.3, unit="1/s", lo=0.0, doc="along-track gain: v_d += k_s * e_lon (not in the "
+                      "paper; 0 = the paper's eq. 23)")
+    goal_tolerance: float = positive(0.05, unit="m", doc="done when the projection is this close to "
+                                     "the path's end (or past it)")
+    search_back: float = spec(0.5, unit="m", lo=0.0, doc="nearest-point search window behind the "
+                              "last progress")
+    search_ahead: float = positive(1.0, unit="m", doc="nearest-point search window ahead of the last "
+                                   "progress (must exceed the distance travelled in one step)")
+    v_max: float = positive(1.2, unit="m/s", doc="saturation of v_d (the robot's top speed)")
+    omega_max: float = positive(2.0, unit="rad/s", doc="saturation of |omega_d|")
+
+
+class GuidanceOutput(NamedTuple):
+    """One guidance step. Floats for one robot, arrays (N,) for a swarm."""
+
+    v_d: object          # desired forward speed (m/s), in [0, v_max]
+    omega_d: object      # desired yaw rate (rad/s), in [-omega_max, omega_max]
+    theta_d: object      # desired heading (rad, wrapped to (-pi, pi]), eq. 19
+    lateral: object      # y_e (m), > 0: robot left of the path
+    longitudinal: object  # e_lon = s_ref - s (m), > 0: robot behind the reference point
+    heading: object      # wrap(theta - alpha) (rad)
+    progress: object     # s, arc length of the nearest point (m)
+    done: object         # path finished (latched until reset / set_path)
+    valid: object        # False: non-finite input; command is zero, errors NaN, state held
+
+
+class Guidance:
+    """Stateful guidance along one path: progress, reference point, done latch.
+
+    The first step after :meth:`reset` (per robot) fixes the reference point at the robot's
+    projection; from then on it moves at ``v0`` by each step's ``dt`` and stops at the path's end.
+    """
+
+    def __init__(self, path: Path, params: GuidanceParams | None = None):
+        # Re-validate: a dataclass built directly skips the range checks.
+        self.params = validate(GuidanceParams, as_dict(params if params is not None else GuidanceParams()),
+                               where="GuidanceParams")
+        self.set_path(path)
+
+    def set_path(self, path: Path, s_hint=0.0) -> None:
+        """Follow a new path from ``s_hint`` (clears done and the reference point)."""
+        if not isinstance(path, Path):
+            raise TypeError(f"Guidance needs a paths.Path, got {type(path).__name__}")
+        self.path = path
+        self._window = window_size(path, self.params.search_back, self.params.search_ahead)
+        self.reset(s_hint)
+
+    def reset(self, s_hint=0.0) -> None:
+        """Restart: search from ``s_hint`` (float, or array (N,) for a swarm), not done."""
+        if isinstance(s_hint, np.ndarray):
+            s_hint = np.array(s_hint, dtype=float)
+            zeros = np.zeros(s_hint.shape, dtype=bool)
+            self.s_hint, self.s_ref, self.started, self.done = s_hint, s_hint.copy(), zeros, zeros.copy()
+        else:
+            self.s_hint, self.s_ref, self.started, self.done = float(s_hint), float(s_hint), False, False
+
+    def step(self, x, y, theta, v, dt, phi=0.0) -> GuidanceOutput:
+        """One guidance step from the robot's pose (x, y, theta), speed v and slip angle phi.
+
+        ``dt`` (s) is the time since the previous step (ignored on the first); it moves the
+        reference point. Floats for one robot; arrays (N,) for a swarm (dt a float).
+        """
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray) or isinstance(theta, np.ndarray):
+            return self._step_batch(x, y, theta, v, dt, phi)
+        try:
+            x, y, theta, v, dt, phi = float(x), float(y), float(theta), float(v), float(dt), float(phi)
+        except (TypeError, ValueError):
+            return self._invalid_scalar(0.0)
+        fin = math.isfinite
+        if not (fin(dt) and dt >= 0.0):
+            return self._invalid_scalar(0.0)
+        if not (fin(x) and fin(y) and fin(theta) and fin(v) and fin(phi)):
+            return self._invalid_scalar(dt)
+        out, self.s_ref = _equations(_xp.SCALAR, self.params, self.path, self._window, x, y, theta, v, dt,
+                                     phi, self.s_hint, self.s_ref, self.started, self.done)
+        self.s_hint, self.started, self.done = out.progress, True, out.done
+        return out
+
+    def _invalid_scalar(self, dt: float) -> GuidanceOutput:
+        if self.started:  # the reference point moves with time, whatever the pose
+            self.s_ref = min(self.s_ref + self.params.v0 * dt, self.path.length)
+        nan = math.nan
+        return GuidanceOutput(0.0, 0.0, nan, nan, nan, nan, self.s_hint, self.done, False)
+
+    def _step_batch(self, x, y, theta, v, dt, phi) -> GuidanceOutput:
+        x, y, theta, v, phi = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, theta, v, phi)))
+        if isinstance(self.s_hint, np.ndarray):
+            if self.s_hint.shape != x.shape:
+                raise ValueError(f"Guidance state is for {self.s_hint.shape} robots, step got {x.shape}: "
+                                 "call reset() with the new swarm size")
+        else:  # first batched step: one state per robot
+            self.s_hint, self.s_ref = np.full(x.shape, self.s_hint), np.full(x.shape, self.s_ref)
+            self.started, self.done = np.full(x.shape, self.started), np.full(x.shape, self.done)
+        try:
+            dt = float(dt)
+        except (TypeError, ValueError):
+            dt = math.nan
+        ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(theta) & np.isfinite(v) & np.isfinite(phi)
+        if not (math.isfinite(dt) and dt >= 0.0):
+            ok, dt = np.zeros_like(ok), 0.0
+        # Robots with a non-finite input compute on harmless stand-ins (their last projection)
+        # and are masked afterwards, so no warning or exception comes out of numpy.
+        sx, sy = self.path.point_at(self.s_hint)
+        x, y, theta, v, phi = (np.where(ok, a, b) for a, b in ((x, sx), (y, sy), (theta, 0.0), (v, 0.0),
+                                                                (phi, 0.0)))
+        out, s_ref = _equations(np, self.params, self.path, self._window, x, y, theta, v, dt, phi,
+                                self.s_hint, self.s_ref, self.started, self.done)
+        nan = np.nan
+        res = GuidanceOutput(
+            v_d=np.where(ok, out.v_d, 0.0), omega_d=np.where(ok, out.omega_d, 0.0),
+            theta_d=np.where(ok, out.theta_d, nan), lateral=np.where(ok, out.lateral, nan),
+            longitudinal=np.where(ok, out.longitudinal, nan), heading=np.where(ok, out.heading, nan),
+            progress=np.where(ok, out.progress, self.s_hint), done=np.where(ok, out.done, self.done),
+            valid=ok)
+        # A started robot's reference point moves with time whatever its pose; an unstarted one
+        # waits for its first usable pose.
+        self.s_ref = np.where(ok | self.started, s_ref, self.s_ref)
+        self.started = self.started | ok
+        self.s_hint, self.done = res.progress, res.done
+        return res
+
+
+def _equations(xp, p: GuidanceParams, path: Path, window: int, x, y, theta, v, dt, phi,
+               s_hint, s_ref, started, done):
+    """Eq. 18, 19, 23 and the along-track reference, once for floats and arrays."""
+    P = _project(path, x, y, s_hint, p.search_back, window)
+    # Reference point: the robot's projection on the first step, then v0 along the path.
+    s_ref = xp.where(started, xp.minimum(s_ref + p.v0 * dt, path.length), P.s)
+    e_lon = s_ref - P.s
+    y_e = P.y_e
+    delta_d = P.alpha - xp.arctan(p.lambda1 * p.lambda2 * y_e / (1.0 + p.lambda2 * xp.abs(y_e)))  # eq. 18
+    theta_d = _xp.wrap_angle(xp, delta_d - phi)  # eq. 19
+    done = xp.logical_or(done, P.s >= path.length - p.goal_tolerance)
+    go = 1.0 - done  # zero command once done (latched)
+    v_d = go * xp.clip(p.v0 * xp.cos(theta - P.alpha + phi) + p.k_s * e_lon, 0.0, p.v_max)  # eq. 23
+    omega_d = go * xp.clip(P.kappa * v + p.k_theta * _xp.wrap_angle(xp, theta_d - theta),  # eq. 23
+                           -p.omega_max, p.omega_max)
+    heading = _xp.wrap_angle(xp, theta - P.alpha)
+    valid = xp.full_like(x, 1.0) > 0.0
+    return GuidanceOutput(v_d, omega_d, theta_d, y_e, e_lon, heading, P.s, done, valid), s_ref
