@@ -1,55 +1,22 @@
 """`colcon build` of the package (as on the robot) gives the ament layout `ros2 run` relies on.
 
 colcon-core and colcon-ros come from PyPI (requirements-dev.txt); an ament_python build needs
-nothing of ROS itself, only setuptools. The package is copied into a temporary workspace with a
-config file in a new nested directory and a new launch file added, so the test also shows that
-files others add later are installed without editing setup.py, and the checkout stays untouched.
+nothing of ROS itself, only setuptools. The package is copied into a temporary workspace (the
+checkout stays untouched) with a config file in a new nested directory and a new launch file
+added (packaging_support.copy_package).
 Both install kinds are built: a plain install and `--symlink-install` (`setup.py develop`).
 """
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
-PACKAGE = "crawler_sm_adrc"
-
-# The outside contract (shared/interfaces.md plus the tools): executable name -> entry point.
-CONSOLE_SCRIPTS = {
-    "guidance_node": "crawler_sm_adrc.nodes.guidance_node:main",
-    "controller_node": "crawler_sm_adrc.nodes.controller_node:main",
-    "sim_node": "crawler_sm_adrc.nodes.sim_node:main",
-    "can_bridge_node": "crawler_sm_adrc.nodes.can_bridge_node:main",
-    "m8_sim_board": "crawler_sm_adrc.canbus.sim_board:main",
-    "crawler_bringup": "crawler_sm_adrc.tools.bringup:main",
-    "crawler_demo": "crawler_sm_adrc.tools.demo:main",
-    "crawler_tune": "crawler_sm_adrc.tools.tune:main",
-    "crawler_compare": "crawler_sm_adrc.tools.compare:main",
-    "crawler_record": "crawler_sm_adrc.tools.record:main",
-    "crawler_report": "crawler_sm_adrc.tools.report:main",
-}
-
-PROBE_CONFIG = Path("config/zz_packaging_probe/nested/probe.yaml")
-PROBE_LAUNCH = Path("launch/zz_packaging_probe.launch.py")
-
-_NOT_SOURCE = shutil.ignore_patterns(
-    ".*", "__pycache__", "*.pyc", "*.egg-info", "build", "install", "log", "out"
+from packaging_support import (
+    CONSOLE_SCRIPTS, PACKAGE, PROBE_CONFIG, PROBE_LAUNCH, ROOT, clean_env, copy_package, data_files,
 )
-
-
-def _data_files(top: Path, sub: str, pattern: str = "*"):
-    """Relative paths of the installable files under ``top/sub`` (hidden files and caches skipped)."""
-    return sorted(
-        p.relative_to(top)
-        for p in (top / sub).rglob(pattern)
-        if p.is_file() and not any(part.startswith(".") or part == "__pycache__" for part in p.parts)
-        and p.suffix != ".pyc"
-    )
 
 
 def _colcon():
@@ -57,21 +24,10 @@ def _colcon():
     return [str(exe)] if exe.is_file() else [sys.executable, "-m", "colcon"]
 
 
-def _clean_env(**extra):
-    env = {k: v for k, v in os.environ.items() if not k.startswith("COLCON_") and k != "PYTHONPATH"}
-    env.update(extra)
-    return env
-
-
 @pytest.fixture(scope="module", params=[False, True], ids=["install", "symlink-install"])
 def workspace(request, tmp_path_factory):
     ws = tmp_path_factory.mktemp("colcon_ws_symlink" if request.param else "colcon_ws")
-    src = ws / "src" / PACKAGE
-    shutil.copytree(ROOT, src, ignore=_NOT_SOURCE, symlinks=True)
-    (src / PROBE_CONFIG).parent.mkdir(parents=True, exist_ok=True)
-    (src / PROBE_CONFIG).write_text("probe: 1\n")
-    (src / PROBE_LAUNCH).parent.mkdir(parents=True, exist_ok=True)
-    (src / PROBE_LAUNCH).write_text("def generate_launch_description():\n    return None\n")
+    src = copy_package(ws / "src" / PACKAGE)
 
     cmd = _colcon() + [
         "build", "--base-paths", str(ws / "src"),
@@ -80,8 +36,9 @@ def workspace(request, tmp_path_factory):
     ]
     if request.param:
         cmd.append("--symlink-install")
-    # COLCON_HOME in the workspace: no user defaults or mixins are read (and none are fetched).
-    env = _clean_env(COLCON_HOME=str(ws / "colcon_home"), COLCON_LOG_PATH=str(ws / "log"))
+    # COLCON_HOME in the workspace: no user defaults.yaml is read. Nothing is fetched: colcon-mixin,
+    # the one extension that downloads, is not installed.
+    env = clean_env(COLCON_HOME=str(ws / "colcon_home"), COLCON_LOG_PATH=str(ws / "log"))
     done = subprocess.run(cmd, cwd=ws, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, f"colcon build failed:\n{done.stdout}\n{done.stderr}"
     return {"ws": ws, "src": src, "prefix": ws / "install" / PACKAGE, "symlink": request.param}
@@ -92,7 +49,7 @@ def _sourced_env(ws: Path):
     out = subprocess.run(
         ["sh", "-c", f". '{ws / 'install' / 'setup.sh'}' && {sys.executable} -c "
          "'import json, os; print(json.dumps(dict(os.environ)))'"],
-        env=_clean_env(), capture_output=True, text=True, timeout=60, check=True,
+        env=clean_env(), capture_output=True, text=True, timeout=60, check=True,
     ).stdout
     return json.loads(out.strip().splitlines()[-1])
 
@@ -106,7 +63,7 @@ def test_ament_index_marker_and_manifest(workspace):
 
 def test_config_and_launch_files_installed_with_their_subdirectories(workspace):
     src, share = workspace["src"], workspace["prefix"] / "share" / PACKAGE
-    expected = _data_files(src, "config") + _data_files(src, "launch", "*.py")
+    expected = data_files(src, "config") + data_files(src, "launch", "*.py")
     assert PROBE_CONFIG in expected and PROBE_LAUNCH in expected
     missing = [str(p) for p in expected if not (share / p).is_file()]
     assert not missing, f"not installed under {share}: {missing}"

@@ -1,0 +1,86 @@
+"""`pip install` puts the same executables on PATH (<prefix>/bin), editable or not.
+
+setup.cfg sends scripts to lib/crawler_sm_adrc for `ros2 run`; only pyproject.toml's build
+backend keeps pip away from the legacy `setup.py develop` that would obey it for `pip install -e`
+(checked: without pyproject.toml, pip 23.2 puts them in <prefix>/lib/crawler_sm_adrc). Offline:
+--no-index and --no-build-isolation build with this environment's setuptools and wheel.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from packaging_support import (
+    CONSOLE_SCRIPTS, PACKAGE, PROBE_CONFIG, clean_env, copy_package, data_files,
+)
+
+
+@pytest.fixture(scope="module", params=[False, True], ids=["wheel", "editable"])
+def installed(request, tmp_path_factory):
+    top = tmp_path_factory.mktemp("pip_editable" if request.param else "pip_wheel")
+    src = copy_package(top / "src")
+    prefix = top / "prefix"
+    cmd = [sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "--no-build-isolation",
+           "--disable-pip-version-check", "--prefix", str(prefix)]
+    cmd += ["-e", str(src)] if request.param else [str(src)]
+    done = subprocess.run(cmd, cwd=top, env=clean_env(), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, f"pip install failed:\n{done.stdout}\n{done.stderr}"
+    site = prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
+    return {"src": src, "prefix": prefix, "site": site, "editable": request.param}
+
+
+def test_console_scripts_in_bin_not_lib(installed):
+    prefix = installed["prefix"]
+    for name in CONSOLE_SCRIPTS:
+        exe = prefix / "bin" / name
+        assert exe.is_file() and os.access(exe, os.X_OK), f"{name} not an executable in {prefix / 'bin'}"
+    assert not (prefix / "lib" / PACKAGE).exists(), "pip put scripts in lib/crawler_sm_adrc (setup.cfg)"
+
+
+def test_wheel_installs_data_files_under_share(installed):
+    if installed["editable"]:
+        pytest.skip("an editable install reads config/ from its checkout (next test)")
+    src, share = installed["src"], installed["prefix"] / "share"
+    assert (share / "ament_index" / "resource_index" / "packages" / PACKAGE).is_file()
+    expected = [p for p in data_files(src, "config") if p != PROBE_CONFIG] + [PROBE_CONFIG]
+    missing = [str(p) for p in expected + ["package.xml"] if not (share / PACKAGE / p).is_file()]
+    assert not missing, f"not installed under {share / PACKAGE}: {missing}"
+
+
+_PROBE = r"""
+import importlib.metadata as md, json, site, sys
+# Run with -S: the install's site dir comes first (its .pth processed, as a venv's site would),
+# then this environment's own for numpy & co., so its copy of the package cannot shadow the test's.
+site.addsitedir(sys.argv[1])
+for d in site.getsitepackages():
+    site.addsitedir(d)
+import crawler_sm_adrc
+from crawler_sm_adrc.core import resources
+eps = {e.name: e.value for e in md.distribution("crawler_sm_adrc").entry_points
+       if e.group == "console_scripts"}
+out = {"eps": eps, "file": crawler_sm_adrc.__file__}
+if sys.argv[2] == "editable":
+    out["share"] = str(resources.share_dir())
+print(json.dumps(out))
+"""
+
+
+def test_installed_entry_points_and_checkout_config(installed, tmp_path):
+    # AMENT_PREFIX_PATH as a ROS-sourced shell (or the Makefile) has it: the ament index is asked
+    # first, and core/resources.py must still prefer an editable install's checkout.
+    env = clean_env(AMENT_PREFIX_PATH=str(installed["prefix"]))
+    kind = "editable" if installed["editable"] else "wheel"
+    out = subprocess.run(
+        [sys.executable, "-S", "-c", _PROBE, str(installed["site"]), kind], cwd=tmp_path, env=env,
+        capture_output=True, text=True, timeout=60, check=True,
+    ).stdout
+    found = json.loads(out.strip().splitlines()[-1])
+    assert found["eps"] == CONSOLE_SCRIPTS
+    if installed["editable"]:
+        assert Path(found["file"]).is_relative_to(installed["src"])
+        assert Path(found["share"]) == installed["src"]
+    else:
+        assert found["file"].startswith(str(installed["site"]))
