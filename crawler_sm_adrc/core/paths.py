@@ -37,8 +37,9 @@ class PathParams:
 
     spacing: float = positive(0.01, unit="m", doc="arc-length spacing of the resampled path (upper bound; "
                               "the actual spacing is length / ceil(length / spacing))")
-    smooth: float = positive(0.1, unit="m", doc="moving-average window for curvature: spreads the "
-                             "turn of a polyline corner over this length instead of a spike")
+    smooth: float = positive(0.1, unit="m", doc="curvature smoothing (a moving average of this width, "
+                             "applied three times): spreads the turn of a polyline corner over about "
+                             "3 x this length instead of a spike; keep waypoints closer than smooth / 3")
 
 
 class Projection(NamedTuple):
@@ -118,10 +119,15 @@ class Path:
         # Tangent by central differences of the samples (one-sided at the ends), unwrapped so
         # that interpolation between neighbours is always the short way round.
         alpha = np.unwrap(np.arctan2(np.gradient(y), np.gradient(x)))
-        # Curvature d(alpha)/ds; a polyline corner is a spike of total area = turn angle, which
-        # the moving average spreads over `smooth` metres (area preserved away from the ends).
+        # Curvature d(alpha)/ds. A polyline corner is a spike of area = turn angle, and a polygon
+        # sampling of an arc a comb of such spikes: a moving average of width `smooth`, applied
+        # three times (close to a Gaussian of sigma = smooth / 2), spreads each spike into a bump
+        # and leaves a ripple of < 1 % for waypoints up to a third of `smooth` apart. The area
+        # (the total turn) is preserved away from the path's ends.
         width = 2 * int(round(self.params.smooth / (2 * h))) + 1
-        kappa = _moving_average(np.gradient(alpha, h), width)
+        kappa = np.gradient(alpha, h)
+        for _ in range(3):
+            kappa = _moving_average(kappa, width)
 
         self.waypoints = pts
         self.length = total
@@ -168,7 +174,7 @@ class Path:
 
 def window_size(path: Path, back: float, ahead: float) -> int:
     """Number of samples the nearest-point search examines per robot."""
-    return int(math.floor((back + ahead) / path.spacing)) + 2
+    return int(math.floor((back + ahead) / path.spacing)) + 1
 
 
 def _check_window(back, ahead):
