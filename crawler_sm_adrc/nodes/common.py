@@ -120,7 +120,7 @@ def descriptor_for(row: Mapping[str, Any], *, read_only: bool = False) -> Parame
 class Changes:
     """What :meth:`ParameterGate.take_pending` hands the node: new instances and a diff."""
 
-    groups: dict[str, Any]                   # prefix -> new dataclass instance (changed only)
+    groups: dict[str, Any]                   # group key -> new dataclass instance (changed only)
     diffs: list[tuple[str, Any, Any]]        # (parameter name, old, new)
 
     def describe(self) -> str:
@@ -135,14 +135,16 @@ class ParameterGate:
     """Validate-then-apply for a node's parameter groups (each group one core dataclass).
 
     A group with prefix ``'linear'`` owns the ROS parameters ``linear.<field>``; prefix ``''``
-    owns the bare field names. Parameters it does not own (``use_sim_time``, QoS overrides) pass.
+    owns the bare field names. Groups are known by a key (default: the prefix), so several
+    dataclasses can share the bare names. Parameters no group owns (``use_sim_time``) pass.
     """
 
     def __init__(self, node: Node):
         self._node = node
         self._lock = threading.RLock()
         self._groups: dict[str, type] = {}
-        self._owner: dict[str, tuple[str, str]] = {}       # ros name -> (prefix, field)
+        self._owner: dict[str, tuple[str, str]] = {}       # ros name -> (group key, field)
+        self._prefix: dict[str, str] = {}                  # group key -> prefix
         self._applied: dict[str, Any] = {}
         self._pending: dict[str, Any] = {}
         self._batch: dict[str, Any] | None = None
@@ -152,19 +154,22 @@ class ParameterGate:
         node.add_post_set_parameters_callback(self._post_set)
 
     # -- declaration
-    def declare(self, cls: type, prefix: str = "", *, base: Any = None,
-                read_only: Iterable[str] = (), exclude: Iterable[str] = ()) -> Any:
+    def declare(self, cls: type, prefix: str = "", *, key: str | None = None, base: Any = None,
+                read_only: Iterable[str] | bool = (), exclude: Iterable[str] = ()) -> Any:
         """Declare ``cls``'s fields as ROS parameters and return the validated instance.
 
         Values come from parameter overrides (``--params-file``, ``/**`` included) over ``base``
         (default: the dataclass defaults). An invalid startup value raises ParameterError naming
-        it. ``read_only`` fields cannot change after start; ``exclude`` fields are not declared
-        (they keep the ``base``/default value).
+        it. ``read_only`` fields (``True``: all) cannot change after start; ``exclude`` fields
+        are not declared (they keep the ``base``/default value). ``key`` names the group in
+        :meth:`applied` and :class:`Changes` (default: ``prefix``).
         """
-        node, read_only, exclude = self._node, set(read_only), set(exclude)
-        if prefix in self._groups:
-            raise ValueError(f"parameter group '{prefix}' declared twice")
+        node, exclude = self._node, set(exclude)
+        key = prefix if key is None else key
+        if key in self._groups:
+            raise ValueError(f"parameter group '{key}' declared twice")
         rows = [r for r in P.describe(cls) if r["name"] not in exclude]
+        read_only = {r["name"] for r in rows} if read_only is True else set(read_only or ())
         fixed = {f.name: getattr(base, f.name) for f in dataclasses.fields(cls)
                  if f.name in exclude} if base is not None else {}
         overrides = getattr(node, "_parameter_overrides", {})
@@ -194,22 +199,25 @@ class ParameterGate:
             except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
                 raise P.ParameterError(f"{node.get_name()}: parameter '{name}': {exc}") from exc
         with self._lock:
-            self._groups[prefix] = cls
-            self._applied[prefix] = instance
+            self._groups[key] = cls
+            self._prefix[key] = prefix
+            self._applied[key] = instance
             for row in rows:
                 name = f"{prefix}.{row['name']}" if prefix else row["name"]
-                self._owner[name] = (prefix, row["name"])
+                if name in self._owner:
+                    raise ValueError(f"parameter '{name}' belongs to two groups")
+                self._owner[name] = (key, row["name"])
         return instance
 
     def add_check(self, check: Callable[[Mapping[str, Any]], None]) -> None:
-        """A cross-group check: ``check({prefix: instance})`` raises ParameterError to refuse."""
+        """A cross-group check: ``check({key: instance})`` raises ParameterError to refuse."""
         self._checks.append(check)
 
     # -- state
-    def applied(self, prefix: str = "") -> Any:
-        """The instance the node currently runs with for group ``prefix``."""
+    def applied(self, key: str = "") -> Any:
+        """The instance the node currently runs with for group ``key``."""
         with self._lock:
-            return self._applied[prefix]
+            return self._applied[key]
 
     def owns(self, name: str) -> bool:
         return name in self._owner
@@ -217,15 +225,15 @@ class ParameterGate:
     def candidate(self, changes: Mapping[str, Any]) -> dict[str, Any]:
         """Every group validated with ``changes`` applied over the current parameter values."""
         out, problems = {}, []
-        for prefix, cls in self._groups.items():
+        for key, cls in self._groups.items():
             values = {}
-            for name, (pre, field) in self._owner.items():
-                if pre == prefix:
+            for name, (k, field) in self._owner.items():
+                if k == key:
                     values[field] = changes[name] if name in changes else \
                         self._node.get_parameter(name).value
-            base = self._applied[prefix]
+            base = self._applied[key]
             try:
-                out[prefix] = P.validate(cls, values, where=self._where(prefix), base=base)
+                out[key] = P.validate(cls, values, where=self._where(self._prefix[key]), base=base)
             except P.ParameterError as exc:
                 problems.append(str(exc))
         if not problems:
@@ -248,7 +256,8 @@ class ParameterGate:
                 problems.append(f"parameter '{p.name}' is not declared")
                 continue
             if d.read_only:
-                problems.append(f"parameter '{p.name}' is read-only (set it at start)")
+                if not self.unchanged(p):
+                    problems.append(f"parameter '{p.name}' is read-only (set it at start)")
             elif not d.dynamic_typing and p.type_.value != d.type:
                 problems.append(f"parameter '{p.name}' must be {Parameter.Type(d.type).name}, "
                                 f"got {p.type_.name}")
@@ -260,6 +269,14 @@ class ParameterGate:
             except P.ParameterError as exc:
                 problems.append(str(exc))
         return "; ".join(problems) or None
+
+    def unchanged(self, p: Parameter) -> bool:
+        """True if ``p`` has the declared parameter's current type and value (a no-op set)."""
+        try:
+            cur = self._node.get_parameter(p.name)
+        except ParameterNotDeclaredException:
+            return False
+        return cur.type_ == p.type_ and cur.value == p.value
 
     # -- the three rclpy callbacks
     def _pre_set(self, parameters: list[Parameter]) -> list[Parameter]:
@@ -312,15 +329,15 @@ class ParameterGate:
                 self._node.get_logger().error(f"parameter apply refused: {exc}")
                 return None
             diffs, groups = [], {}
-            for prefix, inst in new.items():
-                old = self._applied[prefix]
+            for key, inst in new.items():
+                old, prefix = self._applied[key], self._prefix[key]
                 for f in dataclasses.fields(inst):
                     a, b = getattr(old, f.name), getattr(inst, f.name)
                     if a != b:
                         diffs.append((f"{prefix}.{f.name}" if prefix else f.name, a, b))
                 if inst != old:
-                    groups[prefix] = inst
-                    self._applied[prefix] = inst
+                    groups[key] = inst
+                    self._applied[key] = inst
             return Changes(groups, diffs) if groups else None
 
     def _where(self, prefix: str) -> str:
@@ -371,6 +388,12 @@ class WholeSetParameterService(ParameterService):
             return response
         with gate.batch(parameters):
             for p in parameters:
+                if node.has_parameter(p.name) and node.describe_parameter(p.name).read_only \
+                        and gate.unchanged(p):
+                    # `ros2 param load` of the file the node started with: not a change
+                    response.results.append(SetParametersResult(
+                        successful=True, reason="read-only, value unchanged"))
+                    continue
                 try:
                     result = node.set_parameters_atomically([p])
                 except ParameterNotDeclaredException as exc:

@@ -85,3 +85,87 @@ def harness():
     finally:
         h.close()
         rclpy.shutdown(context=context)
+
+
+class SimClock:
+    """Publishes /clock from the harness: nodes on ``use_sim_time`` step when the test says.
+
+    Time is kept in integer nanoseconds, so steps of a timer's period land exactly on its ticks.
+    """
+
+    def __init__(self, harness: Harness, start: float = 1.0):
+        from rosgraph_msgs.msg import Clock
+        self._msg_type = Clock
+        self.harness = harness
+        self.ns = int(round(start * 1e9))
+        self.pub = harness.node.create_publisher(Clock, "/clock", 10)
+
+    @property
+    def t(self) -> float:
+        return self.ns * 1e-9
+
+    def publish(self) -> None:
+        from builtin_interfaces.msg import Time
+        self.pub.publish(self._msg_type(clock=Time(sec=self.ns // 10**9, nanosec=self.ns % 10**9)))
+
+    def advance(self, dt: float) -> None:
+        self.ns += int(round(dt * 1e9))
+        self.publish()
+
+    def wait_matched(self, node, timeout: float = 5.0) -> None:
+        """Until ``node``'s clock follows /clock (its time-source subscription matched)."""
+        def synced():
+            self.publish()
+            self.harness.spin_for(0.01)
+            return node.get_clock().now().nanoseconds == self.ns
+        assert self.harness.spin_until(synced, timeout), "node clock does not follow /clock"
+
+
+def odometry(x=0.0, y=0.0, yaw=0.0, v=0.0, omega=0.0, frame="odom", child="base_link"):
+    import math
+    from nav_msgs.msg import Odometry
+    msg = Odometry()
+    msg.header.frame_id, msg.child_frame_id = frame, child
+    msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
+    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    msg.twist.twist.linear.x, msg.twist.twist.angular.z = float(v), float(omega)
+    return msg
+
+
+def twist(v_d=0.0, omega_d=0.0):
+    from geometry_msgs.msg import TwistStamped
+    msg = TwistStamped()
+    msg.header.frame_id = "base_link"
+    msg.twist.linear.x, msg.twist.angular.z = float(v_d), float(omega_d)
+    return msg
+
+
+@pytest.fixture
+def sim_clock(harness):
+    return SimClock(harness)
+
+
+class TrackPlant:
+    """A small stand-in for the robot (method notes §1 reading): per channel a first-order lag
+    ``dv/dt = a v + b u`` (a1 -32 1/s, b1 3.4 m/s^2/V; a2 -40 1/s, b2 17 rad/s^2/V), exact
+    discretisation over each command's hold, and unicycle kinematics for the pose."""
+
+    def __init__(self, x=0.0, y=0.0, yaw=0.0, a=(-32.0, -40.0), b=(3.4, 17.0)):
+        self.x, self.y, self.yaw, self.v, self.omega = x, y, yaw, 0.0, 0.0
+        self.a, self.b = a, b
+
+    def step(self, u_left: float, u_right: float, dt: float) -> None:
+        import math
+        u = ((u_right + u_left) / 2.0, (u_right - u_left) / 2.0)
+        new = []
+        for state, a, b, uu in zip((self.v, self.omega), self.a, self.b, u):
+            e = math.exp(a * dt)
+            new.append(state * e + b / a * (e - 1.0) * uu)
+        v_mid, w_mid = 0.5 * (self.v + new[0]), 0.5 * (self.omega + new[1])
+        self.x += v_mid * math.cos(self.yaw + 0.5 * w_mid * dt) * dt
+        self.y += v_mid * math.sin(self.yaw + 0.5 * w_mid * dt) * dt
+        self.yaw = math.atan2(math.sin(self.yaw + w_mid * dt), math.cos(self.yaw + w_mid * dt))
+        self.v, self.omega = new
+
+    def odometry(self, **kwargs):
+        return odometry(self.x, self.y, self.yaw, self.v, self.omega, **kwargs)

@@ -1,0 +1,78 @@
+# crawler_sm_adrc: the default parameters of every node (ROS 2 parameter file).
+#
+#   ros2 run crawler_sm_adrc controller_node --ros-args --params-file config/params.yaml
+#   ros2 launch crawler_sm_adrc sil.launch.py          (passes this file to every node)
+#
+# '/**' applies to every node; a node's own section overrides it. Active lines are the choices
+# this file makes. Lines commented out ('# name: value') show the default the package uses (its
+# one home is the core's parameter dataclass) with its unit and range: uncomment to change.
+# Units are SI (m, s, rad, V). Relative file paths resolve against the package's share
+# directory (colcon) or its config (pip), never against the current directory.
+# Live changes: `ros2 param set` / `ros2 param load` go through the same validation as start-up;
+# a set with one invalid value is refused whole, with the reason.
+
+/**:
+  ros__parameters:
+    use_sim_time: false        # true: follow /clock (sim_node with publish_clock, or a bag)
+    odom_frame: odom           # the fixed frame of odometry poses and of paths (no tf2 here)
+    base_frame: base_link      # the robot's body frame (odometry child_frame_id)
+
+guidance_node:
+  ros__parameters:
+    rate_hz: 50.0              # [Hz] > 0, <= 1000, read-only: rate of cmd_vel and tracking_error
+    odom_timeout: 0.2          # [s] >= 1/rate_hz: odom older than this -> zero cmd_vel, WARN
+    path_file: ""              # CSV (x,y) or YAML waypoints loaded at start, in path_frame
+                               # ('' = wait for a path on 'path'); e.g. config/paths/u.csv
+    path_frame: odom           # read-only: paths and odometry must be in this frame, else refused
+    # Vector-field guidance (core/guidance.py GuidanceParams; eq. 18, 19, 23):
+    # lambda1: 20.0            # [-] > 0: approach-angle gain (far from the path: atan(lambda1))
+    # lambda2: 0.3             # [1/m] > 0: lateral-error scale
+    # v0: 0.5                  # [m/s] > 0: cruise speed; the reference point moves at v0
+    # k_theta: 6.0             # [1/s] > 0: heading gain of omega_d (not in the paper)
+    # k_s: 0.3                 # [1/s] >= 0: along-track gain, v_d += k_s e_lon (0 = the paper)
+    # goal_tolerance: 0.05     # [m] > 0: done this close to the path's end -> zero cmd_vel
+    # search_back: 0.5         # [m] >= 0: nearest-point search window behind the progress
+    # search_ahead: 1.0        # [m] > 0: ... and ahead of it (> distance of one step)
+    # v_max: 1.2               # [m/s] > 0: saturation of v_d
+    # omega_max: 2.0           # [rad/s] > 0: saturation of |omega_d|
+    # Path resampling (core/paths.py PathParams), used for the next path received or loaded:
+    # path.spacing: 0.01       # [m] > 0: arc-length spacing of the resampled path
+    # path.smooth: 0.1         # [m] > 0: curvature smoothing width
+
+controller_node:
+  ros__parameters:
+    rate_hz: 100.0             # [Hz] > 0, <= 1000, read-only: control rate; observer step 1/rate_hz
+    odom_timeout: 0.2          # [s] >= 1/rate_hz: odom older than this -> zero track_cmd, reset, WARN
+    cmd_timeout: 0.5           # [s] >= 1/rate_hz: cmd_vel older than this -> the same (as twist_mux)
+    # The best gains the package has: for now the paper's improved-PSO (SPSMA) gains for the U
+    # path, tuned on the authors' robot; a tuning run replaces this file name. The file wins over
+    # linear.* / angular.* given here; `ros2 service call /controller_node/reload_gains
+    # std_srvs/srv/Trigger` re-reads it (all or nothing).
+    gains_file: config/gains/u_spsma.yaml
+    output_mode: voltage       # read-only: 'voltage' (track_cmd in V) or 'speed' (in m/s)
+    # Controller configuration (core/smadrc.py ControllerConfig), all read-only:
+    # observer_substeps: 4     # [-] 1..1000: minimum NLESO Euler sub-steps per period
+    # eso_order: 2             # 2 (second-order ESO) or 3 (Han's third-order NLESO)
+    # u_max: 48.0              # [V] > 0: per-track limit in voltage mode (set the driver's limit)
+    # speed_max: 1.2           # [m/s] > 0: per-track limit in speed mode
+    # Gains, per channel 'linear' (v) and 'angular' (omega) (core/smadrc.py ChannelGains), live:
+    # linear.k1 / k2 / k3      # > 0: NLSEF gains on S, y_d - z1, dy_d/dt - z2 (eq. 34)
+    # linear.b0                # > 0: control gain estimate, u = (u0 - z3) / b0 (eq. 35)
+    # linear.beta1/2/3         # [1/s, 1/s^2, 1/s^3] > 0: NLESO gains (eq. 30)
+    # linear.c_s               # > 0: sliding-surface integral gain (the paper's b1, eq. 25)
+    # linear.gamma             # (0, 1): sliding-surface exponent (the paper's b2, eq. 25)
+    # linear.alpha1 / alpha2   # (0, 1], alpha2 <= alpha1: fal exponents of the NLESO
+    # linear.delta             # > 0: linear-region half width of fal/sfal (eq. 31-33)
+    # linear.a3 / a4 / a5      # > 0: sfal exponents in the NLSEF (eq. 34)
+    # linear.eps0              # > 0: smooth-sign width (eq. 32)
+    # angular.*                # the same fields for the angular channel
+
+# BEGIN sim_node (this block belongs to the sim_node author; only they edit it)
+sim_node:
+  ros__parameters: {}
+# END sim_node
+
+# BEGIN can_bridge_node (this block belongs to the can_bridge_node author; only they edit it)
+can_bridge_node:
+  ros__parameters: {}
+# END can_bridge_node

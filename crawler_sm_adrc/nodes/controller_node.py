@@ -1,0 +1,231 @@
+"""controller_node: the SM-ADRC velocity controller (core/smadrc.py) as a ROS 2 node.
+
+cmd_vel (v_d, omega_d) + odom (v, omega) -> track_cmd [left, right] at ``rate_hz``, plus the two
+ESOs' total-disturbance estimates on controller/disturbance. A velocity controller first: any
+TwistStamped source (guidance_node, Nav2, teleop) drives it.
+
+Safety: stale odom (``odom_timeout``) or stale cmd_vel (``cmd_timeout``) -> zero command from
+the next control step on, observers and integrators reset; when both are fresh again the
+observer restarts at the measurement (no jump). A non-finite message is ignored and counted.
+SIGINT/SIGTERM publish a final zero command.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core.params import positive, spec
+from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains, ControllerConfig, VelocityController
+from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.gains import CHANNELS, load_gains_file
+
+TRACK_LABELS = ("left", "right")
+DISTURBANCE_LABELS = ("linear", "angular")
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerNodeParams:
+    """The node's own parameters (the controller's are ControllerConfig and ChannelGains)."""
+
+    rate_hz: float = positive(100.0, unit="Hz", hi=1000.0,
+                              doc="control rate; the observer's step is 1/rate_hz (read-only)")
+    odom_timeout: float = positive(0.2, unit="s", doc="odom older than this stops the robot: "
+                                   "2-4 missed poses of a 10-20 Hz localisation")
+    cmd_timeout: float = positive(0.5, unit="s", doc="cmd_vel older than this stops the robot "
+                                  "(as twist_mux: 10 missed Nav2 commands at 20 Hz)")
+    gains_file: str = spec("", doc="gains YAML (ROS parameter format, config/gains/*.yaml) loaded at "
+                           "start and by ~/reload_gains; relative: against the package share; "
+                           "'' = use the linear.*/angular.* parameters")
+
+
+class ControllerNode(C.CrawlerNode):
+    NAME = "controller_node"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NAME, **kwargs)
+        self.p: ControllerNodeParams = self.declare_group(ControllerNodeParams, key="node",
+                                                          read_only=("rate_hz",))
+        self.config: ControllerConfig = self.declare_group(
+            ControllerConfig, key="config", base=ControllerConfig(dt=1.0 / self.p.rate_hz),
+            exclude=("dt",), read_only=True)  # mode, limits, ESO order: fixed while running
+        linear = self.declare_group(ChannelGains, "linear")
+        angular = self.declare_group(ChannelGains, "angular")
+        self.parameter_gate.add_check(self._check_timeouts)
+        self._check_timeouts({"node": self.p})
+        if self.p.gains_file:  # the file wins over linear.* / angular.* given as parameters
+            linear, angular = self._read_gains_file(self.p.gains_file)
+            result = self.set_parameters_atomically(self._gain_parameters(linear, angular))
+            if not result.successful:
+                raise P.ParameterError(result.reason)
+            self.parameter_gate.take_pending()
+            self.get_logger().info(f"gains from {C.resolve_file(self.p.gains_file)}")
+        self.controller = VelocityController(linear, angular, self.config)
+
+        self.odom_watch = self.watchdog(self.p.odom_timeout)
+        self.cmd_watch = self.watchdog(self.p.cmd_timeout)
+        self._v = self._omega = self._v_d = self._omega_d = 0.0
+        self._stopped_for: str | None = "starting"
+        self._u = (0.0, 0.0)
+        self._steps = 0
+
+        self.track_pub = self.create_publisher(Float64MultiArray, "track_cmd", C.COMMAND_QOS)
+        self.disturbance_pub = self.create_publisher(Float64MultiArray, "controller/disturbance",
+                                                     C.MONITOR_QOS)
+        self.create_subscription(Odometry, "odom", self._on_odom, C.ODOM_SUB_QOS)
+        self.create_subscription(TwistStamped, "cmd_vel", self._on_cmd, C.COMMAND_QOS)
+        self.create_service(Trigger, "~/reload_gains", self._on_reload_gains)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.diagnostics.values_fn = self._diagnostic_values
+        self.timer = self.create_timer(1.0 / self.p.rate_hz, self._step)
+        self.warn_unknown_overrides(shared=("odom_frame", "base_frame"))
+        self.get_logger().info(
+            f"SM-ADRC at {self.p.rate_hz:g} Hz, {self.config.output_mode} mode, "
+            f"limit ±{self.config.limit:g}, eso_order {self.config.eso_order}")
+
+    # -- inputs
+    def _on_odom(self, msg: Odometry) -> None:
+        v, omega = msg.twist.twist.linear.x, msg.twist.twist.angular.z
+        if not C.finite(v, omega):
+            self.rejects.reject("odom", f"non-finite twist v={v}, omega={omega}")
+            return
+        self._v, self._omega = v, omega
+        self.odom_watch.feed()
+
+    def _on_cmd(self, msg: TwistStamped) -> None:
+        v_d, omega_d = msg.twist.linear.x, msg.twist.angular.z
+        if not C.finite(v_d, omega_d):
+            self.rejects.reject("cmd_vel", f"non-finite v_d={v_d}, omega_d={omega_d}")
+            return
+        self._v_d, self._omega_d = v_d, omega_d
+        self.cmd_watch.feed()
+
+    # -- one control period
+    def _step(self) -> None:
+        self._apply_parameters()   # between two steps: never mid-step
+        reason = self._stale_reason()
+        if reason:
+            if self._stopped_for != reason:
+                if self._stopped_for is None:
+                    self.get_logger().warning(f"{reason}: zero command, controller reset")
+                self.controller.reset()
+                self._stopped_for = reason
+            self._publish(0.0, 0.0)
+            self.diagnostics.update(C.Diagnostics.WARN, reason)
+            return
+        if self._stopped_for is not None:
+            self.get_logger().info(f"odom and cmd_vel fresh after '{self._stopped_for}': running")
+            self._stopped_for = None
+        u_l, u_r = self.controller.step(self._v, self._omega, self._v_d, self._omega_d)
+        self._publish(u_l, u_r)
+        self._steps += 1
+        z3_v, z3_w = self.controller.disturbance
+        self.disturbance_pub.publish(C.labelled_array(DISTURBANCE_LABELS, (z3_v, z3_w)))
+        self.diagnostics.update(C.Diagnostics.OK, "running")
+
+    def _stale_reason(self) -> str | None:
+        odom, cmd = self.odom_watch.stale(), self.cmd_watch.stale()
+        if odom and cmd:
+            return "no odom and no cmd_vel"
+        if odom:
+            return "odom stale"
+        if cmd:
+            return "cmd_vel stale"
+        return None
+
+    def _publish(self, u_l: float, u_r: float) -> None:
+        self._u = (u_l, u_r)
+        self.track_pub.publish(C.labelled_array(TRACK_LABELS, self._u))
+
+    def _apply_parameters(self) -> None:
+        changes = self.parameter_gate.take_pending()
+        if changes is None:
+            return
+        if "linear" in changes.groups or "angular" in changes.groups:
+            self.controller.set_gains(linear=changes.groups.get("linear"),
+                                      angular=changes.groups.get("angular"))  # bumpless
+        if "node" in changes.groups:
+            self.p = changes.groups["node"]
+            self.odom_watch.timeout, self.cmd_watch.timeout = self.p.odom_timeout, self.p.cmd_timeout
+        self.get_logger().info(f"parameters applied: {changes.describe()}")
+
+    def _check_timeouts(self, groups) -> None:
+        p = groups["node"]
+        period = 1.0 / p.rate_hz
+        for name in ("odom_timeout", "cmd_timeout"):
+            if getattr(p, name) < period:
+                raise P.ParameterError(f"{self.NAME}: '{name}' ({getattr(p, name)} s) is shorter than "
+                                       f"one control period ({period:g} s)")
+
+    # -- gains files and services
+    def _read_gains_file(self, value: str) -> tuple[ChannelGains, ChannelGains]:
+        if not value:
+            raise P.ParameterError("parameter 'gains_file' is empty: no file to read")
+        try:
+            path = C.resolve_file(value)
+        except OSError as exc:
+            raise P.ParameterError(f"cannot resolve gains_file '{value}': {exc}") from exc
+        return load_gains_file(path, self.NAME)
+
+    @staticmethod
+    def _gain_parameters(linear: ChannelGains, angular: ChannelGains) -> list[Parameter]:
+        return [Parameter(f"{ch}.{n}", Parameter.Type.DOUBLE, float(getattr(g, n)))
+                for ch, g in zip(CHANNELS, (linear, angular)) for n in GAIN_NAMES]
+
+    def _on_reload_gains(self, request, response):
+        value = self.get_parameter("gains_file").value
+        try:
+            linear, angular = self._read_gains_file(value)
+        except P.ParameterError as exc:
+            response.success, response.message = False, f"refused, gains unchanged: {exc}"
+            self.get_logger().warning(f"reload_gains {response.message}")
+            return response
+        wanted = self._gain_parameters(linear, angular)
+        changed = [p for p in wanted if self.get_parameter(p.name).value != p.value]
+        if not changed:
+            response.success, response.message = True, f"no change: '{value}' holds the gains in use"
+            return response
+        diff = ", ".join(f"{p.name}: {self.get_parameter(p.name).value:g} -> {p.value:g}" for p in changed)
+        result = self.set_parameters_atomically(changed)
+        if not result.successful:
+            response.success, response.message = False, f"refused, gains unchanged: {result.reason}"
+        else:
+            response.success = True
+            response.message = f"from '{value}', applied at the next control step: {diff}"
+        self.get_logger().info(f"reload_gains {response.message}")
+        return response
+
+    def _on_reset(self, request, response):
+        self.controller.reset()
+        response.success, response.message = True, "observers and sliding integrals zeroed"
+        self.get_logger().info("reset: " + response.message)
+        return response
+
+    def _diagnostic_values(self):
+        z3_v, z3_w = self.controller.disturbance
+        return {"odom_age": self.odom_watch.age(), "cmd_age": self.cmd_watch.age(),
+                "u_left": self._u[0], "u_right": self._u[1], "z3_linear": z3_v, "z3_angular": z3_w,
+                "saturated": bool(self.controller.last_step_saturated), "steps": self._steps,
+                "ignored_odom": self.rejects.counts.get("odom", 0),
+                "ignored_cmd_vel": self.rejects.counts.get("cmd_vel", 0),
+                "output_mode": self.config.output_mode, "gains_file": self.p.gains_file}
+
+    def on_shutdown(self) -> None:
+        self._publish(0.0, 0.0)   # the last word on the tracks is zero
+        C.wait_acked(self.track_pub)
+        self.get_logger().info("final zero track_cmd sent")
+
+
+def main(args=None) -> int:
+    return C.run_node(ControllerNode, sys.argv if args is None else args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
