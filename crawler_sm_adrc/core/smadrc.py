@@ -1,0 +1,477 @@
+"""SM-ADRC velocity controller (paper §3.2): fal/sfal (eq. 31-33), NLESO (eq. 30), integral
+terminal sliding surface (eq. 25) and NLSEF (eq. 34-35), for one robot (floats) or a swarm.
+
+One :class:`Channel` regulates one velocity (v or omega); :class:`VelocityController` runs the
+linear and angular channels and mixes them into the two track commands. Every equation is written
+once against the ``xp`` namespace, so the same code runs on Python floats and on arrays ``(N,)``.
+Decisions against the paper (signs, ESO order, sub-steps, anti-windup, bumpless gain change) are
+explained in ``docs/smadrc.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from . import params, xp as xpmod
+from .params import ParameterError, positive, spec
+
+SCALAR = xpmod.SCALAR
+_REJECTED = object()   # marks a scalar step that returned a zero command
+
+
+# ---------------------------------------------------------------- nonlinear functions (eq. 31-33)
+
+def _fal(xp, x, a, delta):
+    # eq. 31 in one branch-free line: |x| > delta -> |x|^a sgn(x); |x| <= delta -> x / delta^(1-a)
+    return x * xp.maximum(xp.abs(x), delta) ** (a - 1.0)
+
+
+def _smooth_sign(xp, x, eps0):
+    # eq. 32 corrected: 2 / (1 + exp(-x/eps0)) - 1, evaluated as tanh so it never overflows
+    return xp.tanh(x / (2.0 * eps0))
+
+
+def _sfal(xp, x, a, delta, eps0):
+    # eq. 33 with sgn -> smooth sign; the small branch delta^a * ssign(x) meets |x|^a * ssign(x)
+    # at |x| = delta, so sfal is continuous and odd
+    return xp.maximum(xp.abs(x), delta) ** a * xp.tanh(x / (2.0 * eps0))
+
+
+def fal(x, a, delta):
+    """Han's fal (eq. 31): ``|x|^a sgn(x)`` outside ``[-delta, delta]``, linear inside."""
+    return _fal(xpmod.namespace(x, a, delta), x, a, delta)
+
+
+def smooth_sign(x, eps0):
+    """The smoothed sign of eq. 32 (corrected): ``2/(1+exp(-x/eps0)) - 1 = tanh(x/(2 eps0))``."""
+    return _smooth_sign(xpmod.namespace(x, eps0), x, eps0)
+
+
+def sfal(x, a, delta, eps0):
+    """eq. 33: ``max(|x|, delta)^a * smooth_sign(x, eps0)``; continuous at ``|x| = delta``, odd."""
+    return _sfal(xpmod.namespace(x, a, delta, eps0), x, a, delta, eps0)
+
+
+def _sfal_inverse(xp, t, a, delta, eps0):
+    """The S with sfal(S) = t (sfal is odd and strictly increasing), by bisection on |S|."""
+    target = xp.abs(t)
+    hi = xp.maximum(delta, target ** (1.0 / a))   # sfal(S) <= |S|^a: the root is above this...
+    for _ in range(1100):                         # ...so doubling brackets it within a factor 2
+        short = _sfal(xp, hi, a, delta, eps0) < target
+        if not np.any(short):
+            break
+        hi = xp.where(short, 2.0 * hi, hi)
+    lo = xp.zeros_like(target)
+    for _ in range(100):                      # 2^-100 of the bracket: below rounding
+        mid = 0.5 * (lo + hi)
+        above = _sfal(xp, mid, a, delta, eps0) > target
+        lo, hi = xp.where(above, lo, mid), xp.where(above, mid, hi)
+    return xp.sign(t) * 0.5 * (lo + hi)
+
+
+# ---------------------------------------------------------------------------- parameter sets
+
+def _check_fields(instance) -> None:
+    """Range-check every field of a parameter dataclass, also when built directly (not via
+    params.validate), so a bad gain can never reach the equations."""
+    problems = []
+    for f in dataclasses.fields(instance):
+        _, problem = params._check(f, getattr(instance, f.name))
+        if problem:
+            problems.append(f"'{f.name}' {problem}")
+    if problems:
+        raise ParameterError(f"{type(instance).__name__}: " + "; ".join(problems))
+
+
+@dataclass(frozen=True)
+class ChannelGains:
+    """Gains of one SM-ADRC channel. Defaults: the paper's pre-optimisation values (Table 3)."""
+
+    k1: float = positive(120.0, unit="1/s^2·(unit)", doc="NLSEF gain on the sliding surface S (eq. 34)")
+    k2: float = positive(80.0, doc="NLSEF gain on the estimated error y_d - z1 (eq. 34)")
+    k3: float = positive(50.0, doc="NLSEF gain on the estimated rate error dy_d/dt - z2 (eq. 34); "
+                                   "unused with eso_order 2")
+    b0: float = positive(20.0, doc="control gain estimate: u = (u0 - z3) / b0 (eq. 35)")
+    beta1: float = positive(100.0, unit="1/s", doc="NLESO gain on e1 (eq. 30)")
+    beta2: float = positive(450.0, unit="1/s^2", doc="NLESO gain on fal(e1, alpha1) (eq. 30)")
+    beta3: float = positive(3000.0, unit="1/s^3", doc="NLESO gain on fal(e1, alpha2) (eq. 30); "
+                                                      "unused with eso_order 2")
+    c_s: float = positive(0.5, unit="(unit)^(1-gamma)/s",
+                          doc="sliding surface integral gain (the paper's b1 in eq. 25)")
+    gamma: float = spec(0.5, lo=0.0, hi=1.0, lo_open=True, hi_open=True,
+                        doc="sliding surface exponent, 0 < gamma < 1 (the paper's b2, eq. 25)")
+    alpha1: float = spec(0.5, lo=0.0, hi=1.0, lo_open=True,
+                         doc="fal exponent on the NLESO's second state (paper prints '5': it is 0.5)")
+    alpha2: float = spec(0.25, lo=0.0, hi=1.0, lo_open=True, doc="fal exponent on the NLESO's third state")
+    delta: float = positive(0.1, doc="linear-region half width of fal/sfal (eq. 31-33)")
+    a3: float = positive(0.75, doc="sfal exponent on S (eq. 34)")
+    a4: float = positive(1.25, doc="sfal exponent on the estimated error (eq. 34)")
+    a5: float = positive(1.5, doc="sfal exponent on the estimated rate error (eq. 34)")
+    eps0: float = positive(1.0, doc="smooth-sign width (eq. 32); 1 is the paper's printed form, "
+                                    "which has no width")
+
+    def __post_init__(self):
+        _check_fields(self)
+        if self.alpha2 > self.alpha1:  # Han's ESO: the higher state gets the stronger nonlinearity
+            raise ParameterError(f"ChannelGains: 'alpha2' ({self.alpha2}) must not exceed "
+                                 f"'alpha1' ({self.alpha1})")
+
+
+GAIN_NAMES = tuple(f.name for f in dataclasses.fields(ChannelGains))
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Timing, observer integration and output limits, shared by both channels."""
+
+    dt: float = positive(0.01, unit="s", hi=1.0, doc="control period (the paper's loop ran at 100 Hz)")
+    observer_substeps: int = spec(4, lo=1, hi=1000,
+                                  doc="minimum NLESO Euler sub-steps per period; more are taken "
+                                      "automatically so that beta1 * dt / substeps <= 1")
+    eso_order: int = spec(2, choices=(2, 3), doc="3: Han's third-order NLESO (loop treated as second "
+                                                 "order); 2: second-order ESO, first-order loop")
+    u_max: float = positive(48.0, unit="V", doc="per-track voltage limit in voltage mode (battery 48 V; "
+                                                "set the driver's lower limit on the real robot)")
+    output_mode: str = spec("voltage", choices=("voltage", "speed"),
+                            doc="'voltage': track commands in V; 'speed': in m/s (b0 then in m/s^2 per m/s)")
+    speed_max: float = positive(1.2, unit="m/s", doc="per-track limit in speed mode")
+
+    def __post_init__(self):
+        _check_fields(self)
+
+    @property
+    def limit(self) -> float:
+        """The per-track command limit in the output's unit."""
+        return self.u_max if self.output_mode == "voltage" else self.speed_max
+
+
+def stack_gains(gains: Sequence[ChannelGains]) -> dict[str, np.ndarray]:
+    """[ChannelGains, ...] -> {field: array (N,)}, the batched form a Channel accepts."""
+    if not gains or not all(isinstance(g, ChannelGains) for g in gains):
+        raise ValueError("stack_gains needs a non-empty sequence of ChannelGains")
+    return {name: np.array([getattr(g, name) for g in gains], dtype=float) for name in GAIN_NAMES}
+
+
+def _gain_values(gains, shape) -> dict:
+    """Validated gains as floats (shape None) or arrays of ``shape``; names every bad field."""
+    if gains is None:
+        gains = ChannelGains()
+    if isinstance(gains, ChannelGains):
+        values = params.as_dict(gains)
+        return values if shape is None else {k: np.full(shape, v) for k, v in values.items()}
+    if not isinstance(gains, Mapping):
+        raise ParameterError(f"ChannelGains: expected a ChannelGains or a mapping, got {type(gains).__name__}")
+    if shape is None:
+        if any(isinstance(v, np.ndarray) and v.ndim > 0 for v in gains.values()):
+            raise ValueError("array gains need a batched channel: pass shape=(N,)")
+        return params.as_dict(params.validate(ChannelGains, gains, where="ChannelGains"))
+    unknown = [k for k in gains if k not in GAIN_NAMES]
+    if unknown:
+        raise ParameterError(f"ChannelGains: unknown parameter(s) {unknown}")
+    base = params.as_dict(ChannelGains())
+    arrays = {}
+    for name in GAIN_NAMES:
+        try:
+            arrays[name] = np.broadcast_to(np.asarray(gains.get(name, base[name]), dtype=float),
+                                           shape).copy()
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"ChannelGains: '{name}' must be numbers broadcastable to "
+                                 f"{shape}: {exc}") from exc
+    problems = []
+    for i in range(shape[0]):  # one validation path: every particle is a ChannelGains
+        try:
+            ChannelGains(**{k: float(v[i]) for k, v in arrays.items()})
+        except ParameterError as exc:
+            problems.append(f"particle {i}: {str(exc).removeprefix('ChannelGains: ')}")
+    if problems:
+        more = f" (and {len(problems) - 5} more particles)" if len(problems) > 5 else ""
+        raise ParameterError("ChannelGains: " + "; ".join(problems[:5]) + more)
+    return arrays
+
+
+# ------------------------------------------------------------------------------------ channel
+
+class Channel:
+    """One SM-ADRC velocity channel: NLESO (eq. 30), sliding surface (eq. 25), NLSEF (eq. 34-35).
+
+    ``step(y, y_ref)`` returns the command clamped to ``config.limit``. A caller that clamps the
+    command itself (the two-track mixer) uses ``propose`` then ``commit(applied)`` instead, so the
+    observer and the anti-windup see the command that was really applied.
+    """
+
+    def __init__(self, gains=None, config: ControllerConfig | None = None, shape=None):
+        self.config = config if config is not None else ControllerConfig()
+        if not isinstance(self.config, ControllerConfig):
+            raise ValueError(f"config must be a ControllerConfig, got {type(self.config).__name__}")
+        if shape is not None:
+            shape = tuple(int(n) for n in np.atleast_1d(shape))
+            if len(shape) != 1 or shape[0] < 1:
+                raise ValueError(f"shape must be None or (N,) with N >= 1, got {shape}")
+        self.shape = shape
+        self._xp = SCALAR if shape is None else np
+        self._order3 = self.config.eso_order == 3
+        self.dt = self.config.dt
+        self.limit = self.config.limit
+        self._set(_gain_values(gains, shape))
+        self.rejected_steps = 0 if shape is None else np.zeros(shape, dtype=int)
+        self.reset()
+
+    # -- gains
+    def _set(self, g: dict) -> None:
+        self._g = g
+        for name in GAIN_NAMES:
+            setattr(self, "_" + name, g[name])
+        beta1_max = float(np.max(g["beta1"]))
+        # Euler on eq. 30 is stable and free of ringing of the fast mode for beta1 * h <= 1
+        # (Han's discrete rule beta1 = 1/h); take more sub-steps when a tuner picks a larger beta1
+        self.substeps = max(self.config.observer_substeps, math.ceil(beta1_max * self.dt - 1e-9))
+        self._h = self.dt / self.substeps
+
+    @property
+    def gains(self):
+        """The gains in use: a ChannelGains (floats) or a dict of arrays (batched)."""
+        if self.shape is None:
+            return ChannelGains(**self._g)
+        return {k: v.copy() for k, v in self._g.items()}
+
+    def set_gains(self, gains, bumpless: bool = True) -> None:
+        """Replace the gains between two steps (validated first: all or nothing).
+
+        Bumpless: the observer's model rate z3 + b0*u is kept (z3 shifted for the new b0), and the
+        sliding integral is shifted so that the new gains give, for the last step's inputs, the
+        same command as the old ones. The next command then moves only as the new inputs ask.
+        """
+        new = _gain_values(gains, self.shape)
+        if not bumpless:
+            self._set(new)
+            return
+        xp = self._xp
+        z3 = self._z3 + (self._b0 - new["b0"]) * self._u_prev              # keep z3 + b0 u
+        last, old_S = self._last, None
+        if last is not None:
+            old_S = last[1] + self._I_last
+        self._set(new)
+        self._z3 = z3
+        if last is None:                  # no command yet (or the last one was a rejected zero)
+            return
+        ok, e, y_ref, ydot_ref, u = last
+        u0_target = self._b0 * u + z3                     # eq. 35 solved for u0 at the last command
+        rest = self._rest(xp, e, y_ref, ydot_ref)
+        S = _sfal_inverse(xp, (rest - u0_target) / self._k1, self._a3, self._delta, self._eps0)
+        self._I = self._I + xp.where(ok, S - old_S, 0.0)
+
+    # -- state
+    def reset(self) -> None:
+        """Zero observer, sliding integral and held command; z1 restarts at the next measurement."""
+        zero = 0.0 if self.shape is None else np.zeros(self.shape)
+        self._z1 = self._z2 = self._z3 = self._I = self._I_last = self._u_prev = zero
+        self._y_ref_prev = self._y_prev = zero
+        self._fresh = True if self.shape is None else np.ones(self.shape, dtype=bool)
+        self._have_ref = False if self.shape is None else np.zeros(self.shape, dtype=bool)
+        self._pending = None
+        self._last = None
+        self.last_step_rejected = False if self.shape is None else np.zeros(self.shape, dtype=bool)
+
+    z1 = property(lambda self: self._z1, doc="NLESO estimate of y")
+    z2 = property(lambda self: self._z2, doc="NLESO estimate of dy/dt (order 2: the model rate z3 + b0 u)")
+    z3 = property(lambda self: self._z3, doc="NLESO total-disturbance estimate")
+    disturbance = property(lambda self: self._z3, doc="the ESO's total-disturbance estimate (z3)")
+    sliding_integral = property(lambda self: self._I, doc="the integral term of S (eq. 25)")
+
+    def _rest(self, xp, e, y_ref, ydot_ref):
+        """eq. 34 without its k1 sfal(S) term (e1' = y_d - z1, de1' = dy_d/dt - z2)."""
+        rest = self._k2 * _sfal(xp, y_ref - self._z1, self._a4, self._delta, self._eps0)
+        if self._order3:
+            return rest + self._k3 * _sfal(xp, ydot_ref - self._z2, self._a5, self._delta, self._eps0)
+        # first-order loop (dy/dt ~ u0): the equivalent control of eq. 25-27, dy_d/dt minus the
+        # surface's integrand, makes dS/dt = -k1 sfal(S) + k2 sfal(e1') under a converged ESO
+        return rest + ydot_ref - self._c_s * xp.abs(e) ** self._gamma * xp.sign(e)
+
+    # -- one control period
+    def propose(self, y, y_ref):
+        """Advance the observer with measurement ``y`` and return the unclamped command for
+        reference ``y_ref``; ``commit(applied)`` must follow before the next ``propose``."""
+        xp = self._xp
+        if xp is SCALAR:
+            y, y_ref = float(y), float(y_ref)
+            if not (math.isfinite(y) and math.isfinite(y_ref)):
+                return self._reject_scalar()
+            try:
+                return self._advance(xp, y, y_ref, True)
+            except (OverflowError, ZeroDivisionError, ValueError):
+                return self._reject_scalar()
+        y, y_ref = self._batch(y, "y"), self._batch(y_ref, "y_ref")
+        ok = np.isfinite(y) & np.isfinite(y_ref)
+        with np.errstate(all="ignore"):
+            return self._advance(np, np.where(ok, y, self._z1), np.where(ok, y_ref, 0.0), ok)
+
+    def _batch(self, value, name):
+        value = np.asarray(value, dtype=float)
+        if value.shape != self.shape:
+            value = np.broadcast_to(value, self.shape) if value.ndim == 0 else None
+            if value is None:
+                raise ValueError(f"{name} must have shape {self.shape}")
+        return value
+
+    def _reject_scalar(self):
+        self.last_step_rejected = True
+        self.rejected_steps += 1
+        self._pending = _REJECTED
+        self._last = None
+        return 0.0
+
+    def _advance(self, xp, y, y_ref, ok):
+        old = (self._z1, self._z2, self._z3)
+        z1 = xp.where(self._fresh, y, self._z1)   # start the observer at the measurement: no jump
+        y_prev = xp.where(self._fresh, y, self._y_prev)
+        z2, z3 = self._z2, self._z3
+        bu = self._b0 * self._u_prev              # command held over the period (zero-order hold)
+        h, b1, b2, b3, a1, a2, d = (self._h, self._beta1, self._beta2, self._beta3,
+                                    self._alpha1, self._alpha2, self._delta)
+        dy = (y - y_prev) / self.substeps         # explicit Euler needs y at each sub-step's start:
+        yi = y_prev - dy                          # y interpolated linearly over the period
+        if self._order3:
+            for _ in range(self.substeps):            # eq. 30, explicit Euler sub-steps
+                yi = yi + dy
+                e1 = z1 - yi
+                z1, z2, z3 = (z1 + h * (z2 - b1 * e1),
+                              z2 + h * (z3 - b2 * _fal(xp, e1, a1, d) + bu),
+                              z3 - h * b3 * _fal(xp, e1, a2, d))
+        else:
+            for _ in range(self.substeps):            # second-order ESO: z1 ~ y, z3 ~ disturbance
+                yi = yi + dy
+                e1 = z1 - yi
+                z1, z3 = z1 + h * (z3 + bu - b1 * e1), z3 - h * b2 * _fal(xp, e1, a1, d)
+            z2 = z3 + bu                              # the model's rate estimate
+        ydot_ref = xp.where(self._have_ref, (y_ref - self._y_ref_prev) / self.dt, 0.0)
+        e = y - y_ref                                                         # eq. 24
+        S = e + self._I                                                       # eq. 25
+        self._z1, self._z2, self._z3 = z1, z2, z3
+        # eq. 34: the S term enters with a minus sign (S grows with y - y_d); the signs were
+        # fixed by the closed-loop tests, the paper's print is inconsistent
+        u0 = -self._k1 * _sfal(xp, S, self._a3, d, self._eps0) + self._rest(xp, e, y_ref, ydot_ref)
+        u = (u0 - z3) / self._b0                                              # eq. 35
+        if xp is SCALAR:
+            if not math.isfinite(u):
+                self._z1, self._z2, self._z3 = old
+                return self._reject_scalar()
+            self.last_step_rejected = False
+        else:
+            ok = ok & np.isfinite(u)
+            self._z1, self._z2, self._z3 = (np.where(ok, n, o) for n, o in zip((z1, z2, z3), old))
+            u = np.where(ok, u, 0.0)
+            self.last_step_rejected = ~ok
+            self.rejected_steps = self.rejected_steps + ~ok
+        self._pending = (ok, y, e, y_ref, ydot_ref, u0, u)
+        return u
+
+    def commit(self, applied) -> None:
+        """Tell the channel the command really applied (after any external clamp)."""
+        xp = self._xp
+        if self._pending is None:
+            raise ValueError("commit() needs a preceding propose()")
+        if self._pending is _REJECTED:   # a rejected scalar step: a zero command was sent
+            self._pending = None
+            self._u_prev = 0.0
+            self._have_ref = False
+            return
+        ok, y, e, y_ref, ydot_ref, u0, u = self._pending
+        self._pending = None
+        # eq. 25 integrand, c_s |e|^gamma sgn(e); conditional integration (anti-windup): while the
+        # command is clamped, drop an increment that would push it further past the clamp
+        # (a larger I lowers u, so winding means (u - applied) * dI < 0)
+        dI = self.dt * self._c_s * xp.abs(e) ** self._gamma * xp.sign(e)
+        dI = xp.where((u - applied) * dI < 0.0, 0.0, dI)
+        self._I_last = self._I
+        if xp is SCALAR:
+            self._I = self._I + dI
+            self._u_prev = applied
+            self._y_ref_prev, self._y_prev, self._have_ref, self._fresh = y_ref, y, True, False
+            self._last = (ok, e, y_ref, ydot_ref, u)
+            return
+        self._I = np.where(ok, self._I + dI, self._I)
+        self._u_prev = np.where(ok, applied, 0.0)
+        self._y_ref_prev = np.where(ok, y_ref, self._y_ref_prev)
+        self._y_prev = np.where(ok, y, self._y_prev)
+        self._have_ref = ok.copy()
+        self._fresh = self._fresh & ~ok
+        self._last = (ok, e, y_ref, ydot_ref, u)
+
+    def step(self, y, y_ref):
+        """One control period: the command for measurement ``y`` and reference ``y_ref``,
+        clamped to ``±config.limit``; a non-finite input gives a zero command and sets
+        ``last_step_rejected``."""
+        u = self.propose(y, y_ref)
+        applied = self._xp.clip(u, -self.limit, self.limit)
+        self.commit(applied)
+        return applied
+
+
+# ------------------------------------------------------------------------- two-track controller
+
+class VelocityController:
+    """Linear and angular channels, mixed into ``u_l = u_v - u_w``, ``u_r = u_v + u_w``.
+
+    Clamp: both tracks stay within ``±limit`` exactly when ``|u_v| + |u_w| <= limit``; the angular
+    share is kept first (steering authority), the linear share gets what is left.
+    """
+
+    def __init__(self, linear=None, angular=None, config: ControllerConfig | None = None,
+                 shape=None):
+        self.config = config if config is not None else ControllerConfig()
+        self.linear = Channel(linear, self.config, shape)
+        self.angular = Channel(angular, self.config, shape)
+        self.shape = self.linear.shape
+        self._xp = self.linear._xp
+        self.limit = self.config.limit
+        self.last_step_saturated = False if self.shape is None else np.zeros(self.shape, dtype=bool)
+        self.last_step_rejected = False if self.shape is None else np.zeros(self.shape, dtype=bool)
+        self.rejected_steps = 0 if self.shape is None else np.zeros(self.shape, dtype=int)
+
+    def step(self, v, omega, v_d, omega_d):
+        """Track commands ``(u_left, u_right)`` for measured and desired velocities; a non-finite
+        input (or an overflow in either channel) gives zero on both tracks for that robot."""
+        xp, U = self._xp, self.limit
+        if xp is SCALAR:
+            if not (math.isfinite(v) and math.isfinite(omega) and math.isfinite(v_d)
+                    and math.isfinite(omega_d)):
+                v = omega = math.nan             # both channels reject together
+        else:
+            ok = (np.isfinite(np.asarray(v, dtype=float)) & np.isfinite(np.asarray(omega, dtype=float))
+                  & np.isfinite(np.asarray(v_d, dtype=float)) & np.isfinite(np.asarray(omega_d, dtype=float)))
+            v, omega = np.where(ok, v, np.nan), np.where(ok, omega, np.nan)
+        u_v = self.linear.propose(v, v_d)
+        u_w = self.angular.propose(omega, omega_d)
+        rejected = xp.logical_or(self.linear.last_step_rejected, self.angular.last_step_rejected)
+        u_w_a = xp.where(rejected, 0.0, xp.clip(u_w, -U, U))       # angular share first
+        u_v_a = xp.where(rejected, 0.0, xp.clip(u_v, -(U - xp.abs(u_w_a)), U - xp.abs(u_w_a)))
+        self.last_step_saturated = xp.logical_and(xp.logical_not(rejected),
+                                                  xp.logical_or(u_v_a != u_v, u_w_a != u_w))
+        self.last_step_rejected = rejected
+        self.rejected_steps = self.rejected_steps + rejected
+        self.linear.commit(u_v_a)                 # anti-windup and observer see the final clamp
+        self.angular.commit(u_w_a)
+        return u_v_a - u_w_a, u_v_a + u_w_a
+
+    def reset(self) -> None:
+        """Zero both channels' observers and integrators."""
+        self.linear.reset()
+        self.angular.reset()
+
+    def set_gains(self, linear=None, angular=None, bumpless: bool = True) -> None:
+        """Change either channel's gains (both validated before either changes)."""
+        new = [(ch, _gain_values(g, self.shape)) for ch, g in ((self.linear, linear), (self.angular, angular))
+               if g is not None]
+        for ch, values in new:
+            ch.set_gains(values if self.shape is not None else ChannelGains(**values), bumpless)
+
+    @property
+    def disturbance(self):
+        """``(z3_v, z3_w)``: the two ESOs' total-disturbance estimates."""
+        return self.linear.disturbance, self.angular.disturbance
+

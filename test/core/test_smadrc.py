@@ -1,0 +1,351 @@
+"""SM-ADRC velocity controller: nonlinear functions, observer, closed loop, limits, batching."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from crawler_sm_adrc.core import params
+from crawler_sm_adrc.core.params import ParameterError
+from crawler_sm_adrc.core.smadrc import (
+    Channel, ChannelGains, ControllerConfig, VelocityController, _sfal_inverse, fal, sfal,
+    smooth_sign, stack_gains)
+from crawler_sm_adrc.core.xp import SCALAR
+
+DT = 0.01
+# Table 3 of the paper: after the improved PSO (U path)
+TUNED_V = dict(k1=263.7, k2=175.5, k3=109.8, b0=28.6, beta1=218.3, beta2=880.12, beta3=4800.0)
+TUNED_W = dict(k1=262.9, k2=218.8, k3=123.1, b0=28.5, beta1=216.9, beta2=785.3, beta3=4935.2)
+# Table 5 (V path), improved PSO
+TUNED_V5 = dict(k1=343.45, k2=353.22, k3=236.07, b0=28.63, beta1=130.27, beta2=782.38, beta3=4000.0)
+TUNED_W5 = dict(k1=342.43, k2=335.36, k3=186.22, b0=26.53, beta1=128.15, beta2=783.29, beta3=4200.0)
+UNTUNED_W = dict(k2=100.0)          # Table 3, angular channel before tuning
+# plant numbers of the method notes, per channel: dy/dt = a y + b u_eff + d
+PLANT = {"v": (-32.0, 3.4), "w": (-40.0, 17.0)}
+
+
+class LagDelayPlant:
+    """Test plant: dy/dt = a y + b u_eff + d, u_eff a first-order lag (tau) of the command,
+    which arrives one control period late. Floats or arrays; RK4 in 10 sub-steps."""
+
+    def __init__(self, a, b, tau=0.02, delay=1, y0=0.0, shape=None):
+        zero = 0.0 if shape is None else np.zeros(shape)
+        self.a, self.b, self.tau = a, b, tau
+        self.y, self.ue, self.d = zero + y0, zero, zero
+        self.queue = [zero] * delay
+
+    def _f(self, y, ue, u_in):
+        return self.a * y + self.b * ue + self.d, (u_in - ue) / self.tau if self.tau else 0.0
+
+    def step(self, u):
+        self.queue.append(u)
+        u_in = self.queue.pop(0)
+        if not self.tau:   # no driver lag
+            self.ue = u_in
+        h = DT / 10
+        for _ in range(10):
+            k1 = self._f(self.y, self.ue, u_in)
+            k2 = self._f(self.y + h / 2 * k1[0], self.ue + h / 2 * k1[1], u_in)
+            k3 = self._f(self.y + h / 2 * k2[0], self.ue + h / 2 * k2[1], u_in)
+            k4 = self._f(self.y + h * k3[0], self.ue + h * k3[1], u_in)
+            self.y = self.y + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            self.ue = self.ue + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        return self.y
+
+
+def closed_loop(kind, gains, *, T=6.0, ref=0.5, dist=None, t_dist=3.0, config=None, noise=0.0,
+                ref_fn=None):
+    """Run one channel on the test plant; reference steps to ``ref`` at 0.5 s, a step disturbance
+    (v: a 5 degree slope, -g sin 5deg; w: -50 N m / J) at ``t_dist``. Returns time series."""
+    a, b = PLANT[kind]
+    if dist is None:
+        dist = 9.81 * math.sin(math.radians(5)) if kind == "v" else 50.0 / 5.13
+    ch = Channel(ChannelGains(**gains), config or ControllerConfig())
+    plant = LagDelayPlant(a, b)
+    rng = np.random.default_rng(3)
+    y, out = 0.0, []
+    for k in range(int(round(T / DT))):
+        t = k * DT
+        y_ref = ref_fn(t) if ref_fn else (ref if t >= 0.5 else 0.0)
+        plant.d = -dist if t >= t_dist else 0.0
+        u = ch.step(y + noise * rng.standard_normal(), y_ref)
+        out.append((t, y_ref, y, u, ch.z1, ch.z3, y - y_ref + ch._I_last))
+        y = plant.step(u)
+    return ch, np.array(out)
+
+
+# ------------------------------------------------------------------ fal, smooth sign, sfal
+
+exponents = st.floats(0.1, 2.0)
+widths = st.floats(1e-3, 2.0)
+
+
+@given(a=exponents, delta=widths, x=st.floats(-50.0, 50.0))
+def test_fal_is_odd_and_matches_both_branches(a, delta, x):
+    assert fal(-x, a, delta) == pytest.approx(-fal(x, a, delta), rel=1e-12, abs=1e-300)
+    if abs(x) > delta:
+        assert fal(x, a, delta) == pytest.approx(abs(x) ** a * math.copysign(1.0, x), rel=1e-12)
+    else:  # linear branch, slope delta^(a-1)
+        assert fal(x, a, delta) == pytest.approx(x * delta ** (a - 1.0), rel=1e-12, abs=1e-300)
+
+
+@given(a=exponents, delta=widths, eps0=widths)
+def test_fal_and_sfal_are_continuous_at_plus_minus_delta(a, delta, eps0):
+    for edge in (delta, -delta):
+        below, above = edge * (1 - 1e-9), edge * (1 + 1e-9)
+        scale = delta ** a
+        assert abs(fal(above, a, delta) - fal(below, a, delta)) <= 1e-7 * scale
+        assert abs(sfal(above, a, delta, eps0) - sfal(below, a, delta, eps0)) <= 1e-7 * scale
+
+
+@given(x=st.floats(-1e6, 1e6), eps0=widths)
+def test_smooth_sign_is_odd_bounded_and_the_corrected_eq_32(x, eps0):
+    s = smooth_sign(x, eps0)
+    assert smooth_sign(-x, eps0) == -s
+    assert -1.0 <= s <= 1.0
+    if abs(x / eps0) < 30:  # strictly inside (-1, 1) while tanh is not rounded to 1
+        assert -1.0 < s < 1.0
+        assert s == pytest.approx(2.0 / (1.0 + math.exp(-x / eps0)) - 1.0, abs=1e-12)
+
+
+@given(a=exponents, delta=widths, eps0=widths, x=st.floats(-20.0, 20.0), dx=st.floats(1e-6, 1.0))
+def test_sfal_is_odd_and_increasing(a, delta, eps0, x, dx):
+    assert sfal(-x, a, delta, eps0) == -sfal(x, a, delta, eps0)
+    assert sfal(x + dx, a, delta, eps0) >= sfal(x, a, delta, eps0)
+
+
+@given(a=exponents, delta=widths, eps0=widths, t=st.floats(-100.0, 100.0))
+def test_sfal_inverse_round_trip(a, delta, eps0, t):
+    S = _sfal_inverse(SCALAR, t, a, delta, eps0)
+    assert sfal(S, a, delta, eps0) == pytest.approx(t, rel=1e-9, abs=1e-12)
+
+
+def test_scalar_and_array_nonlinearities_agree():
+    x = np.linspace(-3, 3, 601)
+    for a in (0.25, 0.5, 0.75, 1.25, 1.5):
+        assert np.allclose(fal(x, a, 0.1), [fal(float(v), a, 0.1) for v in x], rtol=1e-15, atol=0)
+        assert np.allclose(sfal(x, a, 0.1, 0.7), [sfal(float(v), a, 0.1, 0.7) for v in x],
+                           rtol=1e-15, atol=0)
+
+
+# ------------------------------------------------------------------------------- observer
+
+def drive_observer(order, gains, d, *, T=3.0, t_d=1.0, noise=0.0, y0=0.0, seed=0):
+    """Feed the observer a plant that matches its model (order 2: dy/dt = b0 u + d; order 3:
+    d2y/dt2 = b0 u + d) under an exciting, clamped command; return (t, z3, d(t), y, z1)."""
+    ch = Channel(ChannelGains(**gains), ControllerConfig(eso_order=order))
+    b0, rng = ch.gains.b0, np.random.default_rng(seed)
+    y, ydot, rows = y0, 0.0, []
+    for k in range(int(round(T / DT))):
+        t = k * DT
+        dk = d if t >= t_d else 0.0
+        u = 0.05 * math.sin(7 * t) - 0.02 * (ydot if order == 3 else y)  # keeps y bounded
+        ch.propose(y + noise * rng.standard_normal(), 0.0)
+        ch.commit(u)                         # the command held over the coming period
+        rows.append((t, ch.z3, dk, y, ch.z1))
+        for _ in range(20):
+            if order == 2:
+                y += DT / 20 * (b0 * u + dk)
+            else:
+                ydot += DT / 20 * (b0 * u + dk)
+                y += DT / 20 * ydot
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("order", [2, 3])
+@pytest.mark.parametrize("gains", [{}, TUNED_V], ids=["untuned", "tuned"])
+def test_eso_z3_converges_to_a_constant_disturbance(order, gains):
+    """Converges: from 1 s after a step disturbance d = 2 on, |z3 - d| <= 1e-3 |d| (order 2,
+    whose model the test plant matches exactly) or <= 1e-2 |d| (order 3: a linearly
+    interpolated measurement of a curved y leaves a small forced error)."""
+    rows = drive_observer(order, gains, d=2.0, T=3.0, t_d=1.0)
+    t, z3, dk = rows[:, 0], rows[:, 1], rows[:, 2]
+    late = t >= 2.0
+    tol = 1e-3 if order == 2 else 1e-2
+    assert np.max(np.abs(z3[late] - dk[late])) <= tol * 2.0
+    assert np.max(np.abs(z3[t < 1.0])) <= (1e-9 if order == 2 else 0.05)   # no false estimate
+
+
+CORNERS = [(400.0, 1000.0, 5000.0), (400.0, 200.0, 1500.0), (60.0, 1000.0, 5000.0),
+           (60.0, 200.0, 1500.0), (1000.0, 1000.0, 5000.0)]
+
+
+@pytest.mark.parametrize("order", [2, 3])
+@pytest.mark.parametrize("betas", CORNERS, ids=[f"b{b[0]:.0f}-{b[1]:.0f}-{b[2]:.0f}" for b in CORNERS])
+def test_observer_stable_over_the_tuner_ranges(order, betas):
+    """Corners of the search box (beta1 60..400, beta2 200..1000, beta3 1500..5000, and beta1
+    1000 beyond it), from a 1.0 initial estimation error, with a step disturbance d = -3:
+    noise-free the estimates converge (|z1 - y| < 1e-4, |z3 - d| < 1e-2 |d| after 12 s; the
+    slowest corner has a 1.2 s mode) without blowing up on the way (|z3| < 2 |d|); with 1 mm/s
+    of measurement noise they stay bounded (|z3 - d| < |d| / 2)."""
+    gains = dict(zip(("beta1", "beta2", "beta3"), betas))
+    t, z3, dk, y, z1 = drive_observer(order, gains, d=-3.0, T=15.0, t_d=1.0, y0=1.0).T
+    assert np.all(np.isfinite(z3)) and np.all(np.isfinite(z1))
+    late = t >= 12.0
+    assert np.max(np.abs(z1[late] - y[late])) < 1e-4
+    assert np.max(np.abs(z3[late] - dk[late])) < 0.03
+    assert np.max(np.abs(z3)) < 6.0
+    t, z3, dk, y, z1 = drive_observer(order, gains, d=-3.0, T=6.0, t_d=1.0, y0=1.0, noise=1e-3).T
+    assert np.max(np.abs(z3[t > 4.0] - dk[t > 4.0])) < 1.5
+
+
+def test_substeps_grow_with_beta1():
+    assert Channel(ChannelGains(beta1=400.0)).substeps == 4
+    ch = Channel(ChannelGains(beta1=1000.0))
+    assert ch.substeps == 10 and ch.gains.beta1 * ch._h <= 1.0 + 1e-12
+    ch.set_gains(ChannelGains(beta1=150.0))
+    assert ch.substeps == ControllerConfig().observer_substeps
+
+
+# ---------------------------------------------------------------------------- closed loop
+
+CASES = [("v", {}), ("v", TUNED_V), ("v", TUNED_V5), ("w", UNTUNED_W), ("w", TUNED_W), ("w", TUNED_W5)]
+CASE_IDS = ["v-untuned", "v-tuned-T3", "v-tuned-T5", "w-untuned", "w-tuned-T3", "w-tuned-T5"]
+
+
+@pytest.mark.parametrize("kind,gains", CASES, ids=CASE_IDS)
+def test_closed_loop_holds_setpoint_under_step_disturbance(kind, gains):
+    """0.5 step at 0.5 s, step disturbance at 3 s, 3 mm/s (mrad/s) measurement noise.
+    Over the last 0.5 s: mean error below 1 % of the setpoint, peak error below 4 %, command
+    std below 0.1 V (no limit cycle); the disturbance's peak effect is bounded (v: 0.06 m/s,
+    w: 0.25 rad/s) and the observer stays finite and bounded."""
+    ch, r = closed_loop(kind, gains, T=7.0, noise=0.003)
+    t, y_ref, y, u, z1, z3 = r[:, :6].T
+    end = t >= 6.5
+    assert abs(np.mean(y[end] - y_ref[end])) < 0.005
+    assert np.max(np.abs(y[end] - y_ref[end])) < 0.02
+    assert np.std(u[end]) < 0.1                                   # volts: no limit cycle
+    peak = np.max(np.abs(y[t >= 3.0] - 0.5))
+    assert peak < (0.06 if kind == "v" else 0.25)
+    assert np.all(np.isfinite(r)) and np.max(np.abs(z3)) < 500.0
+
+
+def test_third_order_eso_closed_loop_on_a_second_order_plant():
+    """eso_order 3 (Han's form) regulates the loop it was written for, d2y/dt2 = b0 u + d, with
+    eps0 = delta/2 (sfal's slope at 0 then equals fal's; eps0 = 1 leaves it underdamped)."""
+    ch = Channel(ChannelGains(eps0=0.05), ControllerConfig(eso_order=3))
+    y = ydot = 0.0
+    err = []
+    for k in range(700):
+        t = k * DT
+        u = ch.step(y, 0.5 if t >= 0.5 else 0.0)
+        d = -5.0 if t >= 3.0 else 0.0
+        for _ in range(10):
+            ydot += DT / 10 * (20.0 * u + d)
+            y += DT / 10 * ydot
+        err.append(y - (0.5 if t >= 0.5 else 0.0))
+    assert np.max(np.abs(err[-100:])) < 0.005
+
+
+@pytest.mark.parametrize("kind,gains", CASES, ids=CASE_IDS)
+def test_lyapunov_V_decreases_outside_a_band_on_the_matched_plant(kind, gains):
+    """The Lyapunov argument assumes the ESO has the plant's b: on dy/dt = a y + b0 u (no lag,
+    no delay), after the observer's first 0.05 s, V = S^2/2 decreases every period while
+    |S| > 0.01 (2 % of the 0.5 step)."""
+    ch = Channel(ChannelGains(**gains))
+    plant = LagDelayPlant(PLANT[kind][0], ch.gains.b0, tau=0.0, delay=0)
+    y, S = 0.0, []
+    for _ in range(400):
+        u = ch.step(y, 0.5)
+        S.append(y - 0.5 + ch._I_last)          # the S (eq. 25) this command was computed from
+        y = plant.step(u)
+    S = np.array(S)
+    V = S ** 2 / 2
+    k = np.arange(5, len(S) - 1)
+    outside = np.abs(S[k]) > 0.01
+    assert outside.sum() > 5
+    assert np.all(V[k + 1][outside] < V[k][outside])
+
+
+@pytest.mark.parametrize("kind,gains", CASES, ids=CASE_IDS)
+def test_lyapunov_band_on_the_test_plant(kind, gains):
+    """With driver lag, a period of delay and b0 != b: after 0.15 s (the observer learning the
+    b mismatch) V decreases every period while |S| > 0.1, and S never leaves that band again
+    once inside it after that transient."""
+    _, r = closed_loop(kind, gains, T=5.0, t_dist=99.0, ref_fn=lambda t: 0.5)
+    S = r[:, 6]
+    V = S ** 2 / 2
+    k = np.arange(15, len(S) - 1)
+    outside = np.abs(S[k]) > 0.1
+    assert np.all(V[k + 1][outside] < V[k][outside])
+    k_in = 15 + int(np.argmax(np.abs(S[15:]) < 0.1))
+    assert k_in < 200 and np.all(np.abs(S[k_in:]) < 0.1)
+
+
+# ------------------------------------------------------------------- saturation, anti-windup
+
+def test_large_step_saturates_without_windup():
+    """u_max 8 V: a 2 m/s request (unreachable: it needs about 19 V) for 2 s, then 0.5 m/s.
+    With the clamped command committed, the sliding integral is frozen while clamped, the
+    command leaves the clamp within 0.1 s of the drop and the speed is within 10 % of 0.5 m/s
+    from 1.5 s after the drop on. Committing the raw command instead (no anti-windup, observer
+    told a command that was never applied) is still clamped 3 s after the drop."""
+    def run(anti_windup):
+        ch = Channel(ChannelGains(), ControllerConfig(u_max=8.0))
+        plant = LagDelayPlant(*PLANT["v"])
+        y, rows = 0.0, []
+        for k in range(800):
+            t = k * DT
+            u = ch.propose(y, 2.0 if t < 2.0 else 0.5)
+            applied = min(max(u, -8.0), 8.0)
+            ch.commit(applied if anti_windup else u)
+            rows.append((t, y, applied, ch.sliding_integral))
+            y = plant.step(applied)
+        return np.array(rows).T
+
+    t, y, u, I = run(True)
+    clamped = (t > 0.3) & (t < 2.0)
+    assert np.all(u[clamped] == 8.0)
+    assert np.ptp(I[clamped]) == 0.0             # every winding increment was dropped
+    assert np.all(u[(t >= 2.1) & (t < 3.0)] < 8.0)
+    assert np.max(np.abs(y[t >= 3.5] - 0.5)) < 0.05
+    t, y, u, I = run(False)
+    assert np.all(u[(t >= 2.0) & (t < 5.0)] == 8.0)
+
+
+# --------------------------------------------------------------------------------- bumpless
+
+def test_gain_change_is_bumpless():
+    """Untuned -> tuned (Table 3) in the middle of a ramp with a disturbance acting. Bound: the
+    command's change across the switch is at most 0.05 V + 2x the largest step-to-step change of
+    the 20 periods before it; a naive switch jumps by more than 1 V."""
+    def run(bumpless):
+        ch = Channel(ChannelGains(), ControllerConfig())
+        plant = LagDelayPlant(*PLANT["v"])
+        plant.d = -0.85
+        y, us = 0.0, []
+        for k in range(300):
+            if k == 200:
+                ch.set_gains(ChannelGains(**TUNED_V), bumpless=bumpless)
+            u = ch.step(y, min(0.2 + 0.2 * k * DT, 0.8))
+            us.append(u)
+            y = plant.step(u)
+        return np.array(us)
+
+    us = run(True)
+    before = np.max(np.abs(np.diff(us[180:200])))
+    assert abs(us[200] - us[199]) <= 0.05 + 2 * before
+    assert abs(run(False)[200] - us[199]) > 1.0
+
+
+@pytest.mark.parametrize("order", [2, 3])
+def test_set_gains_keeps_the_command_for_the_last_inputs(order):
+    """The stated bound: for the last step's inputs, the new gains give the old command
+    (to 1e-9 V); z3 + b0 u is unchanged."""
+    ch = Channel(ChannelGains(), ControllerConfig(eso_order=order))
+    plant = LagDelayPlant(0.0, 20.0) if order == 3 else LagDelayPlant(*PLANT["w"])
+    y = 0.0
+    for k in range(40):
+        y = plant.step(ch.step(y, 0.4))
+    _, e, y_ref, ydot_ref, u_last = ch._last
+    model_rate = ch.z3 + ch.gains.b0 * ch._u_prev
+    I_before = ch.sliding_integral
+    ch.set_gains(ChannelGains(**TUNED_W))
+    g = ch.gains
+    assert ch.z3 + g.b0 * ch._u_prev == pytest.approx(model_rate, abs=1e-9)
+    S = e + ch._I_last + (ch.sliding_integral - I_before)       # the S the last command saw
+    u0 = -g.k1 * sfal(S, g.a3, g.delta, g.eps0) + ch._rest(SCALAR, e, y_ref, ydot_ref)
+    assert (u0 - ch.z3) / g.b0 == pytest.approx(u_last, abs=1e-9)
