@@ -141,11 +141,11 @@ def _signal_range(sig) -> tuple[float, float]:
     return min(p1, p2), max(p1, p2)
 
 
-def _checksum_byte(message, name: str) -> int | None:
+def _checksum_byte(message, sig) -> int | None:
     """Index of the byte the checksum signal occupies alone, found by encoding (any byte order)."""
     base = {s.name: 0 for s in message.signals}
     lo = message.encode(base, scaling=False, strict=False)
-    base[name] = 0xFF
+    base[sig.name] = -1 if sig.is_signed else (1 << sig.length) - 1   # all of its bits set
     hi = message.encode(base, scaling=False, strict=False)
     diff = [i for i in range(message.length) if lo[i] != hi[i]]
     if len(diff) == 1 and hi[diff[0]] ^ lo[diff[0]] == 0xFF:
@@ -245,7 +245,7 @@ def _section(db, dbc_path, section, body, integrity, problems) -> FrameSpec | No
     checksum_byte = checksum_fn = None
     if "checksum" in signals:
         sig = by_name[signals["checksum"]]
-        checksum_byte = _checksum_byte(message, sig.name)
+        checksum_byte = _checksum_byte(message, sig)
         if checksum_byte is None or sig.is_signed or sig.scale != 1 or sig.offset != 0:
             problems.append(f"{section}.checksum: signal '{sig.name}' must be an unsigned, unscaled "
                             f"8-bit signal filling one byte")
