@@ -22,7 +22,7 @@ guidance_node:
     rate_hz: 50.0              # [Hz] > 0, <= 1000, read-only: rate of cmd_vel and tracking_error
     odom_timeout: 0.2          # [s] >= 1/rate_hz: odom older than this -> zero cmd_vel, WARN
     path_file: ""              # CSV (x,y) or YAML waypoints loaded at start, in path_frame
-                               # ('' = wait for a path on 'path'); e.g. config/paths/u.csv
+                               # ('' = wait for a path on 'path'); e.g. config/paths/u_path.csv
     path_frame: odom           # read-only: paths and odometry must be in this frame, else refused
     # Vector-field guidance (core/guidance.py GuidanceParams; eq. 18, 19, 23):
     # lambda1: 20.0            # [-] > 0: approach-angle gain (far from the path: atan(lambda1))

@@ -1,0 +1,212 @@
+"""guidance_node: vector-field guidance (core/guidance.py) as a ROS 2 node.
+
+path (latched) + odom -> cmd_vel (v_d, omega_d) and guidance/tracking_error at ``rate_hz``.
+A new path replaces the old one and guidance restarts at its beginning; a path that cannot be
+followed (empty, one point, non-finite, or in another frame than ``path_frame``) is refused with
+a logged reason and the current path is kept. At the path's end the node commands zero and says
+"goal reached" in its diagnostics. Stale odom (``odom_timeout``) -> zero cmd_vel and WARN; the
+reference point waits meanwhile (the robot was stopped, its reference should not run away).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
+from std_msgs.msg import Float64MultiArray
+
+from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
+from crawler_sm_adrc.core.params import positive, spec
+from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
+from crawler_sm_adrc.nodes import common as C
+
+ERROR_LABELS = ("lateral", "longitudinal", "heading", "progress")
+
+
+@dataclasses.dataclass(frozen=True)
+class GuidanceNodeParams:
+    """The node's own parameters (the guidance law's are GuidanceParams)."""
+
+    rate_hz: float = positive(50.0, unit="Hz", hi=1000.0, doc="rate of cmd_vel and tracking_error "
+                              "(read-only)")
+    odom_timeout: float = positive(0.2, unit="s", doc="odom older than this -> zero cmd_vel, WARN")
+    path_file: str = spec("", doc="CSV (x, y) or YAML waypoints loaded at start, in path_frame; "
+                          "relative: against the package share; '' = wait for 'path' (read-only)")
+    path_frame: str = spec("odom", doc="frame of paths and odometry poses; a path or odom in another "
+                           "frame is refused (no tf2 here) (read-only)")
+
+
+class GuidanceNode(C.CrawlerNode):
+    NAME = "guidance_node"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NAME, **kwargs)
+        self.p: GuidanceNodeParams = self.declare_group(
+            GuidanceNodeParams, key="node", read_only=("rate_hz", "path_file", "path_frame"))
+        self.path_params: PathParams = self.declare_group(PathParams, "path")
+        params: GuidanceParams = self.declare_group(GuidanceParams, key="guidance")
+        self.parameter_gate.add_check(self._check_timeout)
+        self._check_timeout({"node": self.p})
+        self.guidance: Guidance | None = None
+        self._params = params
+        self.period = 1.0 / self.p.rate_hz
+        self.odom_watch = self.watchdog(self.p.odom_timeout)
+        self._pose = None              # (x, y, theta, v) from the last good odom
+        self._child_frame = ""
+        self._last_step = None         # node-clock time of the last guidance step
+        self._out = None
+        self._state = "no path"
+        self.last_refusal = ""
+        self.paths_accepted = 0
+        if self.p.path_file:
+            path = C.resolve_file(self.p.path_file)
+            self._set_path(Path(load_waypoints(path), spacing=self.path_params.spacing,
+                                smooth=self.path_params.smooth), f"file {path}")
+
+        self.cmd_pub = self.create_publisher(TwistStamped, "cmd_vel", C.COMMAND_QOS)
+        self.error_pub = self.create_publisher(Float64MultiArray, "guidance/tracking_error",
+                                               C.MONITOR_QOS)
+        self.create_subscription(PathMsg, "path", self._on_path, C.PATH_QOS)
+        self.create_subscription(Odometry, "odom", self._on_odom, C.ODOM_SUB_QOS)
+        self.diagnostics.values_fn = self._diagnostic_values
+        self.timer = self.create_timer(self.period, self._step)
+        self.warn_unknown_overrides(shared=("odom_frame", "base_frame"))
+
+    # -- inputs
+    def _on_path(self, msg: PathMsg) -> None:
+        frame = msg.header.frame_id
+        if frame and frame != self.p.path_frame:
+            self._refuse(f"path in frame '{frame}' but path_frame is '{self.p.path_frame}': "
+                         "transform it first (this node has no tf2)")
+            return
+        points = [(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]
+        try:
+            path = Path(points, spacing=self.path_params.spacing, smooth=self.path_params.smooth)
+        except ValueError as exc:
+            self._refuse(str(exc))
+            return
+        self._set_path(path, f"topic 'path' ({len(points)} poses)")
+
+    def _refuse(self, reason: str) -> None:
+        kept = "keeping the current path" if self.guidance is not None else "no path yet"
+        self.last_refusal = reason
+        self.rejects.reject("path", reason)
+        self.get_logger().error(f"path refused: {reason}; {kept}")
+
+    def _set_path(self, path: Path, source: str) -> None:
+        if self.guidance is None:
+            self.guidance = Guidance(path, self._params)
+        else:
+            self.guidance.set_path(path)   # restart at the new path's beginning
+        self._last_step = None
+        self._state = "tracking"
+        self.paths_accepted += 1
+        self.get_logger().info(f"new path from {source}: {path!r}")
+
+    def _on_odom(self, msg: Odometry) -> None:
+        frame = msg.header.frame_id
+        if frame and frame != self.p.path_frame:
+            self.rejects.reject("odom", f"pose in frame '{frame}', path_frame is '{self.p.path_frame}'")
+            return
+        x, y, theta, v, _ = C.odom_state(msg)
+        q = msg.pose.pose.orientation
+        if not C.finite(x, y, v, (q.x, q.y, q.z, q.w)):
+            self.rejects.reject("odom", f"non-finite pose or twist x={x}, y={y}, theta={theta}, v={v}")
+            return
+        self._pose = (x, y, theta, v)
+        self._child_frame = msg.child_frame_id
+        self.odom_watch.feed()
+
+    # -- one period
+    def _step(self) -> None:
+        self._apply_parameters()
+        now = self.get_clock().now()
+        if self.guidance is None:
+            self._publish_zero()
+            self.diagnostics.update(C.Diagnostics.WARN, "no path")
+            return
+        if self.odom_watch.stale():
+            if self._state != "odom stale":
+                self.get_logger().warning(f"odom stale ({self.odom_watch.age():.3g} s): zero cmd_vel")
+            self._state = "odom stale"
+            self._last_step = None     # the reference point waits while the robot is stopped
+            self._publish_zero()
+            self.diagnostics.update(C.Diagnostics.WARN, "odom stale")
+            return
+        dt = self.period if self._last_step is None else (now - self._last_step).nanoseconds * 1e-9
+        self._last_step = now
+        x, y, theta, v = self._pose
+        out = self.guidance.step(x, y, theta, v, min(max(dt, 0.0), 2.0 * self.period))
+        self._out = out
+        self._publish_cmd(out.v_d, out.omega_d)
+        self.error_pub.publish(C.labelled_array(
+            ERROR_LABELS, (out.lateral, out.longitudinal, out.heading, out.progress)))
+        if out.done:
+            if self._state != "goal reached":
+                self.get_logger().info(f"goal reached at s = {out.progress:.3f} m of "
+                                       f"{self.guidance.path.length:.3f} m: zero cmd_vel")
+            self._state = "goal reached"
+        else:
+            self._state = "tracking"
+        self.diagnostics.update(C.Diagnostics.OK, self._state)
+
+    def _publish_cmd(self, v_d: float, omega_d: float) -> None:
+        msg = TwistStamped()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self._child_frame
+        msg.twist.linear.x, msg.twist.angular.z = float(v_d), float(omega_d)
+        self.cmd_pub.publish(msg)
+
+    def _publish_zero(self) -> None:
+        self._publish_cmd(0.0, 0.0)
+
+    def _apply_parameters(self) -> None:
+        changes = self.parameter_gate.take_pending()
+        if changes is None:
+            return
+        if "guidance" in changes.groups:
+            self._params = changes.groups["guidance"]
+            if self.guidance is not None:
+                self.guidance.params = self._params
+        if "path" in changes.groups:
+            self.path_params = changes.groups["path"]   # for the next path
+        if "node" in changes.groups:
+            self.p = changes.groups["node"]
+            self.odom_watch.timeout = self.p.odom_timeout
+        self.get_logger().info(f"parameters applied: {changes.describe()}")
+
+    def _check_timeout(self, groups) -> None:
+        p = groups["node"]
+        if p.odom_timeout < 1.0 / p.rate_hz:
+            raise P.ParameterError(f"{self.NAME}: 'odom_timeout' ({p.odom_timeout} s) is shorter "
+                                   f"than one period ({1.0 / p.rate_hz:g} s)")
+
+    def _diagnostic_values(self):
+        values = {"odom_age": self.odom_watch.age(), "paths_accepted": self.paths_accepted,
+                  "ignored_odom": self.rejects.counts.get("odom", 0),
+                  "refused_paths": self.rejects.counts.get("path", 0)}
+        if self.last_refusal:
+            values["last_refusal"] = self.last_refusal
+        if self.guidance is not None:
+            values["path_length"] = self.guidance.path.length
+        if self._out is not None:
+            o = self._out
+            values.update(lateral=o.lateral, longitudinal=o.longitudinal, heading=o.heading,
+                          progress=o.progress, v_d=o.v_d, omega_d=o.omega_d)
+        return values
+
+    def on_shutdown(self) -> None:
+        self._publish_zero()
+        C.wait_acked(self.cmd_pub)
+
+
+def main(args=None) -> int:
+    return C.run_node(GuidanceNode, sys.argv if args is None else args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,254 @@
+"""guidance_node over real DDS: lock-step sim time with an ideal velocity loop, paths, safety."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from pathlib import Path as FsPath
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray
+
+from conftest import odometry
+from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
+from crawler_sm_adrc.core.paths import Path, load_waypoints
+from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
+
+ROOT = FsPath(__file__).resolve().parents[2]
+DT = 0.02
+
+
+class Unicycle:
+    """An ideal velocity loop: the robot moves exactly at the commanded v_d, omega_d."""
+
+    def __init__(self, x=0.0, y=0.0, yaw=0.0):
+        self.x, self.y, self.yaw, self.v, self.omega = x, y, yaw, 0.0, 0.0
+
+    def apply(self, v_d, omega_d, dt):
+        self.v, self.omega = v_d, omega_d
+        self.x += v_d * math.cos(self.yaw + 0.5 * omega_d * dt) * dt
+        self.y += v_d * math.sin(self.yaw + 0.5 * omega_d * dt) * dt
+        self.yaw = math.atan2(math.sin(self.yaw + omega_d * dt), math.cos(self.yaw + omega_d * dt))
+
+    def odometry(self, **kw):
+        return odometry(self.x, self.y, self.yaw, self.v, self.omega, **kw)
+
+
+def path_msg(points, frame="odom"):
+    msg = PathMsg()
+    msg.header.frame_id = frame
+    for x, y in points:
+        ps = PoseStamped()
+        ps.header.frame_id = frame
+        ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+        ps.pose.orientation.w = 1.0
+        msg.poses.append(ps)
+    return msg
+
+
+class Loop:
+    def __init__(self, harness, clock, node, robot=None):
+        self.h, self.clock, self.node = harness, clock, node
+        self.robot = robot or Unicycle(0.0, 0.2)
+        self.cmds = harness.collect(TwistStamped, "cmd_vel", C.MONITOR_QOS)
+        self.errors = harness.collect(Float64MultiArray, "guidance/tracking_error", C.MONITOR_QOS)
+        self.odom_pub = harness.node.create_publisher(Odometry, "odom", C.STATE_PUB_QOS)
+        self.path_pub = harness.node.create_publisher(PathMsg, "path", C.PATH_QOS)
+        self.inputs = []
+        clock.wait_matched(node)
+        assert harness.spin_until(lambda: self.odom_pub.get_subscription_count() > 0
+                                  and harness.node.count_publishers("cmd_vel") > 0)
+        harness.spin_for(0.05)
+
+    def send_path(self, msg, accepted=True):
+        node = self.node
+        before = (node.paths_accepted, node.rejects.counts.get("path", 0))
+        self.path_pub.publish(msg)
+        assert self.h.spin_until(lambda: (node.paths_accepted, node.rejects.counts.get("path", 0))
+                                 != before, 3.0)
+        assert (node.paths_accepted > before[0]) == accepted
+
+    def step(self, odom=True, odom_msg=None):
+        if odom:
+            self.odom_pub.publish(odom_msg or self.robot.odometry())
+            assert self.h.spin_until(lambda: self.node.odom_watch.age() == 0.0 or odom_msg is not None, 2.0)
+            if odom_msg is None:
+                r = self.robot
+                self.inputs.append((r.x, r.y, r.yaw, r.v))
+        n, m = len(self.cmds), len(self.errors)
+        w = self.node.odom_watch
+        tracking = self.node.guidance is not None and w.age() + DT <= w.timeout
+        self.clock.advance(DT)
+        assert self.h.spin_until(lambda: len(self.cmds) > n, 2.0), "no cmd_vel for this step"
+        if tracking:  # the tracking error of this same step
+            assert self.h.spin_until(lambda: len(self.errors) > m, 2.0)
+        c = self.cmds[-1].twist
+        self.robot.apply(c.linear.x, c.angular.z, DT)
+        return c.linear.x, c.angular.z
+
+
+def make(harness, **params):
+    overrides = [Parameter("use_sim_time", value=True)]
+    overrides += [Parameter(k.replace("__", "."), value=v) for k, v in params.items()]
+    return harness.add(GuidanceNode(context=harness.context, parameter_overrides=overrides))
+
+
+STRAIGHT = [(0.0, 0.0), (2.0, 0.0)]
+
+
+def test_follows_a_path_like_the_core_and_stops_at_its_end(harness, sim_clock):
+    node = make(harness)
+    diags = harness.collect(DiagnosticArray, "/diagnostics", 10)
+    loop = Loop(harness, sim_clock, node)
+    loop.send_path(path_msg(STRAIGHT))
+    cmds = [loop.step() for _ in range(250)]
+    assert node.guidance.done and cmds[-1] == (0.0, 0.0)
+    assert abs(loop.robot.y) < 0.01 and loop.robot.x == pytest.approx(2.0, abs=0.06)
+    assert [d.label for d in loop.errors[-1].layout.dim] == ["lateral", "longitudinal", "heading",
+                                                             "progress"]
+    assert harness.spin_until(lambda: any(s.message == "goal reached" and s.level == DiagnosticStatus.OK
+                                          for a in diags for s in a.status), 3.0)
+    # a thin wrapper: the core fed the same poses gives the same commands
+    core = Guidance(Path(STRAIGHT), GuidanceParams())
+    expected = [core.step(*i, DT) for i in loop.inputs]
+    assert [c for pair in cmds for c in pair] == pytest.approx(
+        [c for o in expected for c in (o.v_d, o.omega_d)], abs=1e-12)
+
+
+def test_a_new_path_replaces_the_old_one(harness, sim_clock):
+    node = make(harness)
+    loop = Loop(harness, sim_clock, node)
+    loop.send_path(path_msg(STRAIGHT))
+    for _ in range(50):
+        loop.step()
+    assert loop.errors[-1].data[3] > 0.3                     # progress along the first path
+    loop.send_path(path_msg([(loop.robot.x, loop.robot.y), (loop.robot.x, 3.0)]))
+    assert node.guidance.path.waypoints[-1].tolist() == [loop.robot.x, 3.0]
+    loop.step()
+    assert loop.errors[-1].data[3] < 0.05                    # restarted at the new path's start
+    x0 = loop.robot.x
+    for _ in range(100):
+        loop.step()
+    assert loop.robot.y > 0.5 and abs(loop.robot.x - x0) < 0.15 and node.paths_accepted == 2
+
+
+@pytest.mark.parametrize("msg, reason", [
+    (path_msg([]), "empty"),
+    (path_msg([(0.0, 0.0), (math.nan, 1.0)]), "not finite"),
+    (path_msg([(1.0, 1.0)]), "at least two distinct points"),
+    (path_msg([(0.0, 0.0), (0.0, 0.0)]), "same point"),
+    (path_msg(STRAIGHT, frame="map"), "frame 'map' but path_frame is 'odom'"),
+])
+def test_a_bad_path_is_refused_with_its_reason_and_the_old_one_kept(harness, sim_clock, msg, reason):
+    node = make(harness)
+    loop = Loop(harness, sim_clock, node)
+    loop.send_path(path_msg(STRAIGHT))
+    old = node.guidance.path
+    loop.send_path(msg, accepted=False)
+    assert reason in node.last_refusal
+    assert node.guidance.path is old and node.rejects.counts["path"] == 1
+    assert loop.step() != (0.0, 0.0)                          # still following the old path
+
+
+def test_a_bad_first_path_leaves_the_node_waiting(harness, sim_clock):
+    node = make(harness)
+    loop = Loop(harness, sim_clock, node)
+    loop.send_path(path_msg([]), accepted=False)
+    assert loop.step() == (0.0, 0.0) and node.diagnostics.message == "no path"
+
+
+def test_a_latched_path_reaches_a_node_started_later(harness, sim_clock):
+    pub = harness.node.create_publisher(PathMsg, "path", C.PATH_QOS)
+    pub.publish(path_msg(STRAIGHT))
+    node = make(harness)
+    assert harness.spin_until(lambda: node.guidance is not None, 5.0)
+    assert node.guidance.path.length == pytest.approx(2.0)
+
+
+def test_stale_odom_gives_zero_cmd_vel_and_warn(harness, sim_clock):
+    node = make(harness)
+    loop = Loop(harness, sim_clock, node)
+    loop.send_path(path_msg(STRAIGHT))
+    for _ in range(20):
+        loop.step()
+    s_ref = node.guidance.s_ref
+    steps = [loop.step(odom=False) for _ in range(15)]
+    zero_from = next(k for k, c in enumerate(steps) if c == (0.0, 0.0))
+    assert (zero_from + 1) * DT <= 0.2 + DT + 1e-9 and zero_from >= 8
+    assert node.diagnostics.level == C.Diagnostics.WARN and node.diagnostics.message == "odom stale"
+    held = node.guidance.s_ref
+    assert loop.step() != (0.0, 0.0)                          # odom back: tracking again
+    assert node.guidance.s_ref == pytest.approx(held + 0.5 * DT)   # the reference waited
+    assert held > s_ref
+
+
+def test_bad_odometry_is_ignored_and_counted(harness, sim_clock):
+    node = make(harness)
+    loop = Loop(harness, sim_clock, node)
+    loop.send_path(path_msg(STRAIGHT))
+    loop.step()
+    loop.odom_pub.publish(odometry(x=math.nan))
+    loop.odom_pub.publish(odometry(frame="map"))
+    assert harness.spin_until(lambda: node.rejects.counts.get("odom", 0) == 2, 2.0)
+    assert loop.step() != (0.0, 0.0)
+
+
+def test_live_parameters_validated_and_applied(harness, sim_clock):
+    node = make(harness)
+    loop = Loop(harness, sim_clock, node)
+    loop.send_path(path_msg(STRAIGHT))
+    loop.step()
+
+    def set_(*pairs):
+        req = SetParameters.Request(parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in pairs])
+        return harness.call(SetParameters, "/guidance_node/set_parameters", req).results
+
+    r = set_(("v0", 0.3), ("lambda1", 0.0))
+    assert not any(x.successful for x in r) and "'lambda1' must be > 0.0" in r[0].reason
+    r = set_(("path_frame", "map"))
+    assert not r[0].successful and "read-only" in r[0].reason
+    assert all(x.successful for x in set_(("v0", 0.3), ("k_s", 0.0)))
+    loop.step()
+    assert node.guidance.params.v0 == 0.3 and node.guidance.params.k_s == 0.0
+
+
+def test_path_file_and_params_file_with_shared_section(harness, tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text(textwrap.dedent("""
+        /**:
+          ros__parameters:
+            use_sim_time: true
+            odom_timeout: 0.5
+        guidance_node:
+          ros__parameters:
+            path_file: config/paths/v_path.yaml
+            v0: 0.4
+            path: {spacing: 0.02}
+    """))
+    node = harness.add(GuidanceNode(context=harness.context,
+                                    cli_args=["--ros-args", "--params-file", str(f)]))
+    assert node.get_parameter("use_sim_time").value is True
+    assert node.odom_watch.timeout == 0.5 and node.guidance.params.v0 == 0.4
+    expected = Path(load_waypoints(ROOT / "config" / "paths" / "v_path.yaml"), spacing=0.02)
+    assert node.guidance.path.length == pytest.approx(expected.length)
+    assert node.guidance.path.spacing == pytest.approx(expected.spacing)
+
+
+def test_an_unreadable_path_file_refuses_to_start(harness):
+    with pytest.raises(ValueError, match="cannot read waypoint file"):
+        GuidanceNode(context=harness.context,
+                     parameter_overrides=[Parameter("path_file", value="config/paths/none.csv")])
+
+
+def test_the_default_params_file_starts_the_node_waiting_for_a_path(harness, sim_clock):
+    node = harness.add(GuidanceNode(context=harness.context, cli_args=[
+        "--ros-args", "--params-file", str(ROOT / "config" / "params.yaml")]))
+    assert node.p.rate_hz == 50.0 and node.p.path_frame == "odom" and node.guidance is None
+    assert harness.spin_until(lambda: node.diagnostics.message == "no path", 2.0)
