@@ -89,12 +89,15 @@ class Guidance:
 
     def reset(self, s_hint=0.0) -> None:
         """Restart: search from ``s_hint`` (float, or array (N,) for a swarm), not done."""
+        if not np.all(np.isfinite(s_hint)):
+            raise ValueError(f"Guidance.reset: s_hint must be finite, got {s_hint!r}")
         if isinstance(s_hint, np.ndarray):
-            s_hint = np.array(s_hint, dtype=float)
+            s_hint = np.clip(np.array(s_hint, dtype=float), 0.0, self.path.length)
             zeros = np.zeros(s_hint.shape, dtype=bool)
             self.s_hint, self.s_ref, self.started, self.done = s_hint, s_hint.copy(), zeros, zeros.copy()
         else:
-            self.s_hint, self.s_ref, self.started, self.done = float(s_hint), float(s_hint), False, False
+            s_hint = min(max(float(s_hint), 0.0), self.path.length)
+            self.s_hint, self.s_ref, self.started, self.done = s_hint, s_hint, False, False
 
     def step(self, x, y, theta, v, dt, phi=0.0) -> GuidanceOutput:
         """One guidance step from the robot's pose (x, y, theta), speed v and slip angle phi.

@@ -11,7 +11,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from typing import Iterable, Mapping
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 
@@ -70,13 +70,13 @@ def improvement(n1: float, n2: float) -> float:
 
 def _stats(t, lat, lon, hdg) -> dict:
     pos = np.hypot(lat, lon)
-    return dict(
-        max_lateral=float(np.max(np.abs(lat))), mean_lateral=float(np.mean(np.abs(lat))),
-        max_longitudinal=float(np.max(np.abs(lon))), mean_longitudinal=float(np.mean(np.abs(lon))),
-        max_position=float(np.max(pos)), mean_position=float(np.mean(pos)),
-        max_yaw=float(np.max(np.abs(hdg))), std_position=float(np.std(pos)),
-        itae=itae(t, pos), itae_lateral=itae(t, lat), itae_heading=itae(t, hdg),
-        duration=float(t[-1] - t[0]), samples=int(len(t)))
+    return {
+        "max_lateral": float(np.max(np.abs(lat))), "mean_lateral": float(np.mean(np.abs(lat))),
+        "max_longitudinal": float(np.max(np.abs(lon))), "mean_longitudinal": float(np.mean(np.abs(lon))),
+        "max_position": float(np.max(pos)), "mean_position": float(np.mean(pos)),
+        "max_yaw": float(np.max(np.abs(hdg))), "std_position": float(np.std(pos)),
+        "itae": itae(t, pos), "itae_lateral": itae(t, lat), "itae_heading": itae(t, hdg),
+        "duration": float(t[-1] - t[0]), "samples": len(t)}
 
 
 def tracking_metrics(t, lateral, longitudinal, heading, converge_threshold: float = 0.05) -> dict:
@@ -107,11 +107,11 @@ def tracking_metrics(t, lateral, longitudinal, heading, converge_threshold: floa
     t, lat, lon, hdg = t[keep], lat[keep], lon[keep], hdg[keep]
     inside = np.flatnonzero(np.abs(lat) < converge_threshold)
     k = int(inside[0]) if inside.size else None
-    return dict(
-        whole=_stats(t, lat, lon, hdg),
-        converged=None if k is None else _stats(t[k:], lat[k:], lon[k:], hdg[k:]),
-        converge_time=None if k is None else float(t[k] - t[0]),
-        dropped=int(n - keep.sum()))
+    return {
+        "whole": _stats(t, lat, lon, hdg),
+        "converged": None if k is None else _stats(t[k:], lat[k:], lon[k:], hdg[k:]),
+        "converge_time": None if k is None else float(t[k] - t[0]),
+        "dropped": int(n - keep.sum())}
 
 
 def errors_along_path(path: Path, t, x, y, theta, v0: float | None = None, *,

@@ -124,7 +124,7 @@ class Path:
         # three times (close to a Gaussian of sigma = smooth / 2), spreads each spike into a bump
         # and leaves a ripple of < 1 % for waypoints up to a third of `smooth` apart. The area
         # (the total turn) is preserved away from the path's ends.
-        width = 2 * int(round(self.params.smooth / (2 * h))) + 1
+        width = 2 * round(self.params.smooth / (2 * h)) + 1
         kappa = np.gradient(alpha, h)
         for _ in range(3):
             kappa = _moving_average(kappa, width)
@@ -174,7 +174,7 @@ class Path:
 
 def window_size(path: Path, back: float, ahead: float) -> int:
     """Number of samples the nearest-point search examines per robot."""
-    return int(math.floor((back + ahead) / path.spacing)) + 1
+    return math.floor((back + ahead) / path.spacing) + 1
 
 
 def _check_window(back, ahead):
@@ -187,18 +187,18 @@ def _check_window(back, ahead):
 def _nearest_index(path: Path, x, y, s_hint, back: float, w: int):
     """Index of the sample nearest to (x, y) among the ``w`` samples from ``s_hint - back`` on.
 
-    The window has the same number of samples for every robot (clipped at the path's ends), so
-    a batch is one gather of shape (N, w) and a tie resolves to the lowest index, as for a float.
+    Near an end of the path the window slides inwards rather than shrinking, so every robot
+    examines the same ``w`` consecutive samples: a batch is one (N, w) gather, and a tie
+    resolves to the lowest index for floats and arrays alike.
     """
-    h, n = path.spacing, len(path)
+    h, last_first = path.spacing, max(len(path) - w, 0)
     if isinstance(x, np.ndarray):
-        first = np.floor((np.clip(s_hint, 0.0, path.length) - back) / h).astype(int)
-        idx = np.clip(first[..., None] + np.arange(w), 0, n - 1)
-        k = np.abs(path._z[idx] - (x + 1j * y)[..., None]).argmin(axis=-1)
-        return np.take_along_axis(idx, k[..., None], axis=-1)[..., 0]
-    first = math.floor(((s_hint if s_hint < path.length else path.length) - back) / h)
-    i0 = first if first > 0 else 0
-    return i0 + int(np.abs(path._z[i0:first + w] - complex(x, y)).argmin())
+        first = np.clip(np.floor((np.clip(s_hint, 0.0, path.length) - back) / h).astype(int), 0, last_first)
+        idx = first[..., None] + np.arange(min(w, len(path)))
+        return first + np.abs(path._z[idx] - (x + 1j * y)[..., None]).argmin(axis=-1)
+    first = math.floor((s_hint - back) / h)
+    first = min(max(first, 0), last_first)
+    return first + int(np.abs(path._z[first:first + w] - complex(x, y)).argmin())
 
 
 def _chords(path: Path, i):
@@ -206,7 +206,7 @@ def _chords(path: Path, i):
     if isinstance(i, np.ndarray):
         c = np.clip(i, 1, len(path) - 2)
         return c, np.moveaxis(path._rows[c - 1], -1, 0), np.moveaxis(path._rows[c], -1, 0)
-    c = 1 if i < 1 else (i if i < len(path) - 2 else len(path) - 2)
+    c = min(max(i, 1), len(path) - 2)
     before, after = path._rows[c - 1:c + 1].tolist()
     return c, before, after
 
@@ -233,7 +233,9 @@ def _refine(xp, path: Path, i, x, y) -> Projection:
 def project(path: Path, x, y, s_hint, back: float, ahead: float) -> Projection:
     """Nearest point of ``path`` to (x, y) with arc length in [s_hint - back, s_hint + ahead].
 
-    ``x``, ``y``, ``s_hint``: floats (one robot) or arrays broadcastable to one shape (a swarm).
+    Near the path's ends the window keeps its length and slides inwards (at the start it reaches
+    ``back + ahead`` ahead). ``x``, ``y``, ``s_hint``: floats (one robot) or arrays
+    broadcastable to one shape (a swarm).
     Cost: O((back + ahead) / spacing) per robot, independent of the path's length. Inputs must
     be finite (the guidance checks before calling).
     """
@@ -245,9 +247,8 @@ def _project(path: Path, x, y, s_hint, back: float, w: int) -> Projection:
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray) or isinstance(s_hint, np.ndarray):
         x, y, s_hint = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, s_hint)))
         return _refine(np, path, _nearest_index(path, x, y, s_hint, back, w), x, y)
-    x, y, s_hint = float(x), float(y), float(s_hint)
-    return _refine(_xp.SCALAR, path, _nearest_index(path, x, y, s_hint if s_hint > 0.0 else 0.0, back, w),
-                   x, y)
+    x, y = float(x), float(y)
+    return _refine(_xp.SCALAR, path, _nearest_index(path, x, y, float(s_hint), back, w), x, y)
 
 
 def locate(path: Path, x: float, y: float) -> float:
@@ -361,8 +362,8 @@ def _read_yaml(text: str, where: str) -> np.ndarray:
         raise ValueError(f"{where}: not valid YAML: {exc}") from None
     if isinstance(doc, dict) and "waypoints" in doc:
         doc = doc["waypoints"]
-    if not isinstance(doc, list):
-        raise ValueError(f"{where}: expected a list of [x, y] or {{x: , y: }} (or a mapping with "
+    if not isinstance(doc, list):  # bad file content, not a caller's type error
+        raise ValueError(f"{where}: expected a list of [x, y] or {{x: , y: }} (or a mapping with "  # noqa: TRY004
                          f"'waypoints'), got {type(doc).__name__}")
     out = []
     for k, item in enumerate(doc):

@@ -180,6 +180,8 @@ def test_parameters_are_validated():
         validate(GuidanceParams, {"search_ahead": 0.0})
     with pytest.raises(TypeError, match="Path"):
         Guidance([(0, 0), (1, 0)])
+    with pytest.raises(ValueError, match="s_hint"):
+        Guidance(STRAIGHT).reset(math.inf)
 
 
 def test_batched_equals_scalar():

@@ -8,8 +8,16 @@ import numpy as np
 import pytest
 
 from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
-from crawler_sm_adrc.core.metrics import (STAT_KEYS, TABLE_COLUMNS, errors_along_path, format_table,
-                                          improvement, itae, metrics_to_csv, tracking_metrics)
+from crawler_sm_adrc.core.metrics import (
+    STAT_KEYS,
+    TABLE_COLUMNS,
+    errors_along_path,
+    format_table,
+    improvement,
+    itae,
+    metrics_to_csv,
+    tracking_metrics,
+)
 from crawler_sm_adrc.core.paths import u_path
 
 T = [0.0, 1.0, 2.0, 3.0]

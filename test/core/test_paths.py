@@ -9,8 +9,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from crawler_sm_adrc.core.params import ParameterError
-from crawler_sm_adrc.core.paths import (Path, load_waypoints, locate, project, save_waypoints, u_path,
-                                        u_waypoints, v_path, v_waypoints, window_size)
+from crawler_sm_adrc.core.paths import (
+    Path,
+    load_waypoints,
+    locate,
+    project,
+    save_waypoints,
+    u_path,
+    u_waypoints,
+    v_path,
+    v_waypoints,
+    window_size,
+)
 
 CONFIG = FsPath(__file__).resolve().parents[2] / "config" / "paths"
 
