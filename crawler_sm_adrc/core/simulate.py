@@ -1,0 +1,230 @@
+"""Closed loop in simulation: guidance + SM-ADRC + plant + terrain + sensors, at a fixed step.
+
+The loop mirrors the nodes' timing: the controller runs every control period ``dt`` (100 Hz),
+guidance every ``guidance_every`` periods (50 Hz), localisation arrives at the sensor model's
+rate and is held in between, and the plant delays each command by its control delay. A run is
+deterministic for its seeds. :func:`run` drives one robot with Python floats (the same code path
+as the nodes); :func:`run_batch` drives N robots at once with arrays (the tuner's swarm); both
+evaluate the same equations of the core, so a batch of N equals N single runs to rounding.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from . import metrics
+from .guidance import Guidance, GuidanceParams
+from .params import ParameterError, positive, spec, validate
+from .paths import Path, load_waypoints, u_path, v_path
+from .plant import CrawlerPlant, PlantParams, load_plant_params
+from .sensors import SensorModel, SensorParams, load_sensor_params
+from .smadrc import ChannelGains, ControllerConfig, VelocityController
+from .terrain import Terrain, TerrainParams, load_terrain_params
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """How a simulated trial is run (the paper's start: at rest, 20 cm left of the path)."""
+
+    t_max: float = positive(120.0, unit="s", doc="give up after this long")
+    guidance_every: int = spec(2, lo=1, doc="guidance runs every N control periods (50 Hz at dt 0.01)")
+    initial_offset: float = spec(0.2, unit="m", doc="start this far left (>0) of the path's start")
+    initial_heading: float = spec(0.0, unit="rad", doc="start heading relative to the path tangent")
+    initial_speed: float = spec(0.0, unit="m/s", lo=0.0, doc="start speed (the paper starts at rest)")
+    stop_speed: float = positive(0.02, unit="m/s", doc="a finished robot counts as stopped below this")
+    settle_time: float = spec(3.0, unit="s", lo=0.0, doc="at most this long after the goal to stop")
+    diverge_distance: float = positive(1.5, unit="m", doc="|lateral error| beyond this: the run "
+                                       "has left the path and ends as diverged")
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """Everything but the gains and the seeds: path and the parameter sets of every part."""
+
+    path: Path
+    plant: PlantParams = PlantParams()
+    terrain: TerrainParams = TerrainParams()
+    sensors: SensorParams = SensorParams()
+    guidance: GuidanceParams = GuidanceParams()
+    controller: ControllerConfig = ControllerConfig()
+    sim: SimConfig = SimConfig()
+
+
+def make_path(spec_: str | Path) -> Path:
+    """'u', 'v' (the default trial paths) or a CSV/YAML waypoint file."""
+    if isinstance(spec_, Path):
+        return spec_
+    name = str(spec_)
+    if name.lower() == "u":
+        return u_path()
+    if name.lower() == "v":
+        return v_path()
+    return Path(load_waypoints(name))
+
+
+def make_scenario(path: str | Path = "u", *, plant: str | PlantParams = "default",
+                  terrain: str | TerrainParams = "grass", sensors: str | SensorParams = "default",
+                  guidance: GuidanceParams | Mapping[str, Any] | None = None,
+                  controller: ControllerConfig | Mapping[str, Any] | None = None,
+                  sim: SimConfig | Mapping[str, Any] | None = None) -> Scenario:
+    """A scenario from preset names (under config/) or parameter objects / override mappings."""
+    def _params(value, cls, where):
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        return validate(cls, value, where=where)
+
+    return Scenario(
+        path=make_path(path),
+        plant=plant if isinstance(plant, PlantParams) else load_plant_params(plant),
+        terrain=terrain if isinstance(terrain, TerrainParams) else load_terrain_params(terrain),
+        sensors=sensors if isinstance(sensors, SensorParams) else load_sensor_params(sensors),
+        guidance=_params(guidance, GuidanceParams, "guidance"),
+        controller=_params(controller, ControllerConfig, "controller"),
+        sim=_params(sim, SimConfig, "sim"))
+
+
+def start_pose(scenario: Scenario) -> tuple[float, float, float]:
+    """The paper's start: ``initial_offset`` to the left of the path's first point."""
+    p, c = scenario.path, scenario.sim
+    alpha = float(p.alpha[0])
+    x = float(p.x[0]) - math.sin(alpha) * c.initial_offset
+    y = float(p.y[0]) + math.cos(alpha) * c.initial_offset
+    return x, y, alpha + c.initial_heading
+
+
+@dataclasses.dataclass
+class SimResult:
+    """Time series (one row per control period) and the paper's metrics of one run or a batch.
+
+    For a batch every series has shape (steps, N); for one run, (steps,).
+    ``lateral/longitudinal/heading`` are the errors of the TRUE pose (as a report computes them
+    from ground truth); ``guidance_*`` are what guidance saw from the measured pose.
+    """
+
+    t: np.ndarray
+    series: dict[str, np.ndarray]
+    done: Any
+    diverged: Any
+    metrics: Any = None
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.t if key == "t" else self.series[key]
+
+
+_SERIES = ("x", "y", "theta", "v", "omega", "x_meas", "y_meas", "theta_meas", "v_meas", "omega_meas",
+           "v_d", "omega_d", "u_left", "u_right", "v_left", "v_right", "z3_v", "z3_w",
+           "guidance_lateral", "guidance_longitudinal", "guidance_heading", "progress")
+
+
+def _gains_for(value, shape):
+    if value is None:
+        return None
+    if isinstance(value, ChannelGains) or shape is None:
+        return value
+    return {k: np.asarray(v, dtype=float) for k, v in dict(value).items()}
+
+
+def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: int, shape):
+    """The closed loop, once for floats (shape None) and arrays (shape (N,))."""
+    sc, cfg = scenario, scenario.sim
+    dt = sc.controller.dt
+    terrain = Terrain(sc.terrain, seed=terrain_seed)
+    plant = CrawlerPlant(sc.plant, terrain, dt, shape=shape, input_mode=sc.controller.output_mode)
+    x0, y0, th0 = start_pose(sc)
+    plant.reset(x0, y0, th0, v=cfg.initial_speed)
+    sensors = SensorModel(sc.sensors, seed=sensor_seed, shape=shape)
+    guidance = Guidance(sc.path, sc.guidance)
+    if shape is not None:
+        guidance.reset(np.zeros(shape))
+    controller = VelocityController(_gains_for(linear, shape), _gains_for(angular, shape),
+                                    sc.controller, shape=shape)
+    n_steps = int(round(cfg.t_max / dt))
+    rows = {k: [] for k in _SERIES}
+    # Truth projection: a second guidance instance, used only for its errors of the true pose.
+    truth = Guidance(sc.path, sc.guidance)
+    if shape is not None:
+        truth.reset(np.zeros(shape))
+    t_lat, t_lon, t_hdg = [], [], []
+    g = None
+    done_at = None if shape is None else np.full(shape, np.inf)
+    diverged = False if shape is None else np.zeros(shape, dtype=bool)
+    stopped = False
+    for k in range(n_steps):
+        t = k * dt
+        m = sensors.measure(t, plant)
+        if k % cfg.guidance_every == 0:
+            g = guidance.step(m.x, m.y, m.theta, m.v, 0.0 if k == 0 else dt * cfg.guidance_every)
+            tr = truth.step(plant.x, plant.y, plant.theta, plant.v,
+                            0.0 if k == 0 else dt * cfg.guidance_every, plant.phi)
+        u_l, u_r = controller.step(m.v, m.omega, g.v_d, g.omega_d)
+        z3_v, z3_w = controller.disturbance
+        for key, value in (("x", plant.x), ("y", plant.y), ("theta", plant.theta), ("v", plant.v),
+                           ("omega", plant.omega), ("x_meas", m.x), ("y_meas", m.y),
+                           ("theta_meas", m.theta), ("v_meas", m.v), ("omega_meas", m.omega),
+                           ("v_d", g.v_d), ("omega_d", g.omega_d), ("u_left", u_l), ("u_right", u_r),
+                           ("v_left", plant.v_left), ("v_right", plant.v_right), ("z3_v", z3_v),
+                           ("z3_w", z3_w), ("guidance_lateral", g.lateral),
+                           ("guidance_longitudinal", g.longitudinal), ("guidance_heading", g.heading),
+                           ("progress", g.progress)):
+            rows[key].append(value)
+        t_lat.append(tr.lateral)
+        t_lon.append(tr.longitudinal)
+        t_hdg.append(tr.heading)
+        plant.step(u_l, u_r)
+        # End of run: finished and stopped (or settled long enough), or left the path.
+        if shape is None:
+            if not math.isfinite(tr.lateral) or abs(tr.lateral) > cfg.diverge_distance:
+                diverged = True
+                break
+            if tr.done and done_at is None:
+                done_at = t
+            if done_at is not None and (abs(plant.v) < cfg.stop_speed or t - done_at >= cfg.settle_time):
+                stopped = True
+                break
+        else:
+            lat = np.asarray(tr.lateral)
+            diverged |= ~np.isfinite(lat) | (np.abs(np.nan_to_num(lat)) > cfg.diverge_distance)
+            done_at = np.where(np.asarray(tr.done) & ~np.isfinite(done_at), t, done_at)
+            finished = np.isfinite(done_at) & ((np.abs(plant.v) < cfg.stop_speed)
+                                               | (t - done_at >= cfg.settle_time))
+            if np.all(finished | diverged):
+                break
+    t_arr = np.arange(len(t_lat)) * dt
+    series = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
+    series["lateral"] = np.asarray(t_lat, dtype=float)
+    series["longitudinal"] = np.asarray(t_lon, dtype=float)
+    series["heading"] = np.asarray(t_hdg, dtype=float)
+    if shape is None:
+        done = bool(stopped and not diverged)
+    else:
+        done = np.isfinite(done_at) & ~diverged
+    return SimResult(t=t_arr, series=series, done=done, diverged=diverged)
+
+
+def run(scenario: Scenario, linear: ChannelGains | None = None, angular: ChannelGains | None = None,
+        *, terrain_seed: int = 0, sensor_seed: int = 0) -> SimResult:
+    """One robot, Python floats: the time series and the paper's metrics (true pose)."""
+    res = _loop(scenario, linear, angular, terrain_seed, sensor_seed, None)
+    s = res.series
+    res.metrics = metrics.tracking_metrics(res.t, s["lateral"], s["longitudinal"], s["heading"])
+    return res
+
+
+def run_batch(scenario: Scenario, linear: Mapping[str, np.ndarray] | ChannelGains | None,
+              angular: Mapping[str, np.ndarray] | ChannelGains | None, n: int, *,
+              terrain_seed: int = 0, sensor_seed: int = 0) -> SimResult:
+    """N robots at once (arrays (N,)): each with its own gains, all on the same ground.
+
+    Gains: a ChannelGains (all robots alike) or a mapping field -> array (N,). Series have
+    shape (steps, N); a robot's samples after it finished or diverged are still recorded (it
+    holds still, or is ignored by the caller through ``done``/``diverged``).
+    """
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise ParameterError(f"run_batch: n must be a positive integer, got {n!r}")
+    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),))
