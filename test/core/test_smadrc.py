@@ -349,3 +349,172 @@ def test_set_gains_keeps_the_command_for_the_last_inputs(order):
     S = e + ch._I_last + (ch.sliding_integral - I_before)       # the S the last command saw
     u0 = -g.k1 * sfal(S, g.a3, g.delta, g.eps0) + ch._rest(SCALAR, e, y_ref, ydot_ref)
     assert (u0 - ch.z3) / g.b0 == pytest.approx(u_last, abs=1e-9)
+
+
+# ------------------------------------------------------------------------------- batching
+
+def batch_scenario(ctrl, n_steps=250, shape=None, nan_at=None, gains_at=None, new_gains=None):
+    """Drive a VelocityController on the two test plants: reference steps, a saturating request,
+    a disturbance, optionally a NaN measurement and a mid-run gain change."""
+    pv = LagDelayPlant(*PLANT["v"], shape=shape)
+    pw = LagDelayPlant(*PLANT["w"], shape=shape)
+    v = w = 0.0 if shape is None else np.zeros(shape)
+    out = []
+    for k in range(n_steps):
+        v_d = 0.5 if k < 120 else 1.1
+        w_d = 0.3 if k < 60 else (-2.0 if k < 140 else 0.4)
+        pv.d = -0.8 if k >= 180 else 0.0
+        v_meas = v
+        if nan_at is not None and k == nan_at[0]:
+            v_meas = math.nan if shape is None else np.where(np.arange(shape[0]) == nan_at[1], np.nan, v)
+        if gains_at is not None and k == gains_at:
+            ctrl.set_gains(linear=new_gains[0], angular=new_gains[1])
+        u_l, u_r = ctrl.step(v_meas, w, v_d, w_d)
+        out.append((u_l, u_r, *ctrl.disturbance, ctrl.linear.sliding_integral, ctrl.linear.z1))
+        u_v, u_w = (u_r + u_l) / 2, (u_r - u_l) / 2
+        v, w = pv.step(u_v), pw.step(u_w)
+    return out
+
+
+def test_batched_equals_scalar_runs():
+    """N = 5 particles with different gains (and a NaN on particle 3, saturation at 12 V, a
+    mid-run gain change) give the same numbers as 5 scalar controllers, to 1e-9."""
+    rng = np.random.default_rng(7)
+    lin = [ChannelGains(k1=float(rng.uniform(60, 400)), k2=float(rng.uniform(40, 400)),
+                        b0=float(rng.uniform(5, 30)), beta1=float(rng.uniform(60, 400)),
+                        beta2=float(rng.uniform(200, 1000)), c_s=float(rng.uniform(0.2, 2)),
+                        gamma=float(rng.uniform(0.3, 0.9)), eps0=float(rng.uniform(0.3, 1.5)))
+           for _ in range(5)]
+    ang = [ChannelGains(k1=float(rng.uniform(60, 400)), b0=float(rng.uniform(10, 30)),
+                        beta1=float(rng.uniform(60, 400))) for _ in range(5)]
+    new_lin = [ChannelGains(**TUNED_V, c_s=float(rng.uniform(0.2, 2))) for _ in range(5)]
+    cfg = ControllerConfig(u_max=12.0)
+    batch = VelocityController(stack_gains(lin), stack_gains(ang), cfg, shape=(5,))
+    got = batch_scenario(batch, shape=(5,), nan_at=(100, 3), gains_at=150,
+                         new_gains=(stack_gains(new_lin), None))
+    assert any(np.any(np.abs(row[0]) == 12.0) for row in got)        # the clamp was exercised
+    for i in range(5):
+        single = VelocityController(lin[i], ang[i], cfg)
+        want = batch_scenario(single, nan_at=(100, None) if i == 3 else None, gains_at=150,
+                              new_gains=(new_lin[i], None))
+        np.testing.assert_allclose([[c[i] for c in row] for row in got], want, rtol=1e-9, atol=1e-9)
+    assert batch.rejected_steps.tolist() == [0, 0, 0, 1, 0]
+
+
+def test_channel_accepts_a_mapping_of_arrays_and_broadcasts_scalars():
+    ch = Channel({"k1": np.array([100.0, 200.0]), "b0": 25.0}, shape=(2,))
+    assert ch.gains["k1"].tolist() == [100.0, 200.0] and ch.gains["b0"].tolist() == [25.0, 25.0]
+    assert ch.gains["k2"].tolist() == [80.0, 80.0]
+    u = ch.step(np.zeros(2), np.full(2, 0.5))
+    assert u.shape == (2,) and u[1] != u[0]
+    with pytest.raises(ValueError, match="shape"):
+        Channel({"k1": np.array([1.0, 2.0])})
+    with pytest.raises(ValueError, match="shape"):
+        ch.step(np.zeros(3), 0.0)
+
+
+# ------------------------------------------------------------------------- bad parameters
+
+@pytest.mark.parametrize("field,value", [("b0", 0.0), ("b0", -20.0), ("k1", 0.0), ("k2", -1.0),
+                                         ("k3", 0.0), ("beta1", 0.0), ("beta2", -450.0),
+                                         ("beta3", 0.0), ("gamma", 0.0), ("gamma", 1.0),
+                                         ("gamma", 1.5), ("c_s", 0.0), ("eps0", 0.0),
+                                         ("delta", 0.0), ("k1", math.nan), ("beta3", math.inf),
+                                         ("b0", math.nan), ("alpha1", 1.5)])
+def test_bad_gain_is_a_parameter_error_naming_the_field(field, value):
+    for build in (lambda: ChannelGains(**{field: value}),
+                  lambda: params.validate(ChannelGains, {field: value}),
+                  lambda: Channel({field: value}),
+                  lambda: VelocityController(angular={field: value})):
+        with pytest.raises(ParameterError, match=f"'{field}'"):
+            build()
+    arrays = stack_gains([ChannelGains()] * 3)
+    arrays[field] = np.array([arrays[field][0], value, arrays[field][0]])
+    with pytest.raises(ParameterError, match=f"particle 1: '{field}'"):
+        Channel(arrays, shape=(3,))
+
+
+def test_cross_field_and_config_checks():
+    with pytest.raises(ParameterError, match="alpha2"):
+        ChannelGains(alpha1=0.3, alpha2=0.5)
+    with pytest.raises(ParameterError, match="eso_order"):
+        ControllerConfig(eso_order=4)
+    with pytest.raises(ParameterError, match="output_mode"):
+        ControllerConfig(output_mode="current")
+    with pytest.raises(ParameterError, match="dt"):
+        params.validate(ControllerConfig, {"dt": -0.01})
+    with pytest.raises(ParameterError, match="unknown"):
+        Channel({"k4": 1.0})
+
+
+def test_set_gains_is_all_or_nothing():
+    ctrl = VelocityController()
+    ctrl.step(0.0, 0.0, 0.5, 0.2)
+    before = (ctrl.linear.gains, ctrl.angular.gains)
+    with pytest.raises(ParameterError, match="'gamma'"):
+        ctrl.set_gains(linear=ChannelGains(**TUNED_V), angular={"gamma": 2.0})
+    assert (ctrl.linear.gains, ctrl.angular.gains) == before
+
+
+# ------------------------------------------------------------------------------- bad input
+
+@given(bad=st.sampled_from([math.nan, math.inf, -math.inf]), where=st.sampled_from(range(4)))
+@settings(max_examples=20, deadline=None)
+def test_non_finite_input_gives_zero_command_and_the_loop_continues(bad, where):
+    ctrl, twin = VelocityController(), VelocityController()
+    inputs = [0.2, 0.1, 0.5, 0.3]
+    for _ in range(30):
+        ctrl.step(*inputs)
+        twin.step(*inputs)
+    broken = list(inputs)
+    broken[where] = bad
+    assert ctrl.step(*broken) == (0.0, 0.0)
+    assert ctrl.last_step_rejected and ctrl.rejected_steps == 1
+    for z in (ctrl.linear.z1, ctrl.linear.z3, ctrl.angular.z1, ctrl.angular.z3,
+              ctrl.linear.sliding_integral):
+        assert math.isfinite(z)
+    u = ctrl.step(*inputs)                      # next good sample: a normal command again
+    assert not ctrl.last_step_rejected
+    assert all(math.isfinite(c) for c in u)
+    u_twin = twin.step(*inputs)
+    assert max(abs(a - b) for a, b in zip(u, u_twin)) < 1.0   # continues where it was
+
+
+def test_overflowing_measurement_is_rejected_not_raised():
+    ch = Channel()
+    ch.step(0.1, 0.5)
+    assert ch.step(1e300, 0.5) == 0.0 and ch.last_step_rejected
+    assert math.isfinite(ch.z1) and math.isfinite(ch.z3)
+    batch = Channel(shape=(2,))
+    u = batch.step(np.array([1e300, 0.1]), np.array([0.5, 0.5]))
+    assert u[0] == 0.0 and batch.last_step_rejected.tolist() == [True, False]
+    assert np.all(np.isfinite(batch.z3))
+
+
+# ----------------------------------------------------------------------- mixing and limits
+
+@given(v=st.floats(-3, 3), w=st.floats(-6, 6), v_d=st.floats(-1.5, 1.5), w_d=st.floats(-3, 3),
+       u_max=st.floats(1.0, 48.0), mode=st.sampled_from(["voltage", "speed"]))
+@settings(max_examples=60, deadline=None)
+def test_tracks_are_clamped_and_the_angular_share_is_kept_first(v, w, v_d, w_d, u_max, mode):
+    cfg = ControllerConfig(u_max=u_max, output_mode=mode)
+    ctrl = VelocityController(config=cfg)
+    twin = Channel(ChannelGains(), cfg)            # the angular channel's unclamped proposal
+    twin_w = twin.propose(w, w_d)
+    twin.commit(0.0)
+    u_l, u_r = ctrl.step(v, w, v_d, w_d)
+    limit = u_max if mode == "voltage" else 1.2
+    assert abs(u_l) <= limit + 1e-12 and abs(u_r) <= limit + 1e-12
+    u_w = (u_r - u_l) / 2
+    assert u_w == pytest.approx(max(-limit, min(limit, twin_w)), abs=1e-9)
+    assert ctrl.last_step_saturated == (abs(ctrl.linear._last[4]) + abs(twin_w) > limit)
+
+
+def test_reset_restarts_the_observer_at_the_measurement():
+    ctrl, fresh = VelocityController(), VelocityController()
+    for k in range(50):
+        ctrl.step(0.3, 0.2, 0.5, 0.1 * k)
+    ctrl.reset()
+    assert ctrl.disturbance == (0.0, 0.0) and ctrl.linear.sliding_integral == 0.0
+    assert ctrl.step(0.4, -0.1, 0.5, 0.2) == fresh.step(0.4, -0.1, 0.5, 0.2)
+    assert ctrl.linear.z1 == pytest.approx(0.4) and ctrl.angular.z1 == pytest.approx(-0.1)
