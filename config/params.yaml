@@ -55,17 +55,17 @@ controller_node:
     # eso_order: 2             # 2 (second-order ESO) or 3 (Han's third-order NLESO)
     # u_max: 48.0              # [V] > 0: per-track limit in voltage mode (set the driver's limit)
     # speed_max: 1.2           # [m/s] > 0: per-track limit in speed mode
-    # Gains, per channel 'linear' (v) and 'angular' (omega) (core/smadrc.py ChannelGains), live:
-    # linear.k1 / k2 / k3      # > 0: NLSEF gains on S, y_d - z1, dy_d/dt - z2 (eq. 34)
-    # linear.b0                # > 0: control gain estimate, u = (u0 - z3) / b0 (eq. 35)
-    # linear.beta1/2/3         # [1/s, 1/s^2, 1/s^3] > 0: NLESO gains (eq. 30)
-    # linear.c_s               # > 0: sliding-surface integral gain (the paper's b1, eq. 25)
-    # linear.gamma             # (0, 1): sliding-surface exponent (the paper's b2, eq. 25)
-    # linear.alpha1 / alpha2   # (0, 1], alpha2 <= alpha1: fal exponents of the NLESO
-    # linear.delta             # > 0: linear-region half width of fal/sfal (eq. 31-33)
-    # linear.a3 / a4 / a5      # > 0: sfal exponents in the NLSEF (eq. 34)
-    # linear.eps0              # > 0: smooth-sign width (eq. 32)
-    # angular.*                # the same fields for the angular channel
+    # Gains (core/smadrc.py ChannelGains), changeable live, as linear.<field> (the v channel)
+    # and angular.<field> (the omega channel); their values come from gains_file:
+    #   k1, k2, k3            > 0: NLSEF gains on S, y_d - z1, dy_d/dt - z2 (eq. 34)
+    #   b0                    > 0: control gain estimate, u = (u0 - z3) / b0 (eq. 35)
+    #   beta1, beta2, beta3   [1/s, 1/s^2, 1/s^3] > 0: NLESO gains (eq. 30)
+    #   c_s                   > 0: sliding-surface integral gain (the paper's b1, eq. 25)
+    #   gamma                 (0, 1): sliding-surface exponent (the paper's b2, eq. 25)
+    #   alpha1, alpha2        (0, 1], alpha2 <= alpha1: fal exponents of the NLESO (eq. 30)
+    #   delta                 > 0: linear-region half width of fal/sfal (eq. 31-33)
+    #   a3, a4, a5            > 0: sfal exponents in the NLSEF (eq. 34)
+    #   eps0                  > 0: smooth-sign width (eq. 32)
 
 # BEGIN sim_node (this block belongs to the sim_node author; only they edit it)
 sim_node:

@@ -247,13 +247,16 @@ class ParameterGate:
         return out
 
     def refuse_reason(self, parameters: Sequence[Parameter]) -> str | None:
-        """Why the whole list would be refused (undeclared, read-only, wrong type, invalid)."""
+        """Why the whole list would be refused (read-only, wrong type, invalid value).
+
+        A name the node does not declare is not a reason: it fails alone, as in rclpy, so that
+        ``ros2 param load`` of a file with shared ``/**`` entries still applies the rest.
+        """
         problems, changes = [], {}
         for p in parameters:
             try:
                 d = self._node.describe_parameter(p.name)
             except ParameterNotDeclaredException:
-                problems.append(f"parameter '{p.name}' is not declared")
                 continue
             if d.read_only:
                 if not self.unchanged(p):
@@ -388,7 +391,12 @@ class WholeSetParameterService(ParameterService):
             return response
         with gate.batch(parameters):
             for p in parameters:
-                if node.has_parameter(p.name) and node.describe_parameter(p.name).read_only \
+                if not node.has_parameter(p.name):   # rclpy's own reason would not name it
+                    response.results.append(SetParametersResult(
+                        successful=False, reason=f"parameter '{p.name}' is not declared by "
+                                                 f"{node.get_name()}"))
+                    continue
+                if node.describe_parameter(p.name).read_only \
                         and gate.unchanged(p):
                     # `ros2 param load` of the file the node started with: not a change
                     response.results.append(SetParametersResult(

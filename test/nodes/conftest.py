@@ -169,3 +169,38 @@ class TrackPlant:
 
     def odometry(self, **kwargs):
         return odometry(self.x, self.y, self.yaw, self.v, self.omega, **kwargs)
+
+
+def params_yaml_section(node_name: str) -> str:
+    """The text of ``node_name``'s section in config/params.yaml (comments included)."""
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[2] / "config" / "params.yaml").read_text()
+    start = text.index(f"\n{node_name}:\n")
+    rest = text[start + 1:]
+    ends = [i for i in (rest.find("\n# BEGIN"), *(rest.find(f"\n{k}") for k in "abcdefghijklmnopqrstuvwxyz/"))
+            if i > 0]
+    return rest[:min(ends)] if ends else rest
+
+
+def undocumented_parameters(node) -> list[str]:
+    """Declared parameters of ``node`` that config/params.yaml neither sets nor documents, and
+    commented defaults ('# name: value') that differ from the node's actual default."""
+    import re
+    import yaml
+    section = params_yaml_section(node.get_name())
+    active = yaml.safe_load(section)[node.get_name()]["ros__parameters"]
+    commented = dict(re.findall(r"^\s*#\s*([A-Za-z_][\w.]*):\s*([^\s#]+)", section, re.M))
+    problems = []
+    for name in node._parameters:
+        if not node.parameter_gate.owns(name) or name in active:   # rclpy's own: not ours to document
+            continue
+        if name in commented:
+            if yaml.safe_load(commented[name]) != node.get_parameter(name).value:
+                problems.append(f"{name}: commented default {commented[name]} != "
+                                f"{node.get_parameter(name).value!r}")
+            continue
+        group, _, field = name.rpartition(".")
+        if group and f"{group}.<field>" in section and re.search(rf"^\s*#.*\b{field}\b", section, re.M):
+            continue   # a field of a documented group ('linear.<field>' ... '#   k1, k2, k3')
+        problems.append(f"{name}: not in params.yaml")
+    return problems

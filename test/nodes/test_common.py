@@ -92,7 +92,6 @@ def test_set_parameters_refuses_the_whole_request(harness):
     ((("mode", "torque"),), "must be one of"),
     ((("linear.k1", "fast"),), "must be DOUBLE"),
     ((("linear.n", 4),), "read-only"),
-    ((("nonexistent", 1.0),), "not declared"),
     ((("k1", 5.0),), "k2 (2.0) must be >= k1 (5.0)"),             # cross-field, __post_init__
 ])
 def test_each_kind_of_invalid_set_is_refused_with_a_reason(harness, pairs, reason):
@@ -102,6 +101,15 @@ def test_each_kind_of_invalid_set_is_refused_with_a_reason(harness, pairs, reaso
     assert not any(r.successful for r in res.results)
     assert reason in res.results[0].reason or "must be finite" in res.results[0].reason
     assert node.get_parameter("linear.k2").value == 2.0
+
+
+def test_an_undeclared_name_fails_alone(harness):
+    node = harness.add(DemoNode(context=harness.context))
+    res = harness.call(SetParameters, "/demo/set_parameters", SetParameters.Request(
+        parameters=_msgs(("odom_frame", "odom"), ("linear.k2", 3.0))))
+    assert [r.successful for r in res.results] == [False, True]
+    assert "odom_frame" in res.results[0].reason
+    assert node.parameter_gate.take_pending().groups == {"linear": Demo(k2=3.0)}
 
 
 def test_valid_request_is_staged_then_applied_between_steps(harness):

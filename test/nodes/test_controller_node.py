@@ -19,7 +19,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from conftest import TrackPlant, odometry, twist
+from conftest import TrackPlant, odometry, twist, undocumented_parameters
 from crawler_sm_adrc.core.smadrc import ChannelGains, ControllerConfig, VelocityController
 from crawler_sm_adrc.nodes import common as C
 from crawler_sm_adrc.nodes.controller_node import ControllerNode
@@ -291,3 +291,8 @@ def test_sigint_sends_a_final_zero_command_and_exits_0(harness):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_params_yaml_documents_every_parameter_with_the_real_defaults(harness):
+    node = harness.add(ControllerNode(context=harness.context))
+    assert undocumented_parameters(node) == []

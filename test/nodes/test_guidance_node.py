@@ -15,7 +15,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
-from conftest import odometry
+from conftest import odometry, undocumented_parameters
 from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
 from crawler_sm_adrc.core.paths import Path, load_waypoints
 from crawler_sm_adrc.nodes import common as C
@@ -252,3 +252,8 @@ def test_the_default_params_file_starts_the_node_waiting_for_a_path(harness, sim
         "--ros-args", "--params-file", str(ROOT / "config" / "params.yaml")]))
     assert node.p.rate_hz == 50.0 and node.p.path_frame == "odom" and node.guidance is None
     assert harness.spin_until(lambda: node.diagnostics.message == "no path", 2.0)
+
+
+def test_params_yaml_documents_every_parameter_with_the_real_defaults(harness):
+    node = harness.add(GuidanceNode(context=harness.context))
+    assert undocumented_parameters(node) == []
