@@ -178,7 +178,8 @@ class BridgeCore:
         now = clock()
         self.tx_schedule = RateSchedule(params.tx_rate_hz, now)
         self._cmd: tuple[float, float, float] | None = None   # left, right, arrival time
-        self._fresh_after = -math.inf        # a track_cmd must arrive after this to be used
+        self._cmd_seq = 0                    # accepted track_cmds so far
+        self._fresh_seq = 0                  # a track_cmd must be numbered above this to be used
         self._estop = False
         self._out = (0.0, 0.0)               # setpoints of the last frame (slew state)
         self._last_tx_time: float | None = None
@@ -210,19 +211,19 @@ class BridgeCore:
                 self.counters.cmd_ignored += 1
                 return False
             self._cmd = (left, right, self._now(now))
+            self._cmd_seq += 1
             return True
 
-    def set_estop(self, active: bool, now: float | None = None) -> str:
+    def set_estop(self, active: bool) -> str:
         """Latch (True) or release (False) the estop; the reply text for the SetBool service."""
         with self._lock:
-            now = self._now(now)
             if active:
                 was, self._estop = self._estop, True
                 return "estop already latched" if was else "estop latched: zero command until released"
             if not self._estop:
                 return "estop was not latched"
             self._estop = False
-            self._fresh_after = now
+            self._fresh_seq = self._cmd_seq
             return "estop released: zero command until a fresh track_cmd arrives"
 
     @property
@@ -237,7 +238,7 @@ class BridgeCore:
         if self._cmd is None:
             return "no track_cmd yet"
         t = self._cmd[2]
-        if t <= self._fresh_after:
+        if self._cmd_seq <= self._fresh_seq:
             return "waiting for a fresh track_cmd"
         if now - t > self.params.cmd_timeout:
             return f"watchdog: no track_cmd for {now - t:.3f} s"
@@ -298,7 +299,7 @@ class BridgeCore:
                 self.counters.tx_failed += 1
 
     # ------------------------------------------------------------------ bus state
-    def bus_down(self, reason: str, now: float | None = None, fault: bool = True) -> None:
+    def bus_down(self, reason: str, fault: bool = True) -> None:
         """The bus is unusable (``fault`` False: closed on purpose, not counted)."""
         with self._lock:
             if self._bus_ok and fault:
@@ -306,17 +307,16 @@ class BridgeCore:
             self._bus_ok = False
             self._bus_error = str(reason)
 
-    def bus_up(self, now: float | None = None) -> None:
-        """The bus works (again): commands stay zero until a track_cmd newer than now arrives."""
+    def bus_up(self) -> None:
+        """The bus works (again): commands stay zero until a track_cmd newer than this arrives."""
         with self._lock:
             if self._bus_ok:
                 return
-            now = self._now(now)
             if self._bus_ever_up:
                 self.counters.reconnects += 1
             self._bus_ok = self._bus_ever_up = True
             self._bus_error = ""
-            self._fresh_after = now
+            self._fresh_seq = self._cmd_seq
             self.codec.reset_counters()
 
     @property
@@ -346,9 +346,9 @@ class BridgeCore:
                 self.counters.error_frames += 1
                 kind = errorframe.error_frame_kind(msg)
                 if kind == errorframe.BUS_OFF:
-                    self.bus_down("bus-off (controller error frame)", now)
+                    self.bus_down("bus-off (controller error frame)")
                 elif kind == errorframe.RESTARTED and not self._bus_ok:
-                    self.bus_up(now)
+                    self.bus_up()
             elif event.reason is Reason.UNKNOWN_ID:
                 self.counters.unknown += 1
             else:

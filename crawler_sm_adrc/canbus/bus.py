@@ -245,7 +245,7 @@ class BusSupervisor:
             bus = self.open_fn()
         except Exception as exc:
             self.last_error = str(exc)
-            self.core.bus_down(self.last_error, now)
+            self.core.bus_down(self.last_error)
             self._retry_at = now + self.backoff.next_delay()
             self.state = "waiting"
             return
@@ -260,12 +260,12 @@ class BusSupervisor:
         self.opens += 1
         self.backoff.reset()
         self.state = "connected"
-        self.core.bus_up(now)
+        self.core.bus_up()
 
     def _fail(self, reason: str, now: float) -> None:
         LOG.warning("CAN bus fault: %s", reason)
         self.last_error = reason
-        self.core.bus_down(reason, now)
+        self.core.bus_down(reason)
         self._teardown()
         self._retry_at = now + self.backoff.next_delay()
         self.state = "waiting"
