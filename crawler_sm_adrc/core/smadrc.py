@@ -273,6 +273,7 @@ class Channel:
         self._y_ref_prev = self._y_prev = zero
         self._fresh = True if self.shape is None else np.ones(self.shape, dtype=bool)
         self._have_ref = False if self.shape is None else np.zeros(self.shape, dtype=bool)
+        self._any_fresh, self._all_ref = True, False      # Python bools: skip masks when uniform
         self._pending = None
         self._last = None
         self.last_step_rejected = False if self.shape is None else np.zeros(self.shape, dtype=bool)
@@ -327,8 +328,9 @@ class Channel:
 
     def _advance(self, xp, y, y_ref, ok):
         old = (self._z1, self._z2, self._z3)
-        z1 = xp.where(self._fresh, y, self._z1)   # start the observer at the measurement: no jump
-        y_prev = xp.where(self._fresh, y, self._y_prev)
+        z1, y_prev = self._z1, self._y_prev
+        if self._any_fresh:                       # start the observer at the measurement: no jump
+            z1, y_prev = xp.where(self._fresh, y, z1), xp.where(self._fresh, y, y_prev)
         z2, z3 = self._z2, self._z3
         bu = self._b0 * self._u_prev              # command held over the period (zero-order hold)
         h, b1, b2, b3, a1, a2, d = (self._h, self._beta1, self._beta2, self._beta3,
@@ -348,7 +350,9 @@ class Channel:
                 e1 = z1 - yi
                 z1, z3 = z1 + h * (z3 + bu - b1 * e1), z3 - h * b2 * _fal(xp, e1, a1, d)
             z2 = z3 + bu                              # the model's rate estimate
-        ydot_ref = xp.where(self._have_ref, (y_ref - self._y_ref_prev) / self.dt, 0.0)
+        ydot_ref = (y_ref - self._y_ref_prev) / self.dt      # first step (or after a rejection): 0
+        if not self._all_ref:
+            ydot_ref = xp.where(self._have_ref, ydot_ref, 0.0)
         e = y - y_ref                                                         # eq. 24
         S = e + self._I                                                       # eq. 25
         self._z1, self._z2, self._z3 = z1, z2, z3
@@ -363,10 +367,11 @@ class Channel:
             self.last_step_rejected = False
         else:
             ok = ok & np.isfinite(u)
-            self._z1, self._z2, self._z3 = (np.where(ok, n, o) for n, o in zip((z1, z2, z3), old))
-            u = np.where(ok, u, 0.0)
+            if not ok.all():
+                self._z1, self._z2, self._z3 = (np.where(ok, n, o) for n, o in zip((z1, z2, z3), old))
+                u = np.where(ok, u, 0.0)
+                self.rejected_steps = self.rejected_steps + ~ok
             self.last_step_rejected = ~ok
-            self.rejected_steps = self.rejected_steps + ~ok
         self._pending = (ok, y, e, y_ref, ydot_ref, u0, u)
         return u
 
@@ -378,7 +383,7 @@ class Channel:
         if self._pending is _REJECTED:   # a rejected scalar step: a zero command was sent
             self._pending = None
             self._u_prev = 0.0
-            self._have_ref = False
+            self._have_ref = self._all_ref = False
             return
         ok, y, e, y_ref, ydot_ref, u0, u = self._pending
         self._pending = None
@@ -391,15 +396,23 @@ class Channel:
         if xp is SCALAR:
             self._I = self._I + dI
             self._u_prev = applied
-            self._y_ref_prev, self._y_prev, self._have_ref, self._fresh = y_ref, y, True, False
+            self._y_ref_prev, self._y_prev = y_ref, y
+            self._have_ref = self._all_ref = True
+            self._fresh = self._any_fresh = False
             self._last = (ok, e, y_ref, ydot_ref, u)
             return
-        self._I = np.where(ok, self._I + dI, self._I)
-        self._u_prev = np.where(ok, applied, 0.0)
-        self._y_ref_prev = np.where(ok, y_ref, self._y_ref_prev)
-        self._y_prev = np.where(ok, y, self._y_prev)
+        if ok.all():
+            self._I, self._u_prev, self._y_ref_prev, self._y_prev = self._I + dI, applied, y_ref, y
+        else:
+            self._I = np.where(ok, self._I + dI, self._I)
+            self._u_prev = np.where(ok, applied, 0.0)
+            self._y_ref_prev = np.where(ok, y_ref, self._y_ref_prev)
+            self._y_prev = np.where(ok, y, self._y_prev)
         self._have_ref = ok.copy()
-        self._fresh = self._fresh & ~ok
+        self._all_ref = bool(ok.all())
+        if self._any_fresh:
+            self._fresh = self._fresh & ~ok
+            self._any_fresh = bool(self._fresh.any())
         self._last = (ok, e, y_ref, ydot_ref, u)
 
     def step(self, y, y_ref):
@@ -444,7 +457,8 @@ class VelocityController:
         else:
             ok = (np.isfinite(np.asarray(v, dtype=float)) & np.isfinite(np.asarray(omega, dtype=float))
                   & np.isfinite(np.asarray(v_d, dtype=float)) & np.isfinite(np.asarray(omega_d, dtype=float)))
-            v, omega = np.where(ok, v, np.nan), np.where(ok, omega, np.nan)
+            if not ok.all():
+                v, omega = np.where(ok, v, np.nan), np.where(ok, omega, np.nan)
         u_v = self.linear.propose(v, v_d)
         u_w = self.angular.propose(omega, omega_d)
         rejected = xp.logical_or(self.linear.last_step_rejected, self.angular.last_step_rejected)
