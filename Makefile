@@ -1,6 +1,7 @@
 # The README's two commands, each setting up .venv from PyPI on a fresh clone:
 #   make demo [ARGS="..."]          the main job (crawler_demo)
-#   make test [PYTEST_ARGS="..."]   the whole test suite
+#   make test [PYTEST_ARGS="..."]   the whole test suite (pytest.ini: testpaths = test); PYTEST_ARGS
+#                                   may narrow it, e.g. PYTEST_ARGS="test/packaging -x"
 # and `make bench` (every benchmarks/*.py), `make venv` (only the set-up).
 SHELL := /bin/bash
 PYTHON ?= python3
@@ -33,7 +34,7 @@ demo: $(STAMP)
 	$(VENV)/bin/crawler_demo $(ARGS)
 
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest test $(PYTEST_ARGS)
+	$(VENV)/bin/python -m pytest $(PYTEST_ARGS)
 
 bench: $(STAMP)
 	@shopt -s nullglob; files=(benchmarks/*.py); \

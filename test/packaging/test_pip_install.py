@@ -3,9 +3,12 @@
 setup.cfg sends scripts to lib/crawler_sm_adrc for `ros2 run`; only pyproject.toml's build
 backend keeps pip away from the legacy `setup.py develop` that would obey it for `pip install -e`
 (checked: without pyproject.toml, pip 23.2 puts them in <prefix>/lib/crawler_sm_adrc). Offline:
---no-index and --no-build-isolation build with this environment's setuptools and wheel.
+--no-index and --no-build-isolation build with this environment's setuptools and wheel;
+--ignore-installed keeps pip from uninstalling this environment's own copy (the Makefile's
+editable install) while it installs into the scratch prefix.
 """
 
+import importlib.metadata
 import json
 import os
 import subprocess
@@ -18,16 +21,22 @@ from packaging_support import (
 )
 
 
+def _installed_here():
+    return sorted(str(d._path) for d in importlib.metadata.distributions(name=PACKAGE))
+
+
 @pytest.fixture(scope="module", params=[False, True], ids=["wheel", "editable"])
 def installed(request, tmp_path_factory):
     top = tmp_path_factory.mktemp("pip_editable" if request.param else "pip_wheel")
     src = copy_package(top / "src")
     prefix = top / "prefix"
     cmd = [sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "--no-build-isolation",
-           "--disable-pip-version-check", "--prefix", str(prefix)]
+           "--ignore-installed", "--disable-pip-version-check", "--prefix", str(prefix)]
     cmd += ["-e", str(src)] if request.param else [str(src)]
+    before = _installed_here()
     done = subprocess.run(cmd, cwd=top, env=clean_env(), capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, f"pip install failed:\n{done.stdout}\n{done.stderr}"
+    assert _installed_here() == before, "pip changed this environment's own install of the package"
     site = prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
     return {"src": src, "prefix": prefix, "site": site, "editable": request.param}
 
@@ -40,9 +49,9 @@ def test_console_scripts_in_bin_not_lib(installed):
     assert not (prefix / "lib" / PACKAGE).exists(), "pip put scripts in lib/crawler_sm_adrc (setup.cfg)"
 
 
+# An editable install reads config/ from its checkout instead (next test).
+@pytest.mark.parametrize("installed", [False], ids=["wheel"], indirect=True)
 def test_wheel_installs_data_files_under_share(installed):
-    if installed["editable"]:
-        pytest.skip("an editable install reads config/ from its checkout (next test)")
     src, share = installed["src"], installed["prefix"] / "share"
     assert (share / "ament_index" / "resource_index" / "packages" / PACKAGE).is_file()
     expected = [p for p in data_files(src, "config") if p != PROBE_CONFIG] + [PROBE_CONFIG]
