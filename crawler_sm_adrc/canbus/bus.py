@@ -231,7 +231,8 @@ class BusSupervisor:
         if self.listener.error is not None:
             return f"receive failed: {type(self.listener.error).__name__}: {self.listener.error}"
         if not _notifier_alive(self.notifier):
-            return f"Notifier thread died: {self.notifier.exception!r}"
+            exc = self.notifier.exception
+            return "Notifier thread died" + (f": {type(exc).__name__}: {exc}" if exc else "")
         try:
             state = self.bus.state
         except Exception as exc:
@@ -327,7 +328,9 @@ def run_tx_loop(core: BridgeCore, supervisor: BusSupervisor, stop: threading.Eve
     while not stop.is_set():
         now = clock()
         supervisor.poll(now)
-        if core.tx_schedule.due(now):
+        # While the bus is down no frame is built: the alive counter counts frames put on the
+        # bus, so the board sees it step by one across a reconnect.
+        if core.tx_schedule.due(now) and supervisor.state == "connected":
             supervisor.send(core.next_command(now))
         stop.wait(core.tx_schedule.wait_time(clock()))
     return supervisor.close(core.params.shutdown_zero_frames)
