@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import signal
+import sys
 import threading
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -662,9 +663,14 @@ def spin_until_signal(nodes: Sequence[Node], executor=None) -> None:
 def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, **node_kwargs) -> int:
     """Entry point body: init, build the node, spin until a signal, shut down. Exit code.
 
-    A node that cannot start (invalid parameter, unreadable file) logs why and returns 1.
+    A node that cannot start (invalid parameter, unreadable file) logs why and returns 1;
+    arguments rcl cannot parse give 2.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # rcl's argument parser (a malformed --ros-args): say it, briefly
+        print(f"{getattr(node_cls, 'NAME', node_cls.__name__)}: cannot start: {exc}", file=sys.stderr)
+        return 2
     try:
         try:
             node = node_cls(**node_kwargs)

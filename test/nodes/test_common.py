@@ -112,6 +112,14 @@ def test_an_undeclared_name_fails_alone(harness):
     assert node.parameter_gate.take_pending().groups == {"linear": Demo(k2=3.0)}
 
 
+def test_a_read_only_parameter_at_its_current_value_is_a_no_op(harness):
+    node = harness.add(DemoNode(context=harness.context))   # as `ros2 param load` of the start file
+    res = harness.call(SetParameters, "/demo/set_parameters", SetParameters.Request(
+        parameters=_msgs(("linear.n", 3), ("linear.k2", 4.0))))
+    assert [r.successful for r in res.results] == [True, True]
+    assert node.parameter_gate.take_pending().groups == {"linear": Demo(k2=4.0)}
+
+
 def test_valid_request_is_staged_then_applied_between_steps(harness):
     node = harness.add(DemoNode(context=harness.context))
     # k1 -> 5 alone would violate k2 >= k1; as one request with k2 -> 6 it is valid.
