@@ -13,6 +13,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
+import time
 import timeit
 
 import numpy as np
@@ -23,7 +25,9 @@ from crawler_sm_adrc.core.paths import Path, project, u_path, v_path
 
 
 def best_us(fn, number, repeat=7):
-    return min(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+    """Best of ``repeat`` runs, in CPU time of this thread: on a shared machine wall-clock time
+    also counts the time other processes hold the core."""
+    return min(timeit.repeat(fn, number=number, repeat=repeat, timer=time.thread_time)) / number * 1e6
 
 
 def timing(quick: bool):
@@ -105,6 +109,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer repetitions and sizes")
     args = ap.parse_args()
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; times are thread CPU time")
     timing(args.quick)
     flat_in_length(args.quick)
     sweep(args.quick)

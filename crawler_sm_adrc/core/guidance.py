@@ -143,6 +143,12 @@ class Guidance:
         ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(theta) & np.isfinite(v) & np.isfinite(phi)
         if not (math.isfinite(dt) and dt >= 0.0):
             ok, dt = np.zeros_like(ok), 0.0
+        if ok.all():  # the common case: no masking needed
+            out, self.s_ref = _equations(np, self.params, self.path, self._window, x, y, theta, v, dt, phi,
+                                         self.s_hint, self.s_ref, self.started, self.done)
+            self.started = ok
+            self.s_hint, self.done = out.progress, out.done
+            return out
         # Robots with a non-finite input compute on harmless stand-ins (their last projection)
         # and are masked afterwards, so no warning or exception comes out of numpy.
         sx, sy = self.path.point_at(self.s_hint)

@@ -139,11 +139,19 @@ class Path:
         # row per chord c (its start point, the chord vector to sample c+1, 1/|chord|^2, alpha,
         # d alpha, kappa, d kappa), so one gather of two rows gives a robot its projection.
         self._z = x + 1j * y
+        self._window_views: dict[int, np.ndarray] = {}
         dx, dy = np.diff(x), np.diff(y)
         l2 = dx * dx + dy * dy
         inv = np.where(l2 > 0.0, 1.0 / np.where(l2 > 0.0, l2, 1.0), 0.0)
         self._rows = np.ascontiguousarray(np.stack(
             [x[:-1], y[:-1], dx, dy, inv, alpha[:-1], np.diff(alpha), kappa[:-1], np.diff(kappa)], axis=1))
+
+    def _windows(self, w: int) -> np.ndarray:
+        """Read-only (n - w + 1, w) view of the positions: row k is the window starting at k."""
+        w = min(w, len(self))
+        if w not in self._window_views:
+            self._window_views[w] = np.lib.stride_tricks.sliding_window_view(self._z, w)
+        return self._window_views[w]
 
     def __len__(self) -> int:
         return len(self.s)
@@ -194,8 +202,9 @@ def _nearest_index(path: Path, x, y, s_hint, back: float, w: int):
     h, last_first = path.spacing, max(len(path) - w, 0)
     if isinstance(x, np.ndarray):
         first = np.clip(np.floor((np.clip(s_hint, 0.0, path.length) - back) / h).astype(int), 0, last_first)
-        idx = first[..., None] + np.arange(min(w, len(path)))
-        return first + np.abs(path._z[idx] - (x + 1j * y)[..., None]).argmin(axis=-1)
+        d = path._windows(w)[first]  # (..., w) copy of each robot's window
+        d -= (x + 1j * y)[..., None]  # in place: a second large temporary costs page faults
+        return first + np.abs(d).argmin(axis=-1)
     first = math.floor((s_hint - back) / h)
     first = min(max(first, 0), last_first)
     return first + int(np.abs(path._z[first:first + w] - complex(x, y)).argmin())
