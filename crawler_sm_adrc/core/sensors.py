@@ -1,0 +1,123 @@
+"""What the controller measures of the simulated crawler (paper §5.1: LiDAR localisation, motor
+shaft encoders).
+
+- Pose (x, y, theta) comes from localisation at ``pose_rate`` (LiDAR: 10-20 Hz) with Gaussian
+  noise, and is held between two fixes.
+- Velocities come from the two track encoders at ``encoder_rate``: each track's surface speed
+  with Gaussian noise, then ``v = (v_l + v_r) / 2``, ``omega = (v_r - v_l) / b`` (eq. 3 inverted).
+  The encoders see the track, not the ground: track skid shows up as a too-high speed, as on
+  the robot.
+
+Deterministic for a seed; one robot (floats) or a swarm (arrays shaped like the plant's state).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from .params import load_yaml, positive, spec, validate
+from .terrain import preset_path
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorParams:
+    """Noise and rates of the measured odometry (the one home of these defaults)."""
+
+    pose_noise: float = spec(0.02, unit="m", lo=0.0, doc="std of each of x, y per localisation fix")
+    heading_noise: float = spec(0.01, unit="rad", lo=0.0, doc="std of theta per localisation fix")
+    track_speed_noise: float = spec(0.01, unit="m/s", lo=0.0, doc="std of each track's encoder "
+                                    "speed per sample")
+    pose_rate: float = positive(20.0, unit="Hz", hi=10000.0, doc="localisation fixes per second")
+    encoder_rate: float = positive(100.0, unit="Hz", hi=100000.0, doc="encoder samples per second")
+    seed: int = spec(0, lo=0, doc="noise seed (SensorModel's seed argument overrides it)")
+
+
+def load_sensor_params(preset: str | Path) -> SensorParams:
+    """A complete sensor preset: a name under ``config/sensors/`` (``'default'``) or a YAML path."""
+    path = preset_path(preset, "sensors")
+    return validate(SensorParams, load_yaml(path) or {}, where=str(path), require_all=True)
+
+
+class Odometry(NamedTuple):
+    """One measured odometry sample. Floats for one robot, arrays for a swarm."""
+
+    t: float          # time of this reading (s)
+    x: object         # held localisation fix (m)
+    y: object
+    theta: object     # rad, unwrapped like the plant's
+    v: object         # from the encoders (m/s)
+    omega: object     # from the encoders (rad/s)
+    pose_time: float  # when the held pose was taken (s)
+    twist_time: float  # when the held velocities were taken (s)
+
+
+class SensorModel:
+    """``SensorModel(params, seed, shape)``: :meth:`measure` ``(t, plant)`` gives an :class:`Odometry`.
+
+    ``seed`` (default: ``params.seed``) fixes the noise; ``shape`` is the plant's (None: one
+    robot, floats).
+    """
+
+    def __init__(self, params: SensorParams | None = None, seed: int | None = None, shape=None):
+        self.params = params if params is not None else SensorParams()
+        if not isinstance(self.params, SensorParams):
+            raise ValueError(f"SensorModel needs SensorParams, got {type(self.params).__name__}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                                 or seed < 0):
+            raise ValueError(f"sensor seed must be a non-negative integer, got {seed!r}")
+        self.seed = int(self.params.seed if seed is None else seed)
+        if shape is not None:
+            shape = (int(shape),) if isinstance(shape, (int, np.integer)) else tuple(int(s) for s in shape)
+        self.shape = shape  # None: one robot; else the plant's shape, checked at each reading
+        self.reset()
+
+    def reset(self):
+        """Restart the noise stream from the seed and forget the held samples."""
+        self._rng = np.random.default_rng(self.seed)
+        self._pose = self._twist = None
+        self._pose_k = self._twist_k = None
+        self._pose_time = self._twist_time = math.nan
+        self._last_t = -math.inf
+
+    def _noise(self, shape, std, count):
+        if shape is None:
+            return [std * float(z) for z in self._rng.standard_normal(count)]
+        return list(std * self._rng.standard_normal((count,) + shape))
+
+    def measure(self, t: float, plant) -> Odometry:
+        """The odometry a controller would read at time ``t`` (s) from ``plant``'s true state.
+
+        A new localisation fix is taken when ``t`` enters a new period of ``pose_rate`` (the
+        first call always takes one), new encoder speeds likewise at ``encoder_rate``; otherwise
+        the last ones are held. ``t`` must not decrease (call :meth:`reset` to start over).
+        """
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"measure: time must be finite, got {t!r}")
+        if t < self._last_t:
+            raise ValueError(f"measure: time went backwards ({t} after {self._last_t}); "
+                             f"call reset() to start over")
+        self._last_t = t
+        p = self.params
+        shape = None if not isinstance(plant.x, np.ndarray) else plant.x.shape
+        if shape != self.shape:
+            raise ValueError(f"measure: this sensor model was made for shape {self.shape}, the "
+                             f"plant's state has shape {shape}")
+        k = math.floor(t * p.pose_rate + 1e-9)
+        if k != self._pose_k:
+            nx, ny, nt = self._noise(shape, 1.0, 3)
+            self._pose = (plant.x + p.pose_noise * nx, plant.y + p.pose_noise * ny,
+                          plant.theta + p.heading_noise * nt)
+            self._pose_k, self._pose_time = k, t
+        k = math.floor(t * p.encoder_rate + 1e-9)
+        if k != self._twist_k:
+            nl, nr = self._noise(shape, p.track_speed_noise, 2)
+            v_l, v_r = plant.v_left + nl, plant.v_right + nr
+            self._twist = (0.5 * (v_l + v_r), (v_r - v_l) / plant.params.b)   # eq. 3 inverted
+            self._twist_k, self._twist_time = k, t
+        return Odometry(t, *self._pose, *self._twist, self._pose_time, self._twist_time)
