@@ -24,8 +24,8 @@ def share_dir() -> Path:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
         try:
             candidates.append(Path(get_package_share_directory(PACKAGE)))
-        except (PackageNotFoundError, ValueError, LookupError):
-            pass
+        except (PackageNotFoundError, ValueError, LookupError, OSError):
+            pass  # not installed with colcon, or AMENT_PREFIX_PATH unset
     except ImportError:
         pass
     # Running from a checkout (editable install, tests) wins over a stale copy in the prefix.
