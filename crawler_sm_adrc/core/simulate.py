@@ -122,6 +122,17 @@ _SERIES = ("x", "y", "theta", "v", "omega", "x_meas", "y_meas", "theta_meas", "v
            "guidance_lateral", "guidance_longitudinal", "guidance_heading", "progress")
 
 
+class _CommonNoiseSensors(SensorModel):
+    """A batch's sensors: every robot sees the noise draws of a single run with the same seed.
+
+    Common random numbers: particles are compared on the same noise, not on their luck, and a
+    batch of N reproduces N single runs.
+    """
+
+    def _noise(self, shape, std, count):
+        return [np.full(shape, d) for d in super()._noise(None, std, count)]
+
+
 def _gains_for(value, shape):
     if value is None:
         return None
@@ -138,7 +149,7 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
     plant = CrawlerPlant(sc.plant, terrain, dt, shape=shape, input_mode=sc.controller.output_mode)
     x0, y0, th0 = start_pose(sc)
     plant.reset(x0, y0, th0, v=cfg.initial_speed)
-    sensors = SensorModel(sc.sensors, seed=sensor_seed, shape=shape)
+    sensors = (SensorModel if shape is None else _CommonNoiseSensors)(sc.sensors, seed=sensor_seed, shape=shape)
     guidance = Guidance(sc.path, sc.guidance)
     if shape is not None:
         guidance.reset(np.zeros(shape))
