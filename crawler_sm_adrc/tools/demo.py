@@ -33,7 +33,8 @@ def gain_sets(path_name: str, which: list[str] | None = None) -> dict[str, FileP
         if which and key not in which:
             continue
         found[LABELS.get(key, key.upper().replace("_SIM", " (sim-tuned)"))] = file
-    order = sorted(found, key=lambda k: (0 if k in LABELS.values() else 1, k))
+    paper = list(LABELS.values())  # the paper's order, SMA (the baseline of eq. 47) first
+    order = sorted(found, key=lambda k: (paper.index(k) if k in paper else len(paper), k))
     return {k: found[k] for k in order}
 
 
