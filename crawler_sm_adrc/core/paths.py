@@ -39,7 +39,7 @@ class PathParams:
                               "the actual spacing is length / ceil(length / spacing))")
     smooth: float = positive(0.1, unit="m", doc="curvature smoothing (a moving average of this width, "
                              "applied three times): spreads the turn of a polyline corner over about "
-                             "3 x this length instead of a spike; keep waypoints closer than smooth / 3")
+                             "3 x this length instead of a spike; keep waypoints closer than smooth / 2")
 
 
 class Projection(NamedTuple):
@@ -122,8 +122,8 @@ class Path:
         # Curvature d(alpha)/ds. A polyline corner is a spike of area = turn angle, and a polygon
         # sampling of an arc a comb of such spikes: a moving average of width `smooth`, applied
         # three times (close to a Gaussian of sigma = smooth / 2), spreads each spike into a bump
-        # and leaves a ripple of < 1 % for waypoints up to a third of `smooth` apart. The area
-        # (the total turn) is preserved away from the path's ends.
+        # and leaves a ripple of 0.1 % for waypoints smooth / 3 apart (1.4 % at 0.7 smooth). The
+        # area (the total turn) is preserved away from the path's ends.
         width = 2 * round(self.params.smooth / (2 * h)) + 1
         kappa = np.gradient(alpha, h)
         for _ in range(3):
@@ -244,11 +244,16 @@ def project(path: Path, x, y, s_hint, back: float, ahead: float) -> Projection:
 
     Near the path's ends the window keeps its length and slides inwards (at the start it reaches
     ``back + ahead`` ahead). ``x``, ``y``, ``s_hint``: floats (one robot) or arrays
-    broadcastable to one shape (a swarm).
-    Cost: O((back + ahead) / spacing) per robot, independent of the path's length. Inputs must
-    be finite (the guidance checks before calling).
+    broadcastable to one shape (a swarm), all finite.
+    Cost: O((back + ahead) / spacing) per robot, independent of the path's length.
     """
     _check_window(back, ahead)
+    if isinstance(x, np.ndarray) or isinstance(y, np.ndarray) or isinstance(s_hint, np.ndarray):
+        finite = np.isfinite(x).all() and np.isfinite(y).all() and np.isfinite(s_hint).all()
+    else:
+        finite = math.isfinite(x) and math.isfinite(y) and math.isfinite(s_hint)
+    if not finite:
+        raise ValueError("project: x, y and s_hint must be finite")
     return _project(path, x, y, s_hint, back, window_size(path, back, ahead))
 
 

@@ -212,6 +212,10 @@ def test_window_limits_the_search_and_the_ends_clip():
         project(p, 0.0, 0.0, 0.0, -0.1, 1.0)
     with pytest.raises(ValueError, match="ahead"):
         project(p, 0.0, 0.0, 0.0, 0.5, 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        project(p, math.nan, 0.0, 0.0, 0.5, 1.0)
+    with pytest.raises(ValueError, match="finite"):
+        project(p, np.zeros(3), np.zeros(3), np.array([0.0, math.inf, 1.0]), 0.5, 1.0)
 
 
 def test_batched_projection_equals_scalar():
