@@ -74,17 +74,27 @@ class Guidance:
     """
 
     def __init__(self, path: Path, params: GuidanceParams | None = None):
-        # Re-validate: a dataclass built directly skips the range checks.
-        self.params = validate(GuidanceParams, as_dict(params if params is not None else GuidanceParams()),
-                               where="GuidanceParams")
+        self.params = params if params is not None else GuidanceParams()
         self.set_path(path)
+
+    @property
+    def params(self) -> GuidanceParams:
+        return self._params
+
+    @params.setter
+    def params(self, params: GuidanceParams) -> None:
+        """New parameters, from the next step on (state kept; a live change is bumpless)."""
+        # Re-validate: a dataclass built directly skips the range checks.
+        self._params = validate(GuidanceParams, as_dict(params), where="GuidanceParams")
+        if hasattr(self, "path"):
+            self._window = window_size(self.path, self._params.search_back, self._params.search_ahead)
 
     def set_path(self, path: Path, s_hint=0.0) -> None:
         """Follow a new path from ``s_hint`` (clears done and the reference point)."""
         if not isinstance(path, Path):
             raise TypeError(f"Guidance needs a paths.Path, got {type(path).__name__}")
         self.path = path
-        self._window = window_size(path, self.params.search_back, self.params.search_ahead)
+        self._window = window_size(path, self._params.search_back, self._params.search_ahead)
         self.reset(s_hint)
 
     def reset(self, s_hint=0.0) -> None:
@@ -116,14 +126,14 @@ class Guidance:
             return self._invalid_scalar(0.0)
         if not (fin(x) and fin(y) and fin(theta) and fin(v) and fin(phi)):
             return self._invalid_scalar(dt)
-        out, self.s_ref = _equations(_xp.SCALAR, self.params, self.path, self._window, x, y, theta, v, dt,
+        out, self.s_ref = _equations(_xp.SCALAR, self._params, self.path, self._window, x, y, theta, v, dt,
                                      phi, self.s_hint, self.s_ref, self.started, self.done)
         self.s_hint, self.started, self.done = out.progress, True, out.done
         return out
 
     def _invalid_scalar(self, dt: float) -> GuidanceOutput:
         if self.started:  # the reference point moves with time, whatever the pose
-            self.s_ref = min(self.s_ref + self.params.v0 * dt, self.path.length)
+            self.s_ref = min(self.s_ref + self._params.v0 * dt, self.path.length)
         nan = math.nan
         return GuidanceOutput(0.0, 0.0, nan, nan, nan, nan, self.s_hint, self.done, False)
 
@@ -144,7 +154,7 @@ class Guidance:
         if not (math.isfinite(dt) and dt >= 0.0):
             ok, dt = np.zeros_like(ok), 0.0
         if ok.all():  # the common case: no masking needed
-            out, self.s_ref = _equations(np, self.params, self.path, self._window, x, y, theta, v, dt, phi,
+            out, self.s_ref = _equations(np, self._params, self.path, self._window, x, y, theta, v, dt, phi,
                                          self.s_hint, self.s_ref, self.started, self.done)
             self.started = ok
             self.s_hint, self.done = out.progress, out.done
@@ -154,7 +164,7 @@ class Guidance:
         sx, sy = self.path.point_at(self.s_hint)
         x, y, theta, v, phi = (np.where(ok, a, b) for a, b in ((x, sx), (y, sy), (theta, 0.0), (v, 0.0),
                                                                 (phi, 0.0)))
-        out, s_ref = _equations(np, self.params, self.path, self._window, x, y, theta, v, dt, phi,
+        out, s_ref = _equations(np, self._params, self.path, self._window, x, y, theta, v, dt, phi,
                                 self.s_hint, self.s_ref, self.started, self.done)
         nan = np.nan
         res = GuidanceOutput(

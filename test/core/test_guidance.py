@@ -173,6 +173,17 @@ def test_non_finite_input_gives_zero_command_and_a_flag():
     assert g.step(1.02, 0.1, 0.0, 0.5, 0.02).valid  # recovers
 
 
+def test_parameters_change_live_and_are_checked():
+    g = Guidance(STRAIGHT)
+    g.reset(5.0)
+    g.step(5.0, 0.1, 0.0, 0.5, 0.02)
+    g.params = dataclasses.replace(P0, search_ahead=0.1, search_back=0.0)  # window: 10 cm ahead
+    assert g.step(6.0, 0.1, 0.0, 0.5, 0.02).progress == pytest.approx(5.1, abs=0.011)
+    with pytest.raises(ParameterError, match="k_theta"):
+        g.params = dataclasses.replace(P0, k_theta=0.0)
+    assert g.params.search_ahead == 0.1  # a refused set keeps the old parameters
+
+
 def test_parameters_are_validated():
     with pytest.raises(ParameterError, match="lambda1"):
         Guidance(STRAIGHT, GuidanceParams(lambda1=-1.0))
