@@ -176,10 +176,11 @@ def _build(params: TerrainParams, seed: int):
         soft[:, :, 0] = t
         soft[:, :, 1] = (1 - t * t) * raw[:, :, 1] / scale  # chain rule: the exact gradient
         soft[:, :, 2] = (1 - t * t) * raw[:, :, 2] / scale
-    # The outermost ring reads as "outside": no bumps, average softness.
+    # The two outermost rings read as "outside": no bumps, average softness (a lookup beyond the
+    # grid is clipped into an edge cell, whose corners are then all "outside").
     for f in (height, soft):
-        f[0, :] = f[-1, :] = 0.0
-        f[:, 0] = f[:, -1] = 0.0
+        f[:2, :] = f[-2:, :] = 0.0
+        f[:, :2] = f[:, -2:] = 0.0
 
     direction = slope_rng.uniform(-math.pi, math.pi)
     gx, gy = math.tan(params.slope) * math.cos(direction), math.tan(params.slope) * math.sin(direction)
@@ -217,6 +218,8 @@ class Terrain:
         self._top = self._n - 1 - 1e-9        # keeps the cell index within [0, n - 2]
         self._cells = self._n - 1             # cells per row of the table
         self._sides = np.array([1.0, -1.0])   # the left track at +d, the right one at -d
+        p = self.params
+        self._skid_range = (1.0 + p.skid_mean - p.skid_var, 1.0 + p.skid_mean + p.skid_var)
 
     # ---- lookups --------------------------------------------------------------------------------
     def _cell(self, x, y):
@@ -318,10 +321,14 @@ class Terrain:
         # whichever way the robot drives.
         phi = sign_v * ((-p.slip_angle_slope) * cross
                         + (-p.slip_angle_lateral / body.g) * v * omega)
+        # Each track's softness: the centre's plus the gradient across the body (the left track
+        # sits at +d), kept within the softness range (-1, 1) like the field itself.
         base = (1.0 + p.skid_mean) + p.skid_var * soft
-        spread = (p.skid_var * d) * soft_left           # the left track sits at +d
+        spread = (p.skid_var * d) * soft_left
+        lo, hi = self._skid_range
         if xp is np:
             factor = base + np.multiply.outer(self._sides, spread)
+            factor = np.minimum(np.maximum(factor, lo, out=factor), hi, out=factor)
         else:
-            factor = (base + spread, base - spread)
+            factor = (min(max(base + spread, lo), hi), min(max(base - spread, lo), hi))
         return Effects(F_c, M_c, 1.0 + p.resist_var * soft, phi, factor)
