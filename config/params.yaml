@@ -29,7 +29,7 @@ guidance_node:
     # lambda2: 0.3             # [1/m] > 0: lateral-error scale
     # v0: 0.5                  # [m/s] > 0: cruise speed; the reference point moves at v0
     # k_theta: 6.0             # [1/s] > 0: heading gain of omega_d (not in the paper)
-    # k_s: 0.3                 # [1/s] >= 0: along-track gain, v_d += k_s e_lon (0 = the paper)
+    # k_s: 0.6                 # [1/s] >= 0: along-track gain, v_d += k_s e_lon (0 = the paper)
     # goal_tolerance: 0.05     # [m] > 0: done this close to the path's end -> zero cmd_vel
     # search_back: 0.5         # [m] >= 0: nearest-point search window behind the progress
     # search_ahead: 1.0        # [m] > 0: ... and ahead of it (> distance of one step)

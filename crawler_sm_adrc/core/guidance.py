@@ -40,7 +40,7 @@ class GuidanceParams:
                          "of the reference point for the longitudinal error")
     k_theta: float = positive(6.0, unit="1/s", doc="eq. 23: heading gain of omega_d (not in the paper; "
                               "chosen by closed-loop tests, see docs/guidance.md)")
-    k_s: float = spec(0.3, unit="1/s", lo=0.0, doc="along-track gain: v_d += k_s * e_lon (not in the "
+    k_s: float = spec(0.6, unit="1/s", lo=0.0, doc="along-track gain: v_d += k_s * e_lon (not in the "
                       "paper; 0 = the paper's eq. 23)")
     goal_tolerance: float = positive(0.05, unit="m", doc="done when the projection is this close to "
                                      "the path's end (or past it)")

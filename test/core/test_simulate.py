@@ -46,12 +46,12 @@ def test_trial_tracks_within_measured_bounds(runs, path):
     assert m["whole"]["max_lateral"] == pytest.approx(0.2, abs=0.02)
     conv = m["converged"]
     assert conv is not None and m["converge_time"] < 8.0
-    # Measured (SMA gains, seed 3): mean lateral 0.8 / 1.2 cm (U / V), mean position 7 / 10 cm,
-    # dominated by the along-track lag that track slip (5 % on 'grass') leaves against the
-    # reference point moving at v0; max yaw 0.67 rad (the approach turn at the start).
+    # Measured (SMA gains, seed 3): mean lateral 0.9 / 1.4 cm (U / V), max lateral 5.0 / 6.3 cm,
+    # mean position 2.5 / 4.0 cm (mostly the along-track lag that 5 % track slip on 'grass'
+    # leaves against the reference point moving at v0), max yaw 0.69 rad (the approach turn).
     assert conv["mean_lateral"] < 0.03
     assert conv["max_lateral"] < 0.10
-    assert conv["mean_position"] < 0.15
+    assert conv["mean_position"] < 0.08
     assert conv["max_yaw"] < 1.0
 
 
