@@ -17,12 +17,13 @@ from pathlib import Path
 
 import pytest
 from packaging_support import (
-    CONSOLE_SCRIPTS, PACKAGE, PROBE_CONFIG, clean_env, copy_package, data_files,
+    CONSOLE_SCRIPTS, PACKAGE, PROBE_CONFIG, PROBE_LAUNCH, clean_env, copy_package, data_files,
 )
 
 
 def _installed_here():
-    return sorted(str(d._path) for d in importlib.metadata.distributions(name=PACKAGE))
+    """Where this environment has the package installed (its checkout, for an editable install)."""
+    return sorted(str(d.locate_file("")) for d in importlib.metadata.distributions(name=PACKAGE))
 
 
 @pytest.fixture(scope="module", params=[False, True], ids=["wheel", "editable"])
@@ -54,42 +55,52 @@ def test_console_scripts_in_bin_not_lib(installed):
 def test_wheel_installs_data_files_under_share(installed):
     src, share = installed["src"], installed["prefix"] / "share"
     assert (share / "ament_index" / "resource_index" / "packages" / PACKAGE).is_file()
-    expected = [p for p in data_files(src, "config") if p != PROBE_CONFIG] + [PROBE_CONFIG]
-    missing = [str(p) for p in expected + ["package.xml"] if not (share / PACKAGE / p).is_file()]
+    expected = data_files(src, "config") + data_files(src, "launch", "*.py") + [Path("package.xml")]
+    assert PROBE_CONFIG in expected and PROBE_LAUNCH in expected
+    missing = [str(p) for p in expected if not (share / PACKAGE / p).is_file()]
     assert not missing, f"not installed under {share / PACKAGE}: {missing}"
 
 
 _PROBE = r"""
 import importlib.metadata as md, json, site, sys
-# Run with -S: the install's site dir comes first (its .pth processed, as a venv's site would),
-# then this environment's own for numpy & co., so its copy of the package cannot shadow the test's.
+# The scratch install's site dir (its .pth processed, as the venv's site does) goes in front of
+# this environment's, whose own copy of the package (the Makefile's editable one) would shadow it.
+before = list(sys.meta_path)
 site.addsitedir(sys.argv[1])
-for d in site.getsitepackages():
-    site.addsitedir(d)
+sys.meta_path[:] = [f for f in sys.meta_path if f not in before] + before
+sys.path.remove(sys.argv[1])
+sys.path.insert(0, sys.argv[1])
 import crawler_sm_adrc
 from crawler_sm_adrc.core import resources
 eps = {e.name: e.value for e in md.distribution("crawler_sm_adrc").entry_points
        if e.group == "console_scripts"}
-out = {"eps": eps, "file": crawler_sm_adrc.__file__}
-if sys.argv[2] == "editable":
-    out["share"] = str(resources.share_dir())
-print(json.dumps(out))
+print(json.dumps({"eps": eps, "file": crawler_sm_adrc.__file__, "share": str(resources.share_dir())}))
 """
 
 
-def test_installed_entry_points_and_checkout_config(installed, tmp_path):
-    # AMENT_PREFIX_PATH as a ROS-sourced shell (or the Makefile) has it: the ament index is asked
-    # first, and core/resources.py must still prefer an editable install's checkout.
+# With AMENT_PREFIX_PATH (a ROS-sourced shell, the Makefile) the ament index is asked first; an
+# editable install must still use its checkout, and must work without the variable too. A wheel in
+# a scratch --prefix (not sys.prefix) is found only through the ament index.
+@pytest.mark.parametrize(
+    "installed, ament_prefix",
+    [(False, True), (True, True), (True, False)],
+    ids=["wheel", "editable", "editable-no-ament-prefix"],
+    indirect=["installed"],
+)
+def test_installed_entry_points_and_share_dir(installed, ament_prefix, tmp_path):
     env = clean_env(AMENT_PREFIX_PATH=str(installed["prefix"]))
-    kind = "editable" if installed["editable"] else "wheel"
-    out = subprocess.run(
-        [sys.executable, "-S", "-c", _PROBE, str(installed["site"]), kind], cwd=tmp_path, env=env,
-        capture_output=True, text=True, timeout=60, check=True,
-    ).stdout
-    found = json.loads(out.strip().splitlines()[-1])
+    if not ament_prefix:
+        del env["AMENT_PREFIX_PATH"]
+    done = subprocess.run(
+        [sys.executable, "-c", _PROBE, str(installed["site"])], cwd=tmp_path, env=env,
+        capture_output=True, text=True, timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    found = json.loads(done.stdout.strip().splitlines()[-1])
     assert found["eps"] == CONSOLE_SCRIPTS
     if installed["editable"]:
         assert Path(found["file"]).is_relative_to(installed["src"])
         assert Path(found["share"]) == installed["src"]
     else:
-        assert found["file"].startswith(str(installed["site"]))
+        assert Path(found["file"]).is_relative_to(installed["site"])
+        assert Path(found["share"]) == installed["prefix"] / "share" / PACKAGE
