@@ -1,0 +1,424 @@
+"""sim_node: the core's crawler (plant + seeded terrain + sensor model) as a ROS 2 node.
+
+track_cmd [left, right] (V, or m/s in speed mode) -> odom (the sensor model's noisy pose and
+twist, at its rate), ground_truth (true pose), joint_states (track speeds, motor currents),
+wheel_odom (dead reckoning from the track speeds), /diagnostics, and /clock when
+``publish_clock``.
+
+Stepping runs in a thread of its own, one plant step of ``dt`` (one control period) at a time,
+in the order of the core's closed loop (core/simulate.py): measure at t, publish, /clock = t,
+take the command the controller computed from that measurement, step the plant to t + dt.
+With ``lockstep`` the sim waits, after publishing /clock = t, until a new track_cmd arrives (at
+most ``lockstep_timeout`` of wall time, re-publishing /clock meanwhile since /clock is best
+effort): the controller's timer then fires exactly once per sim step, however fast the machine.
+Sim time does not advance until a track_cmd publisher (a controller) exists. Without a command
+for ``cmd_timeout`` of sim time the tracks get zero input. docs/sil.md explains the timing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import threading
+import time
+
+from builtin_interfaces.msg import Time as TimeMsg
+from nav_msgs.msg import Odometry
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from crawler_sm_adrc.core.params import positive, spec
+from crawler_sm_adrc.core.plant import CrawlerPlant, load_plant_params
+from crawler_sm_adrc.core.sensors import SensorModel, load_sensor_params
+from crawler_sm_adrc.core.terrain import Terrain, load_terrain_params
+from crawler_sm_adrc.nodes import common as C
+
+TRACK_LABELS = ("left", "right")
+JOINTS = ("left_track", "right_track")
+_HOLD_PERIOD = 0.1        # s wall: state and /clock re-published while sim time is held
+_REPUBLISH_PERIOD = 0.02  # s wall: /clock re-published while waiting for a lock-step command
+
+#: Parameters that may change while running (the rest are read-only: they define the world).
+LIVE = ("real_time_factor", "lockstep", "lockstep_timeout", "cmd_timeout")
+
+
+@dataclasses.dataclass(frozen=True)
+class SimNodeParams:
+    """sim_node's parameters (the robot's, the ground's and the sensors' are presets)."""
+
+    plant: str = spec("default", doc="plant preset: a name under config/plant/ or a YAML file")
+    terrain: str = spec("grass", doc="terrain preset: a name under config/terrain/ or a YAML file")
+    terrain_seed: int = spec(0, lo=0, doc="seed of the ground (same seed, same bumps)")
+    sensors: str = spec("default", doc="sensor preset: a name under config/sensors/ or a YAML file")
+    sensor_seed: int = spec(0, lo=0, doc="seed of the sensor noise")
+    initial_x: float = spec(0.0, unit="m", doc="start pose x in odom_frame")
+    initial_y: float = spec(0.2, unit="m", doc="start pose y (the paper starts 20 cm left of a path "
+                            "that begins at the origin heading +x)")
+    initial_theta: float = spec(0.0, unit="rad", doc="start heading")
+    initial_speed: float = spec(0.0, unit="m/s", lo=0.0, doc="start speed (the paper: at rest)")
+    dt: float = positive(0.01, unit="s", hi=1.0, doc="plant step: one control period (the plant's "
+                         "delay_steps count these); match the controller's 1/rate_hz")
+    output_mode: str = spec("voltage", choices=("voltage", "speed"),
+                            doc="what track_cmd carries: V ('voltage') or track m/s ('speed'); "
+                                "must match controller_node's output_mode")
+    publish_clock: bool = spec(True, doc="publish /clock (sim time); false: step on the node's clock "
+                               "at real time, no lock-step")
+    real_time_factor: float = spec(0.0, lo=0.0, doc="sim seconds per wall second; 0 = as fast as the "
+                                   "lock-step allows")
+    lockstep: bool = spec(True, doc="after each /clock, wait for the controller's track_cmd before "
+                          "stepping (needs publish_clock)")
+    lockstep_timeout: float = positive(0.5, unit="s", doc="wall-clock wait for that track_cmd; then "
+                                       "step without it (counted, WARN)")
+    cmd_timeout: float = positive(0.1, unit="s", doc="sim time without track_cmd -> zero input")
+    start_time: float = spec(0.1, unit="s", lo=0.0, hi=1e6, doc="sim time of the first step: above "
+                             "the slowest node timer's period and below the nodes' odom_timeout, so "
+                             "every timer fires on the first tick, with fresh odometry (docs/sil.md)")
+    odom_frame: str = spec("odom", doc="frame of odom, wheel_odom and ground_truth poses")
+    base_frame: str = spec("base_link", doc="child frame of the odometry messages")
+
+    def __post_init__(self):
+        for name in ("plant", "terrain", "sensors", "odom_frame", "base_frame"):
+            if not getattr(self, name):
+                raise ValueError(f"'{name}' must not be empty")
+
+
+def _stamp(ns: int) -> TimeMsg:
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class SimNode(C.CrawlerNode):
+    NAME = "sim_node"
+
+    def __init__(self, *, autostart: bool = True, **kwargs):
+        super().__init__(self.NAME, **kwargs)
+        ro = tuple(f.name for f in dataclasses.fields(SimNodeParams) if f.name not in LIVE)
+        self.p: SimNodeParams = self.declare_group(SimNodeParams, key="node", read_only=ro)
+        p = self.p
+        self.plant_params = load_plant_params(p.plant)
+        self.terrain = Terrain(load_terrain_params(p.terrain), seed=p.terrain_seed)
+        self.sensor_params = load_sensor_params(p.sensors)
+        self.plant = CrawlerPlant(self.plant_params, self.terrain, p.dt, input_mode=p.output_mode)
+        self.plant.reset(p.initial_x, p.initial_y, p.initial_theta, v=p.initial_speed)
+        self.sensors = SensorModel(self.sensor_params, seed=p.sensor_seed)
+        self._dt_ns = int(round(p.dt * 1e9))
+        self._t0_ns = int(round(p.start_time * 1e9)) if p.publish_clock else 0
+        self.steps = 0                        # plant steps taken; sim time = start_time + steps * dt
+        self._wheel = [p.initial_x, p.initial_y, p.initial_theta]   # dead-reckoned pose
+        self._travel = [0.0, 0.0]             # track travel (m) for joint positions
+        self._last_meas = self._last_key = None   # the sensor model's last reading
+        self._enc = None                          # (time, v_left, v_right) of the encoders
+
+        # Command shared between the executor (callback) and the stepping thread.
+        self._cv = threading.Condition()
+        self._cmd = (0.0, 0.0)
+        self._cmd_seq = 0
+        self._cmd_t_ns: int | None = None     # sim time of the last accepted track_cmd
+        self.lockstep_timeouts = 0
+        self.zero_input_steps = 0
+        self._state = "starting"
+
+        if p.publish_clock and self.get_parameter("use_sim_time").value:
+            # The clock's source never follows itself: its stamps are its own step count. Not
+            # subscribing to its own /clock saves a callback per step (docs/sil.md).
+            self.set_parameters([Parameter("use_sim_time", value=False)])
+            self.get_logger().info("publish_clock: this node is the /clock source, use_sim_time off")
+        # No default QoS-event handlers: each would join every wait of the executor, for
+        # messages (incompatible QoS/type) that the graph check at start already covers.
+        quiet_pub = PublisherEventCallbacks(use_default_callbacks=False)
+        qos = C.STATE_PUB_QOS
+
+        def pub(msg_type, topic, q=qos):
+            return self.create_publisher(msg_type, topic, q, event_callbacks=quiet_pub)
+
+        self.odom_pub = pub(Odometry, "odom")
+        self.truth_pub = pub(Odometry, "ground_truth")
+        self.wheel_pub = pub(Odometry, "wheel_odom")
+        self.joint_pub = pub(JointState, "joint_states")
+        self.clock_pub = pub(Clock, "/clock", 10) if p.publish_clock else None
+        self.create_subscription(Float64MultiArray, "track_cmd", self._on_track_cmd, C.COMMAND_QOS,
+                                 event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        self.diagnostics.values_fn = self._diagnostic_values
+        self.warn_unknown_overrides()
+        if p.lockstep and not p.publish_clock:
+            self.get_logger().warning("lockstep needs publish_clock: stepping at real time instead")
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="sim_node-stepping", daemon=True)
+        self._started = False
+        self.get_logger().info(
+            f"plant '{p.plant}', terrain '{p.terrain}' seed {p.terrain_seed}, sensors '{p.sensors}' "
+            f"seed {p.sensor_seed}, dt {p.dt:g} s, {p.output_mode} input, start "
+            f"({p.initial_x:g}, {p.initial_y:g}, {p.initial_theta:g})"
+            + (f", /clock, lockstep {p.lockstep}, rtf {p.real_time_factor:g}" if p.publish_clock
+               else ", real time on the node clock"))
+        if autostart:
+            self.start()
+
+    # -- public control (bringup starts at once; tools/sil.py starts when its recorder is ready)
+    @property
+    def t(self) -> float:
+        """Sim time (s) of the state last published (start_time + steps * dt)."""
+        return self._t_ns() * 1e-9
+
+    @property
+    def elapsed(self) -> float:
+        """Seconds of simulated run (steps * dt): the core simulator's t."""
+        return self.steps * self._dt_ns * 1e-9
+
+    def _t_ns(self) -> int:
+        return self._t0_ns + self.steps * self._dt_ns
+
+    def start(self) -> None:
+        if not self._started:
+            self._started = True
+            self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop stepping (the state stays as it is); idempotent."""
+        self._stop.set()
+        with self._cv:
+            self._cv.notify_all()
+        if self._started and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+
+    # -- input
+    def _on_track_cmd(self, msg: Float64MultiArray) -> None:
+        try:
+            u_l, u_r = C.unpack_labelled(msg, TRACK_LABELS)
+        except ValueError as exc:
+            self.rejects.reject("track_cmd", str(exc))
+            return
+        if not C.finite(u_l, u_r):
+            self.rejects.reject("track_cmd", f"non-finite command left={u_l}, right={u_r}")
+            return
+        with self._cv:
+            self._cmd = (float(u_l), float(u_r))
+            self._cmd_seq += 1
+            self._cmd_t_ns = self._t_ns()
+            self._cv.notify_all()
+
+    # -- the stepping thread
+    def _run(self) -> None:
+        try:
+            if self.p.publish_clock:
+                self._run_sim_time()
+            else:
+                self._run_real_time()
+        except Exception as exc:  # a context shut down under us ends the thread quietly
+            if self.context.ok() and not self._stop.is_set():
+                self.get_logger().error(f"stepping stopped: {exc!r}")
+                self._state = "failed"
+                raise
+
+    def _run_sim_time(self) -> None:
+        self._publish_state()
+        if self.p.lockstep and not self._hold_for_controller():
+            return
+        wall0, sim0 = time.monotonic(), self.steps
+        while not self._stop.is_set():
+            p = self._apply_parameters()
+            with self._cv:
+                seq = self._cmd_seq
+            self._publish_clock()
+            if p.lockstep and not self._await_command(seq, p.lockstep_timeout):
+                if self.count_publishers("track_cmd") == 0 and not self._hold_for_controller():
+                    break
+            self._step_plant()
+            self._publish_state()
+            if p.real_time_factor > 0.0:
+                sim_elapsed = (self.steps - sim0) * self._dt_ns * 1e-9
+                delay = wall0 + sim_elapsed / p.real_time_factor - time.monotonic()
+                if delay > 0.0:
+                    self._stop.wait(delay)
+                elif delay < -0.5:    # too slow to keep up: do not sprint to catch up later
+                    wall0, sim0 = time.monotonic(), self.steps
+
+    def _connected(self) -> bool:
+        return self.count_publishers("track_cmd") > 0 and self.count_subscribers("odom") > 0
+
+    def _hold_for_controller(self) -> bool:
+        """Hold sim time until a controller is connected (a track_cmd publisher and an odom
+        subscriber exist); False when stopped meanwhile.
+
+        No /clock meanwhile: the nodes' clocks stay where they are (0 at start), so their timers
+        first fire on the first tick, all together; odom is re-published for late subscribers.
+        """
+        if self._connected():
+            return True
+        self.get_logger().info("waiting for a controller (track_cmd publisher, odom subscriber): "
+                               f"sim time held at {self.t:.3f} s")
+        self._state = "waiting for controller"
+        self.diagnostics.update(C.Diagnostics.WARN, self._state)
+        while not self._stop.is_set():
+            self._publish_state(odom=True)
+            if self._stop.wait(_HOLD_PERIOD):
+                return False
+            if self._connected():
+                self.get_logger().info(f"controller connected: stepping from t = {self.t:.3f} s")
+                return True
+        return False
+
+    def _await_command(self, seq: int, timeout: float) -> bool:
+        """Until a track_cmd newer than ``seq`` arrives (True) or ``timeout`` s of wall time
+        pass (False)."""
+        deadline = time.monotonic() + timeout
+        with self._cv:
+            while self._cmd_seq == seq and not self._stop.is_set():
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    self.lockstep_timeouts += 1
+                    self.get_logger().warning(
+                        f"no track_cmd within {timeout:g} s wall at t = {self.t:.3f} s: stepping on "
+                        f"({self.lockstep_timeouts} so far)", throttle_duration_sec=1.0)
+                    return False
+                if not self._cv.wait(min(left, _REPUBLISH_PERIOD)):
+                    self._publish_clock()   # /clock is best effort: a lost tick would stall us
+        return True
+
+    def _run_real_time(self) -> None:
+        self._publish_state()
+        period = self._dt_ns * 1e-9
+        next_wall = time.monotonic() + period
+        while not self._stop.is_set():
+            self._apply_parameters()
+            if self._stop.wait(max(0.0, next_wall - time.monotonic())):
+                break
+            next_wall = max(next_wall + period, time.monotonic() - period)
+            self._step_plant()
+            self._publish_state()
+
+    def _step_plant(self) -> None:
+        t_ns = self._t_ns()
+        with self._cv:
+            u_l, u_r = self._cmd
+            fresh = self._cmd_t_ns is not None and \
+                (t_ns - self._cmd_t_ns) * 1e-9 <= self.p.cmd_timeout + 1e-12
+        if not fresh:
+            u_l = u_r = 0.0
+            self.zero_input_steps += 1
+            state = "no track_cmd: zero input" if self._cmd_t_ns is not None else "no track_cmd yet"
+            if state != self._state:
+                self.get_logger().warning(f"{state} at t = {self.t:.3f} s")
+            self._state = state
+            self.diagnostics.update(C.Diagnostics.WARN, state)
+        else:
+            if self._state != "running":
+                self.get_logger().info(f"track_cmd flowing at t = {self.t:.3f} s")
+            self._state = "running"
+            self.diagnostics.update(C.Diagnostics.OK, "running")
+        self.plant.step(u_l, u_r)
+        self.steps += 1
+
+    # -- outputs
+    def _now_ns(self) -> int:
+        if self.p.publish_clock:
+            return self._t_ns()
+        return self.get_clock().now().nanoseconds
+
+    def _publish_clock(self) -> None:
+        if self.clock_pub is not None:
+            self.clock_pub.publish(Clock(clock=_stamp(self._t_ns())))
+
+    def _publish_state(self, odom: bool = False) -> None:
+        """Measure (the core's sensor model, once per step, as core/simulate.py does) and
+        publish at time t; ``odom=True`` only re-publishes the last odom (while held)."""
+        stamp = _stamp(self._now_ns())
+        if not odom:
+            m = self.sensors.measure(self.elapsed, self.plant)   # the core's t: since the start
+            key = (m.pose_time, m.twist_time)
+            if self._last_meas is None or key != self._last_key:   # a new fix or encoder sample
+                self._encoders(m)
+                self._last_meas, self._last_key, odom = m, key, True
+            self._publish_truth(stamp)
+            self._publish_joints(stamp)
+            self._publish_wheel_odom(stamp)
+        if odom and self._last_meas is not None:
+            m = self._last_meas
+            self.odom_pub.publish(self._odometry(_stamp(self._t0_ns + int(round(
+                max(m.pose_time, m.twist_time) * 1e9))) if self.p.publish_clock else stamp,
+                m.x, m.y, m.theta, m.v, m.omega))
+
+    def _encoders(self, m) -> None:
+        """Track speeds as the encoders read them (eq. 3 from the measured v, omega), and the
+        dead reckoning and track travel integrated from them (trapezoid between samples)."""
+        d = 0.5 * self.plant_params.b
+        vl, vr = m.v - m.omega * d, m.v + m.omega * d
+        if self._enc is not None:
+            t_prev, vl0, vr0 = self._enc
+            h = m.twist_time - t_prev
+            if h > 0.0:
+                ml, mr = 0.5 * (vl0 + vl), 0.5 * (vr0 + vr)
+                v, w = 0.5 * (ml + mr), (mr - ml) / (2.0 * d)
+                x, y, th = self._wheel
+                mid = th + 0.5 * w * h
+                self._wheel = [x + v * h * math.cos(mid), y + v * h * math.sin(mid), th + w * h]
+                self._travel[0] += ml * h
+                self._travel[1] += mr * h
+        self._enc = (m.twist_time, vl, vr)
+
+    def _odometry(self, stamp, x, y, theta, v, omega) -> Odometry:
+        msg = Odometry()
+        msg.header.stamp = stamp
+        msg.header.frame_id, msg.child_frame_id = self.p.odom_frame, self.p.base_frame
+        msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
+        qx, qy, qz, qw = C.quaternion_from_yaw(float(theta))
+        o = msg.pose.pose.orientation
+        o.x, o.y, o.z, o.w = qx, qy, qz, qw
+        msg.twist.twist.linear.x, msg.twist.twist.angular.z = float(v), float(omega)
+        return msg
+
+    def _publish_truth(self, stamp) -> None:
+        pl = self.plant
+        msg = self._odometry(stamp, pl.x, pl.y, pl.theta, pl.v, pl.omega)
+        msg.pose.pose.position.z = float(self.terrain.height(pl.x, pl.y))
+        self.truth_pub.publish(msg)
+
+    def _publish_joints(self, stamp) -> None:
+        pl = self.plant
+        _, vl, vr = self._enc
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.name = list(JOINTS)
+        msg.position = [float(self._travel[0]), float(self._travel[1])]   # track travel (m)
+        msg.velocity = [float(vl), float(vr)]               # encoders: track surface (m/s)
+        msg.effort = [float(pl.i_left), float(pl.i_right)]  # motor current (A)
+        self.joint_pub.publish(msg)
+
+    def _publish_wheel_odom(self, stamp) -> None:
+        x, y, th = self._wheel
+        _, vl, vr = self._enc
+        self.wheel_pub.publish(self._odometry(stamp, x, y, th, 0.5 * (vl + vr),
+                                              (vr - vl) / self.plant_params.b))
+
+    # -- parameters, diagnostics, shutdown
+    def _apply_parameters(self) -> SimNodeParams:
+        changes = self.parameter_gate.take_pending()
+        if changes is not None and "node" in changes.groups:
+            self.p = changes.groups["node"]
+            self.get_logger().info(f"parameters applied: {changes.describe()}")
+        return self.p
+
+    def _diagnostic_values(self):
+        pl = self.plant
+        with self._cv:
+            cmd, cmd_t = self._cmd, self._cmd_t_ns
+        return {"t_sim": self.t, "steps": self.steps, "x": pl.x, "y": pl.y, "theta": pl.theta,
+                "v": pl.v, "omega": pl.omega, "u_left": cmd[0], "u_right": cmd[1],
+                "cmd_age": math.inf if cmd_t is None else self.t - cmd_t * 1e-9,
+                "lockstep_timeouts": self.lockstep_timeouts, "zero_input_steps": self.zero_input_steps,
+                "ignored_track_cmd": self.rejects.counts.get("track_cmd", 0)}
+
+    def on_shutdown(self) -> None:
+        self.stop()
+        self.diagnostics.update(C.Diagnostics.STALE, "stopped")
+
+
+def main(args=None) -> int:
+    return C.run_node(SimNode, sys.argv if args is None else args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

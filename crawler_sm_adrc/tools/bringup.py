@@ -1,0 +1,176 @@
+"""crawler_bringup: start a chosen set of the package's nodes in one process, for machines
+without ``ros2 launch``.
+
+    crawler_bringup --nodes sim,guidance,controller                      # SIL on sim time
+    crawler_bringup --nodes guidance,controller,can_bridge --params-file my.yaml
+    crawler_bringup --nodes controller --ros-args -p controller_node:rate_hz:=50.0
+
+Every node reads the same ``--params-file`` (its own section and ``/**``), exactly as with
+``ros2 run ... --ros-args --params-file``; anything after ``--ros-args`` goes to ROS unchanged.
+The nodes spin in one MultiThreadedExecutor (``--executor single`` for a SingleThreadedExecutor:
+less overhead under Python's GIL, see docs/sil.md). SIGINT/SIGTERM stop the executor, then
+each node's ``on_shutdown`` runs in reverse start order (controller and CAN bridge: a final zero
+command), then the nodes are destroyed. Exit code 0 after a signal, 1 if a node cannot start,
+2 for a bad command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+from pathlib import Path
+from typing import Sequence
+
+#: --nodes key -> executable / node name, in start order (shutdown runs in reverse).
+NODES = {"sim": "sim_node", "guidance": "guidance_node", "controller": "controller_node",
+         "can_bridge": "can_bridge_node"}
+
+
+def node_class(key: str) -> type:
+    """The node class of a ``--nodes`` key: the class in ``nodes/<exe>.py`` whose NAME is <exe>."""
+    if key not in NODES:
+        raise ValueError(f"unknown node '{key}': choose from {', '.join(NODES)}")
+    exe = NODES[key]
+    module = importlib.import_module(f"crawler_sm_adrc.nodes.{exe}")
+    for value in vars(module).values():
+        if isinstance(value, type) and getattr(value, "NAME", None) == exe \
+                and value.__module__ == module.__name__:
+            return value
+    raise ValueError(f"crawler_sm_adrc.nodes.{exe} defines no node class with NAME = '{exe}'")
+
+
+def parse_nodes(text: str) -> list[str]:
+    """'sim,guidance,controller' -> keys in start order; unknown or repeated keys are errors."""
+    keys = [k.strip() for k in text.split(",") if k.strip()]
+    if not keys:
+        raise ValueError("--nodes is empty: name at least one of " + ", ".join(NODES))
+    unknown = [k for k in keys if k not in NODES]
+    if unknown:
+        raise ValueError(f"unknown node(s) {unknown}: choose from {', '.join(NODES)}")
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"a node is named twice in --nodes {text!r}")
+    return [k for k in NODES if k in keys]
+
+
+def resolve_params_file(value: str | None) -> Path | None:
+    """A ``--params-file`` as given (relative to the current directory) if it exists, else
+    relative to the package share (``config/params.yaml`` works from anywhere); None: the
+    package's default ``config/params.yaml`` if installed."""
+    from crawler_sm_adrc.core import resources
+
+    if value is None:
+        default = resources.config_path("params.yaml")
+        return default if default.is_file() else None
+    p = Path(value).expanduser()
+    if p.is_file():
+        return p.resolve()
+    shared = resources.resolve(value)
+    if shared.is_file():
+        return shared
+    raise ValueError(f"--params-file '{value}' not found (nor under {resources.share_dir()})")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="crawler_bringup", description=__doc__.split("\n\n")[0].replace("\n", " "),
+        epilog="Arguments after --ros-args are passed to ROS (e.g. -p node:name:=value, -r a:=b).")
+    ap.add_argument("--nodes", default="sim,guidance,controller",
+                    help=f"comma-separated subset of {','.join(NODES)} (default: sim,guidance,controller)")
+    ap.add_argument("--params-file", default=None,
+                    help="ROS parameter YAML for every node (default: the package's config/params.yaml)")
+    ap.add_argument("--use-sim-time", choices=("auto", "true", "false"), default="auto",
+                    help="auto: true when 'sim' is among the nodes (sim_node publishes /clock), "
+                         "else as the parameter file says")
+    ap.add_argument("--executor", choices=("multi", "single"), default="multi",
+                    help="MultiThreadedExecutor (default) or SingleThreadedExecutor")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="threads of the MultiThreadedExecutor (default: one per CPU)")
+    return ap
+
+
+def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """(our arguments, ROS arguments from the first --ros-args on, that flag included)."""
+    argv = list(argv)
+    if "--ros-args" in argv:
+        k = argv.index("--ros-args")
+        return argv[:k], argv[k:]
+    return argv, []
+
+
+def ros_arguments(params_file: Path | None, sim_time: bool | None, ros_args: Sequence[str]) -> list[str]:
+    """The rcl command line: the parameter file, then use_sim_time, then the user's arguments
+    (later wins at equal specificity, so the user's ``-p use_sim_time:=...`` has the last word)."""
+    out = ["--ros-args"]
+    if params_file is not None:
+        out += ["--params-file", str(params_file)]
+    if sim_time is not None:
+        out += ["-p", f"use_sim_time:={'true' if sim_time else 'false'}"]
+    return out + list(ros_args)
+
+
+def create_nodes(keys: Sequence[str], **node_kwargs) -> list:
+    """Build the nodes of ``keys`` in start order; on failure destroy those built and re-raise."""
+    nodes = []
+    try:
+        for key in keys:
+            nodes.append(node_class(key)(**node_kwargs))
+    except BaseException:
+        for n in reversed(nodes):
+            n.destroy_node()
+        raise
+    return nodes
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    ours, ros_args = split_ros_args(argv)
+    ap = build_parser()
+    opts = ap.parse_args(ours)
+    try:
+        keys = parse_nodes(opts.nodes)
+        params_file = resolve_params_file(opts.params_file)
+        if opts.threads is not None and opts.threads < 1:
+            raise ValueError(f"--threads must be at least 1, got {opts.threads}")
+    except ValueError as exc:
+        ap.error(str(exc))  # exits with 2
+    sim_time = {"true": True, "false": False}.get(opts.use_sim_time,
+                                                  True if "sim" in keys else None)
+
+    import rclpy
+    from rclpy.exceptions import InvalidParameterValueException
+    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from crawler_sm_adrc.core.params import ParameterError
+    from crawler_sm_adrc.nodes.common import spin_until_signal
+
+    rclpy.init(args=["crawler_bringup", *ros_arguments(params_file, sim_time, ros_args)],
+               signal_handler_options=SignalHandlerOptions.NO)
+    log = rclpy.logging.get_logger("crawler_bringup")
+    try:
+        try:
+            nodes = create_nodes(keys)
+        except (ParameterError, ValueError, OSError, ImportError,
+                InvalidParameterValueException) as exc:
+            log.fatal(f"cannot start: {exc}")
+            return 1
+        if opts.executor == "multi":
+            executor = MultiThreadedExecutor(num_threads=opts.threads)
+        else:
+            executor = SingleThreadedExecutor()
+        log.info(f"running {', '.join(NODES[k] for k in keys)} in one {type(executor).__name__}"
+                 f" (params: {params_file or 'none'}, use_sim_time: "
+                 f"{'from the file' if sim_time is None else sim_time})")
+        spin_until_signal(nodes, executor)   # returns after SIGINT/SIGTERM, nodes shut down
+        log.info("all nodes shut down")
+        return 0
+    finally:
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

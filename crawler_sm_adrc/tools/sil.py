@@ -1,0 +1,472 @@
+"""Software in the loop: sim_node + guidance_node + controller_node over DDS, in one process.
+
+:func:`run_sil` starts the three nodes from one parameter YAML (their sections and ``/**``) plus
+a recorder node, on sim time published by sim_node in lock-step with the controller, runs one
+path to its end faster than real time, and returns what the nodes PUBLISHED (odom,
+ground_truth, cmd_vel, track_cmd, guidance/tracking_error, controller/disturbance,
+joint_states) as arrays, with the paper's metrics computed from ground_truth by the core's
+:func:`metrics.errors_along_path` and :func:`metrics.tracking_metrics`.
+
+The run ends as core/simulate.py ends one (its :class:`SimConfig`): at the path's end once the
+robot has stopped (or ``settle_time`` after the end), when the true lateral error exceeds
+``diverge_distance``, or at ``t_max`` of sim time; a wall-clock ``timeout`` bounds it too.
+:func:`run_core` runs the same configuration through core/simulate.py alone, for comparison.
+
+Each run gets its own rclpy context and a unique namespace (``/clock`` and ``/diagnostics``
+remapped into it), so runs in one process, or other ROS programs in the same domain, never
+see each other's topics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import os
+import time
+from pathlib import Path as FilePath
+from typing import Any, Mapping
+
+import numpy as np
+
+from crawler_sm_adrc.core import metrics
+from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
+from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
+from crawler_sm_adrc.core.resources import config_path, resolve
+
+#: Trial paths by name: the files guidance_node loads (the same waypoints as paths.u_path/v_path).
+PATH_FILES = {"u": "config/paths/u_path.csv", "v": "config/paths/v_path.yaml"}
+_RUN_IDS = itertools.count()
+
+#: What the recorder keeps, per topic: the column names (after 't').
+COLUMNS = {
+    "odom": ("x", "y", "theta", "v", "omega"),
+    "ground_truth": ("x", "y", "theta", "v", "omega"),
+    "cmd_vel": ("v_d", "omega_d"),
+    "track_cmd": ("left", "right"),
+    "tracking_error": ("lateral", "longitudinal", "heading", "progress"),
+    "disturbance": ("linear", "angular"),
+    "joint_states": ("v_left", "v_right", "i_left", "i_right"),
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# Configuration: one YAML for the nodes and for the core comparison
+
+@dataclasses.dataclass(frozen=True)
+class SilConfig:
+    """What a run needs from the parameter file, after the caller's overrides."""
+
+    params_file: FilePath
+    path_file: FilePath
+    path: Path
+    guidance: GuidanceParams
+    gains_file: FilePath | None
+    sim: dict[str, Any]            # sim_node parameters (flat ROS names)
+    controller: dict[str, Any]     # controller_node parameters
+    rate_hz: float                 # controller rate: sim_node's dt is its period
+
+
+def _section(doc, node: str, where: str) -> dict[str, Any]:
+    try:
+        return P.ros_parameters(doc, node, where=where)
+    except P.ParameterError:
+        if isinstance(doc, Mapping) and "/**" not in doc and node not in doc:
+            return {}
+        raise
+
+
+def _pick(cls, flat: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    names = {f.name for f in dataclasses.fields(cls)}
+    p = prefix + "." if prefix else ""
+    return {k[len(p):]: v for k, v in flat.items() if k.startswith(p) and k[len(p):] in names}
+
+
+def resolve_path_file(path: str | os.PathLike) -> FilePath:
+    """'u' / 'v' -> the package's waypoint file; a file -> as given (relative: cwd, then share)."""
+    name = str(path)
+    if name.lower() in PATH_FILES:
+        return resolve(PATH_FILES[name.lower()])
+    p = FilePath(name).expanduser()
+    if p.is_file():
+        return p.resolve()
+    shared = resolve(name)
+    if shared.is_file():
+        return shared
+    raise ValueError(f"path {name!r} is neither 'u', 'v' nor an existing waypoint file")
+
+
+def load_config(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
+                gains_file: str | os.PathLike | None = None, seed: int | None = None,
+                terrain: str | None = None) -> SilConfig:
+    """Read the parameter file and apply the run's choices (path, gains, seed, terrain)."""
+    pf = FilePath(params_file).expanduser().resolve() if params_file else config_path("params.yaml")
+    where = str(pf)
+    doc = P.load_yaml(pf)
+    g_flat = _section(doc, "guidance_node", where)
+    c_flat = _section(doc, "controller_node", where)
+    s_flat = _section(doc, "sim_node", where)
+    guidance = P.validate(GuidanceParams, _pick(GuidanceParams, g_flat), where=f"{where}: guidance_node")
+    path_params = P.validate(PathParams, _pick(PathParams, g_flat, "path"), where=f"{where}: guidance_node")
+    path_file = resolve_path_file(path)
+    track = Path(load_waypoints(path_file), spacing=path_params.spacing, smooth=path_params.smooth)
+    rate = float(c_flat.get("rate_hz", 100.0))
+    if not (math.isfinite(rate) and rate > 0):
+        raise P.ParameterError(f"{where}: controller_node rate_hz must be > 0, got {rate!r}")
+    controller = {k: v for k, v in c_flat.items() if not k.startswith(("/", "use_sim_time"))}
+    if gains_file is not None:
+        gf = FilePath(gains_file).expanduser()
+        gf = gf.resolve() if gf.is_file() else resolve(gains_file)
+        if not gf.is_file():
+            raise ValueError(f"gains file '{gains_file}' not found")
+        controller["gains_file"] = str(gf)
+    g = controller.get("gains_file") or None
+    sim = dict(s_flat)
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        sim["terrain_seed"] = sim["sensor_seed"] = seed
+    if terrain is not None:
+        sim["terrain"] = str(terrain)
+    return SilConfig(params_file=pf, path_file=path_file, path=track, guidance=guidance,
+                     gains_file=resolve(g) if g else None, sim=sim, controller=controller,
+                     rate_hz=rate)
+
+
+def start_pose(track: Path, sim_config=None) -> tuple[float, float, float]:
+    """The paper's start as core/simulate.py places it: ``initial_offset`` left of the start."""
+    from crawler_sm_adrc.core import simulate
+
+    cfg = sim_config if sim_config is not None else simulate.SimConfig()
+    return simulate.start_pose(simulate.Scenario(path=track, sim=cfg))
+
+
+# ---------------------------------------------------------------------------------------------
+# The run
+
+@dataclasses.dataclass
+class SilResult:
+    """What the nodes published during one run, as arrays, and the metrics of the true pose.
+
+    ``topics[name]`` maps 't' (s since the first sim step: the header stamp, or for the
+    unstamped Float64MultiArray topics the recorder's sim clock at receipt, minus sim_node's
+    ``start_time``) and the :data:`COLUMNS` of
+    that topic to arrays. ``t`` and ``lateral/longitudinal/heading/progress`` are the ground
+    truth's samples and their errors; ``metrics`` is :func:`metrics.tracking_metrics` of them.
+    """
+
+    path_name: str
+    path: Path
+    topics: dict[str, dict[str, np.ndarray]]
+    t: np.ndarray
+    lateral: np.ndarray
+    longitudinal: np.ndarray
+    heading: np.ndarray
+    progress: np.ndarray
+    metrics: dict
+    done: bool
+    diverged: bool
+    timed_out: bool
+    sim_time: float
+    wall_time: float
+    steps: int
+    lockstep_timeouts: int
+    zero_input_steps: int
+
+    def __getitem__(self, key: str):
+        if key in self.topics:
+            return self.topics[key]
+        return getattr(self, key)
+
+    def on_truth_time(self, topic: str, column: str) -> np.ndarray:
+        """``topics[topic][column]`` held (zero-order) onto the ground truth's times ``t``
+        (before a topic's first sample: its first value)."""
+        series = self.topics[topic]
+        if len(series["t"]) == 0:
+            return np.full(len(self.t), np.nan)
+        k = np.searchsorted(series["t"], self.t + 1e-9, side="right") - 1
+        return np.asarray(series[column])[np.clip(k, 0, None)]
+
+
+class _Recorder:
+    """A node that subscribes to what the three nodes publish and decides when the run ends."""
+
+    def __init__(self, context, cfg: SilConfig, sim_config, guidance: GuidanceParams):
+        from geometry_msgs.msg import TwistStamped
+        from nav_msgs.msg import Odometry
+        from rclpy.node import Node
+        from rclpy.parameter import Parameter
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        from crawler_sm_adrc.nodes import common as C
+
+        self.C = C
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
+        # Lean: no parameter services, no rosout, no QoS-event handlers (each entity joins
+        # every wait of the executor, and this node is pure overhead on the loop).
+        self.node = Node("sil_recorder", context=context, start_parameter_services=False,
+                         enable_rosout=False,
+                         parameter_overrides=[Parameter("use_sim_time", value=True)])
+        quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
+        self.rows: dict[str, list] = {k: [] for k in COLUMNS}
+        self.cfg, self.sim_config = cfg, sim_config
+        self.truth = Guidance(cfg.path, guidance)
+        self._t_prev = self._t_first = None
+        self.done_at = None
+        self.finished = self.diverged = False
+        qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+        def sub(msg_type, topic, callback, q):
+            self.node.create_subscription(msg_type, topic, callback, q, event_callbacks=quiet)
+
+        sub(Odometry, "odom", lambda m: self._odom("odom", m), qos)
+        sub(Odometry, "ground_truth", self._truth, qos)
+        sub(TwistStamped, "cmd_vel", self._cmd_vel, qos)
+        sub(Float64MultiArray, "track_cmd", lambda m: self._array("track_cmd", m), qos)
+        sub(Float64MultiArray, "guidance/tracking_error", lambda m: self._array("tracking_error", m), qos)
+        sub(Float64MultiArray, "controller/disturbance", lambda m: self._array("disturbance", m), qos)
+        sub(JointState, "joint_states", self._joints, qos)
+        self.topic_of = {"odom": "odom", "ground_truth": "ground_truth", "cmd_vel": "cmd_vel",
+                         "track_cmd": "track_cmd", "tracking_error": "guidance/tracking_error",
+                         "disturbance": "controller/disturbance", "joint_states": "joint_states"}
+
+    @staticmethod
+    def _t(stamp) -> float:
+        return stamp.sec + stamp.nanosec * 1e-9
+
+    def _odom(self, key, msg) -> tuple:
+        row = (self._t(msg.header.stamp),) + tuple(self.C.odom_state(msg))
+        self.rows[key].append(row)
+        return row
+
+    def _truth(self, msg) -> None:
+        t, x, y, theta, v, _ = self._odom("ground_truth", msg)
+        if self.finished:
+            return
+        if self._t_first is None:
+            self._t_first = t
+        dt = 0.0 if self._t_prev is None else t - self._t_prev
+        self._t_prev = t
+        e = self.truth.step(x, y, theta, v, max(dt, 0.0))
+        c = self.sim_config
+        # The end of a run, as core/simulate.py decides it.
+        if not math.isfinite(e.lateral) or abs(e.lateral) > c.diverge_distance:
+            self.diverged = self.finished = True
+        elif e.done and self.done_at is None:
+            self.done_at = t
+        if self.done_at is not None and (abs(v) < c.stop_speed or t - self.done_at >= c.settle_time):
+            self.finished = True
+        if t - self._t_first >= c.t_max:
+            self.finished = True
+
+    def _cmd_vel(self, msg) -> None:
+        self.rows["cmd_vel"].append((self._t(msg.header.stamp), msg.twist.linear.x, msg.twist.angular.z))
+
+    def _array(self, key, msg) -> None:
+        now = self.node.get_clock().now().nanoseconds * 1e-9
+        self.rows[key].append((now, *msg.data))
+
+    def _joints(self, msg) -> None:
+        self.rows["joint_states"].append((self._t(msg.header.stamp), *msg.velocity, *msg.effort))
+
+    def matched(self) -> bool:
+        return all(self.node.count_publishers(t) > 0
+                   for t in self.topic_of.values())
+
+    def arrays(self, origin: float = 0.0) -> dict[str, dict[str, np.ndarray]]:
+        """Columns per topic, times in s since ``origin`` (the sim's first step)."""
+        out = {}
+        for key, cols in COLUMNS.items():
+            width = 1 + len(cols)
+            rows = [r for r in self.rows[key] if len(r) == width]
+            a = np.asarray(rows, dtype=float).reshape(-1, width)
+            order = np.argsort(a[:, 0], kind="stable")
+            a = a[order]
+            out[key] = {"t": a[:, 0] - origin, **{c: a[:, i + 1] for i, c in enumerate(cols)}}
+        return out
+
+
+EXECUTORS = ("events", "single", "multi")
+
+
+def make_executor(kind: str, context):
+    """'events': rclpy's EventsExecutor (C++ event queue: no wait set rebuilt per wake-up, the
+    fastest here, see docs/sil.md); 'single' / 'multi': the classic executors."""
+    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    if kind == "multi":
+        return MultiThreadedExecutor(context=context)
+    raise ValueError(f"executor must be one of {EXECUTORS}, got {kind!r}")
+
+
+def _overrides(values: Mapping[str, Any]):
+    from rclpy.parameter import Parameter
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
+            gains_file: str | os.PathLike | None = None, seed: int | None = None,
+            timeout: float = 120.0, *, terrain: str | None = None, sim_config=None,
+            node_overrides: Mapping[str, Mapping[str, Any]] | None = None,
+            executor: str = "events") -> SilResult:
+    """One trial through the real nodes over DDS: path 'u', 'v' or a waypoint file.
+
+    ``params_file``: the nodes' YAML (default: the package's config/params.yaml);
+    ``gains_file``: the controller's gains (default: the file's ``gains_file``); ``seed``: the
+    terrain and sensor seeds (default: the file's); ``terrain``: a terrain preset;
+    ``sim_config``: a core ``simulate.SimConfig`` (start offset, end and divergence rules);
+    ``node_overrides``: {node name: {parameter: value}} applied last; ``timeout``: wall seconds.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from crawler_sm_adrc.core import simulate
+    from crawler_sm_adrc.nodes.common import shutdown_node
+    from crawler_sm_adrc.nodes.controller_node import ControllerNode
+    from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
+    from crawler_sm_adrc.nodes.sim_node import SimNode
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if not (isinstance(timeout, (int, float)) and timeout > 0):
+        raise ValueError(f"timeout must be a positive number of seconds, got {timeout!r}")
+    cfg = load_config(path, params_file, gains_file, seed, terrain)
+    sc = sim_config if sim_config is not None else simulate.SimConfig()
+    x0, y0, th0 = start_pose(cfg.path, sc)
+    sim_params = {"publish_clock": True, "lockstep": True, "real_time_factor": 0.0,
+                  "dt": 1.0 / cfg.rate_hz, "initial_x": x0, "initial_y": y0, "initial_theta": th0,
+                  "initial_speed": float(sc.initial_speed),
+                  "output_mode": str(cfg.controller.get("output_mode", "voltage"))}
+    for k in ("terrain_seed", "sensor_seed", "terrain"):
+        if k in cfg.sim:
+            sim_params[k] = cfg.sim[k]
+    per_node = {
+        "sim_node": {"use_sim_time": True, **sim_params},
+        "guidance_node": {"use_sim_time": True, "path_file": str(cfg.path_file)},
+        "controller_node": {"use_sim_time": True,
+                            **({"gains_file": str(cfg.gains_file)} if cfg.gains_file else {})},
+    }
+    for node, values in (node_overrides or {}).items():
+        if node not in per_node:
+            raise ValueError(f"node_overrides: unknown node '{node}' (use {sorted(per_node)})")
+        per_node[node].update(values)
+
+    ns = f"/sil_{os.getpid()}_{next(_RUN_IDS)}"
+    context = Context()
+    rclpy.init(context=context, args=["crawler_sil", "--ros-args", "--params-file", str(cfg.params_file),
+                                      "-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock",
+                                      "-r", f"/diagnostics:={ns}/diagnostics"])
+    executor_kind, executor = executor, None
+    nodes, recorder = [], None
+    wall0 = time.monotonic()
+    try:
+        sim = SimNode(context=context, autostart=False,
+                      parameter_overrides=_overrides(per_node["sim_node"]))
+        nodes.append(sim)
+        nodes.append(GuidanceNode(context=context, parameter_overrides=_overrides(per_node["guidance_node"])))
+        nodes.append(ControllerNode(context=context,
+                                    parameter_overrides=_overrides(per_node["controller_node"])))
+        recorder = _Recorder(context, cfg, sc, cfg.guidance)
+        executor = make_executor(executor_kind, context)
+        for n in nodes:                       # sim, guidance, controller: guidance's timer first
+            executor.add_node(n)
+        executor.add_node(recorder.node)
+        deadline = wall0 + timeout
+
+        def connected() -> bool:
+            # Every subscriber of the run has found its publisher, both ways.
+            return (recorder.matched() and sim.count_subscribers("odom") >= 3
+                    and sim.count_subscribers(f"{ns}/clock") >= 3
+                    and nodes[1].count_subscribers("cmd_vel") >= 2
+                    and sim.count_publishers("track_cmd") >= 1)
+
+        while not connected():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"SIL nodes did not discover each other within {timeout:g} s")
+            executor.spin_once(timeout_sec=0.01)
+        sim.start()
+        timed_out = False
+        while not recorder.finished:
+            if time.monotonic() > deadline:
+                timed_out = True
+                break
+            executor.spin_once(timeout_sec=0.05)
+        sim.stop()
+        for _ in range(20):                   # let the last published samples arrive
+            executor.spin_once(timeout_sec=0.005)
+        wall = time.monotonic() - wall0
+        topics = recorder.arrays(origin=sim.p.start_time)
+        steps, timeouts, zero_steps = sim.steps, sim.lockstep_timeouts, sim.zero_input_steps
+        done, diverged = bool(recorder.done_at is not None and recorder.finished
+                              and not recorder.diverged), recorder.diverged
+    finally:
+        if executor is not None:
+            for n in reversed(nodes):
+                executor.remove_node(n)
+        for n in reversed(nodes):
+            shutdown_node(n)                  # controller first: its final zero command
+        if recorder is not None:
+            if executor is not None:
+                executor.remove_node(recorder.node)
+            recorder.node.destroy_node()
+        if executor is not None:
+            executor.shutdown()
+        context.try_shutdown()
+
+    gt = topics["ground_truth"]
+    if len(gt["t"]) < 2:
+        raise RuntimeError("SIL run recorded fewer than 2 ground_truth samples")
+    lat, lon, hdg, prog = metrics.errors_along_path(cfg.path, gt["t"], gt["x"], gt["y"], gt["theta"],
+                                                    params=cfg.guidance)
+    m = metrics.tracking_metrics(gt["t"], lat, lon, hdg)
+    return SilResult(path_name=str(path), path=cfg.path, topics=topics, t=gt["t"], lateral=lat,
+                     longitudinal=lon, heading=hdg, progress=prog, metrics=m, done=done,
+                     diverged=diverged, timed_out=timed_out, sim_time=float(gt["t"][-1]),
+                     wall_time=wall, steps=steps, lockstep_timeouts=timeouts,
+                     zero_input_steps=zero_steps)
+
+
+def run_core(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
+             gains_file: str | os.PathLike | None = None, seed: int | None = None, *,
+             terrain: str | None = None, sim_config=None):
+    """The same trial through core/simulate.py alone (no ROS): the SIL run's reference.
+
+    Same YAML, path file, presets, seeds, gains, guidance parameters and control period.
+    """
+    from crawler_sm_adrc.core import simulate
+    from crawler_sm_adrc.core.smadrc import ControllerConfig
+    from crawler_sm_adrc.nodes.gains import load_gains_file
+    from crawler_sm_adrc.nodes.sim_node import SimNodeParams
+
+    cfg = load_config(path, params_file, gains_file, seed, terrain)
+    s = P.validate(SimNodeParams, _pick(SimNodeParams, cfg.sim), where=f"{cfg.params_file}: sim_node")
+    controller = P.validate(ControllerConfig, {**_pick(ControllerConfig, cfg.controller),
+                                               "dt": 1.0 / cfg.rate_hz},
+                            where=f"{cfg.params_file}: controller_node")
+    linear, angular = load_gains_file(cfg.gains_file) if cfg.gains_file else (None, None)
+    scenario = simulate.make_scenario(cfg.path, plant=s.plant, terrain=s.terrain, sensors=s.sensors,
+                                      guidance=cfg.guidance, controller=controller,
+                                      sim=sim_config)
+    return simulate.run(scenario, linear, angular, terrain_seed=s.terrain_seed,
+                        sensor_seed=s.sensor_seed)
+
+
+def run_demo_trial(path_name: str, *, gains_file=None, seed: int | None = None,
+                   terrain: str | None = None, params_file=None, timeout: float = 120.0) -> dict:
+    """One SIL trial in the form crawler_demo plots: series on the ground truth's time base."""
+    r = run_sil(path_name, params_file=params_file, gains_file=gains_file, seed=seed,
+                timeout=timeout, terrain=terrain)
+    gt = r.topics["ground_truth"]
+    hold = r.on_truth_time
+    return dict(t=r.t, x=gt["x"], y=gt["y"], lateral=r.lateral, longitudinal=r.longitudinal,
+                heading=r.heading, v_left=hold("joint_states", "v_left"),
+                v_right=hold("joint_states", "v_right"), u_left=hold("track_cmd", "left"),
+                u_right=hold("track_cmd", "right"), z3_v=hold("disturbance", "linear"),
+                z3_w=hold("disturbance", "angular"), metrics=r.metrics, done=r.done, path=r.path,
+                wall_time=r.wall_time, lockstep_timeouts=r.lockstep_timeouts)
