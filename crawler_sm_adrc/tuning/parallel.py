@@ -4,6 +4,12 @@ The swarm's P positions are split into chunks of rows; each chunk goes to the ob
 worker process; the fitness chunks are joined in order. Any object with ``map(fn, iterable)``
 (a ``concurrent.futures`` executor, a cluster client's executor) can replace the local pool.
 The objective must treat rows independently: then the result equals one serial call.
+
+An objective that is a mean of several terms (the gain fitness over several terrain seeds) can be
+given as the list of its terms: the tasks are then (term, chunk) pairs, so the work spreads over
+the workers by term first (a batched simulation costs nearly the same for 50 or 100 particles:
+splitting the seeds uses the cores better than splitting the swarm) and the terms' results are
+averaged in the listed order.
 """
 
 from __future__ import annotations
@@ -14,11 +20,16 @@ import os
 import pickle
 import signal
 from concurrent.futures import ProcessPoolExecutor
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from ..core.params import ParameterError
+
+
+def _call(task):
+    fn, rows = task
+    return fn(rows)
 
 
 def _ignore_sigint() -> None:
@@ -36,10 +47,17 @@ class ChunkedPoolEvaluator:
     started on the first call. Use as a context manager, or call :meth:`close`.
     """
 
-    def __init__(self, objective: Callable[[np.ndarray], np.ndarray], workers: int | None = None,
-                 chunk_size: int | None = None, executor: Any = None):
-        if not callable(objective):
-            raise ValueError("ChunkedPoolEvaluator: objective must be callable")
+    def __init__(self, objective: Callable[[np.ndarray], np.ndarray] | Sequence[Callable],
+                 workers: int | None = None, chunk_size: int | None = None, executor: Any = None):
+        if isinstance(objective, (list, tuple)):
+            if not objective or not all(callable(f) for f in objective):
+                raise ValueError("ChunkedPoolEvaluator: a list of objective terms must be non-empty "
+                                 "and every term callable")
+            self.terms = tuple(objective)
+        elif callable(objective):
+            self.terms = (objective,)
+        else:
+            raise ValueError("ChunkedPoolEvaluator: objective must be callable (or a list of terms)")
         for name, value in (("workers", workers), ("chunk_size", chunk_size)):
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
                 raise ParameterError(f"ChunkedPoolEvaluator: '{name}' must be None or a positive "
@@ -52,7 +70,7 @@ class ChunkedPoolEvaluator:
             except Exception as exc:
                 raise ValueError("ChunkedPoolEvaluator: the objective must be picklable to run in "
                                  f"worker processes (a module-level function or class): {exc}") from exc
-        self.objective = objective
+        self.objective = objective if callable(objective) else self.terms
         self.workers = workers or os.cpu_count() or 1
         self.chunk_size = chunk_size
         self._executor = executor
@@ -68,7 +86,8 @@ class ChunkedPoolEvaluator:
     def chunks(self, positions: np.ndarray) -> list[np.ndarray]:
         """The row chunks the swarm is split into, in order."""
         p = positions.shape[0]
-        size = self.chunk_size or math.ceil(p / self.workers)
+        # default: enough chunks that terms x chunks keeps every worker busy
+        size = self.chunk_size or math.ceil(p / max(1, math.ceil(self.workers / len(self.terms))))
         return [positions[i:i + size] for i in range(0, p, size)]
 
     def __call__(self, positions: np.ndarray) -> np.ndarray:
@@ -76,15 +95,24 @@ class ChunkedPoolEvaluator:
         if positions.ndim != 2:
             raise ValueError(f"positions must be (P, D), got shape {positions.shape}")
         parts = self.chunks(positions)
-        results = list(self._pool().map(self.objective, parts))
-        out = []
-        for part, fit in zip(parts, results):
-            fit = np.asarray(fit, dtype=float)
-            if fit.shape != (part.shape[0],):
-                raise ValueError(f"the objective returned shape {fit.shape} for a chunk of shape "
-                                 f"{part.shape}; expected ({part.shape[0]},)")
-            out.append(fit)
-        return np.concatenate(out)
+        if len(self.terms) == 1:
+            results = list(self._pool().map(self.terms[0], parts))
+        else:
+            results = list(self._pool().map(_call, [(f, part) for f in self.terms for part in parts]))
+        joined = []
+        for j in range(len(self.terms)):
+            out = []
+            for part, fit in zip(parts, results[j * len(parts):(j + 1) * len(parts)]):
+                fit = np.asarray(fit, dtype=float)
+                if fit.shape != (part.shape[0],):
+                    raise ValueError(f"the objective returned shape {fit.shape} for a chunk of shape "
+                                     f"{part.shape}; expected ({part.shape[0]},)")
+                out.append(fit)
+            joined.append(np.concatenate(out))
+        total = joined[0]
+        for fit in joined[1:]:   # in the listed order (GainFitness sums its seeds the same way)
+            total = total + fit
+        return total if len(joined) == 1 else total / len(joined)
 
     def close(self) -> None:
         """Shut the local pool down (an executor passed in is left to its owner)."""

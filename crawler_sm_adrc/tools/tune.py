@@ -1,0 +1,270 @@
+"""crawler_tune: tune the SM-ADRC gains with SPSO or classic PSO on the batched simulator.
+
+Every particle is a closed-loop simulated trial (guidance + SM-ADRC + plant + seeded terrain +
+sensors) from the paper's start; its fitness is ITAE-based (``tuning.fitness``). The best gains
+are written as a ROS parameter file for controller_node (``--params-file`` or ``gains_file``),
+with a header recording how they were found, and a CSV of the best fitness per iteration beside
+it. Ctrl-C stops after the current iteration and still writes both (exit code 130).
+
+    crawler_tune u --algorithm spso --particles 100 --iterations 200 --seed 1 --output u_spsma.yaml
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import datetime
+import os
+import shlex
+import sys
+import time
+from pathlib import Path as FilePath
+from typing import Any, Sequence
+
+import numpy as np
+
+from crawler_sm_adrc.core.params import ParameterError
+from crawler_sm_adrc.core.resources import config_path
+
+PROG = "crawler_tune"
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
+    return value
+
+
+def _horizon(text: str):
+    if text == "auto":
+        return "auto"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds or 'auto', got {text!r}") from None
+
+
+def add_problem_arguments(ap: argparse.ArgumentParser) -> None:
+    """Options shared with crawler_compare: what is simulated and how a particle is scored."""
+    ap.add_argument("--terrain-seeds", type=_seed, nargs="+", default=[1], metavar="SEED",
+                    help="terrain (and sensor-noise) seeds of the fitness; its mean over them (default: 1)")
+    ap.add_argument("--bounds", default=None, help="bounds YAML (default: config/tuning/bounds.yaml, "
+                    "the paper's ranges)")
+    ap.add_argument("--horizon", type=_horizon, default="auto",
+                    help="seconds simulated per particle, or 'auto': until 2 s after the reference "
+                         "point leaves the path's last turn (default)")
+    ap.add_argument("--plant", default="default", help="plant preset under config/plant (default: default)")
+    ap.add_argument("--terrain", default="grass", help="terrain preset under config/terrain (default: grass)")
+    ap.add_argument("--sensors", default="default", help="sensor preset under config/sensors (default: default)")
+    ap.add_argument("--workers", type=_positive_int, default=None,
+                    help="worker processes (default: all cores; 1 evaluates in this process)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("path", help="'u', 'v' (the paper's trial paths) or a waypoint file (CSV/YAML)")
+    ap.add_argument("--algorithm", choices=("spso", "pso"), default="spso",
+                    help="spso: the paper's improved PSO; pso: classic PSO, Clerc's constants (default: spso)")
+    ap.add_argument("--particles", type=_positive_int, default=100, help="swarm size (default: 100)")
+    ap.add_argument("--iterations", type=_positive_int, default=200, help="iterations (default: 200)")
+    ap.add_argument("--seed", type=_seed, default=1, help="the swarm's random seed (default: 1)")
+    ap.add_argument("--start", default=None,
+                    help="gains file of the first particle and of every untuned field (default: the "
+                         "path's pre-optimisation gains, config/gains/<u|v>_sma.yaml; u_sma for a file)")
+    ap.add_argument("--output", default=None,
+                    help="gains YAML to write (default: out/tune/<path>_<algorithm>.yaml); the CSV of "
+                         "best fitness per iteration goes beside it")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_problem_arguments(ap)
+    return ap
+
+
+@dataclasses.dataclass
+class Problem:
+    """What a tuning run needs, all checked before any simulation."""
+
+    path_arg: str
+    path_label: str
+    fitness: Any            # tuning.fitness.GainFitness
+    space: Any              # tuning.fitness.GainSpace
+    start_file: FilePath
+    start: tuple            # (linear, angular) ChannelGains of the start file
+    init: np.ndarray        # the start gains as a particle, clipped into the box
+    bounds_file: FilePath
+    workers: int
+    presets: dict           # plant / terrain / sensors preset names
+
+
+def path_label(path_arg: str) -> str:
+    return path_arg.lower() if path_arg.lower() in ("u", "v") else FilePath(path_arg).stem
+
+
+def check_path(path_arg: str) -> None:
+    if path_arg.lower() in ("u", "v"):
+        return
+    p = FilePath(path_arg)
+    if not p.is_file():
+        raise ParameterError(f"unknown path '{path_arg}': expected 'u', 'v' or an existing waypoint "
+                             "file (.csv, .yaml)")
+
+
+def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), horizon="auto",
+                 plant="default", terrain="grass", sensors="default", workers=None) -> Problem:
+    """Build and check everything (raises ParameterError / ValueError before any work)."""
+    from crawler_sm_adrc.core import simulate
+    from crawler_sm_adrc.nodes.gains import load_gains_file
+    from crawler_sm_adrc.tuning.fitness import GainFitness, default_bounds_file, load_bounds
+
+    check_path(path_arg)
+    label = path_label(path_arg)
+    if start is None:
+        start = config_path("gains", f"{label if label in ('u', 'v') else 'u'}_sma.yaml")
+    start = FilePath(start)
+    start_gains = load_gains_file(start)
+    bounds_file = FilePath(bounds) if bounds is not None else default_bounds_file()
+    space = load_bounds(bounds_file, base=start_gains)
+    scenario = simulate.make_scenario(path_arg, plant=plant, terrain=terrain, sensors=sensors)
+    fitness = GainFitness(scenario, space, seeds=terrain_seeds, horizon=horizon)
+    init = np.clip(space.vector(*start_gains), space.bounds.lower, space.bounds.upper)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ParameterError(f"workers must be a positive integer, got {workers!r}")
+    return Problem(path_arg, label, fitness, space, start, start_gains, init, bounds_file,
+                   workers or os.cpu_count() or 1, dict(plant=plant, terrain=terrain, sensors=sensors))
+
+
+def evaluator(problem: Problem):
+    """The swarm evaluation: in this process for one worker, else chunks over a process pool."""
+    from crawler_sm_adrc.tuning import ChunkedPoolEvaluator
+
+    if problem.workers == 1:
+        return problem.fitness, None
+    pool = ChunkedPoolEvaluator(problem.fitness.terms(), workers=problem.workers)
+    return pool, pool
+
+
+def header(problem: Problem, *, algorithm: str, seed: int, particles: int, result, command: str,
+           extra: Sequence[str] = ()) -> str:
+    f = problem.fitness
+    lines = [
+        f"SM-ADRC gains tuned in simulation by {PROG} (crawler_sm_adrc): NOT the paper's values.",
+        f"algorithm: {algorithm}; seed: {seed}; particles: {particles}; iterations: "
+        f"{result.iterations} (stopped: {result.reason}); evaluations: {result.evaluations}",
+        f"best fitness: {result.best_fitness!r}",
+        f"fitness: {f.describe()}",
+        f"path: {problem.path_arg}; presets: " + ", ".join(f"{k} '{v}'" for k, v in problem.presets.items()),
+        f"tuned: {', '.join(problem.space.names)}",
+        f"bounds: {problem.bounds_file}; start and untuned fields: {problem.start_file}",
+        *extra,
+        f"date: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}",
+        f"command: {command}",
+        "Format: ROS parameters (--params-file, ros2 param load, controller_node/reload_gains).",
+    ]
+    return "\n".join(lines)
+
+
+class ProgressLog:
+    """Callback: a CSV row per iteration (flushed: nothing is lost) and the tqdm bar."""
+
+    FIELDS = ("iteration", "best_fitness", "swarm_median", "penalised", "elapsed_s")
+
+    def __init__(self, csv_file: FilePath, total: int, desc: str, quiet: bool = False):
+        self.file = open(csv_file, "w", newline="")
+        self.writer = csv.writer(self.file, lineterminator="\n")
+        self.writer.writerow(self.FIELDS)
+        self.file.flush()
+        self.t0 = time.monotonic()
+        self.bar = None
+        if not quiet:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="it", dynamic_ncols=True)
+
+    def __call__(self, state) -> bool:
+        self.writer.writerow([state.iteration, repr(state.best_fitness), repr(float(np.median(state.fitness))),
+                              state.penalised, f"{time.monotonic() - self.t0:.3f}"])
+        self.file.flush()
+        if self.bar is not None:
+            self.bar.set_postfix(best=f"{state.best_fitness:.4g}", refresh=False)
+            self.bar.update(1)
+        return False
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+        self.file.close()
+
+
+def write_gains(problem: Problem, file: FilePath, position, head: str) -> FilePath:
+    from crawler_sm_adrc.nodes.gains import write_gains_file
+
+    linear, angular = problem.space.gains(position)
+    return write_gains_file(file, linear, angular, header=head)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    from crawler_sm_adrc.tuning import StopOnInterrupt, optimise
+
+    try:
+        problem = make_problem(args.path, bounds=args.bounds, start=args.start,
+                               terrain_seeds=args.terrain_seeds, horizon=args.horizon, plant=args.plant,
+                               terrain=args.terrain, sensors=args.sensors, workers=args.workers)
+        output = FilePath(args.output) if args.output else FilePath("out", "tune",
+                                                                      f"{problem.path_label}_{args.algorithm}.yaml")
+        if output.suffix.lower() not in (".yaml", ".yml"):
+            raise ParameterError(f"--output must be a .yaml file, got '{output}'")
+        output.parent.mkdir(parents=True, exist_ok=True)
+        if not args.quiet:
+            print(f"{PROG}: {problem.fitness.describe()}; {problem.space.dim} gains; {args.particles} "
+                  f"particles x {args.iterations} iterations; {problem.workers} worker(s)", file=sys.stderr)
+        log = ProgressLog(output.with_suffix(".csv"), args.iterations,
+                          f"{args.algorithm} {problem.path_label}", quiet=args.quiet)
+    except (ParameterError, ValueError, OSError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    command = shlex.join([PROG, *argv])
+    evaluate, pool = evaluator(problem)
+    t0 = time.monotonic()
+    try:
+        with StopOnInterrupt(inner=log) as stop:
+            result = optimise(None, problem.space.bounds, evaluate=evaluate, callback=stop,
+                              algorithm=args.algorithm, particles=args.particles,
+                              iterations=args.iterations, seed=args.seed, init=problem.init,
+                              penalty=2.0 * problem.fitness.penalty)
+    finally:
+        log.close()
+        if pool is not None:
+            pool.close()
+    elapsed = time.monotonic() - t0
+    interrupted = stop.interrupted and result.reason == "callback"
+    head = header(problem, algorithm=args.algorithm, seed=args.seed, particles=args.particles,
+                  result=result, command=command,
+                  extra=[f"wall time: {elapsed:.1f} s on {problem.workers} worker(s)"
+                         + ("; INTERRUPTED (Ctrl-C): best so far" if interrupted else "")])
+    write_gains(problem, output, result.best_position, head)
+    print(f"{PROG}: best fitness {result.best_fitness:.6g} after {result.iterations} iterations "
+          f"({elapsed:.1f} s){' - interrupted' if interrupted else ''}; wrote {output} and "
+          f"{output.with_suffix('.csv')}", file=sys.stderr)
+    return 130 if interrupted else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
