@@ -188,7 +188,8 @@ class CrawlerPlant:
         self._imp_v, self._imp_w = h * c["F_f"] / m_e, h * c["M_mu"] / J_e
         self._q_first_order = (_phi1(_xp.SCALAR, -h * p.a1), _phi1(_xp.SCALAR, -h * p.a2))
         self._body = Body(p.m, d, p.g, c["F_f"], p.v_eps)
-        self._dcol = np.array([[-d], [d]])      # (2, 1): track ground speed = v + (∓d) omega
+        # (2, 1, ...): track ground speeds (2, *shape) = v + (∓d) omega, eq. 3.
+        self._dcol = np.array([-d, d]).reshape((2,) + (1,) * len(shape or ()))
         self._track = {"voltage": self._track_voltage, "speed": self._track_speed}[input_mode]
         self.reset(0.0, 0.0, 0.0)
 
@@ -231,7 +232,8 @@ class CrawlerPlant:
         i_l, i_r = self._steady_currents(self.v, self.omega)
         K_F = self._c["K_F"]
         self._Fi = self._pair(f(K_F * i_l, "current"), f(K_F * i_r, "current"))
-        self._F = self._Fi
+        self._F = self._pair(self._Fi[0] - self._visc * self._vt_end[0],
+                             self._Fi[1] - self._visc * self._vt_end[1])
         self._integ = self._pair(f(i_l / self._Ki, "current"), f(i_r / self._Ki, "current"))
         if self.input_mode == "speed":
             Ra, K_e = self.params.Ra, self._c["K_e"]

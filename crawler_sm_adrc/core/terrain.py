@@ -126,14 +126,18 @@ class Effects(NamedTuple):
                            # a (2, ...) array for arrays of robots, a tuple for one
 
 
+_CHANNELS = 4
+
+
 @lru_cache(maxsize=4)
 def _build(params: TerrainParams, seed: int):
     """Draw one ground. Returns (cell table, height grid, n, global gradient); cached per seed.
 
-    The cell table, shape (4, 3, cells), holds per grid cell the bilinear coefficients
-    (c0, c1, c2, c3) of three complex channels: height gradient hx + i hy (global slope included), softness gradient
-    sx + i sy, softness + 0i. Complex, so one multiplication by exp(-i theta) turns a gradient
-    into (along-heading, to-the-left) components.
+    The cell table, shape (4, 4, cells), holds per grid cell the bilinear coefficients
+    (c0, c1, c2, c3) of four complex channels: height gradient hx + i hy (global slope
+    included); softness gradient sx + i sy; resistance scale + i skid factor (both linear in the
+    softness, so interpolating them is interpolating it); softness. Complex, so one
+    multiplication by exp(-i theta) turns both gradients into (ahead, to-the-left) components.
     """
     # Independent streams: changing the bump statistics never moves the softness or the slope.
     bump_rng, soft_rng, slope_rng = (np.random.default_rng(s) for s in
@@ -184,13 +188,16 @@ def _build(params: TerrainParams, seed: int):
 
     direction = slope_rng.uniform(-math.pi, math.pi)
     gx, gy = math.tan(params.slope) * math.cos(direction), math.tan(params.slope) * math.sin(direction)
+    sigma = soft[:, :, 0]
     nodes = np.stack([(height[:, :, 1] + gx) + 1j * (height[:, :, 2] + gy),
                       soft[:, :, 1] + 1j * soft[:, :, 2],
-                      soft[:, :, 0] + 0j], axis=-1)
+                      (1.0 + params.resist_var * sigma)                           # resist scale
+                      + 1j * (1.0 + params.skid_mean + params.skid_var * sigma),  # skid factor
+                      sigma + 0j], axis=-1)
     f00, f10, f01, f11 = nodes[:-1, :-1], nodes[:-1, 1:], nodes[1:, :-1], nodes[1:, 1:]
-    table = np.stack([f00, f10 - f00, f01 - f00, f11 - f10 - f01 + f00])   # (4, n-1, n-1, 3)
-    # Coefficient-major, cells last: one take() gathers (4, 3, N) and rows stay contiguous.
-    table = np.ascontiguousarray(np.moveaxis(table, 3, 1).reshape(4, 3, (n - 1) * (n - 1)))
+    table = np.stack([f00, f10 - f00, f01 - f00, f11 - f10 - f01 + f00])   # (4, n-1, n-1, C)
+    # Coefficient-major, cells last: one take() gathers (4, C, N) and rows stay contiguous.
+    table = np.ascontiguousarray(np.moveaxis(table, 3, 1).reshape(4, _CHANNELS, (n - 1) * (n - 1)))
     z = height[:, :, 0].astype(np.float32)
     for a in (table, z):
         a.setflags(write=False)
@@ -245,7 +252,7 @@ class Terrain:
             return c[0] + tx * c[1] + ty * (c[2] + tx * c[3])
         item = self._table.item
         return tuple(item(0, ch, k) + tx * item(1, ch, k) + ty * (item(2, ch, k) + tx * item(3, ch, k))
-                     for ch in range(3))
+                     for ch in range(_CHANNELS))
 
     def height(self, x, y):
         """Ground height z (m) at (x, y): bumps, pits and the global slope."""
@@ -286,7 +293,7 @@ class Terrain:
         """Softness in (-1, 1) at (x, y): > 0 skids and resists more."""
         if self.is_flat:
             return 0.0 * (x + y)
-        return self._fields(x, y)[2].real
+        return self._fields(x, y)[3].real
 
     # ---- what the plant uses --------------------------------------------------------------------
     def effects(self, x, y, theta, v, omega, body: Body) -> Effects:
@@ -302,11 +309,11 @@ class Terrain:
         if isinstance(fields, np.ndarray):
             xp = np
             turned = fields[:2] * np.exp(-1j * theta)    # gradients into the body frame
-            g_body, s_body, soft = turned[0], turned[1], fields[2].real
+            g_body, s_body, scales = turned[0], turned[1], fields[2]
         else:
             xp = _xp.SCALAR
             turn = complex(math.cos(theta), -math.sin(theta))
-            g_body, s_body, soft = fields[0] * turn, fields[1] * turn, fields[2].real
+            g_body, s_body, scales = fields[0] * turn, fields[1] * turn, fields[2]
         grade, cross = g_body.real, g_body.imag         # dz/ds ahead, dz/dl to the left
         soft_left = s_body.imag                         # dσ/dl: softness change toward the left
         d, mg = body.d, body.m * body.g
@@ -321,9 +328,9 @@ class Terrain:
         # whichever way the robot drives.
         phi = sign_v * ((-p.slip_angle_slope) * cross
                         + (-p.slip_angle_lateral / body.g) * v * omega)
-        # Each track's softness: the centre's plus the gradient across the body (the left track
-        # sits at +d), kept within the softness range (-1, 1) like the field itself.
-        base = (1.0 + p.skid_mean) + p.skid_var * soft
+        # Each track's skid: the centre's plus the softness gradient across the body (the left
+        # track sits at +d), kept within the range the softness field itself gives.
+        base = scales.imag
         spread = (p.skid_var * d) * soft_left
         lo, hi = self._skid_range
         if xp is np:
@@ -331,4 +338,4 @@ class Terrain:
             factor = np.minimum(np.maximum(factor, lo, out=factor), hi, out=factor)
         else:
             factor = (min(max(base + spread, lo), hi), min(max(base - spread, lo), hi))
-        return Effects(F_c, M_c, 1.0 + p.resist_var * soft, phi, factor)
+        return Effects(F_c, M_c, scales.real, phi, factor)

@@ -267,6 +267,11 @@ def test_batch_accepts_scalar_commands_and_2d_shapes():
     plant = CrawlerPlant(P, dt=DT, shape=(2, 3))
     run(plant, 5.0, 5.0, 1.0)
     assert plant.v.shape == (2, 3) and np.allclose(plant.v, plant.v[0, 0])
+    ul, ur = np.arange(6.0).reshape(2, 3), np.arange(6.0)[::-1].reshape(2, 3) + 2.0
+    flat = run(CrawlerPlant(P, Terrain(TerrainParams(), 1), DT, shape=6), ul.ravel(), ur.ravel(), 1.0)
+    grid = run(CrawlerPlant(P, Terrain(TerrainParams(), 1), DT, shape=(2, 3)), ul, ur, 1.0)
+    for name in ("x", "theta", "v", "omega", "v_left", "i_right"):
+        np.testing.assert_allclose(np.ravel(getattr(grid, name)), getattr(flat, name), atol=1e-12)
     with pytest.raises(ValueError):
         plant.step(np.zeros(4), np.zeros(4))
 
