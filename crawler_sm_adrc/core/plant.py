@@ -22,8 +22,8 @@ Track ground speeds ``v ∓ ω d`` (eq. 3); the track surface runs faster by the
 ``ω̇ = a2 ω + b2 u_ω - (M_μ + M_c)/J``, with ``u_v = (u_r + u_l)/2``, ``u_ω = (u_r - u_l)/2``
 (eq. 10): to run the paper's printed coefficients.
 
-Integration, per sub-step ``h``: the driver lag exactly; (v, ω) by a linearly implicit Euler step
-on the motor's back-EMF damping (poles near -32 and -41 s⁻¹: stiff at 10 ms) and a backward-Euler
+Integration, per sub-step ``h``: the driver lag exactly; (v, ω) by an exponential-Euler step on
+the motor's back-EMF damping (poles near -32 and -41 s⁻¹: stiff at 10 ms) and a backward-Euler
 step on the Coulomb resistances (set-valued sign: the speed is shrunk toward zero by at most the
 resistance impulse, never pushed through it). So a robot below breakaway stays exactly still,
 a stop never chatters, and steady states are exact; the pose by the midpoint rule.
@@ -385,8 +385,8 @@ class CrawlerPlant:
     # ---- the two drivers (one track, or both stacked) ------------------------------------------
     def _track_voltage(self, xp, u, vg, factor, integ):
         """Voltage mode (eq. 7, 9): (force N, slope -dF/d(ground speed), K_F i, u, integ)."""
-        vt = vg if factor is None else vg * factor                # track surface speed
-        raw = self._Gu * u - self._De * vt                    # K_F (u - K_e v_t) / Ra
+        vt = vg if factor is None else vg * factor            # track surface speed
+        raw = self._Gu * u - self._De * vt                    # K_F (u - K_e v_t) / Ra, eq. 9
         Fi = xp.minimum(xp.maximum(raw, -self._Fmax), self._Fmax)   # driver current limit
         D = self._De * (xp.abs(raw) < self._Fmax)             # limited: no back-EMF slope
         F = Fi
