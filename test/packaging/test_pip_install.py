@@ -63,13 +63,15 @@ def test_wheel_installs_data_files_under_share(installed):
 
 _PROBE = r"""
 import importlib.metadata as md, json, site, sys
-# The scratch install's site dir (its .pth processed, as the venv's site does) goes in front of
-# this environment's, whose own copy of the package (the Makefile's editable one) would shadow it.
-before = list(sys.meta_path)
-site.addsitedir(sys.argv[1])
-sys.meta_path[:] = [f for f in sys.meta_path if f not in before] + before
-sys.path.remove(sys.argv[1])
+# Forget this environment's own editable install of the package (the Makefile's): its finder
+# module has the same name as the scratch install's and would map the package to that checkout.
+own = [m for m in sys.modules if m.startswith("__editable___crawler_sm_adrc")]
+sys.meta_path[:] = [f for f in sys.meta_path if getattr(f, "__module__", None) not in own]
+for m in own:
+    del sys.modules[m]
+# The scratch install's site dir searched first, then its .pth processed as the venv's site does.
 sys.path.insert(0, sys.argv[1])
+site.addsitedir(sys.argv[1])
 import crawler_sm_adrc
 from crawler_sm_adrc.core import resources
 eps = {e.name: e.value for e in md.distribution("crawler_sm_adrc").entry_points
