@@ -53,7 +53,7 @@ controller_node:
     # Controller configuration (core/smadrc.py ControllerConfig), all read-only:
     # observer_substeps: 4     # [-] 1..1000: minimum NLESO Euler sub-steps per period
     # eso_order: 2             # 2 (second-order ESO) or 3 (Han's third-order NLESO)
-    # u_max: 48.0              # [V] > 0: per-track limit in voltage mode (set the driver's limit)
+    # u_max: 24.0              # [V] (0, 48]: per-track limit in voltage mode (11 V = 1.2 m/s)
     # speed_max: 1.2           # [m/s] > 0: per-track limit in speed mode
     # Gains (core/smadrc.py ChannelGains), changeable live, as linear.<field> (the v channel)
     # and angular.<field> (the omega channel); their values come from gains_file:
@@ -68,8 +68,28 @@ controller_node:
     #   eps0                  > 0: smooth-sign width (eq. 32)
 
 # BEGIN sim_node (this block belongs to the sim_node author; only they edit it)
+# The simulated crawler for software in the loop (docs/sil.md): the core's plant, seeded
+# terrain and sensor model. With publish_clock it is the /clock source: run every other node
+# with use_sim_time true (sil.launch.py and crawler_bringup --nodes sim,... do).
 sim_node:
-  ros__parameters: {}
+  ros__parameters:
+    plant: default             # read-only: preset under config/plant/ (or a YAML file)
+    terrain: grass             # read-only: preset under config/terrain/ (flat, grass, rough)
+    terrain_seed: 0            # read-only: >= 0; same seed, same bumps for every controller
+    sensors: default           # read-only: preset under config/sensors/ (noise, pose/encoder rates)
+    sensor_seed: 0             # read-only: >= 0: seed of the sensor noise
+    # initial_x: 0.0           # [m] read-only: start pose; the paper starts 20 cm left of the
+    # initial_y: 0.2           # [m]   path (the U and V paths begin at the origin heading +x)
+    # initial_theta: 0.0       # [rad]
+    # initial_speed: 0.0       # [m/s] >= 0: the paper starts at rest
+    # dt: 0.01                 # [s] > 0, <= 1, read-only: plant step = controller period (1/rate_hz)
+    # output_mode: voltage     # read-only: what track_cmd carries; must match controller_node's
+    # publish_clock: true      # read-only: publish /clock; false: real time on the node clock
+    # real_time_factor: 0.0    # [-] >= 0: sim s per wall s; 0 = as fast as the lock-step allows
+    # lockstep: true           # wait for the controller's track_cmd after each /clock tick
+    # lockstep_timeout: 0.5    # [s] > 0, wall clock: then step on without it (counted, WARN)
+    # cmd_timeout: 0.1         # [s] > 0, sim time: no track_cmd this long -> zero input
+    # start_time: 0.1          # [s] >= 0, read-only: sim time of the first step (docs/sil.md)
 # END sim_node
 
 # BEGIN can_bridge_node (this block belongs to the can_bridge_node author; only they edit it)

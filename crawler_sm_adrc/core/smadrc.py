@@ -135,8 +135,10 @@ class ControllerConfig:
                                       "automatically so that beta1 * dt / substeps <= 1")
     eso_order: int = spec(2, choices=(2, 3), doc="3: Han's third-order NLESO (loop treated as second "
                                                  "order); 2: second-order ESO, first-order loop")
-    u_max: float = positive(48.0, unit="V", doc="per-track voltage limit in voltage mode (battery 48 V; "
-                                                "set the driver's lower limit on the real robot)")
+    u_max: float = positive(24.0, unit="V", hi=48.0,
+                            doc="per-track voltage limit in voltage mode: 11 V holds the top speed "
+                                "of 1.2 m/s, 24 V leaves 2x for acceleration and steering while a "
+                                "runaway is capped near 2.5 m/s (the 48 V battery allows 5 m/s)")
     output_mode: str = spec("voltage", choices=("voltage", "speed"),
                             doc="'voltage': track commands in V; 'speed': in m/s (b0 then in m/s^2 per m/s)")
     speed_max: float = positive(1.2, unit="m/s", doc="per-track limit in speed mode")

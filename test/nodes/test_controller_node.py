@@ -122,7 +122,7 @@ def test_gains_changed_mid_run_keep_the_command_continuous(harness, sim_clock):
     (("angular.b0", -1.0), "'b0' must be > 0.0"),
     (("linear.beta2", float("nan")), "'beta2' must be finite"),
     (("linear.k2", "high"), "must be DOUBLE"),
-    (("u_max", 24.0), "read-only"),
+    (("u_max", 30.0), "read-only"),
     (("odom_timeout", 0.001), "shorter than one control period"),
 ])
 def test_an_invalid_set_is_refused_whole_and_the_old_gains_stay(harness, sim_clock, bad, reason):
