@@ -59,10 +59,11 @@ def _horizon(text: str):
         raise argparse.ArgumentTypeError(f"expected seconds or 'auto', got {text!r}") from None
 
 
-def add_problem_arguments(ap: argparse.ArgumentParser) -> None:
+def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[int] = (1,)) -> None:
     """Options shared with crawler_compare: what is simulated and how a particle is scored."""
-    ap.add_argument("--terrain-seeds", type=_seed, nargs="+", default=[1], metavar="SEED",
-                    help="terrain (and sensor-noise) seeds of the fitness; its mean over them (default: 1)")
+    ap.add_argument("--terrain-seeds", type=_seed, nargs="+", default=list(default_seeds), metavar="SEED",
+                    help="terrain (and sensor-noise) seeds of the fitness, which is the mean over them "
+                         f"(default: {' '.join(map(str, default_seeds))})")
     ap.add_argument("--bounds", default=None, help="bounds YAML (default: config/tuning/bounds.yaml, "
                     "the paper's ranges)")
     ap.add_argument("--horizon", type=_horizon, default="auto",

@@ -1,0 +1,139 @@
+"""Cost of the gain tuning: the paper's size (100 particles x 200 iterations, 14 gains, U path).
+
+Prints, for the swarm fitness (one batched simulation per swarm and seed):
+  - wall time per iteration (100 particles), in this process and over a pool of workers,
+    measured over a few iterations and extrapolated to 200 (said so in the output);
+  - the same work evaluated particle by particle (simulate.run on floats, one robot at a time),
+    timed on a few particles and extrapolated, and the ratio;
+  - time per control step of the batched loop and where it goes (profile by module), for whoever
+    optimises core/simulate.py;
+  - with --full, a real 100 x 200 crawler_tune-equivalent run, timed end to end.
+
+    PYTHONPATH=. python benchmarks/bench_tuning.py [--iterations 3] [--workers 2] [--full]
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import os
+import pstats
+import time
+
+import numpy as np
+
+from crawler_sm_adrc.tools.tune import make_problem
+from crawler_sm_adrc.tuning import ChunkedPoolEvaluator, optimise
+
+
+def swarm(problem, particles, seed=0):
+    b = problem.space.bounds
+    rng = np.random.default_rng(seed)
+    x = b.lower + rng.random((particles, b.dim)) * b.span
+    x[0] = problem.init
+    return x
+
+
+def time_calls(fn, x, repeats):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn(x)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), times
+
+
+def profile_by_module(problem, x):
+    prof = cProfile.Profile()
+    prof.enable()
+    problem.fitness(x)
+    prof.disable()
+    st = pstats.Stats(prof)
+    total = max(st.total_tt, 1e-12)
+    groups: dict[str, float] = {}
+    for (file, _line, _name), (_cc, _nc, tt, _ct, _callers) in st.stats.items():
+        if "crawler_sm_adrc" in file:
+            key = file.split("crawler_sm_adrc/")[-1]
+        elif "numpy" in file:
+            key = "numpy (Python wrappers: clip, where, broadcast...)"
+        elif file == "~":
+            key = "builtins / numpy C calls"
+        else:
+            key = "other"
+        groups[key] = groups.get(key, 0.0) + tt
+    funcs = sorted(((tt, f"{file.split('crawler_sm_adrc/')[-1]}:{name}") for (file, _l, name), (_c, _n, tt, _ct, _cl)
+                    in st.stats.items()), reverse=True)[:8]
+    return total, sorted(groups.items(), key=lambda kv: -kv[1]), funcs
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--path", default="u")
+    ap.add_argument("--particles", type=int, default=100)
+    ap.add_argument("--iterations", type=int, default=3, help="iterations timed (then extrapolated)")
+    ap.add_argument("--target-iterations", type=int, default=200)
+    ap.add_argument("--single", type=int, default=4, help="particles timed one by one (extrapolated)")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--horizon", default="auto", help="'auto' (start correction + turn) or seconds")
+    ap.add_argument("--full", action="store_true", help="also run the real 100 x 200 optimisation")
+    args = ap.parse_args(argv)
+    horizon = args.horizon if args.horizon == "auto" else float(args.horizon)
+    problem = make_problem(args.path, horizon=horizon)
+    f = problem.fitness
+    P, N = args.particles, args.target_iterations
+    steps = round(f.horizon / f.scenario.controller.dt)
+    x = swarm(problem, P)
+    print(f"path {args.path}, {problem.space.dim} gains, {P} particles, horizon {f.horizon:.2f} s "
+          f"({steps} control steps), path length {f.scenario.path.length:.2f} m, "
+          f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+
+    rows = []
+    f(x[:2])  # warm caches (terrain grid, imports)
+    t1, _ = time_calls(f, x, args.iterations)
+    rows.append(("batched, 1 process", t1))
+    if args.workers > 1:
+        with ChunkedPoolEvaluator(f.terms(), workers=args.workers) as pool:
+            pool(x)  # start the workers
+            tw, _ = time_calls(pool, x, args.iterations)
+        rows.append((f"batched, {args.workers} workers", tw))
+    ts = []
+    for i in range(args.single):
+        t0 = time.perf_counter()
+        f.single(x[i])
+        ts.append(time.perf_counter() - t0)
+    t_single = float(np.mean(ts)) * P
+    rows.append(("particle by particle (floats), 1 process", t_single))
+
+    print(f"\nmeasured: median of {args.iterations} swarm evaluations; particle by particle: mean of "
+          f"{args.single} single runs x {P}; both extrapolated to {N} iterations\n")
+    print(f"| evaluation | s / iteration | {N} iterations (extrapolated) | vs particle by particle |")
+    print("|---|---|---|---|")
+    for name, t in rows:
+        print(f"| {name} | {t:.2f} | {t * N:.0f} s ({t * N / 60:.1f} min) | {t_single / t:.1f}x |")
+    print(f"\nbatched step: {t1 / steps * 1e3:.3f} ms per control step for {P} robots "
+          f"({t1 / steps / P * 1e6:.1f} us per robot-step); single robot: "
+          f"{np.mean(ts) / steps * 1e6:.1f} us per step")
+    for n in (25, 50, 200):
+        tn, _ = time_calls(f, swarm(problem, n, seed=1), 1)
+        print(f"  {n:4d} robots: {tn / steps * 1e3:.3f} ms per step")
+
+    total, groups, funcs = profile_by_module(problem, x)
+    print(f"\nprofile of one {P}-particle evaluation ({total:.2f} s under cProfile), own time by module:")
+    for key, tt in groups[:10]:
+        print(f"  {100 * tt / total:5.1f} %  {key}")
+    print("top functions (own time):")
+    for tt, name in funcs:
+        print(f"  {100 * tt / total:5.1f} %  {name}")
+
+    if args.full:
+        with ChunkedPoolEvaluator(f.terms(), workers=args.workers) as pool:
+            t0 = time.perf_counter()
+            res = optimise(None, problem.space.bounds, evaluate=pool, algorithm="spso", particles=P,
+                           iterations=N, seed=1, init=problem.init)
+            el = time.perf_counter() - t0
+        print(f"\nfull run: SPSO {P} x {N} on {args.workers} workers: {el:.0f} s ({el / 60:.1f} min), "
+              f"best fitness {res.best_fitness:.4g}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,297 @@
+"""crawler_compare: the paper's comparison (Tables 3-6, Figs. 6, 9-12) reproduced in simulation.
+
+For each path (U, V): tune the gains with classic PSO and with SPSO (same budget, same seeds,
+both starting from the pre-optimisation gains of Tables 3/5; several repeated runs each, run in
+lockstep so their swarms share one batched simulation per iteration); then evaluate SMA (the
+untuned gains), PSMA (PSO-tuned) and SPSMA (SPSO-tuned), and for reference the paper's own PSMA
+and SPSMA gains, on held-out terrain seeds never used in tuning, over the whole path. Prints the
+paper's table (mean ± standard deviation over the held-out seeds) and the improvements of
+eq. 47, writes the tuned gains to ``config/gains/<path>_{psma,spsma}_sim.yaml`` and the figures
+(fitness band over the repeated runs, trajectories, errors) to ``--out``.
+
+    crawler_compare                    # the real comparison (~10 min on 2 cores)
+    crawler_compare --quick --out /tmp/cmp   # a tiny budget, for tests (gains go under --out)
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import math
+import multiprocessing
+import os
+import shlex
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path as FilePath
+from typing import Sequence
+
+import numpy as np
+
+from crawler_sm_adrc.core import metrics
+from crawler_sm_adrc.core.params import ParameterError
+from crawler_sm_adrc.core.resources import config_path
+from crawler_sm_adrc.tools import tune as tune_tool
+
+PROG = "crawler_compare"
+ALGORITHMS = (("pso", "PSMA"), ("spso", "SPSMA"))
+#: The real run's budget (per tuning run; `repeats` runs per algorithm and path).
+FULL = dict(particles=50, iterations=100, repeats=3, held_out=10, horizon="auto")
+#: --quick: enough to exercise every step in seconds (NOT a comparison: too small a budget).
+QUICK = dict(particles=6, iterations=3, repeats=2, held_out=2, horizon=2.0)
+COLUMNS = metrics.TABLE_COLUMNS
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--paths", nargs="+", default=["u", "v"], help="paths to compare (default: u v)")
+    ap.add_argument("--quick", action="store_true", help="tiny budget for tests: "
+                    + ", ".join(f"{k} {v}" for k, v in QUICK.items()))
+    ap.add_argument("--particles", type=tune_tool._positive_int, default=None,
+                    help=f"swarm size per run (default {FULL['particles']})")
+    ap.add_argument("--iterations", type=tune_tool._positive_int, default=None,
+                    help=f"iterations per run (default {FULL['iterations']})")
+    ap.add_argument("--repeats", type=tune_tool._positive_int, default=None,
+                    help=f"tuning runs per algorithm, seeds seed..seed+repeats-1 (default {FULL['repeats']})")
+    ap.add_argument("--seed", type=tune_tool._seed, default=1, help="first swarm seed (default 1)")
+    ap.add_argument("--held-out", type=tune_tool._positive_int, default=None,
+                    help=f"held-out terrain seeds for the table (default {FULL['held_out']})")
+    ap.add_argument("--held-out-start", type=tune_tool._seed, default=101,
+                    help="first held-out seed (default 101); must not overlap --terrain-seeds")
+    ap.add_argument("--out", default="out/compare", help="figures, tables, CSV (default out/compare)")
+    ap.add_argument("--gains-dir", default=None,
+                    help="where the tuned gain files go (default: config/gains; with --quick: <out>/gains)")
+    tune_tool.add_problem_arguments(ap, default_seeds=(1, 2))   # compare: tune on two grounds
+    ap.set_defaults(horizon=None)   # None: the budget's (auto; 2 s with --quick)
+    return ap
+
+
+# ------------------------------------------------------------------------------ evaluation
+
+def _trial(task):
+    """One held-out trial (module level: runs in a worker process)."""
+    from crawler_sm_adrc.core import simulate
+
+    path_arg, presets, linear, angular, seed = task
+    sc = simulate.make_scenario(path_arg, **presets)
+    res = simulate.run(sc, linear, angular, terrain_seed=seed, sensor_seed=seed)
+    s = res.series
+    u_w = 0.5 * (s["u_right"] - s["u_left"])
+    dur = max(float(res.t[-1]), sc.controller.dt)
+    keep = ("t", "x", "y", "lateral", "longitudinal", "heading")
+    return dict(metrics=res.metrics, done=bool(res.done), diverged=bool(res.diverged),
+                tv_w=float(np.sum(np.abs(np.diff(u_w)))) / dur, duration=dur,
+                series={k: (res.t if k == "t" else s[k]) for k in keep})
+
+
+def evaluate_sets(path_arg, presets, sets: dict, seeds: Sequence[int], workers: int) -> dict:
+    """{label: [trial per seed]} for every gain set on every held-out seed."""
+    tasks = [(path_arg, presets, lin, ang, s) for (lin, ang) in sets.values() for s in seeds]
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+            out = list(ex.map(_trial, tasks))
+    else:
+        out = [_trial(t) for t in tasks]
+    n = len(seeds)
+    return {label: out[i * n:(i + 1) * n] for i, label in enumerate(sets)}
+
+
+def summarise(trials: list, section: str = "whole") -> dict:
+    """Mean and std (over seeds) of every table column, the trials reaching the end, TV.
+
+    section 'converged': the samples after the first |lateral| < 5 cm (metrics.tracking_metrics);
+    trials that never converge are left out of the means and counted in 'converged'.
+    """
+    out = {}
+    stats = [tr["metrics"][section] for tr in trials if tr["metrics"][section] is not None]
+    for key, _, _ in COLUMNS:
+        vals = np.array([st[key] for st in stats]) if stats else np.array([np.nan])
+        out[key] = (float(np.mean(vals)), float(np.std(vals)))
+    out["converged"] = len(stats)
+    out["done"] = sum(tr["done"] for tr in trials)
+    out["diverged"] = sum(tr["diverged"] for tr in trials)
+    out["tv_w"] = (float(np.mean([tr["tv_w"] for tr in trials])), float(np.std([tr["tv_w"] for tr in trials])))
+    return out
+
+
+def table(summaries: dict, n: int) -> str:
+    head = ["Controller"] + [h for _, h, _ in COLUMNS] + [f"converged / reached end (of {n})", "TV u_w (V/s)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    for label, sm in summaries.items():
+        cells = [f"{sm[k][0] * sc:.2f} ± {sm[k][1] * sc:.2f}" for k, _, sc in COLUMNS]
+        cells += [f"{sm['converged']} / {sm['done']}", f"{sm['tv_w'][0]:.0f}"]
+        lines.append("| " + " | ".join([label] + cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def improvements(summaries: dict, pairs) -> str:
+    """eq. 47 on the means of each column, for (baseline, new) pairs."""
+    head = ["eq. 47: (N1 - N2) / N1"] + [h for _, h, _ in COLUMNS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    for base, new in pairs:
+        cells = []
+        for key, _, _ in COLUMNS:
+            try:
+                cells.append(f"{metrics.improvement(summaries[base][key][0], summaries[new][key][0]):+.1f} %")
+            except ValueError:   # a baseline of 0, or no converged trial (NaN)
+                cells.append("n/a")
+        lines.append("| " + " | ".join([f"{new} vs {base}"] + cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def levels_off(history: np.ndarray, tol: float = 0.01) -> int:
+    """First iteration (1-based) whose best fitness is within tol (relative) of the final best."""
+    h = np.asarray(history, dtype=float)
+    return int(np.argmax(h <= h[-1] * (1.0 + tol))) + 1
+
+
+# ---------------------------------------------------------------------------------- tuning
+
+def tune_path(problem, budget: dict, seed: int, quiet: bool):
+    """Both algorithms, `repeats` runs each, in lockstep. Returns ({alg: [Result]}, interrupted)."""
+    from crawler_sm_adrc.tuning import StopOnInterrupt
+    from crawler_sm_adrc.tuning.lockstep import optimise_lockstep
+
+    runs, keys = [], []
+    for alg, _ in ALGORITHMS:
+        for r in range(budget["repeats"]):
+            runs.append(dict(bounds=problem.space.bounds, algorithm=alg, particles=budget["particles"],
+                             iterations=budget["iterations"], seed=seed + r, init=problem.init,
+                             penalty=2.0 * problem.fitness.penalty))
+            keys.append(alg)
+    best = {alg: math.inf for alg, _ in ALGORITHMS}
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=budget["iterations"], desc=f"tune {problem.path_label}", unit="it", dynamic_ncols=True)
+    evaluate, pool = tune_tool.evaluator(problem)
+    try:
+        with StopOnInterrupt() as stop:
+            def callback(i, state):
+                best[keys[i]] = min(best[keys[i]], state.best_fitness)
+                if bar is not None and i == 0:   # run 0 paces the bar
+                    bar.set_postfix({a.upper(): f"{best[a]:.4g}" for a, _ in ALGORITHMS}, refresh=False)
+                    bar.update(1)
+                return stop.interrupted
+            results = optimise_lockstep(evaluate, runs, callback)
+    finally:
+        if bar is not None:
+            bar.close()
+        if pool is not None:
+            pool.close()
+    grouped = {alg: [res for res, k in zip(results, keys) if k == alg] for alg, _ in ALGORITHMS}
+    return grouped, stop.interrupted
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    budget = dict(QUICK if args.quick else FULL)
+    for key in ("particles", "iterations", "repeats", "held_out"):
+        if getattr(args, key) is not None:
+            budget[key] = getattr(args, key)
+    if args.horizon is not None:
+        budget["horizon"] = args.horizon
+    out = FilePath(args.out)
+    gains_dir = FilePath(args.gains_dir) if args.gains_dir else (out / "gains" if args.quick else config_path("gains"))
+    held_out = list(range(args.held_out_start, args.held_out_start + budget["held_out"]))
+    presets = dict(plant=args.plant, terrain=args.terrain, sensors=args.sensors)
+    command = shlex.join([PROG, *argv])
+    try:
+        overlap = sorted(set(held_out) & set(args.terrain_seeds))
+        if overlap:
+            raise ParameterError(f"held-out seeds {overlap} are also tuning seeds: choose --held-out-start "
+                                 f"past {max(args.terrain_seeds)}")
+        problems = {p: tune_tool.make_problem(p, bounds=args.bounds, terrain_seeds=args.terrain_seeds,
+                                              horizon=budget["horizon"], workers=args.workers, **presets)
+                    for p in args.paths}
+        for p in problems.values():
+            if p.path_label not in ("u", "v"):
+                raise ParameterError(f"crawler_compare compares the paper's paths 'u' and 'v', got '{p.path_arg}'")
+        out.mkdir(parents=True, exist_ok=True)
+        gains_dir.mkdir(parents=True, exist_ok=True)
+    except (ParameterError, ValueError, OSError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+
+    from crawler_sm_adrc.nodes.gains import load_gains_file
+    from crawler_sm_adrc.tools import plots
+
+    report = [f"# {PROG}: the paper's comparison in simulation\n",
+              f"command: `{command}`  \ndate: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}  \n"
+              f"budget per tuning run: {budget['particles']} particles x {budget['iterations']} iterations, "
+              f"{budget['repeats']} runs per algorithm (swarm seeds {args.seed}..{args.seed + budget['repeats'] - 1}), "
+              f"tuning terrain seeds {args.terrain_seeds}; held-out terrain seeds {held_out[0]}..{held_out[-1]}\n"]
+    t_all = time.monotonic()
+    interrupted = False
+    for name, problem in problems.items():
+        label = problem.path_label
+        t0 = time.monotonic()
+        grouped, interrupted = tune_path(problem, budget, args.seed, quiet=False)
+        t_tune = time.monotonic() - t0
+        tuned, lines = {}, []
+        for alg, method in ALGORITHMS:
+            runs = grouped[alg]
+            best = min(runs, key=lambda r: r.best_fitness)
+            tuned[method] = problem.space.gains(best.best_position)
+            finals = np.array([r.best_fitness for r in runs])
+            lines.append(f"| {alg.upper()} | {np.median(finals):.4g} | {finals.min():.4g} - {finals.max():.4g} | "
+                         f"{int(np.median([levels_off(r.history) for r in runs]))} | {best.seed} |")
+            head = tune_tool.header(problem, algorithm=alg, seed=best.seed, particles=budget["particles"],
+                                    result=best, command=command,
+                                    extra=[f"best of {len(runs)} {alg.upper()} runs (seeds {[r.seed for r in runs]}) "
+                                           f"of {PROG}; held-out results in {out / (label + '_table.md')}"])
+            tune_tool.write_gains(problem, gains_dir / f"{label}_{method.lower()}_sim.yaml", best.best_position, head)
+        # held-out evaluation over the whole path
+        sets = {"SMA": problem.start, "PSMA": tuned["PSMA"], "SPSMA": tuned["SPSMA"]}
+        for method in ("PSMA", "SPSMA"):
+            paper = config_path("gains", f"{label}_{method.lower()}.yaml")
+            if paper.is_file():
+                sets[f"paper {method}"] = load_gains_file(paper)
+        t1 = time.monotonic()
+        trials = evaluate_sets(problem.path_arg, presets, sets, held_out, problem.workers)
+        summaries = {k: summarise(v) for k, v in trials.items()}
+        conv = {k: summarise(v, "converged") for k, v in trials.items()}
+        t_eval = time.monotonic() - t1
+        tab = table(summaries, len(held_out))
+        tab_conv = table(conv, len(held_out))
+        imp = improvements(summaries, [("SMA", "PSMA"), ("SMA", "SPSMA"), ("PSMA", "SPSMA")])
+        fit_tab = ("| algorithm | median final fitness | min - max | median iteration within 1 % of final | "
+                   "seed of best run |\n|---|---|---|---|---|\n" + "\n".join(lines) + "\n")
+        section = (f"\n## {label.upper()} path\n\ntuning: {t_tune:.0f} s, held-out evaluation {t_eval:.0f} s; "
+                   f"fitness: {problem.fitness.describe()}\n\n{fit_tab}\n"
+                   f"held-out seeds (whole path, mean ± std over {len(held_out)} seeds; cm, yaw in rad):\n\n"
+                   f"{tab}\nimprovement of the means (eq. 47; > 0: the second is better):\n\n{imp}\n"
+                   f"after first convergence (|lateral| < 5 cm; the start offset excluded):\n\n{tab_conv}\n"
+                   f"{improvements(conv, [('SMA', 'PSMA'), ('SMA', 'SPSMA'), ('PSMA', 'SPSMA')])}")
+        print(section, flush=True)
+        report.append(section)
+        (out / f"{label}_table.md").write_text(section)
+        csv_rows = [(f"{lab} seed {seed}", tr["metrics"]) for lab, trs in trials.items()
+                    for seed, tr in zip(held_out, trs)]
+        metrics.metrics_to_csv(csv_rows, out / f"{label}_metrics.csv")
+        # figures
+        n_it = min(len(r.history) for runs in grouped.values() for r in runs)
+        curves = {alg.upper(): [r.history[:n_it] for r in grouped[alg]] for alg, _ in ALGORITHMS}
+        plots.fitness_curves(curves, out / f"{label}_fitness.png",
+                             title=f"{label.upper()} path: best fitness, median and range of {budget['repeats']} runs")
+        shown = {k: trials[k][0]["series"] for k in ("SMA", "PSMA", "SPSMA")}
+        path = problems[name].fitness.scenario.path
+        plots.trajectories((path.x, path.y), {k: (v["x"], v["y"]) for k, v in shown.items()},
+                           out / f"{label}_trajectory.png",
+                           title=f"{label.upper()} path, held-out terrain seed {held_out[0]}")
+        plots.errors(shown, out / f"{label}_errors.png", title=f"{label.upper()} path, held-out seed {held_out[0]}")
+        if interrupted:
+            break
+    report.append(f"\ntotal {time.monotonic() - t_all:.0f} s; gains in {gains_dir}; figures in {out}\n")
+    (out / "summary.md").write_text("".join(report))
+    print(f"{PROG}: wrote {out / 'summary.md'}, figures and CSV in {out}, gains in {gains_dir}"
+          f"{' - interrupted' if interrupted else ''}", file=sys.stderr)
+    return 130 if interrupted else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
