@@ -90,6 +90,8 @@ sim_node:
     # lockstep_timeout: 0.5    # [s] > 0, wall clock: then step on without it (counted, WARN)
     # cmd_timeout: 0.1         # [s] > 0, sim time: no track_cmd this long -> zero input
     # start_time: 0.1          # [s] >= 0, read-only: sim time of the first step (docs/sil.md)
+    # odom_frame: odom         # read-only, set in /** above: frame of odom, wheel_odom, ground_truth
+    # base_frame: base_link    # read-only, set in /** above: their child frame
 # END sim_node
 
 # BEGIN can_bridge_node (this block belongs to the can_bridge_node author; only they edit it)

@@ -207,7 +207,7 @@ class SimNode(C.CrawlerNode):
                 self._run_sim_time()
             else:
                 self._run_real_time()
-        except Exception as exc:  # a context shut down under us ends the thread quietly
+        except Exception as exc:  # a node or context shut down under us ends the thread quietly
             if self.context.ok() and not self._stop.is_set():
                 self.get_logger().error(f"stepping stopped: {exc!r}")
                 self._state = "failed"
@@ -414,6 +414,10 @@ class SimNode(C.CrawlerNode):
     def on_shutdown(self) -> None:
         self.stop()
         self.diagnostics.update(C.Diagnostics.STALE, "stopped")
+
+    def destroy_node(self):
+        self.stop()          # never publish from the stepping thread on a destroyed node
+        return super().destroy_node()
 
 
 def main(args=None) -> int:
