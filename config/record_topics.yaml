@@ -1,0 +1,37 @@
+# The topics crawler_record records by default (docs/record_report.md; interfaces.md for types).
+#
+# name: relative names resolve in the recorder's namespace (a namespace or a remap moves them, as
+#       for the nodes); '/diagnostics' and '/parameter_events' are absolute.
+# qos:  what the recorder SUBSCRIBES with.
+#   reliability: reliable | best_effort | auto. auto: reliable if every publisher offers
+#                reliable, else best_effort (what `ros2 bag record` does); with no publisher yet,
+#                best_effort, which matches any publisher.
+#   durability:  volatile | transient_local | auto. transient_local receives the last message a
+#                latched publisher sent before the recorder started (the path); auto: follows
+#                the publishers (transient_local only if all of them offer it).
+#   depth:       queue length (keep_last); generous, so a slow disk write never drops a message.
+# The recorder re-subscribes when the publishers' QoS changes what auto resolves to.
+topics:
+  - {name: path, type: nav_msgs/msg/Path,
+     qos: {reliability: reliable, durability: transient_local, depth: 1}}
+  - {name: odom, type: nav_msgs/msg/Odometry,
+     qos: {reliability: auto, durability: volatile, depth: 100}}
+  - {name: cmd_vel, type: geometry_msgs/msg/TwistStamped,
+     qos: {reliability: auto, durability: volatile, depth: 100}}
+  - {name: track_cmd, type: std_msgs/msg/Float64MultiArray,
+     qos: {reliability: auto, durability: volatile, depth: 100}}
+  - {name: joint_states, type: sensor_msgs/msg/JointState,
+     qos: {reliability: auto, durability: volatile, depth: 100}}
+  - {name: wheel_odom, type: nav_msgs/msg/Odometry,
+     qos: {reliability: auto, durability: volatile, depth: 100}}
+  - {name: guidance/tracking_error, type: std_msgs/msg/Float64MultiArray,
+     qos: {reliability: auto, durability: volatile, depth: 100}}
+  - {name: controller/disturbance, type: std_msgs/msg/Float64MultiArray,
+     qos: {reliability: auto, durability: volatile, depth: 100}}
+  # sim_node only: recorded when present.
+  - {name: ground_truth, type: nav_msgs/msg/Odometry,
+     qos: {reliability: auto, durability: volatile, depth: 100}}
+  - {name: /diagnostics, type: diagnostic_msgs/msg/DiagnosticArray,
+     qos: {reliability: auto, durability: volatile, depth: 100}}
+  - {name: /parameter_events, type: rcl_interfaces/msg/ParameterEvent,
+     qos: {reliability: reliable, durability: volatile, depth: 1000}}

@@ -1,0 +1,421 @@
+"""crawler_record: record the package's topics into a crash-safe rosbag2 bag (MCAP or sqlite3).
+
+A node (``crawler_record``) that subscribes RAW (serialized CDR, no deserialization) to the
+preset topics of ``config/record_topics.yaml`` plus any extras, with QoS matched to the
+publishers, and writes each message as received into a :class:`bagwrite.BagWriter`. It records
+for the process lifetime (``autostart``) and/or between ``~/record`` (std_srvs/SetBool) true and
+false; each start opens a new bag. The latched topics (transient_local: the path) are kept in a
+cache and written at the start of every bag, so a bag started after the path was published
+still holds it. See docs/record_report.md.
+
+Options are ROS parameters (``--ros-args -p storage:=sqlite3`` or ``--params-file``) and, for
+the command line, flags that set the same parameters (``crawler_record -o run1 --topics /imu``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import importlib
+import re
+import sys
+from pathlib import Path as FilePath
+from typing import Any
+
+from rclpy.clock import Clock, ClockType
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
+from std_srvs.srv import SetBool
+
+from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core.params import positive, spec
+from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.tools.bagwrite import STORAGES, BagWriter
+from crawler_sm_adrc.tools.bagwrite import qos as bag_qos
+
+NAME = "crawler_record"
+PRESET = "config/record_topics.yaml"
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordParams:
+    """crawler_record's parameters (all read-only: set at start)."""
+
+    output: str = spec("", doc="bag directory of the first recording ('' = crawler_<date-time> in "
+                       "the current directory); later ones (service restarts) get _2, _3, ...")
+    storage: str = spec("mcap", choices=STORAGES, doc="storage plugin: mcap or sqlite3")
+    preset: str = spec(PRESET, doc="topic preset YAML (relative: the package's share); '' = none")
+    extra_topics: str = spec("", doc="more topics, separated by spaces or commas; types are "
+                             "resolved from the graph, QoS matched to the publishers")
+    split_duration: float = spec(0.0, unit="s", lo=0.0, doc="start a new file after this long (0: never)")
+    split_size: float = spec(0.0, unit="MiB", lo=0.0, doc="start a new file at this size (0: never)")
+    flush_period: float = positive(0.5, unit="s", hi=10.0, doc="close and flush the current chunk "
+                                   "this often: at most this much is lost on kill -9 or power loss")
+    metadata_period: float = positive(1.0, unit="s", hi=60.0, doc="rewrite metadata.yaml this often")
+    fsync: bool = spec(False, doc="also fsync at every flush (survives power loss; slower on SD cards)")
+    compression: bool = spec(False, doc="zstd-compress MCAP chunks")
+    autostart: bool = spec(True, doc="record from start to exit; false: wait for ~/record true")
+    graph_period: float = positive(1.0, unit="s", hi=60.0, doc="look for new publishers this often")
+
+
+@dataclasses.dataclass(frozen=True)
+class TopicSpec:
+    name: str
+    type: str | None          # None: from the graph
+    reliability: str = "auto"
+    durability: str = "auto"
+    depth: int = 100
+
+
+_RELIABILITY = ("reliable", "best_effort", "auto")
+_DURABILITY = ("volatile", "transient_local", "auto")
+_TYPE = re.compile(r"^[A-Za-z_]\w*/msg/[A-Za-z_]\w*$")
+
+
+def load_preset(file) -> list[TopicSpec]:
+    """The topic list of a preset YAML; ValueError naming every bad entry."""
+    doc = P.load_yaml(file)
+    entries = doc.get("topics") if isinstance(doc, dict) else None
+    if not isinstance(entries, list):
+        raise ValueError(f"{file}: expected a 'topics' list")
+    out, problems = [], []
+    for k, e in enumerate(entries):
+        where = f"topics[{k}]"
+        if not isinstance(e, dict) or not isinstance(e.get("name"), str) or not e["name"]:
+            problems.append(f"{where}: needs a 'name'")
+            continue
+        unknown = set(e) - {"name", "type", "qos"}
+        q = e.get("qos") or {}
+        unknown |= {f"qos.{x}" for x in (set(q) - {"reliability", "durability", "depth"})}
+        if unknown:
+            problems.append(f"{where} ({e['name']}): unknown keys {sorted(unknown)}")
+        t = e.get("type")
+        if t is not None and not (isinstance(t, str) and _TYPE.match(t)):
+            problems.append(f"{where} ({e['name']}): type must look like pkg/msg/Name, got {t!r}")
+        rel, dur, depth = q.get("reliability", "auto"), q.get("durability", "auto"), q.get("depth", 100)
+        if rel not in _RELIABILITY:
+            problems.append(f"{where} ({e['name']}): reliability must be one of {_RELIABILITY}")
+        if dur not in _DURABILITY:
+            problems.append(f"{where} ({e['name']}): durability must be one of {_DURABILITY}")
+        if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
+            problems.append(f"{where} ({e['name']}): depth must be an integer >= 1")
+        out.append(TopicSpec(e["name"], t, rel, dur, depth))
+    if problems:
+        raise ValueError(f"{file}: " + "; ".join(problems))
+    return out
+
+
+def ros_bag_record_command(specs: list[TopicSpec], output: str = "run1") -> str:
+    """The equivalent ``ros2 bag record`` command line (for the robot) for a preset."""
+    names = " ".join(s.name for s in specs)
+    return f"ros2 bag record -s mcap -o {output} --max-cache-size 0 {names}"
+
+
+def _message_class(msgtype: str):
+    pkg, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def _ensure_type(typestore, msgtype: str, seen=None) -> None:
+    """Register ``msgtype`` (and what it nests) from the installed .msg files if unknown."""
+    from ament_index_python.packages import get_package_share_directory
+    from rosbags.typesys import get_types_from_msg
+
+    if msgtype in typestore.fielddefs:
+        return
+    seen = set() if seen is None else seen
+    if msgtype in seen:
+        return
+    seen.add(msgtype)
+    pkg, kind, name = msgtype.split("/")
+    text = (FilePath(get_package_share_directory(pkg)) / kind / f"{name}.msg").read_text()
+    types = get_types_from_msg(text, msgtype)
+    for nested in set(re.findall(r"[A-Za-z_]\w*/msg/[A-Za-z_]\w*", repr(types))) - {msgtype}:
+        _ensure_type(typestore, nested, seen)
+    typestore.register(types)
+
+
+def _offered(profile) -> Any:
+    """rclpy QoSProfile -> rosbags Qos (as ``ros2 bag`` stores the publishers' offered QoS)."""
+    from rosbags.interfaces import QosTime
+
+    def t(d):
+        ns = d.nanoseconds
+        return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    q = bag_qos(profile.reliability.name.lower(), profile.durability.name.lower(),
+                int(profile.depth), profile.history.name.lower())
+    return q._replace(deadline=t(profile.deadline), lifespan=t(profile.lifespan),
+                      liveliness_lease_duration=t(profile.liveliness_lease_duration),
+                      avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def subscription_qos(spec_: TopicSpec, publishers) -> tuple[QoSProfile, str]:
+    """The QoS to subscribe with, matched to the publishers (a preference no publisher can
+    meet is relaxed, as ``ros2 bag record`` does), and a note when it was relaxed."""
+    rel, dur, note = spec_.reliability, spec_.durability, ""
+    offered = [p.qos_profile for p in publishers]
+    all_rel = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    all_tl = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    if rel == "auto":
+        rel = "reliable" if all_rel else "best_effort"
+    elif rel == "reliable" and offered and not all_rel:
+        rel, note = "best_effort", "a publisher is best-effort: subscribing best-effort"
+    if dur == "auto":
+        dur = "transient_local" if all_tl else "volatile"
+    elif dur == "transient_local" and offered and not all_tl:
+        dur, note = "volatile", ("a publisher is volatile: subscribing volatile (what it sent "
+                                 "before the recorder started is not recorded)")
+    q = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=spec_.depth,
+                   reliability=ReliabilityPolicy[rel.upper()],
+                   durability=DurabilityPolicy[dur.upper()])
+    return q, note
+
+
+class Recorder(C.CrawlerNode):
+    """The recording node; see the module doc."""
+
+    NAME = NAME
+
+    def __init__(self, **kwargs):
+        super().__init__(NAME, **kwargs)
+        self.p: RecordParams = self.declare_group(RecordParams, read_only=True)
+        self.warn_unknown_overrides()
+        specs = []
+        if self.p.preset:
+            preset = C.resolve_file(self.p.preset)
+            if not preset.is_file():
+                raise ValueError(f"topic preset '{self.p.preset}' not found ({preset})")
+            specs = load_preset(preset)
+        for name in re.split(r"[\s,]+", self.p.extra_topics.strip()):
+            if name and not any(s.name == name for s in specs):
+                specs.append(TopicSpec(name, None))
+        if not specs:
+            raise ValueError("nothing to record: no preset and no extra_topics")
+        self.specs = specs
+        base = FilePath(self.p.output or datetime.datetime.now().strftime("crawler_%Y_%m_%d-%H_%M_%S"))
+        if self.p.autostart and base.exists():
+            raise ValueError(f"output '{base}' exists already; a bag is never overwritten")
+        self._base, self._session = base, 0
+        self._subs: dict[str, tuple[Any, QoSProfile]] = {}   # resolved name -> (sub, qos)
+        self._types: dict[str, str] = {}
+        self._latched: dict[str, tuple[int, bytes]] = {}
+        self._conns: dict[str, Any] = {}
+        self._notes: dict[str, str] = {}
+        self.writer: BagWriter | None = None
+        self.last_bag: FilePath | None = None
+        self.failed = ""
+        self.received = 0
+        from rosbags.typesys import Stores, get_typestore
+        self.typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.create_service(SetBool, "~/record", self._on_record)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.1, self._tick, clock=steady)
+        self.create_timer(self.p.graph_period, self._refresh_graph, clock=steady)
+        self.diagnostics.values_fn = self._diagnostic_values
+        self._refresh_graph()
+        if self.p.autostart:
+            self.start()
+        else:
+            self.diagnostics.update(C.Diagnostics.WARN, "waiting for ~/record")
+
+    # -- subscriptions
+    def _refresh_graph(self) -> None:
+        graph = None
+        for s in self.specs:
+            name = self.resolve_topic_name(s.name)
+            msgtype = s.type
+            if msgtype is None:
+                if graph is None:
+                    graph = dict(self.get_topic_names_and_types())
+                found = graph.get(name)
+                if not found:
+                    continue
+                msgtype = found[0]
+            q, note = subscription_qos(s, self.get_publishers_info_by_topic(name))
+            if name in self._subs and self._subs[name][1] == q:
+                continue
+            if not self._subscribe(name, msgtype, q):
+                continue
+            if note and self._notes.get(name) != note:
+                self.get_logger().warning(f"{name}: {note}")
+            self._notes[name] = note
+
+    def _subscribe(self, name: str, msgtype: str, q: QoSProfile) -> bool:
+        try:
+            cls = _message_class(msgtype)
+            _ensure_type(self.typestore, msgtype)
+        except Exception as exc:
+            if self._notes.get(name) != "type":
+                self.get_logger().error(f"{name}: cannot record type {msgtype} ({exc})")
+                self._notes[name] = "type"
+            return False
+        if name in self._subs:
+            self.destroy_subscription(self._subs.pop(name)[0])
+            self.get_logger().info(f"{name}: re-subscribed with {q.reliability.name.lower()}, "
+                                   f"{q.durability.name.lower()} to match its publishers")
+        sub = self.create_subscription(cls, name, lambda raw, n=name: self._on_message(n, raw), q,
+                                       raw=True)
+        self._subs[name] = (sub, q)
+        self._types[name] = msgtype
+        return True
+
+    def _on_message(self, name: str, raw: bytes) -> None:
+        t = self.get_clock().now().nanoseconds
+        self.received += 1
+        if self._subs[name][1].durability == DurabilityPolicy.TRANSIENT_LOCAL:
+            self._latched[name] = (t, raw)
+        if self.writer is not None:
+            self._write(name, t, raw)
+
+    def _write(self, name: str, t: int, raw: bytes) -> None:
+        try:
+            conn = self._conns.get(name)
+            if conn is None:
+                pubs = self.get_publishers_info_by_topic(name)
+                offered = [_offered(p.qos_profile) for p in pubs] or [_offered(self._subs[name][1])]
+                conn = self._conns[name] = self.writer.add_topic(name, self._types[name], offered)
+            self.writer.write(conn, t, raw)
+        except OSError as exc:            # disk full, media removed: stop, say so, keep running
+            self.failed = f"write failed: {exc}"
+            self.get_logger().error(f"{self.failed}; recording stopped")
+            self._abandon()
+
+    def _abandon(self) -> None:
+        w, self.writer = self.writer, None
+        try:
+            w.close()
+        except Exception:
+            pass
+        self.diagnostics.update(C.Diagnostics.ERROR, self.failed)
+
+    # -- recording sessions
+    def _next_path(self) -> FilePath:
+        while True:
+            self._session += 1
+            p = self._base if self._session == 1 else \
+                self._base.with_name(f"{self._base.name}_{self._session}")
+            if not p.exists():
+                return p
+
+    def start(self) -> FilePath:
+        """Open a new bag and start writing (latched messages first)."""
+        if self.writer is not None:
+            return self.writer.path
+        p = self.p
+        self.writer = BagWriter(
+            self._next_path(), p.storage, split_duration=p.split_duration or None,
+            split_size=int(p.split_size * 2 ** 20) or None, flush_period=p.flush_period,
+            metadata_period=p.metadata_period, fsync=p.fsync, compression=p.compression,
+            typestore=self.typestore)
+        self._conns = {}
+        self.failed = ""
+        for name, (t, raw) in sorted(self._latched.items()):
+            self._write(name, t, raw)
+        self.get_logger().info(f"recording {len(self.specs)} topics to {self.writer.path}")
+        self.diagnostics.update(C.Diagnostics.OK, "recording")
+        return self.writer.path
+
+    def stop(self) -> str:
+        """Close the current bag; a one-line summary of it."""
+        w, self.writer = self.writer, None
+        if w is None:
+            return "not recording"
+        w.close()
+        self.last_bag = w.path
+        counts = ", ".join(f"{t} {n}" for t, n in w.counts.items())
+        text = f"closed {w.path}: {sum(w.counts.values())} messages ({counts or 'none'})"
+        self.get_logger().info(text)
+        self.diagnostics.update(C.Diagnostics.WARN, "not recording")
+        return text
+
+    def _on_record(self, request, response):
+        try:
+            if request.data:
+                already = self.writer is not None
+                path = self.start()
+                response.message = f"{'already recording' if already else 'recording'} to {path}"
+            else:
+                response.message = self.stop()
+            response.success = True
+        except (ValueError, OSError) as exc:
+            response.success, response.message = False, f"refused: {exc}"
+            self.get_logger().error(response.message)
+        return response
+
+    def _tick(self) -> None:
+        if self.writer is not None:
+            try:
+                self.writer.poll()
+            except OSError as exc:
+                self.failed = f"write failed: {exc}"
+                self._abandon()
+
+    def _diagnostic_values(self) -> dict:
+        w = self.writer
+        v = {"bag": str(w.path) if w else "", "messages": sum(w.counts.values()) if w else 0,
+             "subscribed": len(self._subs), "received": self.received}
+        silent = [n for n in self._subs if w is not None and not w.counts.get(n)]
+        if silent:
+            v["no messages yet"] = " ".join(silent)
+        return v
+
+    def on_shutdown(self) -> None:
+        self.stop()
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog=NAME, description="Record the crawler's topics into a crash-safe rosbag2 bag. Every "
+        "flag sets the ROS parameter of the same name (--ros-args -p ... works too).")
+    ap.add_argument("-o", "--output", help="bag directory (must not exist)")
+    ap.add_argument("-s", "--storage", choices=STORAGES)
+    ap.add_argument("--preset", help=f"topic preset YAML (default {PRESET})")
+    ap.add_argument("--no-preset", action="store_true", help="record only --topics")
+    ap.add_argument("--topics", nargs="+", default=[], metavar="TOPIC", help="extra topics")
+    ap.add_argument("--split-duration", type=float, metavar="S")
+    ap.add_argument("--split-size", type=float, metavar="MIB")
+    ap.add_argument("--flush-period", type=float, metavar="S")
+    ap.add_argument("--fsync", action="store_true", default=None)
+    ap.add_argument("--compression", action="store_true", default=None, help="zstd chunks (MCAP)")
+    ap.add_argument("--no-autostart", action="store_true", help="wait for ~/record true")
+    ap.add_argument("--print-ros2-command", action="store_true",
+                    help="print the equivalent `ros2 bag record` command and exit")
+    return ap
+
+
+def main(args=None) -> int:
+    argv = list(sys.argv if args is None else args)
+    opts = _parser().parse_args(remove_ros_args(argv)[1:])
+    overrides = {}
+    for key in ("output", "storage", "preset", "split_duration", "split_size", "flush_period",
+                "fsync", "compression"):
+        value = getattr(opts, key)
+        if value is not None:
+            overrides[key] = value
+    if opts.no_preset:
+        overrides["preset"] = ""
+    if opts.topics:
+        overrides["extra_topics"] = " ".join(opts.topics)
+    if opts.no_autostart:
+        overrides["autostart"] = False
+    if opts.print_ros2_command:
+        try:
+            specs = load_preset(C.resolve_file(overrides.get("preset", PRESET))) \
+                if overrides.get("preset", PRESET) else []
+        except (ValueError, OSError) as exc:
+            print(f"{NAME}: {exc}", file=sys.stderr)
+            return 1
+        specs += [TopicSpec(t, None) for t in opts.topics]
+        print(ros_bag_record_command(specs, overrides.get("output", "run1")))
+        return 0
+    params = [Parameter(k, value=float(v) if isinstance(v, int) and not isinstance(v, bool)
+                        and k in ("split_duration", "split_size", "flush_period") else v)
+              for k, v in overrides.items()]
+    return C.run_node(Recorder, argv, parameter_overrides=params)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,571 @@
+"""crawler_report: bags -> the paper's Tables 4/6 (Markdown + CSV), eq. 47 improvements, figures.
+
+No ROS needed (rosbags reads the bags). For each bag (crawler_record's or ``ros2 bag record``'s,
+MCAP or sqlite3): the trajectory is taken from ``ground_truth`` if the bag has it, else from
+``odom``; the errors are recomputed from it with :func:`metrics.errors_along_path` (the guidance
+node's own projection and reference-point rule) against the reference path (the bag's last
+``path`` message, or ``--path-file``), and summarised by :func:`metrics.tracking_metrics`.
+Guidance and path parameters come from the nodes' parameter file (default: the package's
+config/params.yaml), overridden by what the bag's /parameter_events say guidance_node ran with,
+overridden by ``--v0``. Whatever is wrong with a bag (cut short, topics missing, time jumps,
+duplicates) is said, and what can still be reported is. Exit code: 0, or 1 if a bag gave no
+metrics (not a bag, empty, no trajectory, no path), 2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import math
+import sys
+from pathlib import Path as FilePath
+from typing import Any, Sequence
+
+import numpy as np
+
+from crawler_sm_adrc.core import metrics
+from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core.guidance import GuidanceParams
+from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
+from crawler_sm_adrc.core.resources import config_path, resolve
+from crawler_sm_adrc.tools.bagio import Bag, BagError, read_bag
+
+#: The topics the report looks for (relative names: found in any namespace, or --namespace).
+TOPICS = {"path": "path", "odom": "odom", "ground_truth": "ground_truth", "cmd_vel": "cmd_vel",
+          "track_cmd": "track_cmd", "joint_states": "joint_states", "wheel_odom": "wheel_odom",
+          "tracking_error": "guidance/tracking_error", "disturbance": "controller/disturbance",
+          "diagnostics": "diagnostics", "parameter_events": "parameter_events"}
+#: What is lost without each topic (said in the report when it is missing).
+CONSEQUENCE = {
+    "path": "no reference path in the bag (give --path-file)",
+    "ground_truth": "errors computed from odom (the measured pose), not from ground truth",
+    "joint_states": "no track speeds in the tracks figure",
+    "track_cmd": "no track commands in the tracks figure",
+    "disturbance": "no disturbance figures",
+    "diagnostics": "no diagnostics timeline",
+    "parameter_events": "guidance parameters from the parameter file, not from the run",
+    "cmd_vel": "not needed by the report", "wheel_odom": "not needed by the report",
+    "tracking_error": "not needed by the report (errors are recomputed)",
+}
+PATH_FILES = {"u": "config/paths/u_path.csv", "v": "config/paths/v_path.yaml"}
+LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+GAP = 1.0  # s: a pose gap longer than this (and 20 median periods) is reported
+
+
+class ReportError(ValueError):
+    """A bag gave no metrics; the message says why."""
+
+
+@dataclasses.dataclass
+class Run:
+    """One bag, analysed. Times ``t`` in s of the pose source's clock (header stamps)."""
+
+    name: str
+    bag: Bag
+    source: str                           # topic name the trajectory came from
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    path: Path | None
+    path_source: str
+    errors: dict[str, np.ndarray] | None  # lateral, longitudinal, heading, progress
+    metrics: dict | None
+    tracks: dict[str, np.ndarray]
+    disturbance: dict[str, np.ndarray]
+    diagnostics: list[tuple[float, str, int, str]]
+    command_unit: str
+    notes: list[str]
+    missing: dict[str, str]
+
+
+# ---------------------------------------------------------------------------------------------
+# Messages -> arrays
+
+def _stamp(h) -> float:
+    return h.stamp.sec + h.stamp.nanosec * 1e-9
+
+
+def _yaw(q) -> float:
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _labelled(msg, labels: Sequence[str]) -> list[float] | None:
+    data = [float(v) for v in msg.data]
+    given = [d.label for d in msg.layout.dim]
+    if len(given) == len(data) and all(given):
+        return [data[given.index(k)] for k in labels] if all(k in given for k in labels) else None
+    return data[:len(labels)] if len(data) >= len(labels) else None
+
+
+class _Clock:
+    """Receive time (bag) -> the pose source's stamp time: piecewise linear through the poses'
+    (receive, stamp) pairs, constant offset beyond them (sim time may run faster than wall)."""
+
+    def __init__(self, t_bag: np.ndarray, t_stamp: np.ndarray):
+        order = np.argsort(t_bag, kind="stable")
+        self.b, self.s = t_bag[order], t_stamp[order]
+
+    def __call__(self, tb) -> np.ndarray:
+        tb = np.asarray(tb, dtype=float)
+        if len(self.b) < 2:
+            return tb - (self.b[0] - self.s[0]) if len(self.b) else tb
+        out = np.interp(tb, self.b, self.s)
+        out = np.where(tb < self.b[0], tb - self.b[0] + self.s[0], out)
+        return np.where(tb > self.b[-1], tb - self.b[-1] + self.s[-1], out)
+
+
+def _monotonic(t: np.ndarray, what: str, notes: list[str]) -> slice:
+    """The longest stretch without a backward time jump (a restarted clock or bag loop)."""
+    back = np.flatnonzero(np.diff(t) < 0.0)
+    if back.size == 0:
+        keep = slice(0, len(t))
+    else:
+        edges = np.concatenate(([0], back + 1, [len(t)]))
+        k = int(np.argmax(np.diff(edges)))
+        keep = slice(int(edges[k]), int(edges[k + 1]))
+        jumps = ", ".join(f"{t[i] - t[i + 1]:.3g} s at t={t[i]:.3f}" for i in back[:3])
+        notes.append(f"{what}: time goes back {back.size} time(s) ({jumps}{' ...' if back.size > 3 else ''}): "
+                     f"restarted clock? Using the longest monotonic stretch, samples "
+                     f"{keep.start}..{keep.stop - 1} of {len(t)}")
+    tt = t[keep]
+    if len(tt) > 2:
+        dt = np.diff(tt)
+        limit = max(GAP, 20.0 * float(np.median(dt)))
+        gaps = np.flatnonzero(dt > limit)
+        if gaps.size:
+            notes.append(f"{what}: {gaps.size} gap(s) in time, longest {dt[gaps].max():.3g} s at "
+                         f"t={tt[gaps[np.argmax(dt[gaps])]]:.3f} (messages lost?)")
+    return keep
+
+
+# ---------------------------------------------------------------------------------------------
+# Parameters
+
+def _guidance_parameters(params_file, bag: Bag, events: str | None, v0: float | None,
+                         notes: list[str]) -> tuple[GuidanceParams, PathParams]:
+    pf = FilePath(params_file) if params_file else config_path("params.yaml")
+    doc = P.load_yaml(pf)
+    try:
+        flat = P.ros_parameters(doc, "guidance_node", where=str(pf))
+    except P.ParameterError:
+        flat = {}
+    from_bag = {}
+    for _, ev in bag.messages.get(events, []) if events else []:
+        if ev.node.rstrip("/").rsplit("/", 1)[-1] != "guidance_node":
+            continue
+        for p in list(ev.new_parameters) + list(ev.changed_parameters):
+            v = p.value
+            value = {1: v.bool_value, 2: v.integer_value, 3: v.double_value,
+                     4: v.string_value}.get(int(v.type))
+            if value is not None:
+                from_bag[p.name] = value
+    if from_bag:
+        flat = {**flat, **from_bag}
+    g_names = {f.name for f in dataclasses.fields(GuidanceParams)}
+    p_names = {f.name for f in dataclasses.fields(PathParams)}
+    g_vals = {k: v for k, v in flat.items() if k in g_names}
+    p_vals = {k[5:]: v for k, v in flat.items() if k.startswith("path.") and k[5:] in p_names}
+    if v0 is not None:
+        g_vals["v0"] = v0
+    g = P.validate(GuidanceParams, g_vals, where="guidance parameters")
+    pp = P.validate(PathParams, p_vals, where="path parameters")
+    used = [k for k in from_bag if k in g_names or (k.startswith("path.") and k[5:] in p_names)]
+    if used:
+        notes.append(f"guidance parameters from the bag's parameter events: "
+                     + ", ".join(f"{k}={from_bag[k]}" for k in sorted(used)))
+    notes.append(f"reference point speed v0 = {g.v0:g} m/s"
+                 + (" (--v0)" if v0 is not None else ""))
+    return g, pp
+
+
+def resolve_path_file(name) -> FilePath:
+    """'u' / 'v' -> the package's trial path files; otherwise the file given (then the share)."""
+    key = str(name).lower()
+    if key in PATH_FILES:
+        return resolve(PATH_FILES[key])
+    p = FilePath(name).expanduser()
+    if p.is_file():
+        return p
+    shared = resolve(str(name))
+    if shared.is_file():
+        return shared
+    raise ReportError(f"path file '{name}' not found (give a CSV/YAML waypoint file, 'u' or 'v')")
+
+
+# ---------------------------------------------------------------------------------------------
+# One bag
+
+def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=None,
+            v0: float | None = None, namespace: str | None = None,
+            converge_threshold: float = 0.05) -> Run:
+    """Read one bag and compute everything the report shows. ReportError/BagError if it
+    cannot give a trajectory."""
+    bag = read_bag(bag_path)
+    label = name or FilePath(bag_path).name
+    if bag.total == 0:
+        raise ReportError(f"{bag_path}: empty bag (no messages"
+                          + (f"; topics {sorted(bag.types)})" if bag.types else ")"))
+    notes = list(bag.notes)
+    topic: dict[str, str | None] = {}
+    for key, rel in TOPICS.items():
+        found = [t for t in bag.find(rel, namespace) if bag.count(t)]
+        if len(found) > 1:
+            raise ReportError(f"{bag_path}: several '{rel}' topics {found}: pick one with --namespace")
+        topic[key] = found[0] if found else None
+    missing = {k: CONSEQUENCE[k] for k, v in topic.items() if v is None}
+    if path_file is not None:
+        missing.pop("path", None)
+    # The trajectory: ground truth if recorded, else the measured pose.
+    src = topic["ground_truth"] if topic["ground_truth"] and bag.count(topic["ground_truth"]) >= 2 \
+        else topic["odom"]
+    if src is None or bag.count(src) < 2:
+        raise ReportError(f"{bag_path}: no trajectory: neither ground_truth nor odom has 2 messages "
+                          f"or more (topics: {', '.join(f'{t} {bag.count(t)}' for t in sorted(bag.types))})")
+    rows = bag.messages[src]
+    tb = np.array([t for t, _ in rows], dtype=float) * 1e-9
+    ts = np.array([_stamp(m.header) for _, m in rows])
+    if np.all(ts == 0.0):
+        notes.append(f"{src} has no header stamps: using the bag's receive times")
+        ts = tb.copy()
+    x = np.array([m.pose.pose.position.x for _, m in rows])
+    y = np.array([m.pose.pose.position.y for _, m in rows])
+    th = np.array([_yaw(m.pose.pose.orientation) for _, m in rows])
+    keep = _monotonic(ts, src, notes)
+    tb, ts, x, y, th = tb[keep], ts[keep], x[keep], y[keep], th[keep]
+    clock = _Clock(tb, ts)
+    notes.insert(0, f"trajectory from {src} ({len(ts)} poses, {ts[-1] - ts[0]:.2f} s)")
+    # The reference path.
+    g, pp = _guidance_parameters(params_file, bag, topic["parameter_events"], v0, notes)
+    path, path_source = None, "none"
+    if path_file is not None:
+        f = resolve_path_file(path_file)
+        path, path_source = Path(load_waypoints(f), spacing=pp.spacing, smooth=pp.smooth), f"file {f}"
+    elif topic["path"]:
+        msgs = bag.messages[topic["path"]]
+        distinct = {tuple((p.pose.position.x, p.pose.position.y) for p in m.poses) for _, m in msgs}
+        t_path, last = msgs[-1]
+        if len(distinct) > 1:
+            notes.append(f"{len(distinct)} different paths on {topic['path']}: using the last one "
+                         f"and the poses after it arrived")
+            start = float(clock(t_path * 1e-9))
+            k0 = int(np.searchsorted(ts, start))
+            if len(ts) - k0 < 2:
+                raise ReportError(f"{bag_path}: fewer than 2 poses after the last path arrived")
+            tb, ts, x, y, th = tb[k0:], ts[k0:], x[k0:], y[k0:], th[k0:]
+        points = [(p.pose.position.x, p.pose.position.y) for p in last.poses]
+        try:
+            path = Path(points, spacing=pp.spacing, smooth=pp.smooth)
+            path_source = f"topic {topic['path']} ({len(points)} poses)"
+        except ValueError as exc:
+            notes.append(f"the path on {topic['path']} is unusable ({exc})")
+    errors = m = None
+    if path is not None:
+        lat, lon, hdg, prog = metrics.errors_along_path(path, ts, x, y, th, params=g)
+        errors = {"lateral": lat, "longitudinal": lon, "heading": hdg, "progress": prog}
+        m = metrics.tracking_metrics(ts, lat, lon, hdg, converge_threshold=converge_threshold)
+        end = float(np.nanmax(prog)) if np.isfinite(prog).any() else 0.0
+        if end < path.length - g.goal_tolerance:
+            notes.append(f"the run ends {path.length - end:.2f} m before the path's end "
+                         f"({end:.2f} of {path.length:.2f} m): cut short?")
+        if m["converged"] is None:
+            notes.append(f"never converged (|lateral| < {100 * converge_threshold:g} cm)")
+    else:
+        notes.append("no reference path: no metrics (give --path-file); figures without it")
+    run = Run(name=label, bag=bag, source=src, t=ts, x=x, y=y, theta=th, path=path,
+              path_source=path_source, errors=errors, metrics=m, tracks={}, disturbance={},
+              diagnostics=[], command_unit="V", notes=notes, missing=missing)
+    _side_series(run, topic, clock)
+    return run
+
+
+def _side_series(run: Run, topic: dict, clock: _Clock) -> None:
+    bag = run.bag
+    if topic["joint_states"]:
+        rows = bag.messages[topic["joint_states"]]
+        t, vl, vr = [], [], []
+        for tb, msg in rows:
+            names = list(msg.name)
+            vel = list(msg.velocity)
+            try:
+                il, ir = names.index("left_track"), names.index("right_track")
+            except ValueError:
+                il, ir = 0, 1
+            if len(vel) > max(il, ir):
+                st = _stamp(msg.header)
+                t.append(st if st else float(clock(tb * 1e-9)))
+                vl.append(vel[il])
+                vr.append(vel[ir])
+        run.tracks.update(t=np.array(t), v_left=np.array(vl), v_right=np.array(vr))
+    if topic["track_cmd"]:
+        rows = [(tb, _labelled(m, ("left", "right"))) for tb, m in bag.messages[topic["track_cmd"]]]
+        rows = [(tb, v) for tb, v in rows if v is not None]
+        run.tracks.update(t_cmd=clock(np.array([tb for tb, _ in rows]) * 1e-9),
+                          u_left=np.array([v[0] for _, v in rows]),
+                          u_right=np.array([v[1] for _, v in rows]))
+    if topic["disturbance"]:
+        rows = [(tb, _labelled(m, ("linear", "angular"))) for tb, m in bag.messages[topic["disturbance"]]]
+        rows = [(tb, v) for tb, v in rows if v is not None]
+        if rows:
+            run.disturbance.update(t=clock(np.array([tb for tb, _ in rows]) * 1e-9),
+                                   z3_v=np.array([v[0] for _, v in rows]),
+                                   z3_w=np.array([v[1] for _, v in rows]))
+    if topic["diagnostics"]:
+        for tb, msg in bag.messages[topic["diagnostics"]]:
+            st = float(clock(tb * 1e-9))
+            for s in msg.status:
+                level = s.level if isinstance(s.level, int) else int.from_bytes(bytes(s.level), "little")
+                run.diagnostics.append((st, s.name, int(level), s.message))
+    if topic["parameter_events"]:
+        for _, ev in bag.messages[topic["parameter_events"]]:
+            if ev.node.rstrip("/").rsplit("/", 1)[-1] == "controller_node":
+                for p in list(ev.new_parameters) + list(ev.changed_parameters):
+                    if p.name == "output_mode" and p.value.string_value:
+                        run.command_unit = "m/s" if p.value.string_value == "speed" else "V"
+
+
+def hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``values`` (at ``t_src``) held onto times ``t`` (before the first sample: the first)."""
+    if len(t_src) == 0:
+        return np.full(len(t), np.nan)
+    k = np.searchsorted(t_src, t, side="right") - 1
+    return np.asarray(values)[np.clip(k, 0, None)]
+
+
+# ---------------------------------------------------------------------------------------------
+# Tables and figures
+
+IMPROVED = tuple((k, h) for k, h, _ in metrics.TABLE_COLUMNS) + (("itae", "ITAE"),)
+
+
+def improvements(runs: Sequence[Run], section: str = "whole") -> list[tuple[str, dict[str, float | None]]]:
+    """Eq. 47 of every later run against the first, per column (None: undefined)."""
+    base = runs[0].metrics[section] if runs and runs[0].metrics else None
+    out = []
+    for r in runs[1:]:
+        s = r.metrics[section] if r.metrics else None
+        row = {}
+        for k, _ in IMPROVED:
+            try:
+                row[k] = None if base is None or s is None else metrics.improvement(base[k], s[k])
+            except ValueError:
+                row[k] = None
+        out.append((r.name, row))
+    return out
+
+
+def _improvement_table(runs: Sequence[Run], section: str) -> str:
+    head = ["Run"] + [h for _, h in IMPROVED]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    for name, row in improvements(runs, section):
+        lines.append("| " + " | ".join([name] + ["n/a" if row[k] is None else f"{row[k]:+.1f} %"
+                                                 for k, _ in IMPROVED]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def diagnostics_timeline(runs: Sequence[Run], file, title: str = "Diagnostics levels") -> FilePath:
+    """One row per (run, status name): markers coloured by level (OK/WARN/ERROR/STALE)."""
+    from crawler_sm_adrc.tools import plots
+
+    plt = plots._pyplot()
+    rows = sorted({(r.name, d[1]) for r in runs for d in r.diagnostics})
+    fig, ax = plt.subplots(figsize=(9, max(2.5, 0.45 * len(rows) + 1.5)))
+    colours = {0: "tab:green", 1: "tab:orange", 2: "tab:red", 3: "tab:gray"}
+    t0 = {r.name: r.t[0] for r in runs}
+    for level, colour in colours.items():
+        pts = [(d[0] - t0[r.name], rows.index((r.name, d[1]))) for r in runs for d in r.diagnostics
+               if d[2] == level]
+        if pts:
+            a = np.asarray(pts)
+            ax.scatter(a[:, 0], a[:, 1], s=14, marker="s", color=colour, label=LEVELS[level])
+    ax.set_yticks(range(len(rows)))
+    ax.set_yticklabels([f"{n}: {s}" if len(runs) > 1 else s for n, s in rows], fontsize=8)
+    ax.set_xlabel("t (s)")
+    ax.set_title(title)
+    ax.grid(True, axis="x", alpha=0.3)
+    if rows:
+        ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    return plots._save(fig, file)
+
+
+def figures(runs: Sequence[Run], out: FilePath) -> list[FilePath]:
+    """Every figure the data allows; returns the files written."""
+    from crawler_sm_adrc.tools import plots
+
+    files = []
+    ref = next((r.path for r in runs if r.path is not None), None)
+    ref_xy = (ref.x, ref.y) if ref is not None else (np.zeros(0), np.zeros(0))
+    files.append(plots.trajectories(ref_xy, {r.name: (r.x, r.y) for r in runs}, out / "trajectory.png"))
+    with_err = {r.name: {"t": r.t - r.t[0], **r.errors} for r in runs if r.errors}
+    if with_err:
+        files.append(plots.errors(with_err, out / "errors.png"))
+    with_tracks = {}
+    for r in runs:
+        if not r.tracks:
+            continue
+        tr = dict(r.tracks)
+        tr.setdefault("t", np.zeros(0))
+        tr.setdefault("v_left", np.zeros(0))
+        tr.setdefault("v_right", np.zeros(0))
+        tr["t"] = tr["t"] - r.t[0]
+        if "t_cmd" in tr:
+            tr["t_cmd"] = tr["t_cmd"] - r.t[0]
+        with_tracks[r.name] = tr
+    if with_tracks:
+        unit = runs[0].command_unit if len({r.command_unit for r in runs}) == 1 else "V or m/s"
+        files.append(plots.tracks(with_tracks, out / "tracks.png", command_unit=unit))
+    with_d = {r.name: {**r.disturbance, "t": r.disturbance["t"] - r.t[0]} for r in runs if r.disturbance}
+    if with_d:
+        files.append(plots.disturbance(with_d, out / "disturbance.png"))
+    for r in runs:
+        if r.disturbance:
+            xy = (r.path.x, r.path.y) if r.path is not None else ref_xy
+            for key, label, suffix in (("z3_v", "linear z3 (m/s²)", ""),
+                                       ("z3_w", "angular z3 (rad/s²)", "_angular")):
+                value = hold(r.disturbance["t"], r.disturbance[key], r.t)
+                files.append(plots.disturbance_map(xy, r.x, r.y, value,
+                                                   out / f"disturbance_map{suffix}_{_slug(r.name)}.png",
+                                                   label=label, title=f"{r.name}: where the ground "
+                                                   f"fought the robot ({key})"))
+    if any(r.diagnostics for r in runs):
+        files.append(diagnostics_timeline(runs, out / "diagnostics.png"))
+    return files
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+def markdown(runs: Sequence[Run], failed: Sequence[tuple[str, str]] = (),
+             converge_threshold: float = 0.05) -> str:
+    out = ["# crawler_report", ""]
+    for r in runs:
+        b = r.bag
+        out.append(f"## {r.name}")
+        out.append(f"- bag `{b.path}`: {b.storage}, {len(b.files)} file(s), {b.total} messages")
+        out.append(f"- errors from **{r.source}**; reference path: {r.path_source}")
+        for n in r.notes:
+            out.append(f"- {n}")
+        unused = [TOPICS[k] for k, why in r.missing.items() if why.startswith("not needed")]
+        for k, why in r.missing.items():
+            if not why.startswith("not needed"):
+                out.append(f"- missing `{TOPICS[k]}`: {why}")
+        if unused:
+            out.append(f"- not in the bag (not needed by the report): {', '.join(unused)}")
+        out.append("")
+    for name, why in failed:
+        out += [f"## {name}: not reported", f"- {why}", ""]
+    ok = [r for r in runs if r.metrics]
+    if ok:
+        out += ["## Whole run (Tables 4/6)", "", metrics.format_table([(r.name, r.metrics) for r in ok],
+                                                                      "whole").rstrip(), ""]
+        out += [f"## After first convergence (|lateral| < {100 * converge_threshold:g} cm)", "",
+                metrics.format_table([(r.name, r.metrics) for r in ok], "converged").rstrip(), ""]
+        out.append("| Run | converged after (s) | ITAE position (m·s²) | duration (s) | samples |")
+        out.append("|---|---|---|---|---|")
+        for r in ok:
+            ct = r.metrics["converge_time"]
+            w = r.metrics["whole"]
+            out.append(f"| {r.name} | {'never' if ct is None else f'{ct:.2f}'} | {w['itae']:.4g} | "
+                       f"{w['duration']:.2f} | {w['samples']} |")
+        out.append("")
+        if len(ok) > 1:
+            out += [f"## Improvement over {ok[0].name} (eq. 47, > 0: better)", "",
+                    "Whole run:", "", _improvement_table(ok, "whole").rstrip(), "",
+                    "After first convergence:", "", _improvement_table(ok, "converged").rstrip(), ""]
+    return "\n".join(out) + "\n"
+
+
+def write_csv(runs: Sequence[Run], out: FilePath) -> list[FilePath]:
+    ok = [r for r in runs if r.metrics]
+    files = []
+    if ok:
+        f = out / "metrics.csv"
+        metrics.metrics_to_csv([(r.name, r.metrics) for r in ok], f)
+        files.append(f)
+    if len(ok) > 1:
+        f = out / "improvement.csv"
+        with open(f, "w", newline="") as fh:
+            w = csv.writer(fh, lineterminator="\n")
+            w.writerow(["run", "baseline", "section"] + [k for k, _ in IMPROVED])
+            for section in ("whole", "converged"):
+                for name, row in improvements(ok, section):
+                    w.writerow([name, ok[0].name, section] +
+                               ["" if row[k] is None else repr(row[k]) for k, _ in IMPROVED])
+        files.append(f)
+    return files
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="crawler_report",
+        description="Turn rosbag2 bags (MCAP or sqlite3) of crawler runs into the paper's metrics "
+                    "tables (Markdown on stdout, CSV), eq. 47 improvements (first bag = baseline) "
+                    "and PNG figures. No ROS needed.")
+    ap.add_argument("bags", nargs="+", help="bag directories (or single .mcap/.db3 files)")
+    ap.add_argument("-o", "--out", default="report", help="directory for CSV and PNG (default: report)")
+    ap.add_argument("--path-file", help="reference path (CSV/YAML waypoints, or 'u'/'v') when a bag "
+                    "has no path topic (also overrides it)")
+    ap.add_argument("--params-file", help="the nodes' parameter YAML for guidance/path parameters "
+                    "(default: the package's config/params.yaml)")
+    ap.add_argument("--v0", type=float, help="speed of the reference point (m/s); default: the run's")
+    ap.add_argument("--namespace", help="use the topics in this namespace (when a bag has several)")
+    ap.add_argument("--names", nargs="+", help="run names for the tables (default: bag names)")
+    ap.add_argument("--converge-threshold", type=float, default=0.05,
+                    help="|lateral| below this (m) counts as converged (default 0.05)")
+    ap.add_argument("--no-plots", action="store_true", help="tables only")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    opts = _parser().parse_args(sys.argv[1:] if argv is None else list(argv))
+    if opts.names and len(opts.names) != len(opts.bags):
+        print(f"crawler_report: error: {len(opts.names)} --names for {len(opts.bags)} bags", file=sys.stderr)
+        return 2
+    names = opts.names or _unique([FilePath(b).name or str(b) for b in opts.bags])
+    runs, failed = [], []
+    for bag, name in zip(opts.bags, names):
+        try:
+            runs.append(analyse(bag, name=name, path_file=opts.path_file, params_file=opts.params_file,
+                                v0=opts.v0, namespace=opts.namespace,
+                                converge_threshold=opts.converge_threshold))
+        except (BagError, ReportError, P.ParameterError) as exc:
+            failed.append((name, str(exc)))
+            print(f"crawler_report: error: {exc}", file=sys.stderr)
+    out = FilePath(opts.out)
+    files = []
+    if runs:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            files += write_csv(runs, out)
+            if not opts.no_plots:
+                files += figures(runs, out)
+        except OSError as exc:
+            print(f"crawler_report: error: cannot write to {out}: {exc}", file=sys.stderr)
+            return 1
+    text = markdown(runs, failed, opts.converge_threshold)
+    if files:
+        text += "## Files\n\n" + "\n".join(f"- {f}" for f in files) + "\n"
+    sys.stdout.write(text)
+    no_metrics = [r.name for r in runs if not r.metrics]
+    if no_metrics:
+        print(f"crawler_report: error: no metrics for {', '.join(no_metrics)} (no reference path)",
+              file=sys.stderr)
+    return 1 if failed or no_metrics else 0
+
+
+def _unique(names: list[str]) -> list[str]:
+    out, seen = [], {}
+    for n in names:
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n}_{seen[n]}")
+    return out
+
+
+if __name__ == "__main__":
+    sys.exit(main())
