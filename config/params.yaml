@@ -55,6 +55,7 @@ controller_node:
     # eso_order: 2             # 2 (second-order ESO) or 3 (Han's third-order NLESO)
     # u_max: 24.0              # [V] (0, 48]: per-track limit in voltage mode (11 V = 1.2 m/s)
     # speed_max: 1.2           # [m/s] > 0: per-track limit in speed mode
+    # ref_tau: 0.03            # [s] [0, 1]: reference prefilter (tracking differentiator); 0 = off
     # Gains (core/smadrc.py ChannelGains), changeable live, as linear.<field> (the v channel)
     # and angular.<field> (the omega channel); their values come from gains_file:
     #   k1, k2, k3            > 0: NLSEF gains on S, y_d - z1, dy_d/dt - z2 (eq. 34)

@@ -142,6 +142,11 @@ class ControllerConfig:
     output_mode: str = spec("voltage", choices=("voltage", "speed"),
                             doc="'voltage': track commands in V; 'speed': in m/s (b0 then in m/s^2 per m/s)")
     speed_max: float = positive(1.2, unit="m/s", doc="per-track limit in speed mode")
+    ref_tau: float = spec(0.03, unit="s", lo=0.0, hi=1.0,
+                          doc="time constant of the reference prefilter (ADRC's tracking "
+                              "differentiator in first-order form; not in the paper): the "
+                              "reference's rate comes from the filter, not from a finite "
+                              "difference of a stepping cmd_vel; 0 = off (the paper)")
 
     def __post_init__(self):
         _check_fields(self)
@@ -219,6 +224,7 @@ class Channel:
         self._order3 = self.config.eso_order == 3
         self.dt = self.config.dt
         self.limit = self.config.limit
+        self._ref_a = self.dt / (self.config.ref_tau + self.dt)
         self._set(_gain_values(gains, shape))
         self.rejected_steps = 0 if shape is None else np.zeros(shape, dtype=int)
         self.reset()
@@ -352,6 +358,9 @@ class Channel:
                 e1 = z1 - yi
                 z1, z3 = z1 + h * (z3 + bu - b1 * e1), z3 - h * b2 * _fal(xp, e1, a1, d)
             z2 = z3 + bu                              # the model's rate estimate
+        if self._ref_a < 1.0:   # reference prefilter (backward Euler of tau dy_f/dt = y_ref - y_f)
+            y_f = self._y_ref_prev + self._ref_a * (y_ref - self._y_ref_prev)
+            y_ref = y_f if self._all_ref else xp.where(self._have_ref, y_f, y_ref)
         ydot_ref = (y_ref - self._y_ref_prev) / self.dt      # first step (or after a rejection): 0
         if not self._all_ref:
             ydot_ref = xp.where(self._have_ref, ydot_ref, 0.0)
