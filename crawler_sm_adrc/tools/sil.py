@@ -458,10 +458,11 @@ def run_core(path: str | os.PathLike = "u", params_file: str | os.PathLike | Non
 
 
 def run_demo_trial(path_name: str, *, gains_file=None, seed: int | None = None,
-                   terrain: str | None = None, params_file=None, timeout: float = 120.0) -> dict:
+                   terrain: str | None = None, params_file=None, timeout: float = 120.0,
+                   sim_config=None) -> dict:
     """One SIL trial in the form crawler_demo plots: series on the ground truth's time base."""
     r = run_sil(path_name, params_file=params_file, gains_file=gains_file, seed=seed,
-                timeout=timeout, terrain=terrain)
+                timeout=timeout, terrain=terrain, sim_config=sim_config)
     gt = r.topics["ground_truth"]
     hold = r.on_truth_time
     return dict(t=r.t, x=gt["x"], y=gt["y"], lateral=r.lateral, longitudinal=r.longitudinal,

@@ -1,0 +1,93 @@
+"""Full stack in the loop: sim_node + guidance_node + controller_node over DDS (tools/sil.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from crawler_sm_adrc.core import simulate
+from crawler_sm_adrc.core.resources import config_path
+from crawler_sm_adrc.tools import sil
+
+GAINS = config_path("gains", "u_psma.yaml")   # a gain set that finishes the U path in the core
+SHORT = simulate.SimConfig(t_max=3.0)
+
+# Stated tolerance of a SIL run against the core alone (same YAML, seeds, gains; docs/sil.md):
+# the nodes add one control period of latency between guidance and controller (cmd_vel goes
+# over DDS after the controller's timer of the same tick has fired) and the controller's first
+# command is zero (no cmd_vel yet). Measured: metrics within 0.8 cm / 0.013 rad, trajectories
+# within 1.4 cm (U, V; three gain sets).
+DIST_TOL = 0.015      # m, each distance metric (max and mean)
+YAW_TOL = 0.05        # rad, max yaw error
+PATH_TOL = 0.03       # m, largest distance between the two true trajectories at equal times
+DIST_KEYS = ("max_lateral", "mean_lateral", "max_longitudinal", "mean_longitudinal",
+             "max_position", "mean_position", "std_position")
+
+
+def test_a_u_run_through_the_nodes_reaches_the_end_and_matches_the_core():
+    r = sil.run_sil("u", gains_file=GAINS, seed=1, timeout=100.0)
+    c = sil.run_core("u", gains_file=GAINS, seed=1)
+    assert r.done and c.done and not r.diverged and not r.timed_out
+    assert r.lockstep_timeouts == 0                     # the controller ran at every tick
+    assert r.progress[-1] > r.path.length - 0.1         # the truth reached the path's end
+    rm, cm = r.metrics["whole"], c.metrics["whole"]
+    for k in DIST_KEYS:
+        assert abs(rm[k] - cm[k]) <= DIST_TOL, (k, rm[k], cm[k])
+    assert abs(rm["max_yaw"] - cm["max_yaw"]) <= YAW_TOL
+    n = min(len(r.t), len(c.t))
+    gt = r.topics["ground_truth"]
+    gap = np.hypot(np.interp(c.t[:n], r.t, gt["x"]) - c.series["x"][:n],
+                   np.interp(c.t[:n], r.t, gt["y"]) - c.series["y"][:n])
+    assert gap.max() <= PATH_TOL, gap.max()
+    assert abs(r.sim_time - c.t[-1]) < 0.5
+
+
+def test_messages_flow_end_to_end_at_the_nodes_rates():
+    r = sil.run_sil("u", gains_file=GAINS, seed=2, timeout=60.0, sim_config=SHORT)
+    assert not r.done and r.sim_time == pytest.approx(3.0, abs=0.05)   # stopped at t_max
+    per_s = {k: len(v["t"]) / r.sim_time for k, v in r.topics.items()}
+    for topic, rate in (("ground_truth", 100), ("odom", 100), ("joint_states", 100),
+                        ("track_cmd", 100), ("disturbance", 100), ("cmd_vel", 50),
+                        ("tracking_error", 50)):
+        assert per_s[topic] == pytest.approx(rate, rel=0.05), (topic, per_s[topic])
+    for v in r.topics.values():
+        assert np.all(np.diff(v["t"]) >= 0.0)
+    # the loop is closed: commands drive the robot along the path at about v0
+    assert np.max(np.abs(r.topics["track_cmd"]["left"])) > 1.0
+    assert r.topics["cmd_vel"]["v_d"][-1] == pytest.approx(0.5, abs=0.15)
+    assert r.topics["ground_truth"]["v"][-1] == pytest.approx(0.5, abs=0.15)
+    assert r.topics["tracking_error"]["progress"][-1] > 1.0
+    # what guidance published agrees with the truth's errors (the measurement noise apart)
+    lat = r.on_truth_time("tracking_error", "lateral")
+    assert np.median(np.abs(lat[100:] - r.lateral[100:])) < 0.03
+
+
+def test_a_run_is_deterministic():
+    a = sil.run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT)
+    b = sil.run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT)
+    n = min(len(a.t), len(b.t))
+    assert n > 250
+    for k in ("x", "y", "theta"):
+        np.testing.assert_allclose(a.topics["ground_truth"][k][:n], b.topics["ground_truth"][k][:n],
+                                   atol=1e-9)
+
+
+def test_demo_trial_series_share_the_truth_time_base():
+    d = sil.run_demo_trial("u", gains_file=GAINS, seed=1, sim_config=SHORT, timeout=60.0)
+    n = len(d["t"])
+    for k in ("x", "y", "lateral", "longitudinal", "heading", "v_left", "v_right", "u_left",
+              "u_right", "z3_v", "z3_w"):
+        assert len(d[k]) == n and np.all(np.isfinite(d[k][5:])), k
+    assert set(d["metrics"]) >= {"whole", "converged"} and d["path"].length > 10.0
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(path="w"), "neither 'u', 'v' nor an existing waypoint file"),
+    (dict(gains_file="/no/such/gains.yaml"), "not found"),
+    (dict(seed=-1), "seed must be a non-negative integer"),
+    (dict(timeout=0), "timeout must be a positive"),
+    (dict(node_overrides={"planner": {}}), "unknown node 'planner'"),
+])
+def test_bad_arguments_are_refused_before_any_node_starts(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        sil.run_sil(**kwargs)
