@@ -37,7 +37,7 @@ from crawler_sm_adrc.tools import tune as tune_tool
 PROG = "crawler_compare"
 ALGORITHMS = (("pso", "PSMA"), ("spso", "SPSMA"))
 #: The real run's budget (per tuning run; `repeats` runs per algorithm and path).
-FULL = dict(particles=50, iterations=100, repeats=3, held_out=10, horizon="auto")
+FULL = dict(particles=50, iterations=120, repeats=3, held_out=10, horizon="auto")
 #: --quick: enough to exercise every step in seconds (NOT a comparison: too small a budget).
 QUICK = dict(particles=6, iterations=3, repeats=2, held_out=2, horizon=2.0)
 COLUMNS = metrics.TABLE_COLUMNS

@@ -1,0 +1,144 @@
+"""crawler_tune: bad input fails before any work, outputs load unchanged, Ctrl-C keeps the best."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from crawler_sm_adrc.core.resources import config_path
+from crawler_sm_adrc.nodes.gains import load_gains_file
+from crawler_sm_adrc.tools import tune
+
+REPO = Path(__file__).resolve().parents[2]
+TINY = ["--particles", "3", "--iterations", "2", "--horizon", "0.5", "--workers", "1", "--quiet"]
+
+
+def read_csv(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["w", "--output", "OUT"], "unknown path 'w'"),
+    (["u", "--particles", "0", "--output", "OUT"], "--particles: must be a positive integer"),
+    (["u", "--iterations", "-3", "--output", "OUT"], "--iterations: must be a positive integer"),
+    (["u", "--terrain-seeds", "-1", "--output", "OUT"], "--terrain-seeds: must be a non-negative"),
+    (["u", "--algorithm", "ga", "--output", "OUT"], "invalid choice: 'ga'"),
+    (["u", "--horizon", "500", "--output", "OUT"], "horizon 500 s must be between"),
+    (["u", "--output", "OUT.txt"], "--output must be a .yaml file"),
+])
+def test_bad_input_errors_before_any_work(argv, message, tmp_path, capsys):
+    out = tmp_path / "g.yaml"
+    argv = [str(out) if a == "OUT" else (str(tmp_path / "g.txt") if a == "OUT.txt" else a) for a in argv]
+    t0 = time.monotonic()
+    try:
+        rc = tune.main(argv)
+    except SystemExit as exc:   # argparse's own refusals
+        rc = exc.code
+    assert rc == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists() and not out.with_suffix(".csv").exists()
+    assert time.monotonic() - t0 < 5.0   # refused up front, no simulation ran
+
+
+def test_bounds_low_above_high_is_refused_naming_the_gain(tmp_path, capsys):
+    bounds = yaml.safe_load(config_path("tuning", "bounds.yaml").read_text())
+    bounds["angular"]["b0"] = [60.0, 1.0]
+    f = tmp_path / "bounds.yaml"
+    f.write_text(yaml.safe_dump(bounds))
+    assert tune.main(["u", "--bounds", str(f), "--output", str(tmp_path / "g.yaml"), *TINY]) == 2
+    err = capsys.readouterr().err
+    assert "'angular.b0': low 60.0 must be < high 1.0" in err and "bounds.yaml" in err
+    assert not (tmp_path / "g.yaml").exists()
+
+
+def test_output_loads_unchanged_with_header_and_csv(tmp_path):
+    out = tmp_path / "deep" / "u_tuned.yaml"
+    assert tune.main(["u", "--algorithm", "pso", "--seed", "4", "--output", str(out), *TINY]) == 0
+    linear, angular = load_gains_file(out)       # the controller_node's own loader and validation
+    text = out.read_text()
+    for needle in ("algorithm: pso", "seed: 4", "best fitness: ", "fitness: J = ITAE", "date: ",
+                   "command: crawler_tune u --algorithm pso --seed 4", "tuned: linear.k1"):
+        assert needle in text, needle
+    rows = read_csv(out.with_suffix(".csv"))
+    assert [int(r["iteration"]) for r in rows] == [1, 2]
+    best = [float(r["best_fitness"]) for r in rows]
+    assert best[1] <= best[0]
+    recorded = float(text.split("best fitness: ")[1].split("\n")[0])
+    assert recorded == best[-1]
+    # the untuned fields keep the start file's values
+    start = load_gains_file(config_path("gains", "u_sma.yaml"))
+    assert linear.c_s == start[0].c_s and angular.eps0 == start[1].eps0
+
+
+def test_same_seed_same_gains_and_start_file_option(tmp_path):
+    a, b, c = (tmp_path / f"{k}.yaml" for k in "abc")
+    start = config_path("gains", "v_sma.yaml")
+    for f, seed in ((a, 3), (b, 3), (c, 5)):
+        assert tune.main(["v", "--seed", str(seed), "--start", str(start), "--output", str(f), *TINY]) == 0
+    assert load_gains_file(a) == load_gains_file(b)
+    assert load_gains_file(a) != load_gains_file(c)
+    assert f"start and untuned fields: {start}" in a.read_text()
+
+
+def test_waypoint_file_path(tmp_path):
+    wp = tmp_path / "line.csv"
+    wp.write_text("x,y\n0,0\n4,0\n4,3\n")
+    out = tmp_path / "line.yaml"
+    assert tune.main([str(wp), "--output", str(out), *TINY]) == 0
+    load_gains_file(out)
+
+
+def test_workers_pool_gives_the_same_result(tmp_path):
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    args = ["u", "--particles", "4", "--iterations", "2", "--horizon", "0.5", "--quiet",
+            "--terrain-seeds", "1", "2"]
+    assert tune.main([*args, "--workers", "1", "--output", str(a)]) == 0
+    assert tune.main([*args, "--workers", "2", "--output", str(b)]) == 0
+    # two seeds over two workers: one task per seed, the whole swarm each, summed in order
+    ga, gb = load_gains_file(a), load_gains_file(b)
+    for ch in range(2):
+        for name in ("k1", "b0", "beta1"):
+            assert getattr(ga[ch], name) == pytest.approx(getattr(gb[ch], name), rel=1e-12)
+
+
+def test_ctrl_c_writes_the_best_gains_so_far(tmp_path):
+    out = tmp_path / "interrupted.yaml"
+    csv_file = out.with_suffix(".csv")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])))
+    proc = subprocess.Popen([sys.executable, "-m", "crawler_sm_adrc.tools.tune", "u", "--particles", "3",
+                             "--iterations", "100000", "--horizon", "0.3", "--workers", "1", "--quiet",
+                             "--output", str(out)], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if csv_file.exists() and len(csv_file.read_text().splitlines()) >= 3:   # 2 iterations done
+                break
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.1)
+        else:
+            pytest.fail("no iteration finished within 60 s")
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+    linear, angular = load_gains_file(out)
+    text = out.read_text()
+    assert "INTERRUPTED (Ctrl-C)" in text and "stopped: callback" in text
+    rows = read_csv(csv_file)
+    n = int(text.split("iterations: ")[1].split(" ")[0])
+    assert len(rows) == n >= 2
+    assert float(text.split("best fitness: ")[1].split("\n")[0]) == float(rows[-1]["best_fitness"])
+    assert np.isfinite([linear.k1, angular.k1]).all()
