@@ -258,6 +258,7 @@ class SimNode(C.CrawlerNode):
                 return False
             if self._connected():
                 self.get_logger().info(f"controller connected: stepping from t = {self.t:.3f} s")
+                self._publish_state(odom=True)   # once more, for the subscribers just matched
                 return True
         return False
 

@@ -1,0 +1,167 @@
+"""crawler_bringup (nodes in one process) and the launch files."""
+
+from __future__ import annotations
+
+import ast
+import os
+import py_compile
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from nav_msgs.msg import Odometry
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
+
+from crawler_sm_adrc.tools import bringup
+
+ROOT = Path(__file__).resolve().parents[2]
+LAUNCH = sorted((ROOT / "launch").glob("*.launch.py"))
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _bringup(*args, **popen):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.Popen([sys.executable, "-m", "crawler_sm_adrc.tools.bringup", *args], env=env,
+                            cwd="/", stdout=subprocess.PIPE, stderr=subprocess.STDOUT, **popen)
+
+
+@pytest.fixture
+def sil_params(tmp_path):
+    """A SIL parameter file: shared frames in /**, real-time stepping (the run outlives the test)."""
+    f = tmp_path / "sil.yaml"
+    f.write_text(textwrap.dedent("""
+        /**:
+          ros__parameters:
+            odom_frame: field
+        guidance_node:
+          ros__parameters:
+            path_file: config/paths/u_path.csv
+            path_frame: field
+        controller_node:
+          ros__parameters:
+            gains_file: config/gains/u_psma.yaml
+        sim_node:
+          ros__parameters:
+            terrain: flat
+            real_time_factor: 1.0
+    """))
+    return f
+
+
+@pytest.mark.parametrize("sig, executor", [(signal.SIGINT, "multi"), (signal.SIGTERM, "single")])
+def test_sil_bringup_drives_then_stops_cleanly_with_a_final_zero_command(harness, sil_params, sig,
+                                                                          executor):
+    track = harness.collect(Float64MultiArray, "track_cmd", QOS)
+    truth = harness.collect(Odometry, "ground_truth", QOS)
+    proc = _bringup("--nodes", "sim,guidance,controller", "--params-file", str(sil_params),
+                    "--executor", executor)
+    try:
+        assert harness.spin_until(lambda: sum(1 for m in track if any(m.data)) > 30, 30.0), \
+            "no non-zero track_cmd from the bringup"
+        # /** reached sim_node (its poses are in the shared odom_frame) and guidance accepted them
+        assert truth and truth[-1].header.frame_id == "field"
+        assert truth[-1].twist.twist.linear.x > 0.05
+        proc.send_signal(sig)
+        assert proc.wait(15) == 0
+        harness.spin_for(0.3)
+        out = proc.stdout.read().decode()
+        assert list(track[-1].data) == [0.0, 0.0], out
+        assert "final zero track_cmd sent" in out and "all nodes shut down" in out
+        assert f"in one {'MultiThreaded' if executor == 'multi' else 'SingleThreaded'}Executor" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_a_node_that_cannot_start_fails_the_bringup_with_its_reason(tmp_path):
+    f = tmp_path / "bad.yaml"
+    f.write_text("sim_node:\n  ros__parameters:\n    plant: no_such_plant\n")
+    proc = _bringup("--nodes", "sim,controller", "--params-file", str(f))
+    assert proc.wait(30) == 1
+    assert "no_such_plant" in proc.stdout.read().decode()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--nodes", "sim,planner"], "unknown node(s) ['planner']"),
+    (["--nodes", "sim,sim"], "named twice"),
+    (["--params-file", "/no/such.yaml"], "not found"),
+])
+def test_a_bad_command_line_exits_2_with_a_message(args, message):
+    proc = _bringup(*args)
+    assert proc.wait(30) == 2
+    assert message in proc.stdout.read().decode()
+
+
+def test_command_line_helpers():
+    assert bringup.parse_nodes("controller, sim,guidance") == ["sim", "guidance", "controller"]
+    ours, ros = bringup.split_ros_args(["--nodes", "sim", "--ros-args", "-p", "a:=1"])
+    assert ours == ["--nodes", "sim"] and ros == ["--ros-args", "-p", "a:=1"]
+    # the file, then use_sim_time, then the user's own arguments (which win at equal rank)
+    assert bringup.ros_arguments(Path("/p.yaml"), True, ros) == [
+        "--ros-args", "--params-file", "/p.yaml", "-p", "use_sim_time:=true", "--ros-args", "-p", "a:=1"]
+    assert bringup.ros_arguments(None, None, []) == ["--ros-args"]
+    assert bringup.resolve_params_file("config/params.yaml") == ROOT / "config" / "params.yaml"
+    for key, exe in bringup.NODES.items():
+        if key != "can_bridge" or (ROOT / "crawler_sm_adrc/nodes/can_bridge_node.py").exists():
+            assert bringup.node_class(key).NAME == exe
+
+
+# ---- launch files: not runnable here (no launch_ros), so compiled and checked statically
+
+def _console_scripts() -> set[str]:
+    tree = ast.parse((ROOT / "setup.py").read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "console_scripts"
+                                                for t in node.targets):
+            return {ast.literal_eval(e).split("=", 1)[0].strip() for e in node.value.elts}
+    raise AssertionError("setup.py has no console_scripts list")
+
+
+def _launch_nodes(path: Path) -> list[dict]:
+    """package/executable/name of each launch_ros Node(...) call (literals or module constants)."""
+    tree = ast.parse(path.read_text())
+    consts = {t.id: ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
+              and isinstance(n.value, ast.Constant) for t in n.targets if isinstance(t, ast.Name)}
+
+    def value(v):
+        return consts[v.id] if isinstance(v, ast.Name) else ast.literal_eval(v)
+
+    return [{k.arg: value(k.value) for k in node.keywords if k.arg in ("package", "executable", "name")}
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Call) and getattr(node.func, "id", "") == "Node"]
+
+
+def _launch_arguments(path: Path) -> set[str]:
+    return {ast.literal_eval(n.args[0]) for n in ast.walk(ast.parse(path.read_text()))
+            if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "DeclareLaunchArgument"}
+
+
+@pytest.mark.parametrize("path", LAUNCH, ids=lambda p: p.name)
+def test_launch_file_compiles_and_names_existing_executables(path, tmp_path):
+    py_compile.compile(str(path), cfile=str(tmp_path / "x.pyc"), doraise=True)
+    nodes = _launch_nodes(path)
+    assert nodes and all(n["package"] == "crawler_sm_adrc" for n in nodes)
+    assert {n["executable"] for n in nodes} <= _console_scripts()
+    assert _launch_arguments(path) == {"params_file", "use_sim_time"}
+
+
+def test_launch_files_start_the_issue_s_node_sets():
+    by_name = {p.name: {n["executable"] for n in _launch_nodes(p)} for p in LAUNCH}
+    assert by_name == {"sil.launch.py": {"sim_node", "guidance_node", "controller_node"},
+                       "robot.launch.py": {"guidance_node", "controller_node", "can_bridge_node"}}
+
+
+@pytest.mark.parametrize("path", LAUNCH, ids=lambda p: p.name)
+def test_launch_file_generates_a_description_where_launch_ros_exists(path):
+    pytest.importorskip("launch_ros")
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(path.stem.replace(".", "_"), path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    ld = module.generate_launch_description()
+    assert len(ld.entities) == 5
