@@ -39,6 +39,7 @@ TOPICS = {"path": "path", "odom": "odom", "ground_truth": "ground_truth", "cmd_v
 #: What is lost without each topic (said in the report when it is missing).
 CONSEQUENCE = {
     "path": "no reference path in the bag (give --path-file)",
+    "odom": "no measured pose (the errors use ground truth anyway)",
     "ground_truth": "errors computed from odom (the measured pose), not from ground truth",
     "joint_states": "no track speeds in the tracks figure",
     "track_cmd": "no track commands in the tracks figure",
