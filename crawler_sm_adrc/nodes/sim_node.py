@@ -111,6 +111,9 @@ class SimNode(C.CrawlerNode):
         self._travel = [0.0, 0.0]             # track travel (m) for joint positions
         self._last_meas = self._last_key = None   # the sensor model's last reading
         self._enc = None                          # (time, v_left, v_right) of the encoders
+        self._odom_pending = False
+        self._odom_msg, self._truth_msg, self._wheel_msg = (self._new_odometry() for _ in range(3))
+        self._joint_msg = JointState(name=list(JOINTS))
 
         # Command shared between the executor (callback) and the stepping thread.
         self._cv = threading.Condition()
@@ -214,7 +217,8 @@ class SimNode(C.CrawlerNode):
                 raise
 
     def _run_sim_time(self) -> None:
-        self._publish_state()
+        self._measure()
+        self._publish_odom()
         if self.p.lockstep and not self._hold_for_controller():
             return
         wall0, sim0 = time.monotonic(), self.steps
@@ -222,12 +226,16 @@ class SimNode(C.CrawlerNode):
             p = self._apply_parameters()
             with self._cv:
                 seq = self._cmd_seq
+            # odom, then /clock: the controller's timer fires on the clock with this odom in hand;
+            # the rest of the state after, off the controller's critical path.
+            self._publish_odom()
             self._publish_clock()
+            self._publish_state()
             if p.lockstep and not self._await_command(seq, p.lockstep_timeout):
                 if self.count_publishers("track_cmd") == 0 and not self._hold_for_controller():
                     break
             self._step_plant()
-            self._publish_state()
+            self._measure()
             if p.real_time_factor > 0.0:
                 sim_elapsed = (self.steps - sim0) * self._dt_ns * 1e-9
                 delay = wall0 + sim_elapsed / p.real_time_factor - time.monotonic()
@@ -253,12 +261,12 @@ class SimNode(C.CrawlerNode):
         self._state = "waiting for controller"
         self.diagnostics.update(C.Diagnostics.WARN, self._state)
         while not self._stop.is_set():
-            self._publish_state(odom=True)
+            self._publish_odom(again=True)
             if self._stop.wait(_HOLD_PERIOD):
                 return False
             if self._connected():
                 self.get_logger().info(f"controller connected: stepping from t = {self.t:.3f} s")
-                self._publish_state(odom=True)   # once more, for the subscribers just matched
+                self._publish_odom(again=True)   # once more, for the subscribers just matched
                 return True
         return False
 
@@ -280,6 +288,8 @@ class SimNode(C.CrawlerNode):
         return True
 
     def _run_real_time(self) -> None:
+        self._measure()
+        self._publish_odom()
         self._publish_state()
         period = self._dt_ns * 1e-9
         next_wall = time.monotonic() + period
@@ -289,6 +299,8 @@ class SimNode(C.CrawlerNode):
                 break
             next_wall = max(next_wall + period, time.monotonic() - period)
             self._step_plant()
+            self._measure()
+            self._publish_odom()
             self._publish_state()
 
     def _step_plant(self) -> None:
@@ -323,24 +335,34 @@ class SimNode(C.CrawlerNode):
         if self.clock_pub is not None:
             self.clock_pub.publish(Clock(clock=_stamp(self._t_ns())))
 
-    def _publish_state(self, odom: bool = False) -> None:
-        """Measure (the core's sensor model, once per step, as core/simulate.py does) and
-        publish at time t; ``odom=True`` only re-publishes the last odom (while held)."""
+    def _measure(self) -> None:
+        """Read the core's sensor model once per step, at the core's t (time since the start),
+        as core/simulate.py does: the same noise stream for the same seed."""
+        m = self.sensors.measure(self.elapsed, self.plant)
+        key = (m.pose_time, m.twist_time)
+        if self._last_meas is None or key != self._last_key:   # a new fix or encoder sample
+            self._encoders(m)
+            self._last_meas, self._last_key, self._odom_pending = m, key, True
+
+    def _publish_odom(self, again: bool = False) -> None:
+        """The last reading on odom, stamped when its newest part was sampled; once per new
+        sample (``again``: re-send it, while sim time is held)."""
+        m = self._last_meas
+        if m is None or not (self._odom_pending or again):
+            return
+        self._odom_pending = False
+        if self.p.publish_clock:
+            stamp = _stamp(self._t0_ns + int(round(max(m.pose_time, m.twist_time) * 1e9)))
+        else:
+            stamp = _stamp(self._now_ns())
+        self.odom_pub.publish(self._odometry(self._odom_msg, stamp, m.x, m.y, m.theta, m.v, m.omega))
+
+    def _publish_state(self) -> None:
+        """ground_truth, joint_states and wheel_odom at time t."""
         stamp = _stamp(self._now_ns())
-        if not odom:
-            m = self.sensors.measure(self.elapsed, self.plant)   # the core's t: since the start
-            key = (m.pose_time, m.twist_time)
-            if self._last_meas is None or key != self._last_key:   # a new fix or encoder sample
-                self._encoders(m)
-                self._last_meas, self._last_key, odom = m, key, True
-            self._publish_truth(stamp)
-            self._publish_joints(stamp)
-            self._publish_wheel_odom(stamp)
-        if odom and self._last_meas is not None:
-            m = self._last_meas
-            self.odom_pub.publish(self._odometry(_stamp(self._t0_ns + int(round(
-                max(m.pose_time, m.twist_time) * 1e9))) if self.p.publish_clock else stamp,
-                m.x, m.y, m.theta, m.v, m.omega))
+        self._publish_truth(stamp)
+        self._publish_joints(stamp)
+        self._publish_wheel_odom(stamp)
 
     def _encoders(self, m) -> None:
         """Track speeds as the encoders read them (eq. 3 from the measured v, omega), and the
@@ -360,10 +382,15 @@ class SimNode(C.CrawlerNode):
                 self._travel[1] += mr * h
         self._enc = (m.twist_time, vl, vr)
 
-    def _odometry(self, stamp, x, y, theta, v, omega) -> Odometry:
+    def _new_odometry(self) -> Odometry:
         msg = Odometry()
-        msg.header.stamp = stamp
         msg.header.frame_id, msg.child_frame_id = self.p.odom_frame, self.p.base_frame
+        return msg
+
+    @staticmethod
+    def _odometry(msg: Odometry, stamp, x, y, theta, v, omega) -> Odometry:
+        """Fill a reused message (publish serialises at once; building one costs more)."""
+        msg.header.stamp = stamp
         msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
         qx, qy, qz, qw = C.quaternion_from_yaw(float(theta))
         o = msg.pose.pose.orientation
@@ -373,16 +400,15 @@ class SimNode(C.CrawlerNode):
 
     def _publish_truth(self, stamp) -> None:
         pl = self.plant
-        msg = self._odometry(stamp, pl.x, pl.y, pl.theta, pl.v, pl.omega)
+        msg = self._odometry(self._truth_msg, stamp, pl.x, pl.y, pl.theta, pl.v, pl.omega)
         msg.pose.pose.position.z = float(self.terrain.height(pl.x, pl.y))
         self.truth_pub.publish(msg)
 
     def _publish_joints(self, stamp) -> None:
         pl = self.plant
         _, vl, vr = self._enc
-        msg = JointState()
+        msg = self._joint_msg
         msg.header.stamp = stamp
-        msg.name = list(JOINTS)
         msg.position = [float(self._travel[0]), float(self._travel[1])]   # track travel (m)
         msg.velocity = [float(vl), float(vr)]               # encoders: track surface (m/s)
         msg.effort = [float(pl.i_left), float(pl.i_right)]  # motor current (A)
@@ -391,7 +417,7 @@ class SimNode(C.CrawlerNode):
     def _publish_wheel_odom(self, stamp) -> None:
         x, y, th = self._wheel
         _, vl, vr = self._enc
-        self.wheel_pub.publish(self._odometry(stamp, x, y, th, 0.5 * (vl + vr),
+        self.wheel_pub.publish(self._odometry(self._wheel_msg, stamp, x, y, th, 0.5 * (vl + vr),
                                               (vr - vl) / self.plant_params.b))
 
     # -- parameters, diagnostics, shutdown

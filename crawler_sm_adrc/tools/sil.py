@@ -316,14 +316,17 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
             gains_file: str | os.PathLike | None = None, seed: int | None = None,
             timeout: float = 120.0, *, terrain: str | None = None, sim_config=None,
             node_overrides: Mapping[str, Mapping[str, Any]] | None = None,
-            executor: str = "events") -> SilResult:
+            executor: str = "events", instrument=None) -> SilResult:
     """One trial through the real nodes over DDS: path 'u', 'v' or a waypoint file.
 
     ``params_file``: the nodes' YAML (default: the package's config/params.yaml);
     ``gains_file``: the controller's gains (default: the file's ``gains_file``); ``seed``: the
     terrain and sensor seeds (default: the file's); ``terrain``: a terrain preset;
     ``sim_config``: a core ``simulate.SimConfig`` (start offset, end and divergence rules);
-    ``node_overrides``: {node name: {parameter: value}} applied last; ``timeout``: wall seconds.
+    ``node_overrides``: {node name: {parameter: value}} applied last; ``timeout``: wall seconds;
+    ``executor``: one of :data:`EXECUTORS`; ``instrument``: called with {'sim', 'guidance',
+    'controller', 'recorder': node} once they exist, before the run starts (benchmarks wrap
+    their callbacks there).
     """
     import rclpy
     from rclpy.context import Context
@@ -377,6 +380,9 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
         for n in nodes:                       # sim, guidance, controller: guidance's timer first
             executor.add_node(n)
         executor.add_node(recorder.node)
+        if instrument is not None:
+            instrument({"sim": nodes[0], "guidance": nodes[1], "controller": nodes[2],
+                        "recorder": recorder.node})
         deadline = wall0 + timeout
 
         def connected() -> bool:
