@@ -144,20 +144,23 @@ class Counters:
 
 
 class RateSchedule:
-    """Ticks at a steady rate without drift; a late caller gets one tick, not a burst."""
+    """Ticks on a fixed grid (no drift). A caller late by up to ``catch_up`` periods gets the
+    missed ticks back to back, so the average rate holds through a short stall (a busy CPU, the
+    GIL); later than that, the grid restarts from now instead of bursting."""
 
-    def __init__(self, rate_hz: float, start: float):
+    def __init__(self, rate_hz: float, start: float, catch_up: int = 2):
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be positive, got {rate_hz!r}")
         self.period = 1.0 / rate_hz
         self.next_time = float(start)
+        self.catch_up = catch_up
 
     def due(self, now: float) -> bool:
         """True (and advance) if a tick is due at ``now``."""
         if now < self.next_time:
             return False
         self.next_time += self.period
-        if self.next_time <= now:   # more than a period late: restart the grid from now
+        if now - self.next_time >= self.catch_up * self.period:   # hopelessly late: restart
             self.next_time = now + self.period
         return True
 

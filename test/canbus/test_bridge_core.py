@@ -325,10 +325,12 @@ def test_diagnostic_rates_and_drop_warnings(rig):
     assert by_name(rig.core)["CAN bus"].level is Level.OK   # warnings are about the last period
 
 
-def test_rate_schedule_is_steady_and_never_bursts():
+def test_rate_schedule_is_steady_catches_up_briefly_and_never_bursts():
     s = RateSchedule(50.0, start=0.0)
     ticks = [t / 1000 for t in range(0, 1000) if s.due(t / 1000)]
-    assert len(ticks) == 50
+    assert len(ticks) == 50 and ticks[:3] == [0.0, 0.02, 0.04]
+    # a 30 ms stall: the missed tick comes at once, then the grid continues
+    assert s.due(1.03) and s.due(1.03) and not s.due(1.035) and s.due(1.045)
     assert s.due(5.0) and not s.due(5.0)        # 4 s late: one tick, not 200
     assert s.wait_time(5.0) == pytest.approx(0.02)
 

@@ -1,0 +1,185 @@
+"""Foreign traffic: 10,000 unknown, malformed and corrupted frames per second on the bridge's bus.
+The bridge must keep its TX rate (counted on the bus by an observer), keep decoding the board's
+feedback, count every foreign frame by reason, and keep its memory flat (tracemalloc)."""
+
+import random
+import threading
+import time
+import tracemalloc
+
+import can
+import pytest
+from can.interfaces.virtual import VirtualBus
+
+from canbus_helpers import DBC, MAPPING
+from crawler_sm_adrc.canbus.bridge import BridgeCore, BridgeParams, Level
+from crawler_sm_adrc.canbus.bus import BusSupervisor, run_tx_loop
+from crawler_sm_adrc.canbus.codec import M8Codec
+from crawler_sm_adrc.core.params import validate
+
+
+class RestOfTheBus(VirtualBus):
+    """One virtual-bus participant standing for every other node: the board and the foreign ones.
+
+    Test equipment, so it puts each frame in the other participants' queues without python-can's
+    per-receiver deepcopy: under tracemalloc that copy alone would cap the flood far below
+    10,000 frames/s on this machine. The bridge's side is an ordinary VirtualBus. It also counts
+    the bridge's command frames it receives (the TX rate, seen on the bus).
+    """
+
+    def __init__(self, channel):
+        super().__init__(channel=channel)
+        self.tx_seen = 0
+        self.notifier = can.Notifier(self, [self._on], timeout=0.05)
+
+    def send(self, msg, timeout=None):
+        msg.timestamp = time.time()
+        for q in self.channel:
+            if q is not self.queue:
+                q.put(msg)
+
+    def _on(self, msg):
+        if msg.arbitration_id == 0x200 and not msg.is_extended_id:
+            self.tx_seen += 1
+
+    def close(self):
+        self.notifier.stop()
+        self.shutdown()
+
+
+class Board(threading.Thread):
+    """Sends valid feedback for both sides at ``rate`` Hz, status at a tenth of it."""
+
+    def __init__(self, bus, rate=100.0):
+        super().__init__(daemon=True)
+        self.bus, self.codec, self.period, self.sent = bus, M8Codec(DBC, MAPPING), 1.0 / rate, 0
+        self.stop = threading.Event()
+
+    def run(self):
+        k, t = 0, time.monotonic()
+        while not self.stop.is_set():
+            for side in ("left", "right"):
+                self.bus.send(self.codec.encode_feedback(side, 0.4, 3.0, 0, k))
+                self.sent += 1
+            if k % 10 == 0:
+                self.bus.send(self.codec.encode_status(48.0, 0, k // 10))
+            k += 1
+            t += self.period
+            self.stop.wait(max(0.0, t - time.monotonic()))
+
+    def close(self):
+        self.stop.set()
+        self.join()
+
+
+class Flooder(threading.Thread):
+    """``rate`` foreign frames per second, on schedule, of three kinds counted separately."""
+
+    def __init__(self, bus, rate, seconds, seed=1):
+        super().__init__(daemon=True)
+        self.bus = bus
+        self.rate, self.seconds = rate, seconds
+        rng = random.Random(seed)
+        codec = M8Codec(DBC, MAPPING)
+        known = {0x200, 0x281, 0x282, 0x290}
+        unknown = [can.Message(arbitration_id=i, data=rng.randbytes(rng.randint(0, 8)),
+                               is_extended_id=ext)
+                   for i, ext in ((rng.randrange(0x800), False) for _ in range(400)) if i not in known]
+        unknown += [can.Message(arbitration_id=rng.randrange(0x800, 1 << 29), data=rng.randbytes(8))
+                    for _ in range(100)]                               # 29-bit ids
+        short = [can.Message(arbitration_id=0x281, data=rng.randbytes(n), is_extended_id=False)
+                 for n in range(0, 8)]                                 # wrong DLC on a known id
+        corrupt = []
+        for k in range(50):                                            # bad checksum on a known id
+            m = codec.encode_feedback("right", 0.1, 0.0, 0, k)
+            m.data[7] ^= 0x5A
+            corrupt.append(m)
+        self.kinds = [("unknown", m) for m in unknown] + [("wrong_dlc", m) for m in short] * 5 + \
+                     [("bad_checksum", m) for m in corrupt]
+        rng.shuffle(self.kinds)
+        self.sent = {"unknown": 0, "wrong_dlc": 0, "bad_checksum": 0}
+        self.elapsed = 0.0
+
+    def run(self):
+        start = time.monotonic()
+        n, total = 0, int(self.rate * self.seconds)
+        while n < total:
+            due = min(total, int((time.monotonic() - start) * self.rate) + 50)
+            while n < due:
+                kind, msg = self.kinds[n % len(self.kinds)]
+                self.bus.send(msg)
+                self.sent[kind] += 1
+                n += 1
+            time.sleep(0.005)
+        self.elapsed = time.monotonic() - start
+
+
+def flood(channel, seconds, rate=10_000):
+    params = validate(BridgeParams, dict(interface="virtual", channel=channel, tx_rate_hz=50.0))
+    core = BridgeCore(M8Codec(DBC, MAPPING), params)
+    sup = BusSupervisor(core, lambda: can.Bus(interface="virtual", channel=channel))
+    rest = RestOfTheBus(channel)
+    board = Board(rest)
+    stop = threading.Event()
+    tx = threading.Thread(target=run_tx_loop, args=(core, sup, stop))
+    tx.start()
+    board.start()
+    time.sleep(0.3)
+    tracemalloc.start()
+    try:
+        flooder = Flooder(rest, rate, seconds)
+        rx0, tx0 = core.counters.rx, rest.tx_seen
+        flooder.start()
+        time.sleep(min(1.0, seconds / 3))
+        base = tracemalloc.get_traced_memory()[0]
+        samples, levels = [], []
+        while flooder.is_alive():
+            time.sleep(0.1)
+            samples.append(tracemalloc.get_traced_memory()[0])
+            board_status = core.diagnostics()[1]   # the board's feedback stays fresh
+            if board_status.level is not Level.OK:
+                levels.append(board_status.message)
+        flooder.join()
+        rx1, tx1 = core.counters.rx, rest.tx_seen
+        total = sum(flooder.sent.values())
+        counted = lambda: core.counters.unknown + core.counters.dropped_total()   # noqa: E731
+        deadline = time.monotonic() + 10.0
+        while counted() < total and time.monotonic() < deadline:   # the bridge drains its queue
+            time.sleep(0.01)
+        end = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+        stop.set()
+        tx.join(5)
+        board.close()
+        rest.close()
+    return dict(core=core, flooder=flooder, rx=rx1 - rx0, tx=tx1 - tx0, base=base, end=end,
+                peak_growth=max(samples) - base, elapsed=flooder.elapsed, levels=levels)
+
+
+def check(result, seconds, rate):
+    core, flooder, elapsed = result["core"], result["flooder"], result["elapsed"]
+    assert sum(flooder.sent.values()) == int(rate * seconds)
+    assert elapsed < seconds * 1.15, f"flooder too slow on this machine: {elapsed:.1f} s"
+    # every foreign frame counted under its reason
+    c = core.counters
+    assert c.unknown == flooder.sent["unknown"]
+    assert c.dropped["wrong_dlc"] == flooder.sent["wrong_dlc"]
+    assert c.dropped["bad_checksum"] == flooder.sent["bad_checksum"]
+    assert c.dropped["stale_counter"] == 0
+    assert not result["levels"], result["levels"][:3]
+    # own frames: TX at 50 Hz seen on the bus, feedback at 2 x 100 Hz decoded
+    assert result["tx"] >= 0.9 * 50 * elapsed, result["tx"]
+    assert result["rx"] >= 0.9 * 210 * elapsed, result["rx"]
+    # flat memory: once the queue is drained, what is traced is within 256 kB of the flood's start
+    assert result["end"] - result["base"] < 256 * 1024, (result["base"], result["end"])
+    assert result["peak_growth"] < 2 * 1024 * 1024   # includes any momentary receive backlog
+
+
+def test_flood_one_second(channel):
+    check(flood(channel, 1.0), 1.0, 10_000)
+
+
+@pytest.mark.slow
+def test_flood_ten_seconds(channel):
+    check(flood(channel, 10.0), 10.0, 10_000)
