@@ -7,8 +7,8 @@ without ``ros2 launch``.
 
 Every node reads the same ``--params-file`` (its own section and ``/**``), exactly as with
 ``ros2 run ... --ros-args --params-file``; anything after ``--ros-args`` goes to ROS unchanged.
-The nodes spin in one MultiThreadedExecutor (``--executor single`` for a SingleThreadedExecutor:
-less overhead under Python's GIL, see docs/sil.md). SIGINT/SIGTERM stop the executor, then
+The nodes spin in one MultiThreadedExecutor (``--executor single`` or ``events`` for less
+overhead under Python's GIL, see docs/sil.md). SIGINT/SIGTERM stop the executor, then
 each node's ``on_shutdown`` runs in reverse start order (controller and CAN bridge: a final zero
 command), then the nodes are destroyed. Exit code 0 after a signal, 1 if a node cannot start,
 2 for a bad command line.
@@ -83,8 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--use-sim-time", choices=("auto", "true", "false"), default="auto",
                     help="auto: true when 'sim' is among the nodes (sim_node publishes /clock), "
                          "else as the parameter file says")
-    ap.add_argument("--executor", choices=("multi", "single"), default="multi",
-                    help="MultiThreadedExecutor (default) or SingleThreadedExecutor")
+    ap.add_argument("--executor", choices=("multi", "single", "events"), default="multi",
+                    help="MultiThreadedExecutor (default), SingleThreadedExecutor, or rclpy's "
+                         "experimental EventsExecutor (least CPU)")
     ap.add_argument("--threads", type=int, default=None,
                     help="threads of the MultiThreadedExecutor (default: one per CPU)")
     return ap
@@ -108,6 +109,26 @@ def ros_arguments(params_file: Path | None, sim_time: bool | None, ros_args: Seq
     if sim_time is not None:
         out += ["-p", f"use_sim_time:={'true' if sim_time else 'false'}"]
     return out + list(ros_args)
+
+
+def make_executor(kind: str, context=None, threads: int | None = None):
+    """'multi': MultiThreadedExecutor (the default here); 'single': SingleThreadedExecutor;
+    'events': rclpy's EventsExecutor (Jazzy, experimental: a C++ event queue, no wait set
+    rebuilt per wake-up; about a third of the CPU per control step, docs/sil.md), falling back
+    to 'single' where rclpy has none."""
+    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+
+    if kind == "multi":
+        return MultiThreadedExecutor(num_threads=threads, context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    if kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            return SingleThreadedExecutor(context=context)
+        return EventsExecutor(context=context)
+    raise ValueError(f"executor must be 'multi', 'single' or 'events', got {kind!r}")
 
 
 def create_nodes(keys: Sequence[str], **node_kwargs) -> list:
@@ -141,7 +162,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     import rclpy
     from rclpy.exceptions import InvalidParameterValueException
-    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     from crawler_sm_adrc.core.params import ParameterError
@@ -157,10 +177,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 InvalidParameterValueException) as exc:
             log.fatal(f"cannot start: {exc}")
             return 1
-        if opts.executor == "multi":
-            executor = MultiThreadedExecutor(num_threads=opts.threads)
-        else:
-            executor = SingleThreadedExecutor()
+        executor = make_executor(opts.executor, threads=opts.threads)
         log.info(f"running {', '.join(NODES[k] for k in keys)} in one {type(executor).__name__}"
                  f" (params: {params_file or 'none'}, use_sim_time: "
                  f"{'from the file' if sim_time is None else sim_time})")

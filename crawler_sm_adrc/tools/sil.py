@@ -293,18 +293,10 @@ EXECUTORS = ("events", "single", "multi")
 
 
 def make_executor(kind: str, context):
-    """'events': rclpy's EventsExecutor (C++ event queue: no wait set rebuilt per wake-up, the
-    fastest here, see docs/sil.md); 'single' / 'multi': the classic executors."""
-    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+    """See :func:`crawler_sm_adrc.tools.bringup.make_executor`."""
+    from crawler_sm_adrc.tools.bringup import make_executor as make
 
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    if kind == "single":
-        return SingleThreadedExecutor(context=context)
-    if kind == "multi":
-        return MultiThreadedExecutor(context=context)
-    raise ValueError(f"executor must be one of {EXECUTORS}, got {kind!r}")
+    return make(kind, context=context)
 
 
 def _overrides(values: Mapping[str, Any]):
@@ -339,6 +331,8 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if not (isinstance(timeout, (int, float)) and timeout > 0):
         raise ValueError(f"timeout must be a positive number of seconds, got {timeout!r}")
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
     cfg = load_config(path, params_file, gains_file, seed, terrain)
     sc = sim_config if sim_config is not None else simulate.SimConfig()
     x0, y0, th0 = start_pose(cfg.path, sc)

@@ -52,7 +52,8 @@ def sil_params(tmp_path):
     return f
 
 
-@pytest.mark.parametrize("sig, executor", [(signal.SIGINT, "multi"), (signal.SIGTERM, "single")])
+@pytest.mark.parametrize("sig, executor", [(signal.SIGINT, "multi"), (signal.SIGTERM, "single"),
+                                           (signal.SIGINT, "events")])
 def test_sil_bringup_drives_then_stops_cleanly_with_a_final_zero_command(harness, sil_params, sig,
                                                                           executor):
     track = harness.collect(Float64MultiArray, "track_cmd", QOS)
@@ -71,7 +72,8 @@ def test_sil_bringup_drives_then_stops_cleanly_with_a_final_zero_command(harness
         out = proc.stdout.read().decode()
         assert list(track[-1].data) == [0.0, 0.0], out
         assert "final zero track_cmd sent" in out and "all nodes shut down" in out
-        assert f"in one {'MultiThreaded' if executor == 'multi' else 'SingleThreaded'}Executor" in out
+        kind = {"multi": "MultiThreaded", "single": "SingleThreaded", "events": "Events"}[executor]
+        assert f"in one {kind}Executor" in out
     finally:
         if proc.poll() is None:
             proc.kill()
