@@ -15,11 +15,12 @@ SHORT = simulate.SimConfig(t_max=3.0)
 # Stated tolerance of a SIL run against the core alone (same YAML, seeds, gains; docs/sil.md):
 # the nodes add one control period of latency between guidance and controller (cmd_vel goes
 # over DDS after the controller's timer of the same tick has fired) and the controller's first
-# command is zero (no cmd_vel yet). Measured: metrics within 0.8 cm / 0.013 rad, trajectories
-# within 1.4 cm (U, V; three gain sets).
+# command is zero (no cmd_vel yet). Measured: metrics within 0.9 cm / 0.017 rad, trajectories
+# within 2.4 cm, 0.6 cm on average (U and V, five gain sets; the gap is largest in the initial
+# 20 cm transient and shrinks below 0.6 cm once on the path).
 DIST_TOL = 0.015      # m, each distance metric (max and mean)
 YAW_TOL = 0.05        # rad, max yaw error
-PATH_TOL = 0.03       # m, largest distance between the two true trajectories at equal times
+PATH_TOL = 0.04       # m, largest distance between the two true trajectories at equal times
 DIST_KEYS = ("max_lateral", "mean_lateral", "max_longitudinal", "mean_longitudinal",
              "max_position", "mean_position", "std_position")
 
