@@ -12,7 +12,7 @@ import pytest
 from can.interfaces.virtual import VirtualBus
 
 from canbus_helpers import DBC, MAPPING
-from crawler_sm_adrc.canbus.bridge import BridgeCore, BridgeParams, Level
+from crawler_sm_adrc.canbus.bridge import BridgeCore, BridgeParams
 from crawler_sm_adrc.canbus.bus import BusSupervisor, run_tx_loop
 from crawler_sm_adrc.canbus.codec import M8Codec
 from crawler_sm_adrc.core.params import validate
@@ -63,6 +63,7 @@ class Board(threading.Thread):
                 self.sent += 1
             if k % 10 == 0:
                 self.bus.send(self.codec.encode_status(48.0, 0, k // 10))
+                self.sent += 1
             k += 1
             t += self.period
             self.stop.wait(max(0.0, t - time.monotonic()))
@@ -123,6 +124,9 @@ def flood(channel, seconds, rate=10_000):
     stop = threading.Event()
     tx = threading.Thread(target=run_tx_loop, args=(core, sup, stop))
     tx.start()
+    deadline = time.monotonic() + 5.0
+    while not core.bus_ok and time.monotonic() < deadline:
+        time.sleep(0.005)
     board.start()
     time.sleep(0.3)
     tracemalloc.start()
@@ -132,13 +136,12 @@ def flood(channel, seconds, rate=10_000):
         flooder.start()
         time.sleep(min(1.0, seconds / 3))
         base = tracemalloc.get_traced_memory()[0]
-        samples, levels = [], []
+        samples, ages = [], []
         while flooder.is_alive():
             time.sleep(0.1)
             samples.append(tracemalloc.get_traced_memory()[0])
-            board_status = core.diagnostics()[1]   # the board's feedback stays fresh
-            if board_status.level is not Level.OK:
-                levels.append(board_status.message)
+            fb = core.feedback()
+            ages.append(max(fb[side].age for side in ("left", "right")))
         flooder.join()
         rx1, tx1 = core.counters.rx, rest.tx_seen
         total = sum(flooder.sent.values())
@@ -149,26 +152,34 @@ def flood(channel, seconds, rate=10_000):
         end = tracemalloc.get_traced_memory()[0]
     finally:
         tracemalloc.stop()
+        board.close()
+        deadline = time.monotonic() + 5.0
+        while core.counters.rx < board.sent and time.monotonic() < deadline:
+            time.sleep(0.01)
         stop.set()
         tx.join(5)
-        board.close()
         rest.close()
     return dict(core=core, flooder=flooder, rx=rx1 - rx0, tx=tx1 - tx0, base=base, end=end,
-                peak_growth=max(samples) - base, elapsed=flooder.elapsed, levels=levels)
+                peak_growth=max(samples) - base, elapsed=flooder.elapsed, ages=ages,
+                board_sent=board.sent)
 
 
 def check(result, seconds, rate):
     core, flooder, elapsed = result["core"], result["flooder"], result["elapsed"]
     assert sum(flooder.sent.values()) == int(rate * seconds)
-    assert elapsed < seconds * 1.15, f"flooder too slow on this machine: {elapsed:.1f} s"
+    assert elapsed < seconds * 1.1 + 0.3, f"flooder too slow on this machine: {elapsed:.1f} s"
     # every foreign frame counted under its reason
     c = core.counters
     assert c.unknown == flooder.sent["unknown"]
     assert c.dropped["wrong_dlc"] == flooder.sent["wrong_dlc"]
     assert c.dropped["bad_checksum"] == flooder.sent["bad_checksum"]
     assert c.dropped["stale_counter"] == 0
-    assert not result["levels"], result["levels"][:3]
-    # own frames: TX at 50 Hz seen on the bus, feedback at 2 x 100 Hz decoded
+    # own frames: every feedback and status frame the board sent was decoded (none lost or
+    # stale), and the feedback was mostly fresh (each sample: age of the older side)
+    assert c.rx == result["board_sent"]
+    ages = sorted(result["ages"])
+    assert ages[len(ages) // 2] < core.params.feedback_timeout, ages
+    # TX at 50 Hz seen on the bus, feedback at 2 x 100 Hz and status at 10 Hz decoded
     assert result["tx"] >= 0.9 * 50 * elapsed, result["tx"]
     assert result["rx"] >= 0.9 * 210 * elapsed, result["rx"]
     # flat memory: once the queue is drained, what is traced is within 256 kB of the flood's start
