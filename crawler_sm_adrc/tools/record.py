@@ -15,6 +15,7 @@ the command line, flags that set the same parameters (``crawler_record -o run1 -
 from __future__ import annotations
 
 import argparse
+import collections
 import dataclasses
 import datetime
 import importlib
@@ -36,6 +37,7 @@ from crawler_sm_adrc.tools.bagwrite import STORAGES, BagWriter
 from crawler_sm_adrc.tools.bagwrite import qos as bag_qos
 
 NAME = "crawler_record"
+_DEDUP_WINDOW = 2000   # samples per topic remembered to drop a sample seen twice
 PRESET = "config/record_topics.yaml"
 
 
@@ -57,7 +59,8 @@ class RecordParams:
     fsync: bool = spec(False, doc="also fsync at every flush (survives power loss; slower on SD cards)")
     compression: bool = spec(False, doc="zstd-compress MCAP chunks")
     autostart: bool = spec(True, doc="record from start to exit; false: wait for ~/record true")
-    graph_period: float = positive(1.0, unit="s", hi=60.0, doc="look for new publishers this often")
+    graph_period: float = positive(0.2, unit="s", hi=60.0, doc="look for new publishers (and their "
+                                   "QoS) this often")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,7 +123,6 @@ def _message_class(msgtype: str):
 
 def _ensure_type(typestore, msgtype: str, seen=None) -> None:
     """Register ``msgtype`` (and what it nests) from the installed .msg files if unknown."""
-    from ament_index_python.packages import get_package_share_directory
     from rosbags.typesys import get_types_from_msg
 
     if msgtype in typestore.fielddefs:
@@ -130,7 +132,16 @@ def _ensure_type(typestore, msgtype: str, seen=None) -> None:
         return
     seen.add(msgtype)
     pkg, kind, name = msgtype.split("/")
-    text = (FilePath(get_package_share_directory(pkg)) / kind / f"{name}.msg").read_text()
+    shares = [FilePath(sys.prefix) / "share" / pkg]
+    try:  # the ament index (a sourced ROS or AMENT_PREFIX_PATH) first
+        from ament_index_python.packages import get_package_share_directory
+        shares.insert(0, FilePath(get_package_share_directory(pkg)))
+    except Exception:
+        pass
+    files = [d / kind / f"{name}.msg" for d in shares if (d / kind / f"{name}.msg").is_file()]
+    if not files:
+        raise ValueError(f"no definition {kind}/{name}.msg of package {pkg} installed")
+    text = files[0].read_text()
     types = get_types_from_msg(text, msgtype)
     for nested in set(re.findall(r"[A-Za-z_]\w*/msg/[A-Za-z_]\w*", repr(types))) - {msgtype}:
         _ensure_type(typestore, nested, seen)
@@ -200,6 +211,8 @@ class Recorder(C.CrawlerNode):
             raise ValueError(f"output '{base}' exists already; a bag is never overwritten")
         self._base, self._session = base, 0
         self._subs: dict[str, tuple[Any, QoSProfile]] = {}   # resolved name -> (sub, qos)
+        self._pending: dict[str, tuple[Any, QoSProfile]] = {}  # a QoS change under way
+        self._seen: dict[str, tuple[set, collections.deque]] = {}
         self._types: dict[str, str] = {}
         self._latched: dict[str, tuple[int, bytes]] = {}
         self._conns: dict[str, Any] = {}
@@ -226,6 +239,7 @@ class Recorder(C.CrawlerNode):
         graph = None
         for s in self.specs:
             name = self.resolve_topic_name(s.name)
+            self._promote(name)
             msgtype = s.type
             if msgtype is None:
                 if graph is None:
@@ -235,7 +249,8 @@ class Recorder(C.CrawlerNode):
                     continue
                 msgtype = found[0]
             q, note = subscription_qos(s, self.get_publishers_info_by_topic(name))
-            if name in self._subs and self._subs[name][1] == q:
+            current = self._pending.get(name) or self._subs.get(name)
+            if current is not None and current[1] == q:
                 continue
             if not self._subscribe(name, msgtype, q):
                 continue
@@ -244,6 +259,8 @@ class Recorder(C.CrawlerNode):
             self._notes[name] = note
 
     def _subscribe(self, name: str, msgtype: str, q: QoSProfile) -> bool:
+        """Subscribe; a QoS change makes a second subscription that replaces the first once
+        it has matched every publisher (no gap; the overlap is de-duplicated)."""
         try:
             cls = _message_class(msgtype)
             _ensure_type(self.typestore, msgtype)
@@ -252,20 +269,44 @@ class Recorder(C.CrawlerNode):
                 self.get_logger().error(f"{name}: cannot record type {msgtype} ({exc})")
                 self._notes[name] = "type"
             return False
-        if name in self._subs:
-            self.destroy_subscription(self._subs.pop(name)[0])
-            self.get_logger().info(f"{name}: re-subscribed with {q.reliability.name.lower()}, "
-                                   f"{q.durability.name.lower()} to match its publishers")
-        sub = self.create_subscription(cls, name, lambda raw, n=name: self._on_message(n, raw), q,
-                                       raw=True)
-        self._subs[name] = (sub, q)
+        if name in self._pending:
+            self.destroy_subscription(self._pending.pop(name)[0])
+        sub = self.create_subscription(cls, name, lambda raw, info, n=name: self._on_message(n, raw, info),
+                                       q, raw=True)
         self._types[name] = msgtype
+        if name in self._subs:
+            self._pending[name] = (sub, q)
+        else:
+            self._subs[name] = (sub, q)
+            self._seen[name] = (set(), collections.deque(maxlen=_DEDUP_WINDOW))
         return True
 
-    def _on_message(self, name: str, raw: bytes) -> None:
+    def _promote(self, name: str) -> None:
+        pending = self._pending.get(name)
+        if pending is None or pending[0].get_publisher_count() < len(self.get_publishers_info_by_topic(name)):
+            return
+        old = self._subs[name]
+        self._subs[name] = self._pending.pop(name)
+        self.destroy_subscription(old[0])
+        q = pending[1]
+        self.get_logger().info(f"{name}: now subscribed {q.reliability.name.lower()}, "
+                               f"{q.durability.name.lower()}, to match its publishers")
+
+    def _on_message(self, name: str, raw: bytes, info) -> None:
+        # The same sample through two subscriptions (during a QoS change): keep it once.
+        key = (info.get("source_timestamp"), info.get("publication_sequence_number"))
+        if key[0] is not None and key[1] is not None:
+            seen, order = self._seen[name]
+            if key in seen:
+                return
+            if len(order) == order.maxlen:
+                seen.discard(order[0])
+            order.append(key)
+            seen.add(key)
         t = self.get_clock().now().nanoseconds
         self.received += 1
-        if self._subs[name][1].durability == DurabilityPolicy.TRANSIENT_LOCAL:
+        if self._subs[name][1].durability == DurabilityPolicy.TRANSIENT_LOCAL or \
+                (name in self._pending and self._pending[name][1].durability == DurabilityPolicy.TRANSIENT_LOCAL):
             self._latched[name] = (t, raw)
         if self.writer is not None:
             self._write(name, t, raw)

@@ -1,0 +1,294 @@
+"""crawler_record over real DDS (loopback): what is published is what the bag holds; the
+~/record service; kill -9 of a real recorder process; a SIL run recorded and reported."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # before rclpy loads DDS
+os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from nav_msgs.msg import Odometry, Path as PathMsg  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
+
+from crawler_sm_adrc.core import metrics  # noqa: E402
+from crawler_sm_adrc.tools import record, report  # noqa: E402
+from crawler_sm_adrc.tools.bagio import iter_connections, read_bag  # noqa: E402
+
+pytestmark = pytest.mark.ros
+TOP = Path(record.__file__).resolve().parents[2]
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@pytest.fixture
+def graph():
+    ctx = Context()
+    rclpy.init(context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    node = Node("test_publisher", context=ctx)
+    ex.add_node(node)
+    yield ctx, ex, node
+    ex.shutdown()
+    node.destroy_node()
+    ctx.try_shutdown()
+
+
+def spin_until(ex, cond, timeout=10.0):
+    end = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > end:
+            raise TimeoutError("condition not met")
+        ex.spin_once(timeout_sec=0.01)
+
+
+def _path_msg(n=20):
+    m = PathMsg()
+    m.header.frame_id = "map"
+    for k in range(n):
+        p = PoseStamped()
+        p.pose.position.x = 0.1 * k
+        m.poses.append(p)
+    return m
+
+
+def _odom(k):
+    m = Odometry()
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 10_000_000, 10**9)
+    m.header.frame_id = "map"
+    m.pose.pose.position.x = 0.005 * k
+    m.pose.pose.orientation.w = 1.0
+    return m
+
+
+def test_records_what_was_published_and_service_sessions(graph, tmp_path):
+    ctx, ex, node = graph
+    path_pub = node.create_publisher(PathMsg, "path", LATCHED)
+    path_pub.publish(_path_msg())                       # before the recorder exists
+    odom_pub = node.create_publisher(Odometry, "odom", qos_profile_sensor_data)  # best effort
+    cmd_pub = node.create_publisher(Float64MultiArray, "track_cmd", 10)
+    rec = record.Recorder(context=ctx, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "b")), Parameter("graph_period", value=0.2)])
+    ex.add_node(rec)
+    try:
+        spin_until(ex, lambda: odom_pub.get_subscription_count() and cmd_pub.get_subscription_count()
+                   and rec.writer is not None and rec.writer.counts.get("/path"))
+        for k in range(60):
+            odom_pub.publish(_odom(k))
+            cmd_pub.publish(Float64MultiArray(data=[k, -k]))
+            ex.spin_once(timeout_sec=0.002)
+        spin_until(ex, lambda: rec.writer.counts.get("/odom", 0) >= 60 and rec.writer.counts.get("/track_cmd", 0) >= 60)
+        client = node.create_client(SetBool, "crawler_record/record")
+        assert client.wait_for_service(timeout_sec=5.0)
+
+        def call(flag):
+            fut = client.call_async(SetBool.Request(data=flag))
+            spin_until(ex, fut.done)
+            return fut.result()
+
+        r = call(False)
+        assert r.success and "closed" in r.message
+        bag = read_bag(tmp_path / "b")
+        assert bag.notes == []
+        assert [m.pose.pose.position.x for _, m in bag.messages["/odom"]] == [0.005 * k for k in range(60)]
+        assert [list(m.data) for _, m in bag.messages["/track_cmd"]] == [[k, -k] for k in range(60)]
+        assert bag.count("/path") == 1 and len(bag.messages["/path"][0][1].poses) == 20
+        offered = {c.topic: c.ext.offered_qos_profiles[0] for c in iter_connections(tmp_path / "b")}
+        assert offered["/path"].durability.name == "TRANSIENT_LOCAL"
+        assert offered["/odom"].reliability.name == "BEST_EFFORT"
+        assert rec._subs["/odom"][1].reliability == ReliabilityPolicy.BEST_EFFORT
+        assert rec._subs["/track_cmd"][1].reliability == ReliabilityPolicy.RELIABLE
+        # a second session: a new bag, which still holds the latched path
+        assert call(True).message.endswith(str(tmp_path / "b_2"))
+        assert "already recording" in call(True).message
+        odom_pub.publish(_odom(99))
+        spin_until(ex, lambda: rec.writer.counts.get("/odom"))
+        assert f"closed {tmp_path / 'b_2'}" in call(False).message
+        second = read_bag(tmp_path / "b_2")
+        assert second.count("/path") == 1 and second.count("/odom") == 1
+        assert call(False).message == "not recording"
+    finally:
+        ex.remove_node(rec)
+        rec.on_shutdown()
+        rec.destroy_node()
+
+
+def _recorder_process(out: Path, *extra):
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TOP), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.Popen([sys.executable, "-m", "crawler_sm_adrc.tools.record", "-o", str(out),
+                             *extra], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_kill_9_loses_at_most_the_last_second(graph, tmp_path, storage):
+    ctx, ex, node = graph
+    pub = node.create_publisher(Odometry, "odom", 100)
+    proc = _recorder_process(tmp_path / "k", "-s", storage)
+    try:
+        spin_until(ex, lambda: pub.get_subscription_count() > 0, timeout=20.0)
+        meta = tmp_path / "k" / "metadata.yaml"
+        j = 0
+        while not (meta.is_file() and "/odom" in meta.read_text()):
+            warm = _odom(j)                              # until the recorder has one: matched
+            warm.pose.pose.position.x = -1.0
+            j += 1
+            pub.publish(warm)
+            ex.spin_once(timeout_sec=0.05)
+            assert proc.poll() is None
+        sent_at = []
+        t_end = time.monotonic() + 1.5
+        k = 0
+        while time.monotonic() < t_end:                  # 100 Hz for 1.5 s
+            m = _odom(j + k)                             # stamps go on from the warm-up's
+            m.pose.pose.position.x = 0.005 * k
+            pub.publish(m)
+            sent_at.append(time.monotonic())
+            k += 1
+            ex.spin_once(timeout_sec=0.0)
+            time.sleep(max(0.0, 0.01 - (time.monotonic() - sent_at[-1])))
+        killed_at = time.monotonic()
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    bag = read_bag(tmp_path / "k")
+    xs = [m.pose.pose.position.x for _, m in bag.messages["/odom"]]
+    xs = [x for x in xs if x >= 0.0]
+    n = len(xs)
+    assert xs == [0.005 * i for i in range(n)]          # a prefix: nothing missing in between
+    lost_s = killed_at - sent_at[n - 1]
+    assert lost_s <= 1.0, f"{len(sent_at) - n} messages ({lost_s:.2f} s) lost"
+    if storage == "mcap":                               # the other reader opens it too
+        from mcap.reader import make_reader
+        with open(bag.files[0], "rb") as f:
+            theirs = [m.log_time for _, ch, m in make_reader(f).iter_messages() if ch.topic == "/odom"]
+        mine = [t for t, _ in bag.messages["/odom"]]
+        assert theirs == mine
+    run = report.analyse(tmp_path / "k", path_file=str(TOP / "config/paths/u_path.csv"))
+    assert run.metrics["whole"]["samples"] == bag.count("/odom")
+    print(f"kill -9 ({storage}): {len(sent_at) - n} of {len(sent_at)} messages lost, "
+          f"the last {lost_s:.2f} s")
+
+
+def test_sigint_closes_the_bag(graph, tmp_path):
+    ctx, ex, node = graph
+    pub = node.create_publisher(Odometry, "odom", 10)
+    proc = _recorder_process(tmp_path / "c", "--split-duration", "0.5", "--topics", "/extra_topic")
+    extra = node.create_publisher(Float64MultiArray, "/extra_topic", 10)
+    try:
+        spin_until(ex, lambda: pub.get_subscription_count() > 0 and extra.get_subscription_count() > 0,
+                   timeout=20.0)
+        for k in range(120):
+            pub.publish(_odom(k))
+            extra.publish(Float64MultiArray(data=[float(k)]))
+            ex.spin_once(timeout_sec=0.01)
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    bag = read_bag(tmp_path / "c")
+    assert bag.notes == [] and len(bag.files) >= 2        # closed files, split by duration
+    assert bag.count("/odom") == 120 and bag.count("/extra_topic") == 120
+    assert bag.listed_counts["/odom"] == 120
+
+
+def test_print_ros2_command_and_bad_preset(tmp_path, capsys):
+    assert record.main(["crawler_record", "--print-ros2-command", "-o", "trial"]) == 0
+    line = capsys.readouterr().out
+    assert line.startswith("ros2 bag record") and "-o trial" in line and "guidance/tracking_error" in line
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("topics:\n  - {name: odom, type: Odometry, qos: {reliability: maybe}}\n")
+    with pytest.raises(ValueError, match="type must look like.*reliability must be one of"):
+        record.load_preset(bad)
+
+
+def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
+    """A SIL run (three nodes over DDS) recorded by crawler_record in its own context: the bag
+    holds what the nodes published, and the report's metrics equal the SIL runner's."""
+    from crawler_sm_adrc.core import simulate
+    from crawler_sm_adrc.tools import sil
+
+    monkeypatch.setattr(sil, "_RUN_IDS", itertools.count(7))
+    ns = f"/sil_{os.getpid()}_7"
+    preset = tmp_path / "preset.yaml"     # the package preset, with queues for a 7x-real-time run
+    preset.write_text((TOP / record.PRESET).read_text().replace("depth: 100", "depth: 20000"))
+    ctx = Context()
+    rclpy.init(context=ctx, args=["x", "--ros-args", "-r", f"__ns:={ns}", "-r", f"/diagnostics:={ns}/diagnostics"])
+    rec = record.Recorder(context=ctx, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "sil")), Parameter("preset", value=str(preset))])
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(rec)
+    stop = threading.Event()
+    spinner = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.02) for _ in iter(stop.is_set, True)])
+    spinner.start()
+    matched = sil._Recorder.matched
+    sil_topics = ("odom", "ground_truth", "cmd_vel", "track_cmd", "joint_states",
+                  "guidance/tracking_error", "controller/disturbance")
+
+    def both_matched(self):
+        # Start the run only once the SIL's own participant has discovered crawler_record's
+        # subscriptions (a volatile publisher drops what it sends before that) and vice versa.
+        def heard(t):
+            name = f"{ns}/{t}"
+            return (name in rec._subs and rec._subs[name][0].get_publisher_count() > 0
+                    and any(i.node_name == record.NAME for i in self.node.get_subscriptions_info_by_topic(name)))
+        if not (matched(self) and all(heard(t) for t in sil_topics)):
+            return False
+        # the graph shows an endpoint a moment before the writer has matched it: settle
+        heard_at.setdefault("t", time.monotonic())
+        return time.monotonic() - heard_at["t"] > 0.3
+
+    heard_at = {}
+
+    monkeypatch.setattr(sil._Recorder, "matched", both_matched)
+    try:
+        result = sil.run_sil("u", timeout=60.0, sim_config=simulate.SimConfig(t_max=10.0))
+        time.sleep(0.5)
+    finally:
+        stop.set()
+        spinner.join()
+        rec.on_shutdown()
+        ex.remove_node(rec)
+        rec.destroy_node()
+        ctx.try_shutdown()
+    bag = read_bag(tmp_path / "sil")
+    gt = bag.messages[f"{ns}/ground_truth"]
+    ref = result.topics["ground_truth"]
+    assert len(gt) == len(ref["t"])
+    np.testing.assert_array_equal([m.pose.pose.position.x for _, m in gt], ref["x"])
+    for topic, key in (("odom", "odom"), ("joint_states", "joint_states"),
+                       ("controller/disturbance", "disturbance"), ("guidance/tracking_error", "tracking_error")):
+        assert bag.count(f"{ns}/{topic}") == len(result.topics[key]["t"]), topic
+    # commands: the same, plus the final zero each node sends at shutdown (after the SIL's own
+    # recorder had stopped listening)
+    cmds = [list(m.data) for _, m in bag.messages[f"{ns}/track_cmd"]]
+    n = len(result.topics["track_cmd"]["t"])
+    np.testing.assert_array_equal(np.array(cmds[:n]).T, [result.topics["track_cmd"]["left"],
+                                                        result.topics["track_cmd"]["right"]])
+    assert len(cmds) - n <= 1 and all(c == [0.0, 0.0] for c in cmds[n:])
+    run = report.analyse(tmp_path / "sil", path_file=str(result.path_name))
+    assert run.source == f"{ns}/ground_truth"
+    for section in ("whole", "converged"):
+        for k in metrics.STAT_KEYS:
+            assert run.metrics[section][k] == pytest.approx(result.metrics[section][k], rel=1e-9, abs=1e-12), k
+    assert run.diagnostics and run.disturbance and run.tracks
