@@ -16,6 +16,8 @@ command), then the nodes are destroyed. Exit code 0 after a signal, 1 if a node 
 
 from __future__ import annotations
 
+import io
+
 import argparse
 import importlib
 import os
@@ -127,7 +129,12 @@ def make_executor(kind: str, context=None, threads: int | None = None):
             from rclpy.experimental import EventsExecutor
         except ImportError:
             return SingleThreadedExecutor(context=context)
-        return EventsExecutor(context=context)
+        try:
+            return EventsExecutor(context=context)
+        except (io.UnsupportedOperation, AttributeError, ValueError):
+            # It calls faulthandler.enable(), which needs a real stderr file descriptor; where
+            # stderr is redirected in-process (pytest capture, notebooks) fall back.
+            return SingleThreadedExecutor(context=context)
     raise ValueError(f"executor must be 'multi', 'single' or 'events', got {kind!r}")
 
 

@@ -68,11 +68,18 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="terrain and sensor seed")
     ap.add_argument("--terrain", default="grass", help="terrain preset under config/terrain")
     ap.add_argument("--out", default="out/demo", help="directory for the PNG figures and CSV")
+    ap.add_argument("--verbose", action="store_true", help="keep the nodes' INFO log lines")
     args = ap.parse_args(argv)
 
     from crawler_sm_adrc.tools import plots
 
     runner = run_nodes if args.backend == "nodes" else run_core
+    if args.backend == "nodes" and not args.verbose:
+        import rclpy.logging
+
+        # The nodes' INFO lines (start, goal reached, final zero) would bury the tables;
+        # warnings and errors still show.
+        rclpy.logging.set_logger_level("", rclpy.logging.LoggingSeverity.WARN)
     out = FilePath(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
