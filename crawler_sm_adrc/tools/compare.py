@@ -21,6 +21,7 @@ import math
 import multiprocessing
 import os
 import shlex
+import signal
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -169,7 +170,7 @@ def tune_path(problem, budget: dict, seed: int, quiet: bool):
         bar = tqdm(total=budget["iterations"], desc=f"tune {problem.path_label}", unit="it", dynamic_ncols=True)
     evaluate, pool = tune_tool.evaluator(problem)
     try:
-        with StopOnInterrupt() as stop:
+        with StopOnInterrupt(signals=(signal.SIGINT, signal.SIGTERM)) as stop:
             def callback(i, state):
                 best[keys[i]] = min(best[keys[i]], state.best_fitness)
                 if bar is not None and i == 0:   # run 0 paces the bar
@@ -221,7 +222,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from crawler_sm_adrc.tools import plots
 
     report = [f"# {PROG}: the paper's comparison in simulation\n",
-              f"command: `{command}`  \ndate: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}  \n"
+              f"command: `{command}`  \nsource: {tune_tool.source_revision()}  \ndate: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}  \n"
               f"budget per tuning run: {budget['particles']} particles x {budget['iterations']} iterations, "
               f"{budget['repeats']} runs per algorithm (swarm seeds {args.seed}..{args.seed + budget['repeats'] - 1}), "
               f"tuning terrain seeds {args.terrain_seeds}; held-out terrain seeds {held_out[0]}..{held_out[-1]}\n"]
@@ -243,7 +244,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             head = tune_tool.header(problem, algorithm=alg, seed=best.seed, particles=budget["particles"],
                                     result=best, command=command,
                                     extra=[f"best of {len(runs)} {alg.upper()} runs (seeds {[r.seed for r in runs]}) "
-                                           f"of {PROG}; held-out results in {out / (label + '_table.md')}"])
+                                           f"of {PROG}; held-out results in {out / (label + '_table.md')}",
+                                           f"source: {tune_tool.source_revision()}"])
             tune_tool.write_gains(problem, gains_dir / f"{label}_{method.lower()}_sim.yaml", best.best_position, head)
         # held-out evaluation over the whole path
         sets = {"SMA": problem.start, "PSMA": tuned["PSMA"], "SPSMA": tuned["SPSMA"]}

@@ -17,6 +17,7 @@ import dataclasses
 import datetime
 import os
 import shlex
+import signal
 import sys
 import time
 from pathlib import Path as FilePath
@@ -211,6 +212,26 @@ class ProgressLog:
         self.file.close()
 
 
+def _signal_name(signum) -> str:
+    return "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+
+
+def source_revision() -> str:
+    """The git commit of the package's source tree (and whether core/ or config/ differ from it)."""
+    import subprocess
+
+    top = FilePath(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(["git", "-C", str(top), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(top), "status", "--porcelain", "--", "crawler_sm_adrc/core",
+                                "config/plant", "config/terrain", "config/sensors"], capture_output=True,
+                               text=True, timeout=5, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown (not a git checkout)"
+    return f"git {rev}" + (" (core or presets modified)" if dirty else "")
+
+
 def write_gains(problem: Problem, file: FilePath, position, head: str) -> FilePath:
     from crawler_sm_adrc.nodes.gains import write_gains_file
 
@@ -245,7 +266,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     evaluate, pool = evaluator(problem)
     t0 = time.monotonic()
     try:
-        with StopOnInterrupt(inner=log) as stop:
+        with StopOnInterrupt(inner=log, signals=(signal.SIGINT, signal.SIGTERM)) as stop:
             result = optimise(None, problem.space.bounds, evaluate=evaluate, callback=stop,
                               algorithm=args.algorithm, particles=args.particles,
                               iterations=args.iterations, seed=args.seed, init=problem.init,
@@ -258,8 +279,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     interrupted = stop.interrupted and result.reason == "callback"
     head = header(problem, algorithm=args.algorithm, seed=args.seed, particles=args.particles,
                   result=result, command=command,
-                  extra=[f"wall time: {elapsed:.1f} s on {problem.workers} worker(s)"
-                         + ("; INTERRUPTED (Ctrl-C): best so far" if interrupted else "")])
+                  extra=[f"source: {source_revision()}",
+                         f"wall time: {elapsed:.1f} s on {problem.workers} worker(s)"
+                         + (f"; INTERRUPTED ({_signal_name(stop.signal)}): best so far" if interrupted else "")])
     write_gains(problem, output, result.best_position, head)
     print(f"{PROG}: best fitness {result.best_fitness:.6g} after {result.iterations} iterations "
           f"({elapsed:.1f} s){' - interrupted' if interrupted else ''}; wrote {output} and "

@@ -268,23 +268,30 @@ class StopOnInterrupt:
     """A callback that asks the swarm to stop at the end of the iteration after Ctrl-C (SIGINT).
 
     Use as a context manager around :func:`optimise` (main thread only); it forwards each state
-    to ``inner`` (if given) first. Outside the ``with`` block SIGINT behaves as before.
+    to ``inner`` (if given) first. Outside the ``with`` block the signals behave as before.
+    ``signals``: which signals stop the run (default SIGINT; the tools add SIGTERM, so a killed
+    run also writes its best so far and shuts its worker pool down).
     """
 
-    def __init__(self, inner: Callable[[State], Any] | None = None):
+    def __init__(self, inner: Callable[[State], Any] | None = None,
+                 signals: Sequence[int] = (signal.SIGINT,)):
         self.inner = inner
+        self.signals = tuple(signals)
         self.interrupted = False
-        self._previous = None
+        self.signal = None
+        self._previous: dict = {}
 
     def _handler(self, signum, frame):
         self.interrupted = True
+        self.signal = signum
 
     def __enter__(self):
-        self._previous = signal.signal(signal.SIGINT, self._handler)
+        self._previous = {s: signal.signal(s, self._handler) for s in self.signals}
         return self
 
     def __exit__(self, *exc):
-        signal.signal(signal.SIGINT, self._previous)
+        for s, previous in self._previous.items():
+            signal.signal(s, previous)
         return False
 
     def __call__(self, state: State) -> bool:
