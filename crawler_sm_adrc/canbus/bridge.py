@@ -422,7 +422,11 @@ class BridgeCore:
             self._odom.reset(x, y, theta)
 
     def diagnostics(self, now: float | None = None) -> list[DiagnosticData]:
-        """Two statuses: ``CAN bus`` and ``M8 board``; rates are since the previous call."""
+        """Two statuses: ``CAN bus`` and ``M8 board``; rates are since the previous call.
+
+        Messages are short fixed texts (they change only when the situation does); numbers are
+        in ``values``.
+        """
         with self._lock:
             now = self._now(now)
             return [self._bus_status(now), self._board_status(now)]
@@ -458,19 +462,18 @@ class BridgeCore:
         if self._estop:
             warnings.append("estop latched")
         if new_drops:
-            warnings.append(f"{new_drops} malformed frames dropped")
+            warnings.append("malformed frames dropped")
         if new_err:
-            warnings.append(f"{new_err} error frames")
+            warnings.append("error frames on the bus")
         if c.foreign_commands:
             warnings.append("another sender puts command frames on the bus")
         if warnings:
             return DiagnosticData("CAN bus", Level.WARN, "; ".join(warnings), values)
-        return DiagnosticData("CAN bus", Level.OK, f"sending at {values['tx_rate_hz']} Hz, "
-                                                   f"receiving at {values['rx_rate_hz']} Hz", values)
+        return DiagnosticData("CAN bus", Level.OK, "bus up", values)
 
     def _board_status(self, now: float) -> DiagnosticData:
         values: dict[str, str] = {}
-        problems, warnings = [], []
+        problems, warnings, lost = [], [], []
         fb = self.feedback(now)
         for side in SIDES:
             f = fb[side]
@@ -481,9 +484,11 @@ class BridgeCore:
                            f"{side}_current": f"{f.current:.2f}", f"{side}_faults": f"0x{f.faults:X}",
                            f"{side}_feedback_age": f"{f.age:.3f}"})
             if f.age > self.params.feedback_timeout:
-                problems.append(f"{side} feedback lost ({f.age:.2f} s)")
+                lost.append(side)
             if f.faults:
                 problems.append(f"{side} driver fault: {', '.join(f.fault_names)}")
+        if lost:
+            problems.insert(0, "feedback lost: " + ", ".join(lost))
         if self._status is None:
             values["status_age"] = "never"
             warnings.append("no board status frame yet")
@@ -495,7 +500,7 @@ class BridgeCore:
             if st.faults:
                 problems.append(f"board fault: {', '.join(names)}")
             if now - t > self.params.status_timeout:
-                warnings.append(f"board status stale ({now - t:.2f} s)")
+                warnings.append("board status stale")
         if all(fb[s] is None for s in SIDES):
             return DiagnosticData("M8 board", Level.STALE, "no feedback from the board yet", values)
         if problems:

@@ -293,7 +293,7 @@ def test_diagnostics_levels(rig):
     rig.core.on_frame(rig.sender.encode_status(47.5, 0, 3))
     rig.clock.advance(0.6)
     d = by_name(rig.core)["M8 board"]
-    assert d.level is Level.ERROR and "feedback lost" in d.message
+    assert d.level is Level.ERROR and d.message == "feedback lost: left, right"
 
     rig.feedback(0.1, 0.1)
     rig.clock.advance(0.01)
@@ -319,7 +319,7 @@ def test_diagnostic_rates_and_drop_warnings(rig):
     assert bus.level is Level.OK
     rig.core.on_frame(can.Message(arbitration_id=0x281, data=bytes(2), is_extended_id=False))
     bus = by_name(rig.core)["CAN bus"]
-    assert bus.level is Level.WARN and "1 malformed" in bus.message
+    assert bus.level is Level.WARN and bus.message == "malformed frames dropped"
     assert bus.values["dropped_wrong_dlc"] == "1"
     rig.clock.advance(1.0)
     assert by_name(rig.core)["CAN bus"].level is Level.OK   # warnings are about the last period
