@@ -16,6 +16,8 @@
     use_sim_time: false        # true: follow /clock (sim_node with publish_clock, or a bag)
     odom_frame: odom           # the fixed frame of odometry poses and of paths (no tf2 here)
     base_frame: base_link      # the robot's body frame (odometry child_frame_id)
+    output_mode: voltage       # read-only: what track_cmd carries, 'voltage' (V) or 'speed' (m/s);
+                               # one value for controller_node, sim_node and can_bridge_node
 
 guidance_node:
   ros__parameters:
@@ -49,7 +51,7 @@ controller_node:
     # linear.* / angular.* given here; `ros2 service call /controller_node/reload_gains
     # std_srvs/srv/Trigger` re-reads it (all or nothing).
     gains_file: config/gains/u_spsma.yaml
-    output_mode: voltage       # read-only: 'voltage' (track_cmd in V) or 'speed' (in m/s)
+    # output_mode: voltage     # read-only, set once for all nodes in '/**' above
     # Controller configuration (core/smadrc.py ControllerConfig), all read-only:
     # observer_substeps: 4     # [-] 1..1000: minimum NLESO Euler sub-steps per period
     # eso_order: 2             # 2 (second-order ESO) or 3 (Han's third-order NLESO)
@@ -84,7 +86,7 @@ sim_node:
     # initial_theta: 0.0       # [rad]
     # initial_speed: 0.0       # [m/s] >= 0: the paper starts at rest
     # dt: 0.01                 # [s] > 0, <= 1, read-only: plant step = controller period (1/rate_hz)
-    # output_mode: voltage     # read-only: what track_cmd carries; must match controller_node's
+    # output_mode: voltage     # read-only, set once for all nodes in '/**' above
     # publish_clock: true      # read-only: publish /clock; false: real time on the node clock
     # real_time_factor: 0.0    # [-] >= 0: sim s per wall s; 0 = as fast as the lock-step allows
     # lockstep: true           # wait for the controller's track_cmd after each /clock tick

@@ -582,6 +582,11 @@ def resolve_file(value: str) -> Path | None:
 # --------------------------------------------------------------------------------------------
 # Base node and entry point
 
+#: Names config/params.yaml sets once in ``/**`` for several nodes; a node that does not use one
+#: of them is not warned about it.
+SHARED_PARAMETERS = ("odom_frame", "base_frame", "output_mode")
+
+
 class CrawlerNode(Node):
     """A Node with the package's parameter gate, diagnostics, reject counter and shutdown hook."""
 
@@ -600,10 +605,11 @@ class CrawlerNode(Node):
     def watchdog(self, timeout: float) -> Watchdog:
         return Watchdog(self.get_clock(), timeout)
 
-    def warn_unknown_overrides(self, shared: Iterable[str] = ()) -> list[str]:
+    def warn_unknown_overrides(self, shared: Iterable[str] = SHARED_PARAMETERS) -> list[str]:
         """Log (and return) override names this node did not declare: likely typos.
 
-        ``shared`` names (from ``/**``, meant for other nodes) are not reported.
+        ``shared`` names (set once in ``/**`` of config/params.yaml for several nodes) are not
+        reported.
         """
         shared = set(shared)
         unknown = sorted(n for n in getattr(self, "_parameter_overrides", {})

@@ -85,7 +85,7 @@ class ControllerNode(C.CrawlerNode):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.diagnostics.values_fn = self._diagnostic_values
         self.timer = self.create_timer(1.0 / self.p.rate_hz, self._step)
-        self.warn_unknown_overrides(shared=("odom_frame", "base_frame"))
+        self.warn_unknown_overrides()
         self.get_logger().info(
             f"SM-ADRC at {self.p.rate_hz:g} Hz, {self.config.output_mode} mode, "
             f"limit ±{self.config.limit:g}, eso_order {self.config.eso_order}")

@@ -74,7 +74,7 @@ class GuidanceNode(C.CrawlerNode):
         self.create_subscription(Odometry, "odom", self._on_odom, C.ODOM_SUB_QOS)
         self.diagnostics.values_fn = self._diagnostic_values
         self.timer = self.create_timer(self.period, self._step)
-        self.warn_unknown_overrides(shared=("odom_frame", "base_frame"))
+        self.warn_unknown_overrides()
 
     # -- inputs
     def _on_path(self, msg: PathMsg) -> None:
