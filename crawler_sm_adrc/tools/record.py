@@ -110,10 +110,27 @@ def load_preset(file) -> list[TopicSpec]:
     return out
 
 
-def ros_bag_record_command(specs: list[TopicSpec], output: str = "run1") -> str:
-    """The equivalent ``ros2 bag record`` command line (for the robot) for a preset."""
+def ros_bag_record_command(specs: list[TopicSpec], output: str = "run1",
+                           qos_file: str = "record_qos.yaml") -> str:
+    """The equivalent ``ros2 bag record`` command line (for the robot) for a preset: MCAP,
+    every message written at once (no cache, no chunking), the latched topics' QoS from
+    ``qos_file`` (see :func:`ros_bag_qos_overrides`)."""
     names = " ".join(s.name for s in specs)
-    return f"ros2 bag record -s mcap -o {output} --max-cache-size 0 {names}"
+    qos_arg = f" --qos-profile-overrides-path {qos_file}" if ros_bag_qos_overrides(specs) else ""
+    return (f"ros2 bag record -s mcap -o {output} --max-cache-size 0 "
+            f"--storage-preset-profile fastwrite{qos_arg} {names}")
+
+
+def ros_bag_qos_overrides(specs: list[TopicSpec]) -> str:
+    """``--qos-profile-overrides-path`` YAML for the transient_local topics ('' if none)."""
+    lines = []
+    for s in specs:
+        if s.durability == "transient_local":
+            name = s.name if s.name.startswith("/") else "/" + s.name
+            rel = "reliable" if s.reliability == "auto" else s.reliability
+            lines += [f"{name}:", "  history: keep_last", f"  depth: {s.depth}",
+                      f"  reliability: {rel}", "  durability: transient_local"]
+    return "\n".join(lines) + "\n" if lines else ""
 
 
 def _message_class(msgtype: str):
@@ -451,6 +468,10 @@ def main(args=None) -> int:
             return 1
         specs += [TopicSpec(t, None) for t in opts.topics]
         print(ros_bag_record_command(specs, overrides.get("output", "run1")))
+        overrides_yaml = ros_bag_qos_overrides(specs)
+        if overrides_yaml:
+            print("# record_qos.yaml:\n" + "".join(f"#   {line}\n" for line in overrides_yaml.splitlines()),
+                  end="")
         return 0
     params = [Parameter(k, value=float(v) if isinstance(v, int) and not isinstance(v, bool)
                         and k in ("split_duration", "split_size", "flush_period") else v)

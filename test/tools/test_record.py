@@ -214,8 +214,11 @@ def test_sigint_closes_the_bag(graph, tmp_path):
 
 def test_print_ros2_command_and_bad_preset(tmp_path, capsys):
     assert record.main(["crawler_record", "--print-ros2-command", "-o", "trial"]) == 0
-    line = capsys.readouterr().out
-    assert line.startswith("ros2 bag record") and "-o trial" in line and "guidance/tracking_error" in line
+    out = capsys.readouterr().out
+    assert out.startswith("ros2 bag record") and "-o trial" in out and "guidance/tracking_error" in out
+    assert "--qos-profile-overrides-path record_qos.yaml" in out
+    assert "#   /path:\n#     history: keep_last\n#     depth: 1\n#     reliability: reliable\n" \
+           "#     durability: transient_local\n" in out
     bad = tmp_path / "bad.yaml"
     bad.write_text("topics:\n  - {name: odom, type: Odometry, qos: {reliability: maybe}}\n")
     with pytest.raises(ValueError, match="type must look like.*reliability must be one of"):
