@@ -184,3 +184,11 @@ def test_bad_input_clear_error_no_traceback(tmp_path):
     for case, msg in cases.items():
         assert msg in r.stderr, (case, r.stderr)
     assert _cli().returncode == 2
+
+
+def test_report_and_bag_reading_need_no_ros():
+    code = ("import sys, crawler_sm_adrc.tools.report, crawler_sm_adrc.tools.bagio, "
+            "crawler_sm_adrc.tools.bagwrite; assert 'rclpy' not in sys.modules, 'rclpy imported'")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                       env={**os.environ, "PYTHONPATH": str(Path(report.__file__).parents[2])})
+    assert r.returncode == 0, r.stderr
