@@ -398,7 +398,7 @@ class BridgeCore:
                 out[side] = SideFeedback(ev.speed, ev.rpm, ev.current, ev.faults, names, now - t)
             return out
 
-    def joint_state(self, now: float | None = None) -> JointStateData | None:
+    def joint_state(self) -> JointStateData | None:
         """Track speeds, travel and currents; None before both sides have reported."""
         with self._lock:
             if any(self._fb[s] is None for s in SIDES):

@@ -3,7 +3,6 @@ a second participant; backoff; opening errors; raw capture through python-can's 
 
 import threading
 import time
-from pathlib import Path
 
 import can
 import pytest
