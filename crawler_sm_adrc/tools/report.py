@@ -20,7 +20,7 @@ import dataclasses
 import math
 import sys
 from pathlib import Path as FilePath
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -174,7 +174,7 @@ def _guidance_parameters(params_file, bag: Bag, events: str | None, v0: float | 
     pp = P.validate(PathParams, p_vals, where="path parameters")
     used = [k for k in from_bag if k in g_names or (k.startswith("path.") and k[5:] in p_names)]
     if used:
-        notes.append(f"guidance parameters from the bag's parameter events: "
+        notes.append("guidance parameters from the bag's parameter events: "
                      + ", ".join(f"{k}={from_bag[k]}" for k in sorted(used)))
     notes.append(f"reference point speed v0 = {g.v0:g} m/s"
                  + (" (--v0)" if v0 is not None else ""))

@@ -19,7 +19,6 @@ from crawler_sm_adrc.core.guidance import GuidanceParams
 from crawler_sm_adrc.core.paths import Path as RefPath
 from crawler_sm_adrc.core.paths import load_waypoints
 from crawler_sm_adrc.core.resources import resolve
-from crawler_sm_adrc.core.smadrc import ChannelGains
 from crawler_sm_adrc.tools import report
 from crawler_sm_adrc.tools.bagwrite import BagWriter, qos
 
