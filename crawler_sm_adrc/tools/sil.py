@@ -15,6 +15,14 @@ robot has stopped (or ``settle_time`` after the end), when the true lateral erro
 Each run gets its own rclpy context and a unique namespace (``/clock`` and ``/diagnostics``
 remapped into it), so runs in one process, or other ROS programs in the same domain, never
 see each other's topics.
+
+With ``can=True`` the controller's commands reach the plant through CAN instead:
+controller_node -> track_cmd -> can_bridge_node -> command frames on a python-can ``virtual``
+bus (a channel of its own per run) -> the bridge's lock-step simulated M8 board
+(:class:`~crawler_sm_adrc.nodes.can_bridge_node.LockstepBoard`) -> ``m8_board/motor_input`` ->
+sim_node (its ``track_cmd`` remapped there), and back: sim_node's encoder readings
+(``joint_states`` remapped to ``m8_board/encoders``) -> feedback frames -> bridge ->
+``joint_states`` and ``wheel_odom``. sim_node's own dead reckoning goes to ``sim/wheel_odom``.
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ import itertools
 import math
 import os
 import time
+import uuid
 from pathlib import Path as FilePath
 from typing import Any, Mapping
 
@@ -48,7 +57,16 @@ COLUMNS = {
     "tracking_error": ("lateral", "longitudinal", "heading", "progress"),
     "disturbance": ("linear", "angular"),
     "joint_states": ("v_left", "v_right", "i_left", "i_right"),
+    "wheel_odom": ("x", "y", "theta", "v", "omega"),
 }
+#: Recorded in CAN mode only: what the simulated board applied, and sim_node's own dead reckoning.
+CAN_COLUMNS = {
+    "motor_input": ("left", "right"),
+    "sim_wheel_odom": ("x", "y", "theta", "v", "omega"),
+}
+#: sim_node's remaps in CAN mode: its input comes from the board, its encoders go to the board.
+CAN_SIM_REMAPS = {"track_cmd": "m8_board/motor_input", "joint_states": "m8_board/encoders",
+                  "wheel_odom": "sim/wheel_odom"}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -173,6 +191,7 @@ class SilResult:
     steps: int
     lockstep_timeouts: int
     zero_input_steps: int
+    can: dict | None = None        # CAN mode: bridge counters and the simulated board's
 
     def __getitem__(self, key: str):
         if key in self.topics:
@@ -192,7 +211,8 @@ class SilResult:
 class _Recorder:
     """A node that subscribes to what the three nodes publish and decides when the run ends."""
 
-    def __init__(self, context, cfg: SilConfig, sim_config, guidance: GuidanceParams):
+    def __init__(self, context, cfg: SilConfig, sim_config, guidance: GuidanceParams,
+                 can: bool = False):
         from geometry_msgs.msg import TwistStamped
         from nav_msgs.msg import Odometry
         from rclpy.node import Node
@@ -212,7 +232,8 @@ class _Recorder:
                          enable_rosout=False,
                          parameter_overrides=[Parameter("use_sim_time", value=True)])
         quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
-        self.rows: dict[str, list] = {k: [] for k in COLUMNS}
+        self.columns = {**COLUMNS, **(CAN_COLUMNS if can else {})}
+        self.rows: dict[str, list] = {k: [] for k in self.columns}
         self.cfg, self.sim_config = cfg, sim_config
         self.truth = Guidance(cfg.path, guidance)
         self._t_prev = self._t_first = None
@@ -229,9 +250,16 @@ class _Recorder:
         sub(Float64MultiArray, "guidance/tracking_error", lambda m: self._array("tracking_error", m), qos)
         sub(Float64MultiArray, "controller/disturbance", lambda m: self._array("disturbance", m), qos)
         sub(JointState, "joint_states", self._joints, qos)
+        sub(Odometry, "wheel_odom", lambda m: self._odom("wheel_odom", m), qos)
         self.topic_of = {"odom": "odom", "ground_truth": "ground_truth", "cmd_vel": "cmd_vel",
                          "track_cmd": "track_cmd", "tracking_error": "guidance/tracking_error",
-                         "disturbance": "controller/disturbance", "joint_states": "joint_states"}
+                         "disturbance": "controller/disturbance", "joint_states": "joint_states",
+                         "wheel_odom": "wheel_odom"}
+        if can:
+            sub(Float64MultiArray, CAN_SIM_REMAPS["track_cmd"], lambda m: self._array("motor_input", m), qos)
+            sub(Odometry, CAN_SIM_REMAPS["wheel_odom"], lambda m: self._odom("sim_wheel_odom", m), qos)
+            self.topic_of.update(motor_input=CAN_SIM_REMAPS["track_cmd"],
+                                 sim_wheel_odom=CAN_SIM_REMAPS["wheel_odom"])
 
     @staticmethod
     def _t(stamp) -> float:
@@ -279,7 +307,7 @@ class _Recorder:
     def arrays(self, origin: float = 0.0) -> dict[str, dict[str, np.ndarray]]:
         """Columns per topic, times in s since ``origin`` (the sim's first step)."""
         out = {}
-        for key, cols in COLUMNS.items():
+        for key, cols in self.columns.items():
             width = 1 + len(cols)
             rows = [r for r in self.rows[key] if len(r) == width]
             a = np.asarray(rows, dtype=float).reshape(-1, width)
@@ -308,7 +336,7 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
             gains_file: str | os.PathLike | None = None, seed: int | None = None,
             timeout: float = 120.0, *, terrain: str | None = None, sim_config=None,
             node_overrides: Mapping[str, Mapping[str, Any]] | None = None,
-            executor: str = "events", instrument=None) -> SilResult:
+            executor: str = "events", instrument=None, can: bool = False) -> SilResult:
     """One trial through the real nodes over DDS: path 'u', 'v' or a waypoint file.
 
     ``params_file``: the nodes' YAML (default: the package's config/params.yaml);
@@ -318,7 +346,11 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
     ``node_overrides``: {node name: {parameter: value}} applied last; ``timeout``: wall seconds;
     ``executor``: one of :data:`EXECUTORS`; ``instrument``: called with {'sim', 'guidance',
     'controller', 'recorder': node} once they exist, before the run starts (benchmarks wrap
-    their callbacks there).
+    their callbacks there; 'can_bridge' too in CAN mode); ``can``: commands go through
+    can_bridge_node, a virtual CAN bus and the simulated M8 board (module docstring), with
+    can_bridge_node's section of the YAML under the run's settings (virtual bus, sim_board,
+    the plant's track gauge, ``tx_rate_hz`` half the control rate: below it, the bridge sends
+    exactly one frame per track_cmd in lock-step, which keeps a run deterministic).
     """
     import rclpy
     from rclpy.context import Context
@@ -349,6 +381,11 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
         "controller_node": {"use_sim_time": True,
                             **({"gains_file": str(cfg.gains_file)} if cfg.gains_file else {})},
     }
+    if can:
+        per_node["can_bridge_node"] = {
+            "use_sim_time": True, "interface": "virtual", "channel": f"sil-{os.getpid()}-{uuid.uuid4().hex}",
+            "bitrate": 0, "sim_board": True, "send_on_track_cmd": True, "can_log_file": "",
+            "output_mode": sim_params["output_mode"], "tx_rate_hz": 0.5 * cfg.rate_hz}
     for node, values in (node_overrides or {}).items():
         if node not in per_node:
             raise ValueError(f"node_overrides: unknown node '{node}' (use {sorted(per_node)})")
@@ -363,28 +400,44 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
     nodes, recorder = [], None
     wall0 = time.monotonic()
     try:
-        sim = SimNode(context=context, autostart=False,
+        remaps = [a for k, v in CAN_SIM_REMAPS.items() for a in ("-r", f"{k}:={v}")] if can else []
+        sim = SimNode(context=context, autostart=False, cli_args=["--ros-args", *remaps] if can else None,
                       parameter_overrides=_overrides(per_node["sim_node"]))
         nodes.append(sim)
         nodes.append(GuidanceNode(context=context, parameter_overrides=_overrides(per_node["guidance_node"])))
         nodes.append(ControllerNode(context=context,
                                     parameter_overrides=_overrides(per_node["controller_node"])))
-        recorder = _Recorder(context, cfg, sc, cfg.guidance)
+        bridge = None
+        if can:
+            from crawler_sm_adrc.nodes.can_bridge_node import CanBridgeNode
+
+            bridge_params = {"track_gauge": float(sim.plant_params.b), **per_node["can_bridge_node"]}
+            bridge = CanBridgeNode(context=context, parameter_overrides=_overrides(bridge_params))
+            bridge.core.reset_odometry(x0, y0, th0)   # wheel_odom starts where the robot does
+            nodes.append(bridge)
+        recorder = _Recorder(context, cfg, sc, cfg.guidance, can=can)
         executor = make_executor(executor_kind, context)
         for n in nodes:                       # sim, guidance, controller: guidance's timer first
             executor.add_node(n)
         executor.add_node(recorder.node)
         if instrument is not None:
             instrument({"sim": nodes[0], "guidance": nodes[1], "controller": nodes[2],
-                        "recorder": recorder.node})
+                        "recorder": recorder.node, **({"can_bridge": bridge} if can else {})})
         deadline = wall0 + timeout
 
         def connected() -> bool:
             # Every subscriber of the run has found its publisher, both ways.
-            return (recorder.matched() and sim.count_subscribers("odom") >= 3
-                    and sim.count_subscribers(f"{ns}/clock") >= 3
-                    and nodes[1].count_subscribers("cmd_vel") >= 2
-                    and sim.count_publishers("track_cmd") >= 1)
+            ok = (recorder.matched() and sim.count_subscribers("odom") >= 3
+                  and sim.count_subscribers(f"{ns}/clock") >= (4 if can else 3)
+                  and nodes[1].count_subscribers("cmd_vel") >= 2
+                  and sim.count_publishers("track_cmd") >= 1)
+            if can:   # track_cmd reaches the bridge, the board reaches sim_node and back, bus open
+                ok = ok and (nodes[2].count_subscribers("track_cmd") >= 2
+                             and sim.count_publishers(CAN_SIM_REMAPS["track_cmd"]) >= 1
+                             and sim.count_subscribers(CAN_SIM_REMAPS["track_cmd"]) >= 2
+                             and sim.count_subscribers(CAN_SIM_REMAPS["joint_states"]) >= 1
+                             and bridge.supervisor.state == "connected")
+            return ok
 
         while not connected():
             if time.monotonic() > deadline:
@@ -405,6 +458,13 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
         steps, timeouts, zero_steps = sim.steps, sim.lockstep_timeouts, sim.zero_input_steps
         done, diverged = bool(recorder.done_at is not None and recorder.finished
                               and not recorder.diverged), recorder.diverged
+        can_stats = None
+        if can:
+            c = bridge.core.counters
+            can_stats = dict(tx=c.tx, tx_failed=c.tx_failed, rx=c.rx, dropped=c.dropped_total(),
+                             unknown=c.unknown, cmd_clamped=c.cmd_clamped,
+                             clamped_to_dbc=bridge.core.codec.clamped, bus_faults=c.bus_faults,
+                             board=bridge.board.summary(), channel=bridge.p.channel)
     finally:
         if executor is not None:
             for n in reversed(nodes):
@@ -429,7 +489,7 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
                      longitudinal=lon, heading=hdg, progress=prog, metrics=m, done=done,
                      diverged=diverged, timed_out=timed_out, sim_time=float(gt["t"][-1]),
                      wall_time=wall, steps=steps, lockstep_timeouts=timeouts,
-                     zero_input_steps=zero_steps)
+                     zero_input_steps=zero_steps, can=can_stats)
 
 
 def run_core(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,

@@ -1,0 +1,455 @@
+"""can_bridge_node: track_cmd -> CAN command frames to the M8 board; its feedback -> ROS.
+
+A thin wrapper over the pure bridge (``canbus/bridge.py`` :class:`BridgeCore`: watchdog, estop
+latch, clamps, slew, zero-until-fresh, counters, dead reckoning, diagnostics data) and its bus
+supervision (``canbus/bus.py`` :class:`BusSupervisor`: open, health checks, reconnect with
+backoff, raw capture). This module adds the ROS side:
+
+- ``track_cmd`` (Float64MultiArray ``[left, right]``, labelled or by position) feeds the core;
+  NaN/inf or a wrong size is ignored and counted.
+- A TX thread of its own sends command frames at a steady ``tx_rate_hz``, and with
+  ``send_on_track_cmd`` also at once when a track_cmd arrives (then the steady grid restarts
+  one period later, so the bus sees one frame per command and never a gap longer than a
+  period). All frames leave from this one thread, so the alive counter is always in order.
+- ``~/estop`` (std_srvs/SetBool): latch (true) or release (false); the reply says the state.
+- Feedback decoded on python-can's Notifier thread is published there: ``joint_states`` (track
+  travel, speed m/s, current A) and ``wheel_odom`` once both sides have reported again.
+- ``/diagnostics``: the core's bus and board statuses folded into one, at 1 Hz and at once
+  when the bus goes down or up or the estop changes.
+- On shutdown the TX thread stops and ``shutdown_zero_frames`` zero commands are the last frames.
+
+Timing: on wall time (``use_sim_time`` false) every age and period is time.monotonic; on sim
+time they follow the node's clock, so the SIL's lock-step holds; reconnect backoff is always
+wall time. ``sim_board`` (SIL only) adds :class:`LockstepBoard`, docs/can_bridge_node.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import threading
+import time
+from typing import Callable
+
+import can
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool
+
+from crawler_sm_adrc.canbus.bridge import JOINT_NAMES, BridgeCore, BridgeParams, Level
+from crawler_sm_adrc.canbus.bus import BusSupervisor
+from crawler_sm_adrc.canbus.codec import CommandFrame, FeedbackFrame, M8Codec, Rejection
+from crawler_sm_adrc.canbus.mapping import SIDES
+from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core.params import spec
+from crawler_sm_adrc.nodes import common as C
+
+TRACK_LABELS = ("left", "right")
+
+#: BridgeParams fields that change live (the rest define the bus, the protocol or the odometry,
+#: and are fixed at start: changing them means reopening the bus or rebuilding the codec).
+LIVE = ("tx_rate_hz", "cmd_timeout", "max_voltage", "max_speed", "slew_rate", "feedback_timeout",
+        "status_timeout", "shutdown_zero_frames")
+_POLL = 0.01           # s wall: longest TX-thread sleep on wall time (bus health checks)
+_SIM_POLL = 0.002      # s wall: TX-thread poll of the sim clock (no wall deadline to sleep to)
+_STATE_CHECK = 0.1     # s steady: bus up/down and estop checked for an immediate diagnostic
+
+
+@dataclasses.dataclass(frozen=True)
+class CanBridgeNodeParams:
+    """The node's own parameters (the bridge's are BridgeParams)."""
+
+    send_on_track_cmd: bool = spec(True, doc="send a command frame as soon as a track_cmd arrives "
+                                   "(the steady tx_rate_hz grid restarts one period later); false: "
+                                   "strictly tx_rate_hz frames, up to one period of latency")
+    odom_frame: str = spec("odom", doc="frame of wheel_odom's pose (read-only)")
+    base_frame: str = spec("base_link", doc="child frame of wheel_odom (read-only)")
+    sim_board: bool = spec(False, doc="SIL only (read-only): a lock-step simulated M8 board on "
+                           "the same virtual bus, fed by sim_node's joint_states remapped to "
+                           "m8_board/encoders, driving sim_node through m8_board/motor_input")
+
+    def __post_init__(self):
+        for name in ("odom_frame", "base_frame"):
+            if not getattr(self, name):
+                raise ValueError(f"'{name}' must not be empty")
+
+
+class _NodeBridgeCore(BridgeCore):
+    """BridgeCore that tells the node about each accepted feedback frame (Notifier thread)."""
+
+    on_feedback: Callable[[FeedbackFrame], None] | None = None
+
+    def on_frame(self, msg, now=None):
+        event = super().on_frame(msg, now)
+        if type(event) is FeedbackFrame and self.on_feedback is not None:
+            self.on_feedback(event)
+        return event
+
+
+def _typed(value: str):
+    """The core's diagnostic strings as numbers where they are numbers (formatted once, by C)."""
+    for kind in (int, float):
+        try:
+            return kind(value)
+        except (TypeError, ValueError):
+            pass
+    return value
+
+
+def fold_diagnostics(statuses) -> tuple[int, str, dict]:
+    """(level, message, values) of the node from the core's ``CAN bus`` and ``M8 board`` data.
+
+    ERROR if either is ERROR; STALE if the bus works but the board never answered; WARN if
+    either warns; the message names the part that is not OK, with its reason.
+    """
+    levels = [s.level for s in statuses]
+    if Level.ERROR in levels:
+        level = Level.ERROR
+    elif Level.STALE in levels:
+        level = Level.STALE
+    elif Level.WARN in levels:
+        level = Level.WARN
+    else:
+        level = Level.OK
+    parts = [f"{s.name}: {s.message}" for s in statuses if s.level != Level.OK]
+    message = "; ".join(parts) if parts else "CAN bus up, board feedback fresh"
+    values = {k: _typed(v) for s in statuses for k, v in s.values.items()}
+    return int(level), message, values
+
+
+class CanBridgeNode(C.CrawlerNode):
+    NAME = "can_bridge_node"
+
+    def __init__(self, *, open_bus: Callable[[], can.BusABC] | None = None, **kwargs):
+        """``open_bus`` (tests, tools): a factory for the bus instead of python-can's
+        ``can.Bus(interface, channel, bitrate)``; the supervisor calls it at every (re)open."""
+        super().__init__(self.NAME, **kwargs)
+        ro = tuple(f.name for f in dataclasses.fields(BridgeParams) if f.name not in LIVE)
+        self.p: BridgeParams = self.declare_group(BridgeParams, key="bridge", read_only=ro)
+        self.node_p: CanBridgeNodeParams = self.declare_group(
+            CanBridgeNodeParams, key="node", read_only=("odom_frame", "base_frame", "sim_board"))
+        self.parameter_gate.add_check(self._check)
+        self._check({"bridge": self.p, "node": self.node_p})
+        codec = M8Codec(self.p.dbc_file, self.p.mapping_file)   # a bad mapping stops the start here
+
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        self.core = _NodeBridgeCore(codec, self.p, clock=self._ros_seconds if self.sim_time
+                                    else time.monotonic)
+        self.supervisor = BusSupervisor.from_params(self.core, self.p, clock=time.monotonic)
+        if open_bus is not None:
+            self.supervisor.open_fn = open_bus
+        self.core.on_feedback = self._on_feedback
+
+        self.joint_pub = self.create_publisher(JointState, "joint_states", C.STATE_PUB_QOS)
+        self.odom_pub = self.create_publisher(Odometry, "wheel_odom", C.STATE_PUB_QOS)
+        self.create_subscription(Float64MultiArray, "track_cmd", self._on_track_cmd, C.COMMAND_QOS)
+        self.create_service(SetBool, "~/estop", self._on_estop)
+        self._joint_msg = JointState(name=list(JOINT_NAMES))
+        self._odom_msg = Odometry()
+        self._odom_msg.header.frame_id = self.node_p.odom_frame
+        self._odom_msg.child_frame_id = self.node_p.base_frame
+        self._reported: set[str] = set()
+        self._closing = False
+
+        self.board = None
+        if self.node_p.sim_board:
+            self.board = LockstepBoard(self, M8Codec(self.p.dbc_file, self.p.mapping_file),
+                                       self.p.channel, self.p.output_mode)
+
+        self.diagnostics.hardware_id = f"{self.p.interface}:{self.p.channel}"
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diag_state = None
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.create_timer(_STATE_CHECK, self._check_state, clock=steady)
+        self.warn_unknown_overrides()
+
+        # TX: one thread sends every frame (steady rate, commands at once, zeros last)
+        self._stop = threading.Event()
+        self._wake = threading.Event()
+        self._next_tx: float | None = None
+        self.tx_sent_at: Callable[[float], None] | None = None   # benchmark hook: wall time of a send
+        self._tx_thread = threading.Thread(target=self._tx_loop, name="can_bridge-tx", daemon=True)
+        self._zero_frames_sent: int | None = None
+        self._tx_thread.start()
+        self.get_logger().info(
+            f"{self.p.interface} bus on {self.p.channel!r}"
+            + (f" at {self.p.bitrate} bit/s" if self.p.bitrate else "")
+            + f", {self.p.output_mode} mode, ±{self.p.limit():g} {'V' if self.p.output_mode == 'voltage' else 'm/s'}"
+            f", {self.p.tx_rate_hz:g} Hz{' + on each track_cmd' if self.node_p.send_on_track_cmd else ''}"
+            f", cmd_timeout {self.p.cmd_timeout:g} s, {'sim' if self.sim_time else 'wall'} time"
+            + (f", capture {self.p.can_log_file}" if self.p.can_log_file else "")
+            + (", simulated board" if self.board else ""))
+
+    # ------------------------------------------------------------------ parameters
+    def _check(self, groups) -> None:
+        p, n = groups["bridge"], groups["node"]
+        if p.cmd_timeout < 1.0 / p.tx_rate_hz:
+            raise P.ParameterError(f"{self.NAME}: 'cmd_timeout' ({p.cmd_timeout} s) is shorter than "
+                                   f"one TX period ({1.0 / p.tx_rate_hz:g} s)")
+        if n.sim_board and p.interface != "virtual":
+            raise P.ParameterError(f"{self.NAME}: 'sim_board' needs interface 'virtual' (the board "
+                                   f"shares the bridge's in-process bus), got '{p.interface}'")
+
+    def _apply_parameters(self) -> None:
+        changes = self.parameter_gate.take_pending()
+        if changes is None:
+            return
+        if "bridge" in changes.groups:
+            self.p = self.core.params = changes.groups["bridge"]   # read on the next frame
+        if "node" in changes.groups:
+            self.node_p = changes.groups["node"]
+        self._wake.set()                  # a new tx period starts from now
+        self.get_logger().info(f"parameters applied: {changes.describe()}")
+
+    # ------------------------------------------------------------------ time
+    def _ros_seconds(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # ------------------------------------------------------------------ inputs
+    def _on_track_cmd(self, msg: Float64MultiArray) -> None:
+        try:
+            values = C.unpack_labelled(msg, TRACK_LABELS)
+        except ValueError as exc:
+            self.core.on_track_cmd(())     # counted as ignored: not two values
+            self.rejects.reject("track_cmd", str(exc))
+            return
+        if not self.core.on_track_cmd(values):
+            self.rejects.reject("track_cmd", f"non-finite command {list(values)}")
+            return
+        if self.node_p.send_on_track_cmd:
+            self._wake.set()
+
+    def _on_estop(self, request, response):
+        response.message = self.core.set_estop(bool(request.data))
+        response.success = True
+        self._wake.set()                  # the next frame (zero when latched) goes out now
+        log = self.get_logger().warning if request.data else self.get_logger().info
+        log(f"estop service: {response.message}")
+        self._publish_diagnostics()
+        return response
+
+    # ------------------------------------------------------------------ TX thread
+    def _tx_loop(self) -> None:
+        sup, core = self.supervisor, self.core
+        try:
+            while not self._stop.is_set():
+                sup.poll(time.monotonic())
+                now = core.clock()
+                wake = self._wake.is_set()
+                if wake:
+                    self._wake.clear()
+                if self._send_due(now, wake) and sup.state == "connected":
+                    ok = sup.send(core.next_command(now))
+                    if ok and self.tx_sent_at is not None:
+                        self.tx_sent_at(time.perf_counter())
+                self._wake.wait(self._sleep(now))
+        except Exception as exc:  # never leave the tracks on a live command silently
+            self.get_logger().fatal(f"TX thread failed: {exc!r}")
+            raise
+        finally:
+            self._zero_frames_sent = sup.close(core.params.shutdown_zero_frames)
+
+    def _send_due(self, now: float, wake: bool) -> bool:
+        """True if a frame is due at ``now`` (core clock): at once on a wake-up, else on the grid.
+
+        The grid starts one period after time starts (on sim time: the first non-zero clock),
+        restarts after a wake-up send or a clock jump back, and skips ahead after a stall of
+        more than two periods instead of bursting.
+        """
+        period = 1.0 / self.core.params.tx_rate_hz
+        if self.sim_time and now <= 0.0:
+            self._next_tx = None           # sim time has not started: nothing to send yet
+            return False
+        if self._next_tx is None or now < self._next_tx - 2 * period:
+            self._next_tx = now + period
+            return wake
+        if wake:
+            self._next_tx = now + period
+            return True
+        if now < self._next_tx:
+            return False
+        self._next_tx += period
+        if now - self._next_tx >= 2 * period:
+            self._next_tx = now + period
+        return True
+
+    def _sleep(self, now: float) -> float:
+        if self.sim_time:
+            return _SIM_POLL
+        if self._next_tx is None:
+            return _POLL
+        return min(max(self._next_tx - now, 0.0), _POLL)
+
+    # ------------------------------------------------------------------ feedback (Notifier thread)
+    def _on_feedback(self, event: FeedbackFrame) -> None:
+        self._reported.add(event.side)
+        if len(self._reported) < len(SIDES) or self._closing:
+            return
+        self._reported.clear()
+        try:
+            self._publish_feedback()
+        except Exception as exc:  # the node is going away under the Notifier: nothing to publish to
+            if not self._closing:
+                self.get_logger().error(f"feedback publish failed: {exc!r}",
+                                        throttle_duration_sec=1.0)
+
+    def _publish_feedback(self) -> None:
+        js = self.core.joint_state()
+        if js is None:
+            return
+        stamp = self.get_clock().now().to_msg()
+        msg = self._joint_msg
+        msg.header.stamp = stamp
+        msg.name = list(js.name)
+        msg.position = [float(v) for v in js.position]
+        msg.velocity = [float(v) for v in js.velocity]
+        msg.effort = [float(v) for v in js.effort]
+        self.joint_pub.publish(msg)
+        o = self.core.odometry()
+        if not o.valid:
+            return
+        om = self._odom_msg
+        om.header.stamp = stamp
+        om.pose.pose.position.x, om.pose.pose.position.y = float(o.x), float(o.y)
+        q = om.pose.pose.orientation
+        q.x, q.y, q.z, q.w = C.quaternion_from_yaw(float(o.theta))
+        om.twist.twist.linear.x, om.twist.twist.angular.z = float(o.v), float(o.omega)
+        self.odom_pub.publish(om)
+
+    # ------------------------------------------------------------------ diagnostics
+    def _state_key(self):
+        return self.core.bus_ok, self.core.estop, self.supervisor.state
+
+    def _check_state(self) -> None:
+        self._apply_parameters()
+        if self._state_key() != self._diag_state:
+            self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        self._diag_state = self._state_key()
+        level, message, values = fold_diagnostics(self.core.diagnostics())
+        sup = self.supervisor
+        values.update({"supervisor": sup.state, "bus_opens": sup.opens,
+                       "tx_rate_setting_hz": self.p.tx_rate_hz, "output_mode": self.p.output_mode,
+                       "send_on_track_cmd": self.node_p.send_on_track_cmd,
+                       "ignored_track_cmd": self.rejects.counts.get("track_cmd", 0)})
+        if not self._tx_thread.is_alive() and not self._stop.is_set():
+            level, message = C.Diagnostics.ERROR, "TX thread died: no frames are sent"
+        self.diagnostics.update(level, message, values)
+
+    # ------------------------------------------------------------------ shutdown
+    def close(self, timeout: float = 2.0) -> int | None:
+        """Stop the TX thread (it sends the zero frames last) and the simulated board; returns
+        the number of zero frames sent. Idempotent."""
+        if self._stop.is_set() and not self._tx_thread.is_alive():
+            return self._zero_frames_sent
+        self._stop.set()
+        self._wake.set()
+        self._tx_thread.join(timeout)
+        self._closing = True
+        if self.board is not None:
+            self.board.close()
+        return self._zero_frames_sent
+
+    def on_shutdown(self) -> None:
+        sent = self.close()
+        self.get_logger().info(f"bus closed after {sent or 0} zero command frames")
+        self.diagnostics.update(C.Diagnostics.STALE, "stopped")
+
+    def destroy_node(self):
+        self.close()          # no thread may touch the node or the bus after this
+        return super().destroy_node()
+
+
+class LockstepBoard:
+    """SIL only: an M8 board on the bridge's virtual bus, stepping with sim_node.
+
+    sim_node owns the plant and steps it once per control period after it has a new command on
+    its (remapped) ``track_cmd``. This board closes the chain through CAN without a clock of its
+    own: each command frame it accepts (the same codec and checks as m8_sim_board: DLC,
+    checksum, alive counter, mode, enable) becomes one ``m8_board/motor_input`` message, which is
+    sim_node's input; each encoder reading sim_node publishes (its ``joint_states`` remapped to
+    ``m8_board/encoders``: track speeds with slip and noise, motor currents) becomes the two
+    feedback frames, and every ``status_every``-th one a status frame. With the bridge sending
+    one frame per track_cmd, sim time steps once per controller command, as without CAN.
+    """
+
+    def __init__(self, node, codec: M8Codec, channel: str, input_mode: str, *,
+                 status_every: int = 10, battery: float = 48.0, battery_resistance: float = 0.02):
+        self.codec, self.input_mode = codec, input_mode
+        self.status_every, self.battery, self.battery_resistance = status_every, battery, battery_resistance
+        bits = {name: bit for bit, name in codec.mapping.frames["status"].fault_bits.items()}
+        self._mode_bit = 1 << bits["mode_rejected"] if "mode_rejected" in bits else 0
+        self.flags = 0
+        self.received = self.rejected = self.sent = self.readings = 0
+        self.u = (0.0, 0.0)
+        self._counters = {"left": 0, "right": 0, "status": 0}
+        self._lock = threading.Lock()
+        self.motor_pub = node.create_publisher(Float64MultiArray, "m8_board/motor_input", C.COMMAND_QOS)
+        node.create_subscription(JointState, "m8_board/encoders", self._on_encoders, C.STATE_PUB_QOS)
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.notifier = can.Notifier(self.bus, [self._on_frame], timeout=0.05)
+
+    def _on_frame(self, msg: can.Message) -> None:
+        event = self.codec.decode(msg)
+        if isinstance(event, Rejection):
+            self.rejected += 1
+            return
+        if not isinstance(event, CommandFrame):
+            return
+        self.received += 1
+        if event.mode != self.input_mode:
+            self.u, self.flags = (0.0, 0.0), self._mode_bit
+        else:
+            self.u = (event.left, event.right) if event.enable else (0.0, 0.0)
+            self.flags = 0
+        self.motor_pub.publish(C.labelled_array(TRACK_LABELS, self.u))
+
+    def _on_encoders(self, msg: JointState) -> None:
+        try:
+            speeds = dict(zip(msg.name, msg.velocity))
+            currents = dict(zip(msg.name, msg.effort))
+            values = [(side, float(speeds[f"{side}_track"]), float(currents.get(f"{side}_track", 0.0)))
+                      for side in SIDES]
+        except (KeyError, TypeError, ValueError):
+            return
+        with self._lock:
+            frames = [self.codec.encode_feedback(side, v, i if math.isfinite(i) else 0.0, 0, self._next(side))
+                      for side, v, i in values]
+            if self.readings % self.status_every == 0:
+                load = sum(abs(i) for _, _, i in values if math.isfinite(i))
+                frames.append(self.codec.encode_status(self.battery - self.battery_resistance * load,
+                                                       self.flags, self._next("status")))
+            self.readings += 1
+            for frame in frames:
+                try:
+                    self.bus.send(frame)
+                    self.sent += 1
+                except can.CanError:
+                    pass
+
+    def _next(self, key: str) -> int:
+        c = self._counters[key]
+        self._counters[key] = c + 1
+        return c
+
+    def summary(self) -> dict:
+        return dict(received=self.received, rejected=self.rejected, sent=self.sent,
+                    readings=self.readings)
+
+    def close(self) -> None:
+        try:
+            self.notifier.stop(timeout=1.0)
+        finally:
+            self.bus.shutdown()
+
+
+def main(args=None) -> int:
+    return C.run_node(CanBridgeNode, sys.argv if args is None else args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
