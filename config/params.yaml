@@ -98,6 +98,33 @@ sim_node:
 # END sim_node
 
 # BEGIN can_bridge_node (this block belongs to the can_bridge_node author; only they edit it)
+# track_cmd -> CAN command frames to the TrongLong M8 board; its feedback -> joint_states,
+# wheel_odom, /diagnostics (docs/can_bridge_node.md). The frame layout is config/m8.dbc +
+# config/m8_mapping.yaml: a DEFAULT, to be replaced by the board's real layout (no code change).
 can_bridge_node:
-  ros__parameters: {}
+  ros__parameters:
+    interface: socketcan       # read-only: python-can interface (socketcan, virtual, pcan, slcan, remote, ...)
+    channel: can0              # read-only: can0, vcan0, PCAN_USBBUS1, ws://127.0.0.1:54701/ (remote)
+    bitrate: 500000            # [bit/s] >= 0, read-only; 0: leave it to the adapter (socketcan: ip link)
+    output_mode: voltage       # read-only: what track_cmd carries; must match controller_node's
+    tx_rate_hz: 50.0           # [Hz] (0, 1000]: steady command frames; plus one per track_cmd (below)
+    cmd_timeout: 0.2           # [s] >= 1/tx_rate_hz: no track_cmd this long -> zero command frames
+    max_voltage: 24.0          # [V] > 0: setpoint clamp in voltage mode (controller_node u_max)
+    # max_speed: 1.2           # [m/s] > 0: setpoint clamp in speed mode
+    # slew_rate: 0.0           # [V/s or m/s^2] >= 0: largest setpoint change per second; 0 = none
+    # send_on_track_cmd: true  # also send a frame at once on each track_cmd (latency < 1 ms)
+    # feedback_timeout: 0.1    # [s] > 0: feedback older than this -> ERROR, odometry paused
+    # status_timeout: 0.5      # [s] > 0: board status older than this -> WARN
+    # shutdown_zero_frames: 3  # 1..100: zero command frames sent last, on SIGINT/SIGTERM
+    # dbc_file: config/m8.dbc  # read-only: the board's frames (relative: package share)
+    # mapping_file: config/m8_mapping.yaml   # read-only: quantities -> DBC names, rpm -> m/s
+    # bus_options: ""          # read-only: extra python-can Bus kwargs as YAML, '{fd: false}'
+    # track_gauge: 0.5         # [m] > 0, read-only: track centre distance b for wheel_odom
+    # can_log_file: ""         # read-only: raw capture .asc/.blf/.log (relative: working dir)
+    # can_log_max_bytes: 50000000   # [B] >= 0, read-only: rotate the capture; 0 = never
+    # reconnect_min: 0.1       # [s] > 0, read-only: first reconnect delay after a bus fault
+    # reconnect_max: 5.0       # [s] >= reconnect_min, read-only: cap of the doubling backoff
+    # odom_frame: odom         # read-only, set in /** above: frame of wheel_odom
+    # base_frame: base_link    # read-only, set in /** above: its child frame
+    # sim_board: false         # read-only, SIL only: lock-step simulated board on a virtual bus
 # END can_bridge_node

@@ -226,8 +226,10 @@ class CanBridgeNode(C.CrawlerNode):
         response.message = self.core.set_estop(bool(request.data))
         response.success = True
         self._wake.set()                  # the next frame (zero when latched) goes out now
-        log = self.get_logger().warning if request.data else self.get_logger().info
-        log(f"estop service: {response.message}")
+        if request.data:       # rclpy fixes a call site's severity: one call per level
+            self.get_logger().warning(f"estop service: {response.message}")
+        else:
+            self.get_logger().info(f"estop service: {response.message}")
         self._publish_diagnostics()
         return response
 
