@@ -201,6 +201,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     held_out = list(range(args.held_out_start, args.held_out_start + budget["held_out"]))
     presets = dict(plant=args.plant, terrain=args.terrain, sensors=args.sensors)
     command = shlex.join([PROG, *argv])
+    source = tune_tool.source_revision()   # at the start: others may commit while this runs
     try:
         overlap = sorted(set(held_out) & set(args.terrain_seeds))
         if overlap:
@@ -222,7 +223,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from crawler_sm_adrc.tools import plots
 
     report = [f"# {PROG}: the paper's comparison in simulation\n",
-              f"command: `{command}`  \nsource: {tune_tool.source_revision()}  \ndate: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}  \n"
+              f"command: `{command}`  \nsource: {source}  \ndate: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}  \n"
               f"budget per tuning run: {budget['particles']} particles x {budget['iterations']} iterations, "
               f"{budget['repeats']} runs per algorithm (swarm seeds {args.seed}..{args.seed + budget['repeats'] - 1}), "
               f"tuning terrain seeds {args.terrain_seeds}; held-out terrain seeds {held_out[0]}..{held_out[-1]}\n"]
@@ -244,8 +245,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             head = tune_tool.header(problem, algorithm=alg, seed=best.seed, particles=budget["particles"],
                                     result=best, command=command,
                                     extra=[f"best of {len(runs)} {alg.upper()} runs (seeds {[r.seed for r in runs]}) "
-                                           f"of {PROG}; held-out results in {out / (label + '_table.md')}",
-                                           f"source: {tune_tool.source_revision()}"])
+                                           f"of {PROG}; held-out terrain seeds {held_out[0]}..{held_out[-1]} "
+                                           f"(table: {label}_table.md of its output, docs/tuning.md)"],
+                                    source=source)
             tune_tool.write_gains(problem, gains_dir / f"{label}_{method.lower()}_sim.yaml", best.best_position, head)
         # held-out evaluation over the whole path
         sets = {"SMA": problem.start, "PSMA": tuned["PSMA"], "SPSMA": tuned["SPSMA"]}

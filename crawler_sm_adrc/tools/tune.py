@@ -160,8 +160,19 @@ def evaluator(problem: Problem):
     return pool, pool
 
 
+def shown_path(path) -> str:
+    """A path as a header shows it: relative to the package's share directory when inside it."""
+    from crawler_sm_adrc.core.resources import share_dir
+
+    path = FilePath(path).resolve()
+    try:
+        return str(path.relative_to(share_dir().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def header(problem: Problem, *, algorithm: str, seed: int, particles: int, result, command: str,
-           extra: Sequence[str] = ()) -> str:
+           extra: Sequence[str] = (), source: str | None = None) -> str:
     f = problem.fitness
     lines = [
         f"SM-ADRC gains tuned in simulation by {PROG} (crawler_sm_adrc): NOT the paper's values.",
@@ -171,8 +182,9 @@ def header(problem: Problem, *, algorithm: str, seed: int, particles: int, resul
         f"fitness: {f.describe()}",
         f"path: {problem.path_arg}; presets: " + ", ".join(f"{k} '{v}'" for k, v in problem.presets.items()),
         f"tuned: {', '.join(problem.space.names)}",
-        f"bounds: {problem.bounds_file}; start and untuned fields: {problem.start_file}",
+        f"bounds: {shown_path(problem.bounds_file)}; start and untuned fields: {shown_path(problem.start_file)}",
         *extra,
+        f"source: {source or source_revision()}",
         f"date: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}",
         f"command: {command}",
         "Format: ROS parameters (--params-file, ros2 param load, controller_node/reload_gains).",
@@ -279,8 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     interrupted = stop.interrupted and result.reason == "callback"
     head = header(problem, algorithm=args.algorithm, seed=args.seed, particles=args.particles,
                   result=result, command=command,
-                  extra=[f"source: {source_revision()}",
-                         f"wall time: {elapsed:.1f} s on {problem.workers} worker(s)"
+                  extra=[f"wall time: {elapsed:.1f} s on {problem.workers} worker(s)"
                          + (f"; INTERRUPTED ({_signal_name(stop.signal)}): best so far" if interrupted else "")])
     write_gains(problem, output, result.best_position, head)
     print(f"{PROG}: best fitness {result.best_fitness:.6g} after {result.iterations} iterations "

@@ -85,7 +85,7 @@ def test_same_seed_same_gains_and_start_file_option(tmp_path):
         assert tune.main(["v", "--seed", str(seed), "--start", str(start), "--output", str(f), *TINY]) == 0
     assert load_gains_file(a) == load_gains_file(b)
     assert load_gains_file(a) != load_gains_file(c)
-    assert f"start and untuned fields: {start}" in a.read_text()
+    assert "start and untuned fields: config/gains/v_sma.yaml" in a.read_text()   # shown relative to share/
 
 
 def test_waypoint_file_path(tmp_path):
@@ -109,7 +109,8 @@ def test_workers_pool_gives_the_same_result(tmp_path):
             assert getattr(ga[ch], name) == pytest.approx(getattr(gb[ch], name), rel=1e-12)
 
 
-def test_ctrl_c_writes_the_best_gains_so_far(tmp_path):
+@pytest.mark.parametrize("signum, shown", [(signal.SIGINT, "Ctrl-C"), (signal.SIGTERM, "SIGTERM")])
+def test_ctrl_c_writes_the_best_gains_so_far(tmp_path, signum, shown):
     out = tmp_path / "interrupted.yaml"
     csv_file = out.with_suffix(".csv")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])))
@@ -126,7 +127,7 @@ def test_ctrl_c_writes_the_best_gains_so_far(tmp_path):
             time.sleep(0.1)
         else:
             pytest.fail("no iteration finished within 60 s")
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
@@ -136,7 +137,7 @@ def test_ctrl_c_writes_the_best_gains_so_far(tmp_path):
     assert "Traceback" not in err and "interrupted" in err
     linear, angular = load_gains_file(out)
     text = out.read_text()
-    assert "INTERRUPTED (Ctrl-C)" in text and "stopped: callback" in text
+    assert f"INTERRUPTED ({shown})" in text and "stopped: callback" in text
     rows = read_csv(csv_file)
     n = int(text.split("iterations: ")[1].split(" ")[0])
     assert len(rows) == n >= 2
