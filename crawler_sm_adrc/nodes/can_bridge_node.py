@@ -236,9 +236,13 @@ class CanBridgeNode(C.CrawlerNode):
     # ------------------------------------------------------------------ TX thread
     def _tx_loop(self) -> None:
         sup, core = self.supervisor, self.core
+        seen = (sup.state, sup.last_error)
         try:
             while not self._stop.is_set():
                 sup.poll(time.monotonic())
+                if (sup.state, sup.last_error) != seen:     # down, up, or down for a new reason
+                    seen = (sup.state, sup.last_error)
+                    self._bus_changed()
                 now = core.clock()
                 wake = self._wake.is_set()
                 if wake:
@@ -322,6 +326,16 @@ class CanBridgeNode(C.CrawlerNode):
         self.odom_pub.publish(om)
 
     # ------------------------------------------------------------------ diagnostics
+    def _bus_changed(self) -> None:
+        """The bus went down or came back (TX thread): say so now, so that even a fault the
+        supervisor recovers from within milliseconds shows on /diagnostics as ERROR."""
+        if self._closing or self._stop.is_set():
+            return
+        try:
+            self._publish_diagnostics()
+        except Exception as exc:  # never let diagnostics stop the frames
+            self.get_logger().error(f"diagnostics failed: {exc!r}", throttle_duration_sec=1.0)
+
     def _state_key(self):
         return self.core.bus_ok, self.core.estop, self.supervisor.state
 

@@ -59,6 +59,8 @@ COLUMNS = {
     "joint_states": ("v_left", "v_right", "i_left", "i_right"),
     "wheel_odom": ("x", "y", "theta", "v", "omega"),
 }
+#: The nodes a run can start (can_bridge_node in CAN mode only).
+NODE_NAMES = ("sim_node", "guidance_node", "controller_node", "can_bridge_node")
 #: Recorded in CAN mode only: what the simulated board applied, and sim_node's own dead reckoning.
 CAN_COLUMNS = {
     "motor_input": ("left", "right"),
@@ -84,6 +86,9 @@ class SilConfig:
     sim: dict[str, Any]            # sim_node parameters (flat ROS names)
     controller: dict[str, Any]     # controller_node parameters
     rate_hz: float                 # controller rate: sim_node's dt is its period
+    #: each node's own section of the file (flat ROS names, without '/**'): the run's nodes live
+    #: in a namespace of their own, where rcl would not match the file's plain node names
+    sections: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
 
 
 def _section(doc, node: str, where: str) -> dict[str, Any]:
@@ -99,6 +104,18 @@ def _pick(cls, flat: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     names = {f.name for f in dataclasses.fields(cls)}
     p = prefix + "." if prefix else ""
     return {k[len(p):]: v for k, v in flat.items() if k.startswith(p) and k[len(p):] in names}
+
+
+def _own_section(doc, node: str) -> dict[str, Any]:
+    """``node``'s own ``ros__parameters`` (flat), without ``/**`` (which rcl matches anyway)."""
+    if not isinstance(doc, Mapping):
+        return {}
+    out: dict[str, Any] = {}
+    for key in (node, "/" + node):
+        section = doc.get(key)
+        if isinstance(section, Mapping) and isinstance(section.get("ros__parameters"), Mapping):
+            out.update(P.flatten(section["ros__parameters"]))
+    return out
 
 
 def resolve_path_file(path: str | os.PathLike) -> FilePath:
@@ -149,7 +166,7 @@ def load_config(path: str | os.PathLike = "u", params_file: str | os.PathLike | 
         sim["terrain"] = str(terrain)
     return SilConfig(params_file=pf, path_file=path_file, path=track, guidance=guidance,
                      gains_file=resolve(g) if g else None, sim=sim, controller=controller,
-                     rate_hz=rate)
+                     rate_hz=rate, sections={n: _own_section(doc, n) for n in NODE_NAMES})
 
 
 def start_pose(track: Path, sim_config=None) -> tuple[float, float, float]:
@@ -376,14 +393,15 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
         if k in cfg.sim:
             sim_params[k] = cfg.sim[k]
     per_node = {
-        "sim_node": {"use_sim_time": True, **sim_params},
-        "guidance_node": {"use_sim_time": True, "path_file": str(cfg.path_file)},
-        "controller_node": {"use_sim_time": True,
+        "sim_node": {**cfg.sections["sim_node"], "use_sim_time": True, **sim_params},
+        "guidance_node": {**cfg.sections["guidance_node"], "use_sim_time": True,
+                          "path_file": str(cfg.path_file)},
+        "controller_node": {**cfg.sections["controller_node"], "use_sim_time": True,
                             **({"gains_file": str(cfg.gains_file)} if cfg.gains_file else {})},
     }
     if can:
         per_node["can_bridge_node"] = {
-            "use_sim_time": True, "interface": "virtual", "channel": f"sil-{os.getpid()}-{uuid.uuid4().hex}",
+            **cfg.sections["can_bridge_node"], "use_sim_time": True, "interface": "virtual", "channel": f"sil-{os.getpid()}-{uuid.uuid4().hex}",
             "bitrate": 0, "sim_board": True, "send_on_track_cmd": True, "can_log_file": "",
             "output_mode": sim_params["output_mode"], "tx_rate_hz": 0.5 * cfg.rate_hz}
     for node, values in (node_overrides or {}).items():

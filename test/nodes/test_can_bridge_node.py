@@ -160,9 +160,11 @@ class Rig:
                     return s
         return None
 
-    def wait_status(self, level: int, text: str = "", timeout: float = 5.0) -> DiagnosticStatus:
-        """The node's next status published with ``level`` and ``text`` in its message."""
-        mark = len(self.diag)
+    def wait_status(self, level: int, text: str = "", timeout: float = 5.0,
+                    since: int | None = None) -> DiagnosticStatus:
+        """The node's latest status published (after message ``since``, default: now) with
+        ``level`` and ``text`` in its message."""
+        mark = len(self.diag) if since is None else since
         self.node._publish_diagnostics()      # now, not at the next 1 Hz tick
 
         def ok():
@@ -173,6 +175,19 @@ class Rig:
 
     def estop(self, on: bool):
         return self.h.call(SetBool, "can_bridge_node/estop", SetBool.Request(data=on))
+
+
+def next_status(rig: Rig, since: int, level, text: str, timeout: float = 2.0) -> DiagnosticStatus:
+    """The first status after message ``since`` with ``level`` and ``text`` (no refresh: a fault
+    the node recovers from quickly must have been published on its own)."""
+    def find():
+        for msg in rig.diag[since:]:
+            for s in msg.status:
+                if s.name == "can_bridge_node" and s.level == level and text in s.message:
+                    return s
+        return None
+    assert rig.h.spin_until(lambda: find() is not None, timeout), (level, text, rig.status(since))
+    return find()
 
 
 def values(status: DiagnosticStatus) -> dict[str, str]:
@@ -319,10 +334,11 @@ def test_bus_faults_error_then_recovery_with_zero_until_fresh(harness, channel, 
         unplug = fault == "fail_send"         # the adapter also vanishes while it reopens
         adapter.unplugged = unplug
         rig.send()
+        mark = len(rig.diag)
         setattr(adapter.buses[-1], fault, True)
         t_fault = time.monotonic()
         text = "send failed" if fault == "fail_send" else "bus-off"
-        s = rig.wait_status(DiagnosticStatus.ERROR, text, 2.0)
+        s = next_status(rig, mark, DiagnosticStatus.ERROR, text)   # published when it happened
         assert s.message.startswith("CAN bus:") and values(s)["bus_state"].startswith("down")
         if unplug:
             rig.wait_status(DiagnosticStatus.ERROR, "No such device", 2.0)

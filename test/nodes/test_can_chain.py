@@ -1,0 +1,203 @@
+"""The whole chain through CAN: controller -> track_cmd -> can_bridge_node -> frames -> M8 board ->
+feedback -> joint_states/wheel_odom. In one process on a python-can ``virtual`` bus (the SIL's CAN
+mode against the direct SIL run), and across processes (the bridge and ``m8_sim_board`` as
+separate programs on a python-can-remote server bound to 127.0.0.1, the stand-in for vcan)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from crawler_sm_adrc.canbus.codec import CommandFrame, FeedbackFrame, M8Codec, StatusFrame
+from crawler_sm_adrc.core import simulate
+from crawler_sm_adrc.core.resources import config_path
+from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.tools import sil
+
+ROOT = Path(__file__).resolve().parents[2]
+DBC, MAPPING = ROOT / "config" / "m8.dbc", ROOT / "config" / "m8_mapping.yaml"
+GAINS = config_path("gains", "u_psma.yaml")
+SHORT = simulate.SimConfig(t_max=3.0)
+
+# Stated tolerance of the CAN chain against the direct SIL run (same YAML, seeds, gains): the
+# board applies each command in the same control period as sim_node alone would, so the only
+# difference is the DBC's resolution (0.002 V per setpoint). Measured on the U path: true
+# trajectories 8 um apart at most, metrics equal to 1e-6 m.
+PATH_TOL = 0.001      # m, largest distance between the two true trajectories at equal times
+METRIC_TOL = 0.001    # m (distance metrics) and rad (max yaw)
+DIST_KEYS = ("max_lateral", "mean_lateral", "max_longitudinal", "mean_longitudinal",
+             "max_position", "mean_position", "std_position")
+
+
+def test_the_u_run_through_can_follows_the_direct_sil_run():
+    r = sil.run_sil("u", gains_file=GAINS, seed=1, timeout=100.0, can=True)
+    d = sil.run_sil("u", gains_file=GAINS, seed=1, timeout=100.0)
+    assert r.done and d.done and not r.timed_out and r.lockstep_timeouts == 0
+    assert r.progress[-1] > r.path.length - 0.1
+    n = min(len(r.t), len(d.t))
+    assert n > 2000 and abs(len(r.t) - len(d.t)) <= 2
+    gr, gd = r.topics["ground_truth"], d.topics["ground_truth"]
+    gap = np.hypot(gr["x"][:n] - gd["x"][:n], gr["y"][:n] - gd["y"][:n])
+    assert gap.max() <= PATH_TOL, gap.max()
+    for k in (*DIST_KEYS, "max_yaw"):
+        assert abs(r.metrics["whole"][k] - d.metrics["whole"][k]) <= METRIC_TOL, k
+    # every control period went through exactly one frame each way, none lost or refused
+    c = r.can
+    assert c["tx"] == r.steps + 1 or c["tx"] == r.steps, (c["tx"], r.steps)
+    assert c["board"]["rejected"] == 0 and c["dropped"] == 0 and c["unknown"] == 0
+    assert c["tx_failed"] == 0 and c["bus_faults"] == 0 and c["cmd_clamped"] == 0
+    assert c["rx"] >= 2 * (r.steps - 1)
+    # the board applied what the controller commanded, to the DBC's resolution, one for one
+    mi, tc = r.topics["motor_input"], r.topics["track_cmd"]
+    m = min(len(mi["t"]), len(tc["t"]))
+    assert m >= r.steps - 1
+    for side in ("left", "right"):
+        np.testing.assert_allclose(mi[side][:m], tc[side][:m], atol=0.001 + 1e-9)
+    assert np.max(np.abs(tc["left"])) > 1.0
+    # feedback came back: the bridge's track speeds and dead reckoning follow the sim's own
+    js = r.topics["joint_states"]
+    assert len(js["t"]) >= r.steps - 5 and np.max(js["v_left"]) > 0.3
+    wo, so = r.topics["wheel_odom"], r.topics["sim_wheel_odom"]
+    k = min(len(wo["t"]), len(so["t"]))
+    drift = np.hypot(wo["x"][:k] - so["x"][:k], wo["y"][:k] - so["y"][:k])
+    assert drift.max() < 0.05, drift.max()        # both integrate the same encoder readings
+
+
+def test_can_runs_repeat_exactly():
+    a = sil.run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT, can=True)
+    b = sil.run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT, can=True)
+    assert a.can["channel"] != b.can["channel"]          # a private bus per run
+    n = min(len(a.t), len(b.t))
+    assert n > 250 and a.lockstep_timeouts == b.lockstep_timeouts == 0
+    for key in ("x", "y", "theta"):
+        np.testing.assert_allclose(a.topics["ground_truth"][key][:n], b.topics["ground_truth"][key][:n],
+                                   atol=1e-9)
+
+
+# ----------------------------------------------------------------------------------------------
+# Across processes: a python-can-remote server on 127.0.0.1 (as test/canbus/conftest.py does)
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def can_remote_server():
+    """``ws://127.0.0.1:<port>/``: every client gets a virtual bus on one channel of the server."""
+    port = _free_port()
+    cmd = [sys.executable, "-m", "can_remote", "--interface", "virtual",
+           "--channel", f"remote-{uuid.uuid4().hex}", "--host", "127.0.0.1", "--port", str(port)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 20.0
+    while True:
+        if proc.poll() is not None:
+            raise RuntimeError(f"can_remote server exited with {proc.returncode}")
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                proc.kill()
+                raise RuntimeError("can_remote server did not start listening within 20 s")
+            time.sleep(0.05)
+    try:
+        yield f"ws://127.0.0.1:{port}/"
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+class Sniffer:
+    """A third participant on the remote bus: every frame, decoded as the bridge would."""
+
+    def __init__(self, url: str):
+        self.bus = can.Bus(interface="remote", channel=url)
+        self.codec = M8Codec(DBC, MAPPING)
+        self.commands: list[CommandFrame] = []
+        self.feedback = self.status = 0
+        self.notifier = can.Notifier(self.bus, [self._on], timeout=0.05)
+
+    def _on(self, msg):
+        ev = self.codec.decode(msg)
+        if isinstance(ev, CommandFrame):
+            self.commands.append(ev)
+        elif isinstance(ev, FeedbackFrame):
+            self.feedback += 1
+        elif isinstance(ev, StatusFrame):
+            self.status += 1
+
+    def close(self):
+        self.notifier.stop()
+        self.bus.shutdown()
+
+
+def _stop(proc, sig=signal.SIGTERM, timeout=10.0):
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_bridge_and_board_as_separate_processes_frames_both_ways(harness, can_remote_server, sig):
+    url = can_remote_server
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    board = subprocess.Popen([sys.executable, "-m", "crawler_sm_adrc.canbus.sim_board",
+                              "--interface", "remote", "--channel", url],
+                             env=env, cwd="/", stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    node = subprocess.Popen([sys.executable, "-m", "crawler_sm_adrc.nodes.can_bridge_node", "--ros-args",
+                             "--params-file", str(ROOT / "config" / "params.yaml"),
+                             # node-qualified: the file's own section beats a plain -p
+                             "-p", "can_bridge_node:interface:=remote",
+                             "-p", f"can_bridge_node:channel:={url}", "-p", "can_bridge_node:bitrate:=0"],
+                            env=env, cwd="/", stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    sniffer = Sniffer(url)
+    try:
+        pub = harness.node.create_publisher(Float64MultiArray, "track_cmd", C.COMMAND_QOS)
+        joints = harness.collect(JointState, "joint_states", C.STATE_PUB_QOS)
+        harness.node.create_timer(0.02, lambda: pub.publish(C.labelled_array(("left", "right"), (8.0, 4.0))))
+        # the board's plant turns (left faster), its feedback comes back as joint_states
+        live = lambda: [f for f in sniffer.commands if f.enable]   # noqa: E731
+        assert harness.spin_until(lambda: joints and joints[-1].velocity[0] > 0.3 and len(live()) > 20,
+                                  40.0), \
+            node.stdout.read1().decode() if node.poll() is not None else "no joint_states"
+        js = joints[-1]
+        assert js.velocity[0] > js.velocity[1] > 0.0 and js.effort[0] > 0.0
+        last = live()[-1]
+        assert (round(last.left, 3), round(last.right, 3)) == (8.0, 4.0)
+        assert sniffer.feedback > 40 and sniffer.status > 2
+        assert _stop(node, sig) == 0
+        time.sleep(0.3)
+        last = sniffer.commands[-3:]
+        assert all((f.left, f.right, f.enable) == (0.0, 0.0, False) for f in last), last
+        assert "bus closed after 3 zero command frames" in node.stdout.read().decode()
+        assert _stop(board) == 0
+        summary = json.loads(board.stdout.read().decode().strip().splitlines()[-1])
+        assert summary["received"] > 20 and not summary["rejected"] and summary["x"] > 0.1
+    finally:
+        sniffer.close()
+        _stop(node, signal.SIGKILL)
+        _stop(board, signal.SIGKILL)
