@@ -7,10 +7,11 @@ backoff, raw capture). This module adds the ROS side:
 
 - ``track_cmd`` (Float64MultiArray ``[left, right]``, labelled or by position) feeds the core;
   NaN/inf or a wrong size is ignored and counted.
-- A TX thread of its own sends command frames at a steady ``tx_rate_hz``, and with
-  ``send_on_track_cmd`` also at once when a track_cmd arrives (then the steady grid restarts
-  one period later, so the bus sees one frame per command and never a gap longer than a
-  period). All frames leave from this one thread, so the alive counter is always in order.
+- A TX thread of its own sends command frames at a steady ``tx_rate_hz`` and supervises the
+  bus; with ``send_on_track_cmd`` the track_cmd callback also sends one at once (then the
+  steady grid restarts one period later, so the bus sees one frame per command and never a
+  gap longer than a period). One lock serialises every send, so the alive counter is always
+  in order and no frame goes out while the bus is being reopened or after the zeros.
 - ``~/estop`` (std_srvs/SetBool): latch (true) or release (false); the reply says the state.
 - Feedback decoded on python-can's Notifier thread is published there: ``joint_states`` (track
   travel, speed m/s, current A) and ``wheel_odom`` once both sides have reported again.
@@ -169,8 +170,8 @@ class CanBridgeNode(C.CrawlerNode):
         # TX: one thread sends every frame (steady rate, commands at once, zeros last)
         self._stop = threading.Event()
         self._wake = threading.Event()
+        self._tx_lock = threading.Lock()  # one sender at a time: alive counter in order
         self._next_tx: float | None = None
-        self.tx_sent_at: Callable[[float], None] | None = None   # benchmark hook: wall time of a send
         self._tx_thread = threading.Thread(target=self._tx_loop, name="can_bridge-tx", daemon=True)
         self._zero_frames_sent: int | None = None
         self._tx_thread.start()
@@ -220,12 +221,12 @@ class CanBridgeNode(C.CrawlerNode):
             self.rejects.reject("track_cmd", f"non-finite command {list(values)}")
             return
         if self.node_p.send_on_track_cmd:
-            self._wake.set()
+            self._send_now()
 
     def _on_estop(self, request, response):
         response.message = self.core.set_estop(bool(request.data))
         response.success = True
-        self._wake.set()                  # the next frame (zero when latched) goes out now
+        self._send_now()                  # the next frame (zero when latched) goes out now
         if request.data:       # rclpy fixes a call site's severity: one call per level
             self.get_logger().warning(f"estop service: {response.message}")
         else:
@@ -234,29 +235,49 @@ class CanBridgeNode(C.CrawlerNode):
         return response
 
     # ------------------------------------------------------------------ TX thread
+    def _send_now(self) -> None:
+        """A frame at once from the caller's thread (a track_cmd or estop callback): no thread
+        hand-off, which under the GIL costs more than the frame. If the TX thread holds the bus
+        (sending, or reopening it), it is woken to send instead."""
+        if self._stop.is_set():
+            return
+        if self._tx_lock.acquire(blocking=False):
+            try:
+                self._send_if_due(wake=True)
+            finally:
+                self._tx_lock.release()
+        else:
+            self._wake.set()
+
+    def _send_if_due(self, wake: bool) -> float:
+        """Send the frame due now (``wake``: at once); call with ``_tx_lock`` held. Returns now."""
+        now = self.core.clock()
+        if self._send_due(now, wake) and self.supervisor.state == "connected":
+            self.supervisor.send(self.core.next_command(now))
+        return now
+
     def _tx_loop(self) -> None:
         sup, core = self.supervisor, self.core
         seen = (sup.state, sup.last_error)
         try:
             while not self._stop.is_set():
-                sup.poll(time.monotonic())
-                if (sup.state, sup.last_error) != seen:     # down, up, or down for a new reason
+                with self._tx_lock:
+                    sup.poll(time.monotonic())
+                    changed = (sup.state, sup.last_error) != seen   # down, up, down for a new reason
                     seen = (sup.state, sup.last_error)
+                    wake = self._wake.is_set()
+                    if wake:
+                        self._wake.clear()
+                    now = self._send_if_due(wake)
+                if changed:
                     self._bus_changed()
-                now = core.clock()
-                wake = self._wake.is_set()
-                if wake:
-                    self._wake.clear()
-                if self._send_due(now, wake) and sup.state == "connected":
-                    ok = sup.send(core.next_command(now))
-                    if ok and self.tx_sent_at is not None:
-                        self.tx_sent_at(time.perf_counter())
                 self._wake.wait(self._sleep(now))
         except Exception as exc:  # never leave the tracks on a live command silently
             self.get_logger().fatal(f"TX thread failed: {exc!r}")
             raise
         finally:
-            self._zero_frames_sent = sup.close(core.params.shutdown_zero_frames)
+            with self._tx_lock:       # the zero frames are the last: nothing sends after them
+                self._zero_frames_sent = sup.close(core.params.shutdown_zero_frames)
 
     def _send_due(self, now: float, wake: bool) -> bool:
         """True if a frame is due at ``now`` (core clock): at once on a wake-up, else on the grid.
