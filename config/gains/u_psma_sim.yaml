@@ -1,0 +1,48 @@
+# SM-ADRC gains tuned in simulation by crawler_tune (crawler_sm_adrc): NOT the paper's values.
+# algorithm: pso; seed: 1; particles: 50; iterations: 120 (stopped: iterations); evaluations: 6000
+# best fitness: 5.383551035161396
+# fitness: J = ITAE(position error) + 0.1 m/rad * ITAE(heading error) + 0.0002 * (TV(u_v) + TV(u_w)), true pose, horizon 18.37 s, mean over terrain seeds [1, 2]; off the path: 1.69e+04 * (2 - t/T)
+# path: u; presets: plant 'default', terrain 'grass', sensors 'default'
+# tuned: linear.k1, linear.k2, linear.k3, linear.b0, linear.beta1, linear.beta2, linear.beta3, angular.k1, angular.k2, angular.k3, angular.b0, angular.beta1, angular.beta2, angular.beta3
+# bounds: config/tuning/bounds.yaml; start and untuned fields: config/gains/u_sma.yaml
+# best of 3 PSO runs (seeds [1, 2, 3]) of crawler_compare; held-out terrain seeds 101..110 (table: u_table.md of its output, docs/tuning.md)
+# source: git e21fedc
+# date: 2026-12-12T10:47:16+00:00
+# command: crawler_compare
+# Format: ROS parameters (--params-file, ros2 param load, controller_node/reload_gains).
+controller_node:
+  ros__parameters:
+    linear:
+      k1: 197.00669614393885
+      k2: 245.5145150461197
+      k3: 44.530499121313376
+      b0: 12.688387998270843
+      beta1: 400.0
+      beta2: 779.2035511335258
+      beta3: 1500.7878568363585
+      c_s: 0.5
+      gamma: 0.5
+      alpha1: 0.5
+      alpha2: 0.25
+      delta: 0.1
+      a3: 0.75
+      a4: 1.25
+      a5: 1.5
+      eps0: 1.0
+    angular:
+      k1: 399.9947706587755
+      k2: 399.5387326803875
+      k3: 142.87338178727472
+      b0: 25.04059653311092
+      beta1: 203.37809765057335
+      beta2: 200.03814068084213
+      beta3: 3345.4254363686064
+      c_s: 0.5
+      gamma: 0.5
+      alpha1: 0.5
+      alpha2: 0.25
+      delta: 0.1
+      a3: 0.75
+      a4: 1.25
+      a5: 1.5
+      eps0: 1.0
