@@ -90,12 +90,19 @@ def main(argv=None):
     rows = []
     f(x[:2])  # warm caches (terrain grid, imports)
     t1, _ = time_calls(f, x, args.iterations)
-    rows.append(("batched, 1 process", t1))
+    rows.append(("1 seed, batched, 1 process (crawler_tune's choice)", t1))
     if args.workers > 1:
         with ChunkedPoolEvaluator(f.terms(), workers=args.workers) as pool:
             pool(x)  # start the workers
             tw, _ = time_calls(pool, x, args.iterations)
-        rows.append((f"batched, {args.workers} workers", tw))
+        rows.append((f"1 seed, swarm split over {args.workers} workers ({len(pool.chunks(x)[0])} each)", tw))
+        f2 = make_problem(args.path, horizon=horizon, terrain_seeds=(1, 2)).fitness
+        t2, _ = time_calls(f2, x, args.iterations)
+        rows.append(("2 seeds, batched, 1 process", t2))
+        with ChunkedPoolEvaluator(f2.terms(), workers=args.workers, chunk_size=P) as pool:
+            pool(x)
+            t2w, _ = time_calls(pool, x, args.iterations)
+        rows.append((f"2 seeds, {args.workers} workers (one seed each)", t2w))
     ts = []
     for i in range(args.single):
         t0 = time.perf_counter()
@@ -106,7 +113,7 @@ def main(argv=None):
 
     print(f"\nmeasured: median of {args.iterations} swarm evaluations; particle by particle: mean of "
           f"{args.single} single runs x {P}; both extrapolated to {N} iterations\n")
-    print(f"| evaluation | s / iteration | {N} iterations (extrapolated) | vs particle by particle |")
+    print(f"| evaluation | s / iteration | {N} iterations (extrapolated) | vs particle by particle (1 seed) |")
     print("|---|---|---|---|")
     for name, t in rows:
         print(f"| {name} | {t:.2f} | {t * N:.0f} s ({t * N / 60:.1f} min) | {t_single / t:.1f}x |")

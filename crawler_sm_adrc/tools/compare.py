@@ -168,7 +168,7 @@ def tune_path(problem, budget: dict, seed: int, quiet: bool):
         from tqdm import tqdm
 
         bar = tqdm(total=budget["iterations"], desc=f"tune {problem.path_label}", unit="it", dynamic_ncols=True)
-    evaluate, pool = tune_tool.evaluator(problem)
+    evaluate, pool = tune_tool.evaluator(problem, sum(r["particles"] for r in runs))
     try:
         with StopOnInterrupt(signals=(signal.SIGINT, signal.SIGTERM)) as stop:
             def callback(i, state):

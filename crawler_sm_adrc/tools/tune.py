@@ -15,6 +15,7 @@ import argparse
 import csv
 import dataclasses
 import datetime
+import math
 import os
 import shlex
 import signal
@@ -150,13 +151,26 @@ def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), 
                    workers or os.cpu_count() or 1, dict(plant=plant, terrain=terrain, sensors=sensors))
 
 
-def evaluator(problem: Problem):
-    """The swarm evaluation: in this process for one worker, else chunks over a process pool."""
+#: Smallest chunk of particles worth a task of its own: a batched step costs about the same for
+#: 25 to 100 robots (numpy's per-call overhead), so splitting a 100-particle swarm over two
+#: workers gains nothing (benchmarks/bench_tuning.py); terrain seeds split well.
+MIN_CHUNK = 100
+
+
+def evaluator(problem: Problem, rows: int):
+    """The evaluation of ``rows`` particles per call: ``(callable, pool or None)``.
+
+    Tasks are (seed, chunk) pairs over a process pool, chunks of at least MIN_CHUNK particles;
+    with one worker, or a single task, the swarm is evaluated in this process.
+    """
     from crawler_sm_adrc.tuning import ChunkedPoolEvaluator
 
-    if problem.workers == 1:
+    terms = problem.fitness.terms()
+    per_term = max(1, math.ceil(problem.workers / len(terms)))
+    chunk = max(MIN_CHUNK, math.ceil(rows / per_term))
+    if problem.workers == 1 or len(terms) * math.ceil(rows / chunk) == 1:
         return problem.fitness, None
-    pool = ChunkedPoolEvaluator(problem.fitness.terms(), workers=problem.workers)
+    pool = ChunkedPoolEvaluator(terms, workers=problem.workers, chunk_size=chunk)
     return pool, pool
 
 
@@ -268,14 +282,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         output.parent.mkdir(parents=True, exist_ok=True)
         if not args.quiet:
             print(f"{PROG}: {problem.fitness.describe()}; {problem.space.dim} gains; {args.particles} "
-                  f"particles x {args.iterations} iterations; {problem.workers} worker(s)", file=sys.stderr)
+                  f"particles x {args.iterations} iterations", file=sys.stderr)
         log = ProgressLog(output.with_suffix(".csv"), args.iterations,
                           f"{args.algorithm} {problem.path_label}", quiet=args.quiet)
     except (ParameterError, ValueError, OSError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     command = shlex.join([PROG, *argv])
-    evaluate, pool = evaluator(problem)
+    evaluate, pool = evaluator(problem, args.particles)
     t0 = time.monotonic()
     try:
         with StopOnInterrupt(inner=log, signals=(signal.SIGINT, signal.SIGTERM)) as stop:
@@ -291,7 +305,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     interrupted = stop.interrupted and result.reason == "callback"
     head = header(problem, algorithm=args.algorithm, seed=args.seed, particles=args.particles,
                   result=result, command=command,
-                  extra=[f"wall time: {elapsed:.1f} s on {problem.workers} worker(s)"
+                  extra=[f"wall time: {elapsed:.1f} s, "
+                         + (f"pool of {problem.workers} workers" if pool is not None else "in one process")
                          + (f"; INTERRUPTED ({_signal_name(stop.signal)}): best so far" if interrupted else "")])
     write_gains(problem, output, result.best_position, head)
     print(f"{PROG}: best fitness {result.best_fitness:.6g} after {result.iterations} iterations "
