@@ -19,7 +19,6 @@ import argparse
 import datetime
 import math
 import multiprocessing
-import os
 import shlex
 import signal
 import sys
