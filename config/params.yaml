@@ -46,11 +46,13 @@ controller_node:
     rate_hz: 100.0             # [Hz] > 0, <= 1000, read-only: control rate; observer step 1/rate_hz
     odom_timeout: 0.2          # [s] >= 1/rate_hz: odom older than this -> zero track_cmd, reset, WARN
     cmd_timeout: 0.5           # [s] >= 1/rate_hz: cmd_vel older than this -> the same (as twist_mux)
-    # The best gains the package has: for now the paper's improved-PSO (SPSMA) gains for the U
-    # path, tuned on the authors' robot; a tuning run replaces this file name. The file wins over
-    # linear.* / angular.* given here; `ros2 service call /controller_node/reload_gains
-    # std_srvs/srv/Trigger` re-reads it (all or nothing).
-    gains_file: config/gains/u_spsma.yaml
+    # The best gains the package has: SPSO-tuned in simulation on the V path (crawler_compare,
+    # docs/tuning.md), the best all-rounder on held-out ground (mean position error 3.8 cm on U,
+    # 4.6 cm on V). The paper's own tuned sets (u_spsma.yaml ...) were tuned for the authors'
+    # robot; on this plant v_spsma.yaml chatters and stalls. Retune on your robot's plant preset.
+    # The file wins over linear.* / angular.* given here; `ros2 service call
+    # /controller_node/reload_gains std_srvs/srv/Trigger` re-reads it (all or nothing).
+    gains_file: config/gains/v_spsma_sim.yaml
     # output_mode: voltage     # read-only, set once for all nodes in '/**' above
     # Controller configuration (core/smadrc.py ControllerConfig), all read-only:
     # observer_substeps: 4     # [-] 1..1000: minimum NLESO Euler sub-steps per period

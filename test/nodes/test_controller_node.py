@@ -260,7 +260,9 @@ def test_the_default_params_file_starts_the_node_in_voltage_mode(harness):
         "--ros-args", "--params-file", str(ROOT / "config" / "params.yaml")]))
     assert node.config.output_mode == "voltage"
     assert node.p.rate_hz == 100.0 and node.p.odom_timeout == 0.2
-    assert node.controller.linear.gains == load_gains_file(GAINS / "u_spsma.yaml")[0]
+    # The default gains are the package's best: the simulation-tuned set named in params.yaml.
+    assert (node.controller.linear.gains, node.controller.angular.gains) == \
+        load_gains_file(GAINS / "v_spsma_sim.yaml")
 
 
 def test_sigint_sends_a_final_zero_command_and_exits_0(harness):
