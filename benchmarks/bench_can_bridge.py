@@ -85,7 +85,16 @@ def _node(context, channel, executor_kind, **params):
     node = CanBridgeNode(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
     executor = make_executor(executor_kind, context)
     executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
+
+    def spin():
+        # spin_once in a loop, as the package's entry points do: rclpy's EventsExecutor.spin()
+        # deadlocks when another thread publishes to a subscription of a node it spins
+        while context.ok():
+            try:
+                executor.spin_once(timeout_sec=0.05)
+            except Exception:   # shut down under us
+                break
+    thread = threading.Thread(target=spin, daemon=True)
     thread.start()
     return node, executor, thread
 
@@ -119,10 +128,10 @@ def bench_rx_path(n: int, executor_kind: str) -> None:
     finally:
         sender.shutdown()
         node.close()
-        executor.shutdown()
-        thread.join(5.0)
-        node.destroy_node()
         context.try_shutdown()
+        thread.join(5.0)
+        executor.shutdown()
+        node.destroy_node()
 
 
 def bench_latency(samples: int, rate: float, executor_kind: str) -> None:
@@ -190,11 +199,11 @@ def bench_latency(samples: int, rate: float, executor_kind: str) -> None:
         rx.join()
         observer.shutdown()
         node.close()
-        executor.shutdown()
+        context.try_shutdown()
         thread.join(5.0)
+        executor.shutdown()
         pub_node.destroy_node()
         node.destroy_node()
-        context.try_shutdown()
     sent, side = {}, M8Codec(DBC, MAPPING)
     for t, msg in sent_log:
         ev = side.decode(msg)

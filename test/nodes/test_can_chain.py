@@ -201,3 +201,33 @@ def test_bridge_and_board_as_separate_processes_frames_both_ways(harness, can_re
         sniffer.close()
         _stop(node, signal.SIGKILL)
         _stop(board, signal.SIGKILL)
+
+
+def test_crawler_bringup_runs_the_can_chain_with_remaps(harness):
+    """The SIL through CAN without tools/sil.py: the four nodes in one crawler_bringup process,
+    sim_node remapped onto the board (docs/can_bridge_node.md), the bridge's simulated board."""
+    from nav_msgs.msg import Odometry
+
+    truth = harness.collect(Odometry, "ground_truth", C.STATE_PUB_QOS)
+    joints = harness.collect(JointState, "joint_states", C.STATE_PUB_QOS)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "crawler_sm_adrc.tools.bringup", "--nodes", "sim,guidance,controller,can_bridge",
+         "--executor", "events", "--ros-args",
+         "-r", "sim_node:track_cmd:=m8_board/motor_input", "-r", "sim_node:joint_states:=m8_board/encoders",
+         "-r", "sim_node:wheel_odom:=sim/wheel_odom",
+         "-p", "can_bridge_node:interface:=virtual", "-p", f"can_bridge_node:channel:=bringup-{uuid.uuid4().hex}",
+         "-p", "can_bridge_node:bitrate:=0", "-p", "can_bridge_node:sim_board:=true",
+         "-p", "guidance_node:path_file:=config/paths/u_path.csv"],
+        env=env, cwd="/", stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        assert harness.spin_until(lambda: truth and truth[-1].pose.pose.position.x > 0.5 and len(joints) > 50,
+                                  40.0), proc.stdout.read1().decode() if proc.poll() is not None else "stalled"
+        info = harness.node.get_publishers_info_by_topic("/joint_states")
+        assert [i.node_name for i in info] == ["can_bridge_node"]       # sim_node's went to the board
+        assert max(j.velocity[0] for j in joints) > 0.2
+        assert _stop(proc, signal.SIGINT) == 0
+        out = proc.stdout.read().decode()
+        assert "bus closed after 3 zero command frames" in out and "final zero track_cmd sent" in out
+    finally:
+        _stop(proc, signal.SIGKILL)
