@@ -13,6 +13,7 @@ from what they published; ``--backend core`` runs the same loop in the pure core
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 import time
@@ -52,10 +53,10 @@ def run_core(path_name: str, gains_file: FilePath, seed: int, terrain: str) -> d
                 done=res.done, path=scenario.path)
 
 
-def run_nodes(path_name: str, gains_file: FilePath, seed: int, terrain: str) -> dict:
+def run_nodes(path_name: str, gains_file: FilePath, seed: int, terrain: str, can: bool = False) -> dict:
     from crawler_sm_adrc.tools import sil
 
-    return sil.run_demo_trial(path_name, gains_file=gains_file, seed=seed, terrain=terrain)
+    return sil.run_demo_trial(path_name, gains_file=gains_file, seed=seed, terrain=terrain, can=can)
 
 
 def main(argv=None) -> int:
@@ -69,17 +70,25 @@ def main(argv=None) -> int:
     ap.add_argument("--terrain", default="grass", help="terrain preset under config/terrain")
     ap.add_argument("--out", default="out/demo", help="directory for the PNG figures and CSV")
     ap.add_argument("--verbose", action="store_true", help="keep the nodes' INFO log lines")
+    ap.add_argument("--can", action="store_true",
+                    help="nodes backend: route the commands through can_bridge_node, a virtual CAN "
+                         "bus and the simulated M8 board")
     args = ap.parse_args(argv)
 
     from crawler_sm_adrc.tools import plots
 
     runner = run_nodes if args.backend == "nodes" else run_core
+    if args.can:
+        if args.backend != "nodes":
+            ap.error("--can needs --backend nodes")
+        runner = functools.partial(run_nodes, can=True)
     if args.backend == "nodes" and not args.verbose:
         import rclpy.logging
 
         # The nodes' INFO lines (start, goal reached, final zero) would bury the tables;
         # warnings and errors still show.
         rclpy.logging.set_logger_level("", rclpy.logging.LoggingSeverity.WARN)
+    backend = args.backend + (" via CAN" if args.can else "")
     out = FilePath(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
@@ -94,9 +103,9 @@ def main(argv=None) -> int:
             runs[label] = r = runner(path_name, file, args.seed, args.terrain)
             status = "reached the end" if r["done"] else "did NOT reach the end"
             print(f"[{path_name.upper()} {label}] {status} in {r['t'][-1]:.1f} s sim "
-                  f"({time.monotonic() - t0:.1f} s wall, {args.backend})", flush=True)
+                  f"({time.monotonic() - t0:.1f} s wall, {backend})", flush=True)
         rows = {label: r["metrics"] for label, r in runs.items()}
-        title = f"{path_name.upper()} path, {args.backend} backend, terrain '{args.terrain}' seed {args.seed}"
+        title = f"{path_name.upper()} path, {backend} backend, terrain '{args.terrain}' seed {args.seed}"
         print(f"\n## {title}: whole run\n")
         print(metrics.format_table(rows, "whole"))
         print("\n## after first convergence (|lateral| < 5 cm)\n")

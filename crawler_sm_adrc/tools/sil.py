@@ -537,10 +537,13 @@ def run_core(path: str | os.PathLike = "u", params_file: str | os.PathLike | Non
 
 def run_demo_trial(path_name: str, *, gains_file=None, seed: int | None = None,
                    terrain: str | None = None, params_file=None, timeout: float = 120.0,
-                   sim_config=None) -> dict:
-    """One SIL trial in the form crawler_demo plots: series on the ground truth's time base."""
+                   sim_config=None, can: bool = False) -> dict:
+    """One SIL trial in the form crawler_demo plots: series on the ground truth's time base.
+
+    ``can``: the commands go through can_bridge_node, a python-can virtual bus and the
+    simulated M8 board (the whole chain), as :func:`run_sil`'s CAN mode."""
     r = run_sil(path_name, params_file=params_file, gains_file=gains_file, seed=seed,
-                timeout=timeout, terrain=terrain, sim_config=sim_config)
+                timeout=timeout, terrain=terrain, sim_config=sim_config, can=can)
     gt = r.topics["ground_truth"]
     hold = r.on_truth_time
     return dict(t=r.t, x=gt["x"], y=gt["y"], lateral=r.lateral, longitudinal=r.longitudinal,

@@ -29,3 +29,14 @@ def test_demo_prints_the_table_and_writes_the_figures(tmp_path, capsys, backend)
 def test_unknown_gain_set_is_a_clear_error(tmp_path, capsys):
     assert demo.main(["--backend", "core", "--paths", "u", "--gains", "nosuch", "--out", str(tmp_path)]) == 2
     assert "no gain files" in capsys.readouterr().err
+
+
+def test_demo_through_the_can_chain(tmp_path, capsys):
+    rc = demo.main(["--can", "--paths", "u", "--gains", "sma", "--out", str(tmp_path)])
+    assert rc == 0
+    assert "[U SMA] reached the end" in capsys.readouterr().out
+
+
+def test_can_needs_the_nodes_backend(tmp_path):
+    with pytest.raises(SystemExit):
+        demo.main(["--can", "--backend", "core", "--out", str(tmp_path)])
