@@ -7,7 +7,7 @@ import can
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from canbus_helpers import DBC, MAPPING, FakeClock
+from can_support import DBC, MAPPING, FakeClock
 from crawler_sm_adrc.canbus import errorframe
 from crawler_sm_adrc.canbus.bridge import BridgeCore, BridgeParams, Level, RateSchedule
 from crawler_sm_adrc.canbus.codec import CommandFrame, M8Codec

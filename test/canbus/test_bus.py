@@ -7,7 +7,7 @@ import time
 import can
 import pytest
 
-from canbus_helpers import DBC, MAPPING, FakeClock, FaultyAdapter
+from can_support import DBC, MAPPING, FakeClock, FaultyAdapter
 from crawler_sm_adrc.canbus.bridge import BridgeCore, BridgeParams, Level
 from crawler_sm_adrc.canbus.bus import (Backoff, BusSupervisor, BusUnavailable, CanLog, open_bus,
                                         parse_bus_options, run_tx_loop)

@@ -8,7 +8,7 @@ import cantools
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from canbus_helpers import DBC, MAPPING, mapping_variant
+from can_support import DBC, MAPPING, mapping_variant
 from crawler_sm_adrc.canbus import checksum
 from crawler_sm_adrc.canbus.codec import (CommandFrame, FeedbackFrame, M8Codec, Reason, Rejection,
                                           StatusFrame)

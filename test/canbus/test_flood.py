@@ -11,7 +11,7 @@ import can
 import pytest
 from can.interfaces.virtual import VirtualBus
 
-from canbus_helpers import DBC, MAPPING
+from can_support import DBC, MAPPING
 from crawler_sm_adrc.canbus.bridge import BridgeCore, BridgeParams
 from crawler_sm_adrc.canbus.bus import BusSupervisor, run_tx_loop
 from crawler_sm_adrc.canbus.codec import M8Codec

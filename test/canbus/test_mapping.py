@@ -5,7 +5,7 @@ import math
 import pytest
 from hypothesis import given, strategies as st
 
-from canbus_helpers import DBC, MAPPING, dbc_variant, mapping_variant
+from can_support import DBC, MAPPING, dbc_variant, mapping_variant
 from crawler_sm_adrc.canbus import mapping
 from crawler_sm_adrc.canbus.mapping import TrackUnits
 from crawler_sm_adrc.core.params import ParameterError

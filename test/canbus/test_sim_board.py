@@ -12,7 +12,7 @@ import time
 import can
 import pytest
 
-from canbus_helpers import DBC, MAPPING, FakeClock, FirstOrderTracks
+from can_support import DBC, MAPPING, FakeClock, FirstOrderTracks
 from crawler_sm_adrc.canbus.bridge import BridgeCore, BridgeParams, Level
 from crawler_sm_adrc.canbus.bus import BusSupervisor, run_tx_loop
 from crawler_sm_adrc.canbus.codec import M8Codec

@@ -21,6 +21,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
 
+from can_support import FaultyBus
 from conftest import undocumented_parameters
 from crawler_sm_adrc.canbus.codec import CommandFrame, M8Codec
 from crawler_sm_adrc.canbus.sim_board import SimBoard
@@ -67,36 +68,6 @@ class Observer:
 
 def is_zero(f: CommandFrame) -> bool:
     return (f.left, f.right, f.enable) == (0.0, 0.0, False)
-
-
-class FaultyBus(can.BusABC):
-    """A virtual bus that raises on send or reports bus-off when told to (copied in spirit from
-    test/canbus/canbus_helpers.py, which this directory cannot import)."""
-
-    def __init__(self, channel: str):
-        self.inner = can.Bus(interface="virtual", channel=channel)
-        self.fail_send = self.bus_off = False
-        super().__init__(channel=channel)
-
-    def send(self, msg, timeout=None):
-        if self.fail_send:
-            raise can.CanOperationError("injected send failure (ENOBUFS)")
-        self.inner.send(msg, timeout)
-
-    def _recv_internal(self, timeout):
-        return self.inner.recv(timeout), False
-
-    @property
-    def state(self):
-        return can.BusState.ERROR if self.bus_off else can.BusState.ACTIVE
-
-    @state.setter
-    def state(self, value):
-        pass
-
-    def shutdown(self):
-        self.inner.shutdown()
-        super().shutdown()
 
 
 class Adapter:

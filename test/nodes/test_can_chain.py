@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -21,6 +20,7 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+import can_support
 from crawler_sm_adrc.canbus.codec import CommandFrame, FeedbackFrame, M8Codec, StatusFrame
 from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.resources import config_path
@@ -90,40 +90,11 @@ def test_can_runs_repeat_exactly():
 # ----------------------------------------------------------------------------------------------
 # Across processes: a python-can-remote server on 127.0.0.1 (as test/canbus/conftest.py does)
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture
 def can_remote_server():
     """``ws://127.0.0.1:<port>/``: every client gets a virtual bus on one channel of the server."""
-    port = _free_port()
-    cmd = [sys.executable, "-m", "can_remote", "--interface", "virtual",
-           "--channel", f"remote-{uuid.uuid4().hex}", "--host", "127.0.0.1", "--port", str(port)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 20.0
-    while True:
-        if proc.poll() is not None:
-            raise RuntimeError(f"can_remote server exited with {proc.returncode}")
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
-            break
-        except OSError:
-            if time.monotonic() > deadline:
-                proc.kill()
-                raise RuntimeError("can_remote server did not start listening within 20 s")
-            time.sleep(0.05)
-    try:
-        yield f"ws://127.0.0.1:{port}/"
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    with can_support.can_remote_server() as url:
+        yield url
 
 
 class Sniffer:

@@ -1,17 +1,24 @@
-"""Test doubles for the CAN tests: a clock, a bus that fails on demand, a tiny track model,
-and mapping/DBC variants written to a temporary directory."""
+"""Test doubles for the CAN tests (test/canbus and the node tests): a clock, a bus that fails on
+demand, a tiny track model, mapping/DBC variants written to a temporary directory, and a
+python-can-remote server on 127.0.0.1 (the cross-process stand-in for vcan)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
+import socket
+import subprocess
+import sys
 import threading
+import time
+import uuid
 from pathlib import Path
 from typing import Callable
 
 import can
 import yaml
 
-CONFIG = Path(__file__).resolve().parents[2] / "config"
+CONFIG = Path(__file__).resolve().parents[1] / "config"
 DBC = CONFIG / "m8.dbc"
 MAPPING = CONFIG / "m8_mapping.yaml"
 
@@ -132,3 +139,44 @@ def dbc_variant(tmp_path: Path, old: str, new: str, name: str = "m8.dbc") -> Pat
     path = tmp_path / name
     path.write_text(text.replace(old, new))
     return path
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def can_remote_server():
+    """``ws://127.0.0.1:<port>/``: a python-can-remote server on a private virtual channel.
+
+    Every client connecting to it gets a virtual bus on the same channel inside the server
+    process, so clients in different processes see each other's frames as on a real bus (the
+    stand-in for vcan, which this machine lacks). Bound to loopback only.
+    """
+    port = _free_port()
+    cmd = [sys.executable, "-m", "can_remote", "--interface", "virtual",
+           "--channel", f"remote-{uuid.uuid4().hex}", "--host", "127.0.0.1", "--port", str(port)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 20.0
+    while True:
+        if proc.poll() is not None:
+            raise RuntimeError(f"can_remote server exited with {proc.returncode}: {' '.join(cmd)}")
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                proc.kill()
+                raise RuntimeError("can_remote server did not start listening within 20 s")
+            time.sleep(0.05)
+    try:
+        yield f"ws://127.0.0.1:{port}/"
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
