@@ -245,6 +245,11 @@ class BridgeCore:
             return "waiting for a fresh track_cmd"
         if now - t > self.params.cmd_timeout:
             return f"watchdog: no track_cmd for {now - t:.3f} s"
+        # A clock that jumped back (sim time restarted) makes the age negative: a command from
+        # before the jump is stale. A small negative age is a track_cmd stamped just after the
+        # TX thread read the clock, so only more than a timeout back counts.
+        if t - now > self.params.cmd_timeout:
+            return f"watchdog: clock jumped back {t - now:.3f} s since the last track_cmd"
         return None
 
     def command_setpoints(self, now: float | None = None) -> tuple[float, float, bool]:
