@@ -29,6 +29,9 @@ from .params import positive, validate
 
 # Waypoints closer than this to the previous kept one are the same point (duplicates).
 _DUPLICATE_TOLERANCE = 1e-9  # m
+# A path resamples to at most this many samples (20 km at 1 cm, about 260 MB): a far-off waypoint
+# (a typo, a wrong unit) is refused instead of stalling or exhausting the robot's computer.
+_MAX_SAMPLES = 2_000_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,7 +112,14 @@ class Path:
         seg = np.hypot(np.diff(pts[:, 0]), np.diff(pts[:, 1]))
         s_wp = np.concatenate(([0.0], np.cumsum(seg)))
         total = float(s_wp[-1])
+        if not math.isfinite(total):
+            raise ValueError("path length overflows (waypoints too far apart to measure)")
         # At least 3 samples, so a robot's nearest sample always has a chord on each side.
+        n = total / self.params.spacing + 1
+        if n > _MAX_SAMPLES:
+            raise ValueError(f"path length {total:.6g} m at spacing {self.params.spacing:g} m needs "
+                             f"{n:.3g} samples, more than {_MAX_SAMPLES}: a far-off waypoint, or "
+                             f"choose a larger spacing")
         n = max(3, math.ceil(total / self.params.spacing - 1e-9) + 1)
         h = total / (n - 1)
         s = np.arange(n) * h
