@@ -114,7 +114,7 @@ class GuidanceNode(C.CrawlerNode):
             return
         x, y, theta, v, _ = C.odom_state(msg)
         q = msg.pose.pose.orientation
-        if not C.finite(x, y, v, (q.x, q.y, q.z, q.w)):
+        if not C.finite(x, y, theta, v, (q.x, q.y, q.z, q.w)):  # theta: a huge q overflows to NaN
             self.rejects.reject("odom", f"non-finite pose or twist x={x}, y={y}, theta={theta}, v={v}")
             return
         self._pose = (x, y, theta, v)
