@@ -11,6 +11,7 @@ reference point waits meanwhile (the robot was stopped, its reference should not
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 
 from geometry_msgs.msg import TwistStamped
@@ -116,6 +117,10 @@ class GuidanceNode(C.CrawlerNode):
         q = msg.pose.pose.orientation
         if not C.finite(x, y, theta, v, (q.x, q.y, q.z, q.w)):  # theta: a huge q overflows to NaN
             self.rejects.reject("odom", f"non-finite pose or twist x={x}, y={y}, theta={theta}, v={v}")
+            return
+        norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+        if abs(norm - 1.0) > 0.1:  # all-zero (an unset orientation) or garbage: no heading at all
+            self.rejects.reject("odom", f"orientation quaternion has norm {norm:.3g}, not 1")
             return
         self._pose = (x, y, theta, v)
         self._child_frame = msg.child_frame_id

@@ -34,3 +34,14 @@ def test_a_good_odom_is_taken():
     node = _fake_node()
     GuidanceNode._on_odom(node, msg)
     assert node.rejected == [] and node.fed == [1] and node._pose == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_an_unset_or_unnormalised_quaternion_is_ignored_and_counted():
+    for q_xyzw in ((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 3.0, 3.0)):
+        msg = Odometry()
+        msg.header.frame_id = "odom"
+        q = msg.pose.pose.orientation
+        q.x, q.y, q.z, q.w = q_xyzw
+        node = _fake_node()
+        GuidanceNode._on_odom(node, msg)
+        assert node.rejected == ["odom"] and node.fed == [] and node._pose is None, q_xyzw
