@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from . import metrics
-from .guidance import Guidance, GuidanceParams
+from .guidance import Guidance, GuidanceOutput, GuidanceParams
 from .params import ParameterError, positive, spec, validate
 from .paths import Path, load_waypoints, u_path, v_path
 from .plant import CrawlerPlant, PlantParams, load_plant_params
@@ -120,6 +120,7 @@ class SimResult:
 _SERIES = ("x", "y", "theta", "v", "omega", "x_meas", "y_meas", "theta_meas", "v_meas", "omega_meas",
            "v_d", "omega_d", "u_left", "u_right", "v_left", "v_right", "z3_v", "z3_w",
            "guidance_lateral", "guidance_longitudinal", "guidance_heading", "progress")
+_TRUTH = ("lateral", "longitudinal", "heading")   # errors of the true pose
 
 
 class _CommonNoiseSensors(SensorModel):
@@ -141,52 +142,86 @@ def _gains_for(value, shape):
     return {k: np.asarray(v, dtype=float) for k, v in dict(value).items()}
 
 
-def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: int, shape):
+def _series_keys(record):
+    """The series to record: all (None) or the requested names (checked)."""
+    if record is None:
+        return _SERIES + _TRUTH
+    keys = tuple(record)
+    unknown = [k for k in keys if k not in _SERIES + _TRUTH]
+    if unknown:
+        raise ValueError(f"record: unknown series {unknown}; known: {list(_SERIES + _TRUTH)}")
+    return keys
+
+
+def _stack(a, b, out):
+    """``out[:N] = a``, ``out[N:] = b`` (``a``/``b`` arrays (N,) or floats); returns ``out``."""
+    n = out.shape[0] // 2
+    out[:n] = a
+    out[n:] = b
+    return out
+
+
+def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: int, shape,
+          record=None):
     """The closed loop, once for floats (shape None) and arrays (shape (N,))."""
     sc, cfg = scenario, scenario.sim
     dt = sc.controller.dt
+    keys = _series_keys(record)
     terrain = Terrain(sc.terrain, seed=terrain_seed)
     plant = CrawlerPlant(sc.plant, terrain, dt, shape=shape, input_mode=sc.controller.output_mode)
     x0, y0, th0 = start_pose(sc)
     plant.reset(x0, y0, th0, v=cfg.initial_speed)
     sensors = (SensorModel if shape is None else _CommonNoiseSensors)(sc.sensors, seed=sensor_seed, shape=shape)
     guidance = Guidance(sc.path, sc.guidance)
-    if shape is not None:
-        guidance.reset(np.zeros(shape))
     controller = VelocityController(_gains_for(linear, shape), _gains_for(angular, shape),
                                     sc.controller, shape=shape)
     n_steps = int(round(cfg.t_max / dt))
-    rows = {k: [] for k in _SERIES}
-    # Truth projection: a second guidance instance, used only for its errors of the true pose.
-    truth = Guidance(sc.path, sc.guidance)
-    if shape is not None:
-        truth.reset(np.zeros(shape))
-    t_lat, t_lon, t_hdg = [], [], []
-    g = None
+    rows = {k: [] for k in keys}
+    # Truth projection: a second guidance, used only for its errors of the true pose. In a batch
+    # both are ONE guidance over 2N robots (rows :N measured pose, N: true pose): a step's cost
+    # is numpy's per-call overhead, so one call over 2N robots costs about half of two over N.
+    if shape is None:
+        truth = Guidance(sc.path, sc.guidance)
+    else:
+        n = shape[0]
+        guidance.reset(np.zeros(2 * n))
+        both = [np.empty(2 * n) for _ in range(5)]       # x, y, theta, v, phi of the 2N robots
+        lower, upper = slice(0, n), slice(n, 2 * n)
+    g = tr = None
     done_at = None if shape is None else np.full(shape, np.inf)
     diverged = False if shape is None else np.zeros(shape, dtype=bool)
+    any_done = False
     stopped = False
+    steps_done = 0
     for k in range(n_steps):
         t = k * dt
         m = sensors.measure(t, plant)
         if k % cfg.guidance_every == 0:
-            g = guidance.step(m.x, m.y, m.theta, m.v, 0.0 if k == 0 else dt * cfg.guidance_every)
-            tr = truth.step(plant.x, plant.y, plant.theta, plant.v,
-                            0.0 if k == 0 else dt * cfg.guidance_every, plant.phi)
+            dt_g = 0.0 if k == 0 else dt * cfg.guidance_every
+            if shape is None:
+                g = guidance.step(m.x, m.y, m.theta, m.v, dt_g)
+                tr = truth.step(plant.x, plant.y, plant.theta, plant.v, dt_g, plant.phi)
+            else:
+                x, y, theta, v, phi = (_stack(a, b, o) for a, b, o in zip(
+                    (m.x, m.y, m.theta, m.v, 0.0), (plant.x, plant.y, plant.theta, plant.v, plant.phi),
+                    both))
+                gt = guidance.step(x, y, theta, v, dt_g, phi)
+                g = GuidanceOutput(*(f[lower] for f in gt))
+                tr = GuidanceOutput(*(f[upper] for f in gt))
         u_l, u_r = controller.step(m.v, m.omega, g.v_d, g.omega_d)
-        z3_v, z3_w = controller.disturbance
-        for key, value in (("x", plant.x), ("y", plant.y), ("theta", plant.theta), ("v", plant.v),
-                           ("omega", plant.omega), ("x_meas", m.x), ("y_meas", m.y),
-                           ("theta_meas", m.theta), ("v_meas", m.v), ("omega_meas", m.omega),
-                           ("v_d", g.v_d), ("omega_d", g.omega_d), ("u_left", u_l), ("u_right", u_r),
-                           ("v_left", plant.v_left), ("v_right", plant.v_right), ("z3_v", z3_v),
-                           ("z3_w", z3_w), ("guidance_lateral", g.lateral),
-                           ("guidance_longitudinal", g.longitudinal), ("guidance_heading", g.heading),
-                           ("progress", g.progress)):
-            rows[key].append(value)
-        t_lat.append(tr.lateral)
-        t_lon.append(tr.longitudinal)
-        t_hdg.append(tr.heading)
+        if rows:
+            z3_v, z3_w = controller.disturbance
+            values = {"x": plant.x, "y": plant.y, "theta": plant.theta, "v": plant.v,
+                      "omega": plant.omega, "x_meas": m.x, "y_meas": m.y, "theta_meas": m.theta,
+                      "v_meas": m.v, "omega_meas": m.omega, "v_d": g.v_d, "omega_d": g.omega_d,
+                      "u_left": u_l, "u_right": u_r, "v_left": plant.v_left, "v_right": plant.v_right,
+                      "z3_v": z3_v, "z3_w": z3_w, "guidance_lateral": g.lateral,
+                      "guidance_longitudinal": g.longitudinal, "guidance_heading": g.heading,
+                      "progress": g.progress, "lateral": tr.lateral, "longitudinal": tr.longitudinal,
+                      "heading": tr.heading}
+            for key, row in rows.items():
+                row.append(values[key])
+        steps_done = k + 1
         plant.step(u_l, u_r)
         # End of run: finished and stopped (or settled long enough), or left the path.
         if shape is None:
@@ -199,18 +234,19 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
                 stopped = True
                 break
         else:
-            lat = np.asarray(tr.lateral)
-            diverged |= ~np.isfinite(lat) | (np.abs(np.nan_to_num(lat)) > cfg.diverge_distance)
-            done_at = np.where(np.asarray(tr.done) & ~np.isfinite(done_at), t, done_at)
-            finished = np.isfinite(done_at) & ((np.abs(plant.v) < cfg.stop_speed)
-                                               | (t - done_at >= cfg.settle_time))
-            if np.all(finished | diverged):
+            # not |lat| <= d: true for a NaN or infinite error as well as for |lat| > d
+            diverged |= ~(np.abs(tr.lateral) <= cfg.diverge_distance)
+            any_done = any_done or bool(tr.done.any())
+            if any_done:     # before any robot is done, done_at stays inf and none is finished
+                done_at = np.where(tr.done & ~np.isfinite(done_at), t, done_at)
+                finished = np.isfinite(done_at) & ((np.abs(plant.v) < cfg.stop_speed)
+                                                   | (t - done_at >= cfg.settle_time))
+                if np.all(finished | diverged):
+                    break
+            elif diverged.all():
                 break
-    t_arr = np.arange(len(t_lat)) * dt
+    t_arr = np.arange(steps_done) * dt
     series = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
-    series["lateral"] = np.asarray(t_lat, dtype=float)
-    series["longitudinal"] = np.asarray(t_lon, dtype=float)
-    series["heading"] = np.asarray(t_hdg, dtype=float)
     if shape is None:
         done = bool(stopped and not diverged)
     else:
@@ -229,13 +265,15 @@ def run(scenario: Scenario, linear: ChannelGains | None = None, angular: Channel
 
 def run_batch(scenario: Scenario, linear: Mapping[str, np.ndarray] | ChannelGains | None,
               angular: Mapping[str, np.ndarray] | ChannelGains | None, n: int, *,
-              terrain_seed: int = 0, sensor_seed: int = 0) -> SimResult:
+              terrain_seed: int = 0, sensor_seed: int = 0,
+              record: Sequence[str] | None = None) -> SimResult:
     """N robots at once (arrays (N,)): each with its own gains, all on the same ground.
 
     Gains: a ChannelGains (all robots alike) or a mapping field -> array (N,). Series have
     shape (steps, N); a robot's samples after it finished or diverged are still recorded (it
-    holds still, or is ignored by the caller through ``done``/``diverged``).
+    holds still, or is ignored by the caller through ``done``/``diverged``). ``record``: the
+    names of the series to keep (default all; the tuner needs five), unknown names raise.
     """
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ParameterError(f"run_batch: n must be a positive integer, got {n!r}")
-    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),))
+    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),), record)

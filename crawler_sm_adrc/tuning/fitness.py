@@ -49,6 +49,10 @@ TURN_SETTLE = 2.0
 END_MARGIN = 0.5
 
 
+#: The series :meth:`GainFitness.score` reads (a batch records only these).
+SCORED_SERIES = ("lateral", "longitudinal", "heading", "u_left", "u_right")
+
+
 def default_bounds_file() -> FilePath:
     return config_path("tuning", "bounds.yaml")
 
@@ -314,7 +318,7 @@ class GainFitness:
         parts = []
         for seed in self.seeds:
             res = simulate.run_batch(self.scenario, linear, angular, X.shape[0],
-                                     terrain_seed=seed, sensor_seed=seed)
+                                     terrain_seed=seed, sensor_seed=seed, record=SCORED_SERIES)
             parts.append(self.score(res))
         return _mean_in_order(parts)
 
