@@ -39,7 +39,12 @@ def _smooth_sign(xp, x, eps0):
 def _sfal(xp, x, a, delta, eps0):
     # eq. 33 with sgn -> smooth sign; the small branch delta^a * ssign(x) meets |x|^a * ssign(x)
     # at |x| = delta, so sfal is continuous and odd
-    return xp.maximum(xp.abs(x), delta) ** a * xp.tanh(x / (2.0 * eps0))
+    return _sfal2(xp, x, a, delta, 2.0 * eps0)
+
+
+def _sfal2(xp, x, a, delta, two_eps0):
+    # _sfal with 2 eps0 given (the controller precomputes it per gain set)
+    return xp.maximum(xp.abs(x), delta) ** a * xp.tanh(x / two_eps0)
 
 
 def fal(x, a, delta):
@@ -239,6 +244,14 @@ class Channel:
         # (Han's discrete rule beta1 = 1/h); take more sub-steps when a tuner picks a larger beta1
         self.substeps = max(self.config.observer_substeps, math.ceil(beta1_max * self.dt - 1e-9))
         self._h = self.dt / self.substeps
+        # Constants of the step's equations, computed once per gain set instead of every step
+        # (the batched step's cost is numpy's per-call overhead); each is the same sub-expression
+        # the equations evaluate first, so the results are bit-identical.
+        self._a1m1, self._a2m1 = g["alpha1"] - 1.0, g["alpha2"] - 1.0   # fal exponents (eq. 31)
+        self._two_eps0 = 2.0 * g["eps0"]                               # smooth sign (eq. 32)
+        self._h_b2, self._h_b3 = self._h * g["beta2"], self._h * g["beta3"]   # h * b2 * fal(...)
+        self._neg_k1 = -g["k1"]                                        # -k1 * sfal(S) (eq. 34)
+        self._dt_cs = self.dt * g["c_s"]                               # dt * c_s |e|^gamma sgn(e)
 
     @property
     def gains(self):
@@ -292,14 +305,17 @@ class Channel:
     disturbance = property(lambda self: self._z3, doc="the ESO's total-disturbance estimate (z3)")
     sliding_integral = property(lambda self: self._I, doc="the integral term of S (eq. 25)")
 
-    def _rest(self, xp, e, y_ref, ydot_ref):
-        """eq. 34 without its k1 sfal(S) term (e1' = y_d - z1, de1' = dy_d/dt - z2)."""
-        rest = self._k2 * _sfal(xp, y_ref - self._z1, self._a4, self._delta, self._eps0)
+    def _rest(self, xp, e, y_ref, ydot_ref, e_pow=None, e_sign=None):
+        """eq. 34 without its k1 sfal(S) term (e1' = y_d - z1, de1' = dy_d/dt - z2).
+        ``e_pow``, ``e_sign``: |e|^gamma and sgn(e) if already computed."""
+        rest = self._k2 * _sfal2(xp, y_ref - self._z1, self._a4, self._delta, self._two_eps0)
         if self._order3:
-            return rest + self._k3 * _sfal(xp, ydot_ref - self._z2, self._a5, self._delta, self._eps0)
+            return rest + self._k3 * _sfal2(xp, ydot_ref - self._z2, self._a5, self._delta, self._two_eps0)
         # first-order loop (dy/dt ~ u0): the equivalent control of eq. 25-27, dy_d/dt minus the
         # surface's integrand, makes dS/dt = -k1 sfal(S) + k2 sfal(e1') under a converged ESO
-        return rest + ydot_ref - self._c_s * xp.abs(e) ** self._gamma * xp.sign(e)
+        if e_pow is None:
+            e_pow, e_sign = xp.abs(e) ** self._gamma, xp.sign(e)
+        return rest + ydot_ref - self._c_s * e_pow * e_sign
 
     # -- one control period
     def propose(self, y, y_ref):
@@ -341,22 +357,27 @@ class Channel:
             z1, y_prev = xp.where(self._fresh, y, z1), xp.where(self._fresh, y, y_prev)
         z2, z3 = self._z2, self._z3
         bu = self._b0 * self._u_prev              # command held over the period (zero-order hold)
-        h, b1, b2, b3, a1, a2, d = (self._h, self._beta1, self._beta2, self._beta3,
-                                    self._alpha1, self._alpha2, self._delta)
+        h, b1, b2, a1m1, a2m1, d = (self._h, self._beta1, self._beta2, self._a1m1, self._a2m1,
+                                    self._delta)
+        abs_, max_ = xp.abs, xp.maximum
         dy = (y - y_prev) / self.substeps         # explicit Euler needs y at each sub-step's start:
         yi = y_prev - dy                          # y interpolated linearly over the period
+        # fal (eq. 31) is written out below, e1 * max(|e1|, d) ** (a - 1), with a - 1 precomputed
         if self._order3:
+            h_b3 = self._h_b3
             for _ in range(self.substeps):            # eq. 30, explicit Euler sub-steps
                 yi = yi + dy
                 e1 = z1 - yi
+                m = max_(abs_(e1), d)
                 z1, z2, z3 = (z1 + h * (z2 - b1 * e1),
-                              z2 + h * (z3 - b2 * _fal(xp, e1, a1, d) + bu),
-                              z3 - h * b3 * _fal(xp, e1, a2, d))
+                              z2 + h * (z3 - b2 * (e1 * m ** a1m1) + bu),
+                              z3 - h_b3 * (e1 * m ** a2m1))
         else:
+            h_b2 = self._h_b2
             for _ in range(self.substeps):            # second-order ESO: z1 ~ y, z3 ~ disturbance
                 yi = yi + dy
                 e1 = z1 - yi
-                z1, z3 = z1 + h * (z3 + bu - b1 * e1), z3 - h * b2 * _fal(xp, e1, a1, d)
+                z1, z3 = z1 + h * (z3 + bu - b1 * e1), z3 - h_b2 * (e1 * max_(abs_(e1), d) ** a1m1)
             z2 = z3 + bu                              # the model's rate estimate
         if self._ref_a < 1.0:   # reference prefilter (backward Euler of tau dy_f/dt = y_ref - y_f)
             y_f = self._y_ref_prev + self._ref_a * (y_ref - self._y_ref_prev)
@@ -369,7 +390,9 @@ class Channel:
         self._z1, self._z2, self._z3 = z1, z2, z3
         # eq. 34: the S term enters with a minus sign (S grows with y - y_d); the signs were
         # fixed by the closed-loop tests, the paper's print is inconsistent
-        u0 = -self._k1 * _sfal(xp, S, self._a3, d, self._eps0) + self._rest(xp, e, y_ref, ydot_ref)
+        e_pow, e_sign = xp.abs(e) ** self._gamma, xp.sign(e)     # shared by eq. 34 and commit's dI
+        u0 = (self._neg_k1 * _sfal2(xp, S, self._a3, d, self._two_eps0)
+              + self._rest(xp, e, y_ref, ydot_ref, e_pow, e_sign))
         u = (u0 - z3) / self._b0                                              # eq. 35
         if xp is SCALAR:
             if not math.isfinite(u):
@@ -383,7 +406,7 @@ class Channel:
                 u = np.where(ok, u, 0.0)
                 self.rejected_steps = self.rejected_steps + ~ok
             self.last_step_rejected = ~ok
-        self._pending = (ok, y, e, y_ref, ydot_ref, u0, u)
+        self._pending = (ok, y, e, y_ref, ydot_ref, u0, u, e_pow, e_sign)
         return u
 
     def commit(self, applied) -> None:
@@ -396,12 +419,12 @@ class Channel:
             self._u_prev = 0.0
             self._have_ref = self._all_ref = False
             return
-        ok, y, e, y_ref, ydot_ref, u0, u = self._pending
+        ok, y, e, y_ref, ydot_ref, u0, u, e_pow, e_sign = self._pending
         self._pending = None
         # eq. 25 integrand, c_s |e|^gamma sgn(e); conditional integration (anti-windup): while the
         # command is clamped, drop an increment that would push it further past the clamp
         # (a larger I lowers u, so winding means (u - applied) * dI < 0)
-        dI = self.dt * self._c_s * xp.abs(e) ** self._gamma * xp.sign(e)
+        dI = self._dt_cs * e_pow * e_sign
         dI = xp.where((u - applied) * dI < 0.0, 0.0, dI)
         self._I_last = self._I
         if xp is SCALAR:
@@ -438,6 +461,14 @@ class Channel:
 
 # ------------------------------------------------------------------------- two-track controller
 
+def _clip(xp, x, lo, hi):
+    """``xp.clip``; on arrays as ``np.minimum(np.maximum(x, lo), hi)``, which is what np.clip
+    computes (NaN propagates through both) at half the cost of np.clip's Python wrapper."""
+    if xp is SCALAR:
+        return SCALAR.clip(x, lo, hi)
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 class VelocityController:
     """Linear and angular channels, mixed into ``u_l = u_v - u_w``, ``u_r = u_v + u_w``.
 
@@ -473,8 +504,15 @@ class VelocityController:
         u_v = self.linear.propose(v, v_d)
         u_w = self.angular.propose(omega, omega_d)
         rejected = xp.logical_or(self.linear.last_step_rejected, self.angular.last_step_rejected)
-        u_w_a = xp.where(rejected, 0.0, xp.clip(u_w, -U, U))       # angular share first
-        u_v_a = xp.where(rejected, 0.0, xp.clip(u_v, -(U - xp.abs(u_w_a)), U - xp.abs(u_w_a)))
+        # a batch without a rejected robot (the common case) skips the masks: same values
+        masked = xp is SCALAR or rejected.any()
+        u_w_a = _clip(xp, u_w, -U, U)                               # angular share first
+        if masked:
+            u_w_a = xp.where(rejected, 0.0, u_w_a)
+        room = U - xp.abs(u_w_a)
+        u_v_a = _clip(xp, u_v, -room, room)
+        if masked:
+            u_v_a = xp.where(rejected, 0.0, u_v_a)
         self.last_step_saturated = xp.logical_and(xp.logical_not(rejected),
                                                   xp.logical_or(u_v_a != u_v, u_w_a != u_w))
         self.last_step_rejected = rejected
