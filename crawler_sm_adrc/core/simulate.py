@@ -127,11 +127,12 @@ class _CommonNoiseSensors(SensorModel):
     """A batch's sensors: every robot sees the noise draws of a single run with the same seed.
 
     Common random numbers: particles are compared on the same noise, not on their luck, and a
-    batch of N reproduces N single runs.
+    batch of N reproduces N single runs. The draws stay floats: numpy broadcasts them over the
+    robots (the same sums as with arrays full of the draw, without making those arrays).
     """
 
     def _noise(self, shape, std, count):
-        return [np.full(shape, d) for d in super()._noise(None, std, count)]
+        return super()._noise(None, std, count)
 
 
 def _gains_for(value, shape):

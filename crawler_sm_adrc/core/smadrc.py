@@ -332,11 +332,13 @@ class Channel:
                 return self._reject_scalar()
         y, y_ref = self._batch(y, "y"), self._batch(y_ref, "y_ref")
         ok = np.isfinite(y) & np.isfinite(y_ref)
+        if not ok.all():                          # stand-ins for the rejected robots' inputs
+            y, y_ref = np.where(ok, y, self._z1), np.where(ok, y_ref, 0.0)
         with np.errstate(all="ignore"):
-            return self._advance(np, np.where(ok, y, self._z1), np.where(ok, y_ref, 0.0), ok)
+            return self._advance(np, y, y_ref, ok)
 
     def _batch(self, value, name):
-        value = np.asarray(value, dtype=float)
+        value = np.array(value, dtype=float)      # a copy: the state must not alias a caller's array
         if value.shape != self.shape:
             value = np.broadcast_to(value, self.shape) if value.ndim == 0 else None
             if value is None:
