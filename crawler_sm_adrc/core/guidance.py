@@ -25,7 +25,7 @@ import numpy as np
 
 from . import xp as _xp
 from .params import as_dict, positive, spec, validate
-from .paths import Path, _project, window_size
+from .paths import Path, _arrays, _clip, _project, window_size
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,7 +138,7 @@ class Guidance:
         return GuidanceOutput(0.0, 0.0, nan, nan, nan, nan, self.s_hint, self.done, False)
 
     def _step_batch(self, x, y, theta, v, dt, phi) -> GuidanceOutput:
-        x, y, theta, v, phi = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, theta, v, phi)))
+        x, y, theta, v, phi = _arrays(x, y, theta, v, phi)
         if isinstance(self.s_hint, np.ndarray):
             if self.s_hint.shape != x.shape:
                 raise ValueError(f"Guidance state is for {self.s_hint.shape} robots, step got {x.shape}: "
@@ -193,8 +193,8 @@ def _equations(xp, p: GuidanceParams, path: Path, window: int, x, y, theta, v, d
     theta_d = _xp.wrap_angle(xp, delta_d - phi)  # eq. 19
     done = xp.logical_or(done, P.s >= path.length - p.goal_tolerance)
     go = 1.0 - done  # zero command once done (latched)
-    v_d = go * xp.clip(p.v0 * xp.cos(theta - P.alpha + phi) + p.k_s * e_lon, 0.0, p.v_max)  # eq. 23
-    omega_d = go * xp.clip(P.kappa * v + p.k_theta * _xp.wrap_angle(xp, theta_d - theta),  # eq. 23
+    v_d = go * _clip(xp, p.v0 * xp.cos(theta - P.alpha + phi) + p.k_s * e_lon, 0.0, p.v_max)  # eq. 23
+    omega_d = go * _clip(xp, P.kappa * v + p.k_theta * _xp.wrap_angle(xp, theta_d - theta),  # eq. 23
                            -p.omega_max, p.omega_max)
     heading = _xp.wrap_angle(xp, theta - P.alpha)
     valid = xp.full_like(x, 1.0) > 0.0

@@ -202,6 +202,23 @@ def _check_window(back, ahead):
         raise ValueError(f"search window 'ahead' must be a finite number > 0, got {ahead!r}")
 
 
+# A batched closed-loop step costs numpy's per-call overhead, not arithmetic: the two helpers
+# below do what np.clip / np.broadcast_arrays do, without their Python wrappers' cost.
+
+def _clip(xp, x, lo, hi):
+    """``xp.clip``; on arrays ``np.minimum(np.maximum(x, lo), hi)``: np.clip's result at half its cost."""
+    return np.minimum(np.maximum(x, lo), hi) if xp is np else xp.clip(x, lo, hi)
+
+
+def _arrays(*values):
+    """Float arrays of one shape: broadcast only if the shapes differ (as np.broadcast_arrays)."""
+    arrays = [np.asarray(v, dtype=float) for v in values]
+    shape = arrays[0].shape
+    if any(a.shape != shape for a in arrays):
+        arrays = np.broadcast_arrays(*arrays)
+    return arrays
+
+
 def _nearest_index(path: Path, x, y, s_hint, back: float, w: int):
     """Index of the sample nearest to (x, y) among the ``w`` samples from ``s_hint - back`` on.
 
@@ -211,7 +228,7 @@ def _nearest_index(path: Path, x, y, s_hint, back: float, w: int):
     """
     h, last_first = path.spacing, max(len(path) - w, 0)
     if isinstance(x, np.ndarray):
-        first = np.clip(np.floor((np.clip(s_hint, 0.0, path.length) - back) / h).astype(int), 0, last_first)
+        first = _clip(np, np.floor((_clip(np, s_hint, 0.0, path.length) - back) / h).astype(int), 0, last_first)
         d = path._windows(w)[first]  # (..., w) copy of each robot's window
         d -= (x + 1j * y)[..., None]  # in place: a second large temporary costs page faults
         return first + np.abs(d).argmin(axis=-1)
@@ -223,7 +240,9 @@ def _nearest_index(path: Path, x, y, s_hint, back: float, w: int):
 def _chords(path: Path, i):
     """Index c and the rows of chords c-1 and c around nearest sample i (c in [1, n-2])."""
     if isinstance(i, np.ndarray):
-        c = np.clip(i, 1, len(path) - 2)
+        c = _clip(np, i, 1, len(path) - 2)
+        if c.ndim == 1:   # rows (N, 9) -> (9, N): the transpose is np.moveaxis(-1, 0), cheaper
+            return c, path._rows[c - 1].T, path._rows[c].T
         return c, np.moveaxis(path._rows[c - 1], -1, 0), np.moveaxis(path._rows[c], -1, 0)
     c = min(max(i, 1), len(path) - 2)
     before, after = path._rows[c - 1:c + 1].tolist()
@@ -239,7 +258,7 @@ def _refine(xp, path: Path, i, x, y) -> Projection:
     else:
         xj, yj, dxj, dyj, inv, aj, daj, kj, dkj = after if ahead else before
     j = xp.where(ahead, c, c - 1)
-    u = xp.clip(((x - xj) * dxj + (y - yj) * dyj) * inv, 0.0, 1.0)
+    u = _clip(xp, ((x - xj) * dxj + (y - yj) * dyj) * inv, 0.0, 1.0)
     s = xp.minimum((j + u) * path.spacing, path.length)
     x_p = xj + u * dxj
     y_p = yj + u * dyj
@@ -269,7 +288,7 @@ def project(path: Path, x, y, s_hint, back: float, ahead: float) -> Projection:
 
 def _project(path: Path, x, y, s_hint, back: float, w: int) -> Projection:
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray) or isinstance(s_hint, np.ndarray):
-        x, y, s_hint = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, s_hint)))
+        x, y, s_hint = _arrays(x, y, s_hint)
         return _refine(np, path, _nearest_index(path, x, y, s_hint, back, w), x, y)
     x, y = float(x), float(y)
     return _refine(_xp.SCALAR, path, _nearest_index(path, x, y, float(s_hint), back, w), x, y)
