@@ -437,7 +437,8 @@ class Channel:
             self._fresh = self._any_fresh = False
             self._last = (ok, e, y_ref, ydot_ref, u)
             return
-        if ok.all():
+        all_ok = bool(ok.all())
+        if all_ok:
             self._I, self._u_prev, self._y_ref_prev, self._y_prev = self._I + dI, applied, y_ref, y
         else:
             self._I = np.where(ok, self._I + dI, self._I)
@@ -445,7 +446,7 @@ class Channel:
             self._y_ref_prev = np.where(ok, y_ref, self._y_ref_prev)
             self._y_prev = np.where(ok, y, self._y_prev)
         self._have_ref = ok.copy()
-        self._all_ref = bool(ok.all())
+        self._all_ref = all_ok
         if self._any_fresh:
             self._fresh = self._fresh & ~ok
             self._any_fresh = bool(self._fresh.any())
