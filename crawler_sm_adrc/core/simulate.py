@@ -188,7 +188,18 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
         guidance.reset(np.zeros(2 * n))
         both = [np.empty(2 * n) for _ in range(5)]       # x, y, theta, v, phi of the 2N robots
         lower, upper = slice(0, n), slice(n, 2 * n)
-    g = tr = None
+    g = tr = u_l = u_r = None
+    sources = {   # series name -> its value now (read after the controller, before the plant step)
+        "x": lambda: plant.x, "y": lambda: plant.y, "theta": lambda: plant.theta,
+        "v": lambda: plant.v, "omega": lambda: plant.omega, "x_meas": lambda: m.x,
+        "y_meas": lambda: m.y, "theta_meas": lambda: m.theta, "v_meas": lambda: m.v,
+        "omega_meas": lambda: m.omega, "v_d": lambda: g.v_d, "omega_d": lambda: g.omega_d,
+        "u_left": lambda: u_l, "u_right": lambda: u_r, "v_left": lambda: plant.v_left,
+        "v_right": lambda: plant.v_right, "z3_v": lambda: controller.linear.disturbance,
+        "z3_w": lambda: controller.angular.disturbance, "guidance_lateral": lambda: g.lateral,
+        "guidance_longitudinal": lambda: g.longitudinal, "guidance_heading": lambda: g.heading,
+        "progress": lambda: g.progress, "lateral": lambda: tr.lateral,
+        "longitudinal": lambda: tr.longitudinal, "heading": lambda: tr.heading}
     done_at = None if shape is None else np.full(shape, np.inf)
     diverged = False if shape is None else np.zeros(shape, dtype=bool)
     any_done = False
@@ -197,7 +208,8 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
     for k in range(n_steps):
         t = k * dt
         m = sensors.measure(t, plant)
-        if k % cfg.guidance_every == 0:
+        guided = k % cfg.guidance_every == 0
+        if guided:
             dt_g = 0.0 if k == 0 else dt * cfg.guidance_every
             if shape is None:
                 g = guidance.step(m.x, m.y, m.theta, m.v, dt_g)
@@ -210,18 +222,8 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
                 g = GuidanceOutput(*(f[lower] for f in gt))
                 tr = GuidanceOutput(*(f[upper] for f in gt))
         u_l, u_r = controller.step(m.v, m.omega, g.v_d, g.omega_d)
-        if rows:
-            z3_v, z3_w = controller.disturbance
-            values = {"x": plant.x, "y": plant.y, "theta": plant.theta, "v": plant.v,
-                      "omega": plant.omega, "x_meas": m.x, "y_meas": m.y, "theta_meas": m.theta,
-                      "v_meas": m.v, "omega_meas": m.omega, "v_d": g.v_d, "omega_d": g.omega_d,
-                      "u_left": u_l, "u_right": u_r, "v_left": plant.v_left, "v_right": plant.v_right,
-                      "z3_v": z3_v, "z3_w": z3_w, "guidance_lateral": g.lateral,
-                      "guidance_longitudinal": g.longitudinal, "guidance_heading": g.heading,
-                      "progress": g.progress, "lateral": tr.lateral, "longitudinal": tr.longitudinal,
-                      "heading": tr.heading}
-            for key, row in rows.items():
-                row.append(values[key])
+        for key, row in rows.items():
+            row.append(sources[key]())      # only the requested series are looked up
         steps_done = k + 1
         plant.step(u_l, u_r)
         # End of run: finished and stopped (or settled long enough), or left the path.
@@ -235,16 +237,17 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
                 stopped = True
                 break
         else:
-            # not |lat| <= d: true for a NaN or infinite error as well as for |lat| > d
-            diverged |= ~(np.abs(tr.lateral) <= cfg.diverge_distance)
-            any_done = any_done or bool(tr.done.any())
+            if guided:       # the truth errors change only when guidance has run
+                # not |lat| <= d: true for a NaN or infinite error as well as for |lat| > d
+                diverged |= ~(np.abs(tr.lateral) <= cfg.diverge_distance)
+                any_done = any_done or bool(tr.done.any())
             if any_done:     # before any robot is done, done_at stays inf and none is finished
                 done_at = np.where(tr.done & ~np.isfinite(done_at), t, done_at)
                 finished = np.isfinite(done_at) & ((np.abs(plant.v) < cfg.stop_speed)
                                                    | (t - done_at >= cfg.settle_time))
                 if np.all(finished | diverged):
                     break
-            elif diverged.all():
+            elif guided and diverged.all():
                 break
     t_arr = np.arange(steps_done) * dt
     series = {k: np.asarray(v, dtype=float) for k, v in rows.items()}

@@ -81,6 +81,21 @@ def test_batch_equals_single_runs():
     assert isinstance(ChannelGains(), ChannelGains)
 
 
+def test_batch_records_only_the_requested_series_unchanged():
+    sc = simulate.make_scenario("u", sim={"t_max": 2.0})
+    full = simulate.run_batch(sc, None, None, 2, terrain_seed=3, sensor_seed=3)
+    some = simulate.run_batch(sc, None, None, 2, terrain_seed=3, sensor_seed=3,
+                              record=("heading", "u_left", "z3_w"))
+    assert list(some.series) == ["heading", "u_left", "z3_w"]
+    np.testing.assert_array_equal(some.t, full.t)
+    for key in some.series:
+        np.testing.assert_array_equal(some.series[key], full.series[key])
+    np.testing.assert_array_equal(some.diverged, full.diverged)
+    assert set(full.series) >= {"x", "progress", "lateral", "longitudinal", "heading"}
+    with pytest.raises(ValueError, match="unknown series.*'speed'"):
+        simulate.run_batch(sc, None, None, 2, record=("lateral", "speed"))
+
+
 @pytest.mark.parametrize("scale", [0.7, 1.3])
 @pytest.mark.parametrize("field", ["m", "J", "f", "mu"])
 def test_robust_to_plant_perturbation(field, scale):
