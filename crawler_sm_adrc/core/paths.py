@@ -145,22 +145,23 @@ class Path:
         self.s, self.x, self.y, self.alpha, self.kappa = s, x, y, alpha, kappa
         for a in (pts, s, x, y, alpha, kappa):
             a.setflags(write=False)
-        # Search and refinement tables: complex positions for a 3-call windowed argmin, and one
+        # Search and refinement tables: complex positions for locate's global argmin, and one
         # row per chord c (its start point, the chord vector to sample c+1, 1/|chord|^2, alpha,
         # d alpha, kappa, d kappa), so one gather of two rows gives a robot its projection.
         self._z = x + 1j * y
-        self._window_views: dict[int, np.ndarray] = {}
+        self._window_views: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         dx, dy = np.diff(x), np.diff(y)
         l2 = dx * dx + dy * dy
         inv = np.where(l2 > 0.0, 1.0 / np.where(l2 > 0.0, l2, 1.0), 0.0)
         self._rows = np.ascontiguousarray(np.stack(
             [x[:-1], y[:-1], dx, dy, inv, alpha[:-1], np.diff(alpha), kappa[:-1], np.diff(kappa)], axis=1))
 
-    def _windows(self, w: int) -> np.ndarray:
-        """Read-only (n - w + 1, w) view of the positions: row k is the window starting at k."""
+    def _windows(self, w: int) -> tuple[np.ndarray, np.ndarray]:
+        """Read-only (n - w + 1, w) views of x and y: row k is the window starting at k."""
         w = min(w, len(self))
         if w not in self._window_views:
-            self._window_views[w] = np.lib.stride_tricks.sliding_window_view(self._z, w)
+            view = np.lib.stride_tricks.sliding_window_view
+            self._window_views[w] = (view(self.x, w), view(self.y, w))
         return self._window_views[w]
 
     def __len__(self) -> int:
@@ -227,14 +228,25 @@ def _nearest_index(path: Path, x, y, s_hint, back: float, w: int):
     resolves to the lowest index for floats and arrays alike.
     """
     h, last_first = path.spacing, max(len(path) - w, 0)
+    # Squared distances dx*dx + dy*dy, not |dx + i dy| (a hypot per sample, ~2x the cost of the
+    # rest of the search): the same ordering up to rounding, and the same arithmetic for floats
+    # and arrays, so one robot and a swarm still pick the same sample.
     if isinstance(x, np.ndarray):
         first = _clip(np, np.floor((_clip(np, s_hint, 0.0, path.length) - back) / h).astype(int), 0, last_first)
-        d = path._windows(w)[first]  # (..., w) copy of each robot's window
-        d -= (x + 1j * y)[..., None]  # in place: a second large temporary costs page faults
-        return first + np.abs(d).argmin(axis=-1)
+        xs, ys = path._windows(w)
+        dx = xs[first]  # (..., w) copy of each robot's window, then updated in place:
+        dx -= x[..., None]  # more large temporaries would cost page faults
+        dx *= dx
+        dy = ys[first]
+        dy -= y[..., None]
+        dy *= dy
+        dx += dy
+        return first + dx.argmin(axis=-1)
     first = math.floor((s_hint - back) / h)
     first = min(max(first, 0), last_first)
-    return first + int(np.abs(path._z[first:first + w] - complex(x, y)).argmin())
+    dx = path.x[first:first + w] - x
+    dy = path.y[first:first + w] - y
+    return first + int((dx * dx + dy * dy).argmin())
 
 
 def _chords(path: Path, i):
