@@ -234,7 +234,12 @@ class Terrain:
         if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
             if np.shape(x) != np.shape(y):
                 x, y = np.broadcast_arrays(x, y)
-            f = np.stack([x, y]) * self._inv_cell + self._offset
+            # (2, ...) filled in place rather than np.stack([x, y]) * ...: np.stack's Python
+            # wrapper costs more than the arithmetic on a swarm; same operations, same values
+            f = np.empty((2,) + np.shape(x))
+            f[0], f[1] = x, y
+            f *= self._inv_cell
+            f += self._offset
             f = np.minimum(np.maximum(f, 0.0, out=f), self._top, out=f)
             i = f.astype(np.intp)
             t = f - i
