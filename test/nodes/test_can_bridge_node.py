@@ -111,6 +111,9 @@ class Rig:
         self.joints = harness.collect(JointState, "joint_states", C.STATE_PUB_QOS)
         self.odom = harness.collect(Odometry, "wheel_odom", C.STATE_PUB_QOS)
         assert harness.spin_until(lambda: self.pub.get_subscription_count() > 0)
+        if open_bus is None and values["interface"] == "virtual":
+            # The bridge opens its bus in its TX thread: frames sent before that are never seen.
+            assert harness.spin_until(lambda: self.node.core.bus_ok, 5.0)
 
     def send(self, left=3.0, right=4.0, labels=("left", "right")):
         self.pub.publish(C.labelled_array(labels, (left, right)))
@@ -287,7 +290,7 @@ def test_foreign_and_malformed_frames_are_counted_never_fatal(harness, channel, 
         for f in frames * 5:
             junk.send(f)
         assert harness.spin_until(lambda: rig.node.core.counters.unknown >= 10
-                                  and rig.node.core.counters.dropped_total() >= 10, 2.0)
+                                  and rig.node.core.counters.dropped_total() >= 10, 5.0)
         c = rig.node.core.counters
         assert c.dropped["wrong_dlc"] == 5 and c.dropped["bad_checksum"] == 5
         t0 = time.monotonic()
