@@ -16,7 +16,7 @@ from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.guidance import Guidance
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.core.smadrc import VelocityController, stack_gains
-from crawler_sm_adrc.nodes.gains import load_gains_file
+from crawler_sm_adrc.core.gainfile import load_gains_file
 
 
 def main() -> None:

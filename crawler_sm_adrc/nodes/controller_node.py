@@ -25,7 +25,7 @@ from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains, ControllerConfig, VelocityController
 from crawler_sm_adrc.nodes import common as C
-from crawler_sm_adrc.nodes.gains import CHANNELS, load_gains_file
+from crawler_sm_adrc.core.gainfile import CHANNELS, load_gains_file
 
 TRACK_LABELS = ("left", "right")
 DISTURBANCE_LABELS = ("linear", "angular")

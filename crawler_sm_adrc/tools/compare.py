@@ -218,7 +218,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
 
-    from crawler_sm_adrc.nodes.gains import load_gains_file
+    from crawler_sm_adrc.core.gainfile import load_gains_file
     from crawler_sm_adrc.tools import plots
 
     report = [f"# {PROG}: the paper's comparison in simulation\n",

@@ -41,7 +41,7 @@ def gain_sets(path_name: str, which: list[str] | None = None) -> dict[str, FileP
 
 def run_core(path_name: str, gains_file: FilePath, seed: int, terrain: str) -> dict:
     from crawler_sm_adrc.core import simulate
-    from crawler_sm_adrc.nodes.gains import load_gains_file
+    from crawler_sm_adrc.core.gainfile import load_gains_file
 
     linear, angular = load_gains_file(gains_file)
     scenario = simulate.make_scenario(path_name, terrain=terrain)

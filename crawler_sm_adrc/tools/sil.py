@@ -519,7 +519,7 @@ def run_core(path: str | os.PathLike = "u", params_file: str | os.PathLike | Non
     """
     from crawler_sm_adrc.core import simulate
     from crawler_sm_adrc.core.smadrc import ControllerConfig
-    from crawler_sm_adrc.nodes.gains import load_gains_file
+    from crawler_sm_adrc.core.gainfile import load_gains_file
     from crawler_sm_adrc.nodes.sim_node import SimNodeParams
 
     cfg = load_config(path, params_file, gains_file, seed, terrain)

@@ -32,24 +32,21 @@ from crawler_sm_adrc.core.resources import config_path
 PROG = "crawler_tune"
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
+def _int_at_least(lo: int, what: str):
+    """An argparse type: an integer >= ``lo``, with a message naming what was expected."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a {what} integer, got {text!r}") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"must be a {what} integer, got {value}")
+        return value
+    return parse
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
-    return value
+_positive_int = _int_at_least(1, "positive")
+_seed = _int_at_least(0, "non-negative")
 
 
 def _horizon(text: str):
@@ -131,7 +128,7 @@ def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), 
                  plant="default", terrain="grass", sensors="default", workers=None) -> Problem:
     """Build and check everything (raises ParameterError / ValueError before any work)."""
     from crawler_sm_adrc.core import simulate
-    from crawler_sm_adrc.nodes.gains import load_gains_file
+    from crawler_sm_adrc.core.gainfile import load_gains_file
     from crawler_sm_adrc.tuning.fitness import GainFitness, default_bounds_file, load_bounds
 
     check_path(path_arg)
@@ -259,7 +256,7 @@ def source_revision() -> str:
 
 
 def write_gains(problem: Problem, file: FilePath, position, head: str) -> FilePath:
-    from crawler_sm_adrc.nodes.gains import write_gains_file
+    from crawler_sm_adrc.core.gainfile import write_gains_file
 
     linear, angular = problem.space.gains(position)
     return write_gains_file(file, linear, angular, header=head)

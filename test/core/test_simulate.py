@@ -16,7 +16,7 @@ from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.params import ParameterError
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.core.smadrc import stack_gains
-from crawler_sm_adrc.nodes.gains import load_gains_file
+from crawler_sm_adrc.core.gainfile import load_gains_file
 
 SMA = {p: load_gains_file(config_path("gains", f"{p}_sma.yaml")) for p in ("u", "v")}
 

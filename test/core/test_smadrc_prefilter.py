@@ -12,7 +12,7 @@ import pytest
 from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.core.smadrc import Channel, ControllerConfig
-from crawler_sm_adrc.nodes.gains import load_gains_file
+from crawler_sm_adrc.core.gainfile import load_gains_file
 
 
 def _first_order_loop(tau: float, steps: int = 200):

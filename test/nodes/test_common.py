@@ -259,10 +259,10 @@ def test_run_node_calls_on_shutdown_before_destroying(harness, sig):
             proc.wait()
 
 
-# --- nodes/gains.py (no rclpy) -----------------------------------------------------------------
+# --- core/gainfile.py (gain files; no rclpy) -----------------------------------------------------------------
 
 from crawler_sm_adrc.core.smadrc import ChannelGains  # noqa: E402
-from crawler_sm_adrc.nodes import gains as G  # noqa: E402
+from crawler_sm_adrc.core import gainfile as G  # noqa: E402
 
 
 @pytest.mark.parametrize("name", ["u_sma", "u_psma", "u_spsma", "v_sma", "v_psma", "v_spsma"])

@@ -23,7 +23,7 @@ from conftest import TrackPlant, odometry, twist, undocumented_parameters
 from crawler_sm_adrc.core.smadrc import ChannelGains, ControllerConfig, VelocityController
 from crawler_sm_adrc.nodes import common as C
 from crawler_sm_adrc.nodes.controller_node import ControllerNode
-from crawler_sm_adrc.nodes.gains import dump_gains, load_gains_file
+from crawler_sm_adrc.core.gainfile import dump_gains, load_gains_file
 
 ROOT = Path(__file__).resolve().parents[2]
 GAINS = ROOT / "config" / "gains"

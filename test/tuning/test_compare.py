@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from crawler_sm_adrc.core import metrics
-from crawler_sm_adrc.nodes.gains import load_gains_file
+from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc.tools import compare
 
 

@@ -11,7 +11,7 @@ from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.params import ParameterError
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.core.paths import Path
-from crawler_sm_adrc.nodes.gains import load_gains_file
+from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc.tuning import ChunkedPoolEvaluator, optimise
 from crawler_sm_adrc.tuning.fitness import (FitnessWeights, GainFitness, GainSpace, load_bounds,
                                             turn_horizon)

@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from crawler_sm_adrc.core.resources import config_path
-from crawler_sm_adrc.nodes.gains import load_gains_file
+from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc.tools import tune
 
 REPO = Path(__file__).resolve().parents[2]
