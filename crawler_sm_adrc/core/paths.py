@@ -149,20 +149,24 @@ class Path:
         # row per chord c (its start point, the chord vector to sample c+1, 1/|chord|^2, alpha,
         # d alpha, kappa, d kappa), so one gather of two rows gives a robot its projection.
         self._z = x + 1j * y
-        self._window_views: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._window_views: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         dx, dy = np.diff(x), np.diff(y)
         l2 = dx * dx + dy * dy
         inv = np.where(l2 > 0.0, 1.0 / np.where(l2 > 0.0, l2, 1.0), 0.0)
         self._rows = np.ascontiguousarray(np.stack(
             [x[:-1], y[:-1], dx, dy, inv, alpha[:-1], np.diff(alpha), kappa[:-1], np.diff(kappa)], axis=1))
 
-    def _windows(self, w: int) -> tuple[np.ndarray, np.ndarray]:
-        """Read-only (n - w + 1, w) views of x and y: row k is the window starting at k."""
+    def _windows(self, w: int, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """Read-only views of x and y: row k holds the samples k, k + stride, ... of the window
+        of ``w`` samples starting at k (rows 0 .. n - w)."""
         w = min(w, len(self))
-        if w not in self._window_views:
+        key = (w, stride)
+        if key not in self._window_views:
+            span = (w - 1) // stride * stride + 1          # first to last sample taken
             view = np.lib.stride_tricks.sliding_window_view
-            self._window_views[w] = (view(self.x, w), view(self.y, w))
-        return self._window_views[w]
+            self._window_views[key] = (view(self.x, span)[: len(self) - w + 1, ::stride],
+                                       view(self.y, span)[: len(self) - w + 1, ::stride])
+        return self._window_views[key]
 
     def __len__(self) -> int:
         return len(self.s)
@@ -220,33 +224,63 @@ def _arrays(*values):
     return arrays
 
 
+#: Stride (samples) of the coarse pass of the nearest-sample search; the fine pass looks at
+#: the 2 * stride + 1 samples around the coarse winner.
+COARSE_STRIDE = 8
+
+
 def _nearest_index(path: Path, x, y, s_hint, back: float, w: int):
     """Index of the sample nearest to (x, y) among the ``w`` samples from ``s_hint - back`` on.
 
-    Near an end of the path the window slides inwards rather than shrinking, so every robot
-    examines the same ``w`` consecutive samples: a batch is one (N, w) gather, and a tie
-    resolves to the lowest index for floats and arrays alike.
+    Two passes: every ``COARSE_STRIDE``-th sample of the window, then the samples within one
+    stride of the coarse winner. Where the distance along the window has one minimum (a robot
+    closer to the path than the path's radius of curvature) this is the exhaustive search's
+    answer, from about a quarter of the distances: in a swarm the search is the guidance's
+    largest arithmetic. Near an end of the path the window slides inwards rather than
+    shrinking, so every robot examines the same samples: a batch is one gather per pass, and
+    ties resolve to the lowest index for floats and arrays alike.
     """
-    h, last_first = path.spacing, max(len(path) - w, 0)
-    # Squared distances dx*dx + dy*dy, not |dx + i dy| (a hypot per sample, ~2x the cost of the
-    # rest of the search): the same ordering up to rounding, and the same arithmetic for floats
-    # and arrays, so one robot and a swarm still pick the same sample.
+    h, w = path.spacing, min(w, len(path))
+    last_first = len(path) - w
+    k = COARSE_STRIDE
+    fine = 2 * k + 1
     if isinstance(x, np.ndarray):
         first = _clip(np, np.floor((_clip(np, s_hint, 0.0, path.length) - back) / h).astype(int), 0, last_first)
-        xs, ys = path._windows(w)
-        dx = xs[first]  # (..., w) copy of each robot's window, then updated in place:
-        dx -= x[..., None]  # more large temporaries would cost page faults
-        dx *= dx
-        dy = ys[first]
-        dy -= y[..., None]
-        dy *= dy
-        dx += dy
-        return first + dx.argmin(axis=-1)
-    first = math.floor((s_hint - back) / h)
-    first = min(max(first, 0), last_first)
-    dx = path.x[first:first + w] - x
-    dy = path.y[first:first + w] - y
-    return first + int((dx * dx + dy * dy).argmin())
+        if w <= 2 * fine:                       # a short window: every sample
+            return first + _nearest_in(path._windows(w), first, x, y)
+        c = first + k * _nearest_in(path._windows(w, k), first, x, y)
+        lo = _clip(np, c - k, first, first + (w - fine))
+        return lo + _nearest_in(path._windows(fine), lo, x, y)
+    first = min(max(math.floor((s_hint - back) / h), 0), last_first)
+    if w <= 2 * fine:
+        return first + _nearest_in_slice(path, first, w, 1, x, y)
+    c = first + k * _nearest_in_slice(path, first, w, k, x, y)
+    lo = min(max(c - k, first), first + (w - fine))
+    return lo + _nearest_in_slice(path, lo, fine, 1, x, y)
+
+
+def _nearest_in(windows, rows, x, y):
+    """Per robot, the position of the smallest squared distance in its row of ``windows``.
+
+    Squared distances dx*dx + dy*dy, not |dx + i dy| (a hypot per sample): the same ordering up
+    to rounding, and the same arithmetic as :func:`_nearest_in_slice`, so one robot and a swarm
+    pick the same sample."""
+    xs, ys = windows
+    dx = xs[rows]  # (..., w) copy of each robot's window, then updated in place:
+    dx -= x[..., None]  # more large temporaries would cost page faults
+    dx *= dx
+    dy = ys[rows]
+    dy -= y[..., None]
+    dy *= dy
+    dx += dy
+    return dx.argmin(axis=-1)
+
+
+def _nearest_in_slice(path: Path, start: int, w: int, stride: int, x: float, y: float) -> int:
+    """:func:`_nearest_in` for one robot: samples start, start + stride, ... below start + w."""
+    dx = path.x[start:start + w:stride] - x
+    dy = path.y[start:start + w:stride] - y
+    return int((dx * dx + dy * dy).argmin())
 
 
 def _chords(path: Path, i):

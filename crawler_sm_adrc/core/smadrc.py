@@ -169,8 +169,22 @@ def stack_gains(gains: Sequence[ChannelGains]) -> dict[str, np.ndarray]:
     return {name: np.array([getattr(g, name) for g in gains], dtype=float) for name in GAIN_NAMES}
 
 
+def _all_equal(xp, old: dict, new: dict):
+    """Per robot: every gain of ``new`` equals the one in ``old`` (a bool, or a bool array)."""
+    same = True
+    for name in GAIN_NAMES:
+        same = xp.logical_and(same, old[name] == new[name])
+    return same
+
+
+class _Checked(dict):
+    """Gain arrays already validated by :func:`_gain_values` (the stacked channels' halves)."""
+
+
 def _gain_values(gains, shape) -> dict:
     """Validated gains as floats (shape None) or arrays of ``shape``; names every bad field."""
+    if isinstance(gains, _Checked):
+        return gains
     if gains is None:
         gains = ChannelGains()
     if isinstance(gains, ChannelGains):
@@ -203,7 +217,7 @@ def _gain_values(gains, shape) -> dict:
     if problems:
         more = f" (and {len(problems) - 5} more particles)" if len(problems) > 5 else ""
         raise ParameterError("ChannelGains: " + "; ".join(problems[:5]) + more)
-    return arrays
+    return _Checked(arrays)
 
 
 # ------------------------------------------------------------------------------------ channel
@@ -239,11 +253,25 @@ class Channel:
         self._g = g
         for name in GAIN_NAMES:
             setattr(self, "_" + name, g[name])
-        beta1_max = float(np.max(g["beta1"]))
         # Euler on eq. 30 is stable and free of ringing of the fast mode for beta1 * h <= 1
-        # (Han's discrete rule beta1 = 1/h); take more sub-steps when a tuner picks a larger beta1
-        self.substeps = max(self.config.observer_substeps, math.ceil(beta1_max * self.dt - 1e-9))
-        self._h = self.dt / self.substeps
+        # (Han's discrete rule beta1 = 1/h); take more sub-steps when a tuner picks a larger beta1.
+        # Each robot of a batch takes its own count, as it would alone: a particle's fitness must
+        # not depend on its swarm mates' beta1.
+        n_min = self.config.observer_substeps
+        if self.shape is None:
+            self.substeps = max(n_min, math.ceil(g["beta1"] * self.dt - 1e-9))
+            self._n_sub, self._sub_active = self.substeps, None
+        else:
+            n_each = np.maximum(float(n_min), np.ceil(g["beta1"] * self.dt - 1e-9))
+            self.substeps = int(n_each.max())
+            if np.all(n_each == self.substeps):   # uniform (the common case): no masks
+                self._n_sub, self._sub_active = self.substeps, None
+            else:                                 # robot i integrates only its first n_i sub-steps
+                self._n_sub = n_each
+                self._sub_active = [n_each > k for k in range(self.substeps)]
+        self.substeps_each = self._n_sub if self.shape is None else np.broadcast_to(
+            np.asarray(self._n_sub, dtype=float), self.shape).astype(int)
+        self._h = self.dt / self._n_sub           # per robot: dt / n_i, the same division as alone
         # Constants of the step's equations, computed once per gain set instead of every step
         # (the batched step's cost is numpy's per-call overhead); each is the same sub-expression
         # the equations evaluate first, so the results are bit-identical.
@@ -276,6 +304,9 @@ class Channel:
         last, old_S = self._last, None
         if last is not None:
             old_S = last[1] + self._I_last
+        # robots whose gains stay as they were keep their integral exactly (the inverse below
+        # is exact only to rounding)
+        changed = xp.logical_not(_all_equal(xp, self._g, new))
         self._set(new)
         self._z3 = z3
         if last is None:                  # no command yet (or the last one was a rejected zero)
@@ -284,7 +315,7 @@ class Channel:
         u0_target = self._b0 * u + z3                     # eq. 35 solved for u0 at the last command
         rest = self._rest(xp, e, y_ref, ydot_ref)
         S = _sfal_inverse(xp, (rest - u0_target) / self._k1, self._a3, self._delta, self._eps0)
-        self._I = self._I + xp.where(ok, S - old_S, 0.0)
+        self._I = self._I + xp.where(xp.logical_and(ok, changed), S - old_S, 0.0)
 
     # -- state
     def reset(self) -> None:
@@ -362,24 +393,31 @@ class Channel:
         h, b1, b2, a1m1, a2m1, d = (self._h, self._beta1, self._beta2, self._a1m1, self._a2m1,
                                     self._delta)
         abs_, max_ = xp.abs, xp.maximum
-        dy = (y - y_prev) / self.substeps         # explicit Euler needs y at each sub-step's start:
+        dy = (y - y_prev) / self._n_sub           # explicit Euler needs y at each sub-step's start:
         yi = y_prev - dy                          # y interpolated linearly over the period
+        active = self._sub_active                 # None: every robot takes every sub-step
         # fal (eq. 31) is written out below, e1 * max(|e1|, d) ** (a - 1), with a - 1 precomputed
         if self._order3:
             h_b3 = self._h_b3
-            for _ in range(self.substeps):            # eq. 30, explicit Euler sub-steps
+            for k in range(self.substeps):            # eq. 30, explicit Euler sub-steps
                 yi = yi + dy
                 e1 = z1 - yi
                 m = max_(abs_(e1), d)
-                z1, z2, z3 = (z1 + h * (z2 - b1 * e1),
-                              z2 + h * (z3 - b2 * (e1 * m ** a1m1) + bu),
-                              z3 - h_b3 * (e1 * m ** a2m1))
+                new = (z1 + h * (z2 - b1 * e1),
+                       z2 + h * (z3 - b2 * (e1 * m ** a1m1) + bu),
+                       z3 - h_b3 * (e1 * m ** a2m1))
+                z1, z2, z3 = new if active is None else (xp.where(active[k], n, o) for n, o in
+                                                         zip(new, (z1, z2, z3)))
         else:
             h_b2 = self._h_b2
-            for _ in range(self.substeps):            # second-order ESO: z1 ~ y, z3 ~ disturbance
+            for k in range(self.substeps):            # second-order ESO: z1 ~ y, z3 ~ disturbance
                 yi = yi + dy
                 e1 = z1 - yi
-                z1, z3 = z1 + h * (z3 + bu - b1 * e1), z3 - h_b2 * (e1 * max_(abs_(e1), d) ** a1m1)
+                z1n, z3n = z1 + h * (z3 + bu - b1 * e1), z3 - h_b2 * (e1 * max_(abs_(e1), d) ** a1m1)
+                if active is None:
+                    z1, z3 = z1n, z3n
+                else:
+                    z1, z3 = xp.where(active[k], z1n, z1), xp.where(active[k], z3n, z3)
             z2 = z3 + bu                              # the model's rate estimate
         if self._ref_a < 1.0:   # reference prefilter (backward Euler of tau dy_f/dt = y_ref - y_f)
             y_f = self._y_ref_prev + self._ref_a * (y_ref - self._y_ref_prev)
@@ -472,20 +510,64 @@ def _clip(xp, x, lo, hi):
     return np.minimum(np.maximum(x, lo), hi)
 
 
+class _ChannelHalf:
+    """The linear or the angular half of a batched controller's stacked channel (read-only):
+    the same attributes as a :class:`Channel` of shape (N,), for the robots' rows of one channel."""
+
+    def __init__(self, stacked: Channel, rows: slice):
+        self._ch, self._rows = stacked, rows
+        self.config, self.shape, self.dt, self.limit = stacked.config, (rows.stop - rows.start,), stacked.dt, stacked.limit
+
+    def _part(self, value):
+        return value[self._rows]
+
+    z1 = property(lambda self: self._part(self._ch.z1), doc="NLESO estimate of y")
+    z2 = property(lambda self: self._part(self._ch.z2), doc="NLESO estimate of dy/dt")
+    z3 = property(lambda self: self._part(self._ch.z3), doc="NLESO total-disturbance estimate")
+    disturbance = z3
+    sliding_integral = property(lambda self: self._part(self._ch.sliding_integral),
+                                doc="the integral term of S (eq. 25)")
+    rejected_steps = property(lambda self: self._part(self._ch.rejected_steps))
+    last_step_rejected = property(lambda self: self._part(self._ch.last_step_rejected))
+    substeps_each = property(lambda self: self._part(self._ch.substeps_each),
+                             doc="NLESO sub-steps per period of each robot")
+    substeps = property(lambda self: int(self.substeps_each.max()), doc="the most sub-steps of any robot")
+
+    @property
+    def gains(self) -> dict:
+        """The gains in use: a dict of arrays (N,)."""
+        return {k: v[self._rows].copy() for k, v in self._ch._g.items()}
+
+
 class VelocityController:
     """Linear and angular channels, mixed into ``u_l = u_v - u_w``, ``u_r = u_v + u_w``.
 
     Clamp: both tracks stay within ``±limit`` exactly when ``|u_v| + |u_w| <= limit``; the angular
     share is kept first (steering authority), the linear share gets what is left.
+
+    A batch of N robots runs both channels as ONE :class:`Channel` of 2N rows (linear rows
+    first): the equations are elementwise, so the numbers are those of two channels, at half
+    the numpy calls (a batched step's cost is numpy's per-call overhead). ``linear`` and
+    ``angular`` are then read-only views of the two halves.
     """
 
     def __init__(self, linear=None, angular=None, config: ControllerConfig | None = None,
                  shape=None):
         self.config = config if config is not None else ControllerConfig()
-        self.linear = Channel(linear, self.config, shape)
-        self.angular = Channel(angular, self.config, shape)
+        if shape is None:
+            self._stacked = None
+            self.linear = Channel(linear, self.config)
+            self.angular = Channel(angular, self.config)
+        else:
+            probe = Channel(None, self.config, shape)      # checks config and shape
+            n = probe.shape[0]
+            halves = (_gain_values(linear, probe.shape), _gain_values(angular, probe.shape))
+            self._stacked = Channel(_stack_halves(*halves), self.config, (2 * n,))
+            self.linear = _ChannelHalf(self._stacked, slice(0, n))
+            self.angular = _ChannelHalf(self._stacked, slice(n, 2 * n))
+            self._y, self._y_ref = np.empty(2 * n), np.empty(2 * n)   # inputs, stacked
         self.shape = self.linear.shape
-        self._xp = self.linear._xp
+        self._xp = SCALAR if shape is None else np
         self.limit = self.config.limit
         self.last_step_saturated = False if self.shape is None else np.zeros(self.shape, dtype=bool)
         self.last_step_rejected = False if self.shape is None else np.zeros(self.shape, dtype=bool)
@@ -499,14 +581,25 @@ class VelocityController:
             if not (math.isfinite(v) and math.isfinite(omega) and math.isfinite(v_d)
                     and math.isfinite(omega_d)):
                 v = omega = math.nan             # both channels reject together
+            u_v = self.linear.propose(v, v_d)
+            u_w = self.angular.propose(omega, omega_d)
+            rejected = self.linear.last_step_rejected or self.angular.last_step_rejected
         else:
-            ok = (np.isfinite(np.asarray(v, dtype=float)) & np.isfinite(np.asarray(omega, dtype=float))
-                  & np.isfinite(np.asarray(v_d, dtype=float)) & np.isfinite(np.asarray(omega_d, dtype=float)))
-            if not ok.all():
-                v, omega = np.where(ok, v, np.nan), np.where(ok, omega, np.nan)
-        u_v = self.linear.propose(v, v_d)
-        u_w = self.angular.propose(omega, omega_d)
-        rejected = xp.logical_or(self.linear.last_step_rejected, self.angular.last_step_rejected)
+            n = self.shape[0]
+            y, y_ref = self._y, self._y_ref
+            try:
+                y[:n], y[n:], y_ref[:n], y_ref[n:] = v, omega, v_d, omega_d
+            except ValueError:
+                raise ValueError(f"v, omega, v_d, omega_d must be floats or arrays of shape "
+                                 f"{self.shape}") from None
+            ok = np.isfinite(y) & np.isfinite(y_ref)
+            if not ok.all():                     # both channels reject together
+                bad = ~(ok[:n] & ok[n:])
+                y[:n][bad] = y[n:][bad] = np.nan
+            u = self._stacked.propose(y, y_ref)  # (copies y: the buffers are free again)
+            u_v, u_w = u[:n], u[n:]
+            rej = self._stacked.last_step_rejected
+            rejected = rej[:n] | rej[n:]
         # a batch without a rejected robot (the common case) skips the masks: same values
         masked = xp is SCALAR or rejected.any()
         u_w_a = _clip(xp, u_w, -U, U)                               # angular share first
@@ -520,24 +613,43 @@ class VelocityController:
                                                   xp.logical_or(u_v_a != u_v, u_w_a != u_w))
         self.last_step_rejected = rejected
         self.rejected_steps = self.rejected_steps + rejected
-        self.linear.commit(u_v_a)                 # anti-windup and observer see the final clamp
-        self.angular.commit(u_w_a)
+        # anti-windup and observer see the final clamp
+        if xp is SCALAR:
+            self.linear.commit(u_v_a)
+            self.angular.commit(u_w_a)
+        else:
+            self._stacked.commit(np.concatenate((u_v_a, u_w_a)))
         return u_v_a - u_w_a, u_v_a + u_w_a
 
     def reset(self) -> None:
         """Zero both channels' observers and integrators."""
+        if self._stacked is not None:
+            self._stacked.reset()
+            return
         self.linear.reset()
         self.angular.reset()
 
     def set_gains(self, linear=None, angular=None, bumpless: bool = True) -> None:
         """Change either channel's gains (both validated before either changes)."""
-        new = [(ch, _gain_values(g, self.shape)) for ch, g in ((self.linear, linear), (self.angular, angular))
-               if g is not None]
-        for ch, values in new:
-            ch.set_gains(values if self.shape is not None else ChannelGains(**values), bumpless)
+        new = [None if g is None else _gain_values(g, self.shape) for g in (linear, angular)]
+        if self._stacked is not None:
+            if new != [None, None]:
+                n = self.shape[0]
+                old = self._stacked._g
+                halves = [h if h is not None else _Checked({k: v[rows] for k, v in old.items()})
+                          for h, rows in zip(new, (slice(0, n), slice(n, 2 * n)))]
+                self._stacked.set_gains(_stack_halves(*halves), bumpless)
+            return
+        for ch, values in zip((self.linear, self.angular), new):
+            if values is not None:
+                ch.set_gains(ChannelGains(**values), bumpless)
 
     @property
     def disturbance(self):
         """``(z3_v, z3_w)``: the two ESOs' total-disturbance estimates."""
         return self.linear.disturbance, self.angular.disturbance
 
+
+def _stack_halves(linear: dict, angular: dict) -> _Checked:
+    """Two channels' validated gain arrays (N,) -> one stacked set (2N,), linear rows first."""
+    return _Checked({k: np.concatenate((linear[k], angular[k])) for k in GAIN_NAMES})

@@ -232,6 +232,31 @@ def test_batched_projection_equals_scalar():
         assert np.allclose(S[:2] + S[2:], [B[f][k] for f in range(len(B))], atol=1e-9, rtol=0)
 
 
+def _exhaustive_nearest(p, x, y, s_hint, back, w):
+    w = min(w, len(p))
+    first = min(max(math.floor((s_hint - back) / p.spacing), 0), len(p) - w)
+    return first + int(np.hypot(p.x[first:first + w] - x, p.y[first:first + w] - y).argmin())
+
+
+@settings(max_examples=300, deadline=None)
+@given(s=st.floats(-0.3, 13.5), off=st.floats(-0.6, 0.6), lead=st.floats(-0.4, 0.9),
+       ahead=st.sampled_from([0.15, 0.3, 1.0, 2.5]))
+def test_two_pass_search_finds_the_nearest_sample_of_the_window(s, off, lead, ahead):
+    """Closer to the path than its radius of curvature (U: 1 m), the coarse-then-fine search
+    picks the sample the exhaustive search picks, for one robot and for a swarm."""
+    p = u_path()
+    hx, hy = p.point_at(min(max(s, 0.0), p.length))
+    a = float(np.interp(min(max(s, 0.0), p.length), p.s, p.alpha))
+    x, y = float(hx) - math.sin(a) * off, float(hy) + math.cos(a) * off
+    want = _exhaustive_nearest(p, x, y, s - lead, 0.5, window_size(p, 0.5, ahead))
+    got = project(p, x, y, s - lead, 0.5, ahead).index
+    batch = project(p, np.array([x, x]), np.array([y, y]), np.array([s - lead, 0.0]), 0.5, ahead)
+    assert got == batch.index[0]
+    # equal, or an equally near sample (a tie up to rounding)
+    d = [math.hypot(p.x[i] - x, p.y[i] - y) for i in (got, want)]
+    assert got == want or d[0] <= d[1] + 1e-12
+
+
 def test_window_cost_does_not_depend_on_path_length():
     short, long_ = Path([(0, 0), (10, 0)]), Path([(0, 0), (10000, 0)])
     assert window_size(short, 0.5, 1.0) == window_size(long_, 0.5, 1.0) == 151

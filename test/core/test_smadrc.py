@@ -200,6 +200,26 @@ def test_substeps_grow_with_beta1():
     assert ch.substeps == ControllerConfig().observer_substeps
 
 
+def test_each_robot_of_a_batch_takes_its_own_substeps():
+    """A particle's observer integrates as it would alone, whatever its swarm mates' beta1
+    (and the two channels of a robot each take their own count)."""
+    beta1 = [150.0, 1000.0, 450.0]
+    lin = [ChannelGains(beta1=b) for b in beta1]
+    ang = [ChannelGains(beta1=b) for b in reversed(beta1)]
+    batch = VelocityController(stack_gains(lin), stack_gains(ang), shape=(3,))
+    assert batch.linear.substeps_each.tolist() == [4, 10, 5] and batch.linear.substeps == 10
+    assert batch.angular.substeps_each.tolist() == [5, 10, 4]
+    singles = [VelocityController(lin[i], ang[i]) for i in range(3)]
+    rng = np.random.default_rng(3)
+    for k in range(200):
+        v, w = rng.normal(0.5, 0.05, 3), rng.normal(0.0, 0.05, 3)
+        u_l, u_r = batch.step(v, w, 0.5, 0.1)
+        for i, c in enumerate(singles):   # numpy's and libm's pow may differ in the last bit
+            np.testing.assert_allclose((u_l[i], u_r[i]), c.step(float(v[i]), float(w[i]), 0.5, 0.1),
+                                       rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(batch.angular.z3, [c.angular.z3 for c in singles], rtol=1e-9, atol=1e-12)
+
+
 # ---------------------------------------------------------------------------- closed loop
 
 CASES = [("v", {}), ("v", TUNED_V), ("v", TUNED_V5), ("w", UNTUNED_W), ("w", TUNED_W), ("w", TUNED_W5)]
