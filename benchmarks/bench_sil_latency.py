@@ -6,8 +6,9 @@ Runs sim_node + guidance_node + controller_node in one process on the U path (to
 lock-step sim time) and times, per control step (100 Hz of sim time):
 
 - odom -> track_cmd: sim_node publishes odom (then /clock) -> controller_node's odom callback
-  -> its timer (fired by that /clock) publishes track_cmd; split into the DDS hop and the
-  controller's share; and the round trip back to sim_node (one more hop);
+  -> with sync_to_odom true (the robot's setting) the step right there, else its timer (fired
+  by that /clock) -> track_cmd; split into the DDS hop and the controller's share; and the
+  round trip back to sim_node (one more hop); each executor with sync_to_odom true and false;
 - CPU (thread time) of each node's callbacks per step: subscriptions (its /clock too) and
   timers; sim_node's stepping thread (plant, sensors, publishing); the recorder's callbacks;
   and the executor's own overhead (process CPU minus all of those).
@@ -107,14 +108,15 @@ def pct(values, q):
     return s[min(len(s) - 1, int(round(q / 100.0 * (len(s) - 1))))]
 
 
-def run(executor: str, sim_seconds: float) -> None:
+def run(executor: str, sim_seconds: float, sync: bool) -> None:
     probe = Probe()
     r = sil.run_sil("u", gains_file=config_path("gains", "u_psma.yaml"), seed=1, timeout=600.0,
                     executor=executor, sim_config=simulate.SimConfig(t_max=sim_seconds),
-                    instrument=probe.attach)
+                    instrument=probe.attach,
+                    node_overrides={"controller_node": {"sync_to_odom": sync}})
     steps = max(1, probe.last_step - probe.first_step)
     cpu_total = probe.cpu_window[1] - probe.cpu_window[0]
-    print(f"\n## executor '{executor}': {r.steps} control steps ({r.sim_time:.1f} s sim) in "
+    print(f"\n## executor '{executor}', sync_to_odom {str(sync).lower()}: {r.steps} control steps ({r.sim_time:.1f} s sim) in "
           f"{r.wall_time:.1f} s wall (start-up included), lockstep timeouts {r.lockstep_timeouts}")
     print("odom -> track_cmd latency (ms)                 median     p99     max   samples")
     for label, a, b in (("odom published -> track_cmd published", "odom published", "track_cmd published"),
@@ -140,11 +142,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sim-seconds", type=float, default=10.0)
     ap.add_argument("--executors", nargs="+", default=list(sil.EXECUTORS), choices=sil.EXECUTORS)
+    ap.add_argument("--sync", nargs="+", default=["true", "false"], choices=["true", "false"],
+                    help="controller_node's sync_to_odom: true (params.yaml, the robot) steps on "
+                         "the odom of the coming step; false (run_sil's default) on the tick")
     args = ap.parse_args(argv)
     print(f"SIL latency benchmark: U path, {args.sim_seconds:g} s of sim time per executor, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
     for executor in args.executors:
-        run(executor, args.sim_seconds)
+        for sync in args.sync:
+            run(executor, args.sim_seconds, sync == "true")
     return 0
 
 

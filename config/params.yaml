@@ -46,6 +46,8 @@ controller_node:
     rate_hz: 100.0             # [Hz] > 0, <= 1000, read-only: control rate; observer step 1/rate_hz
     odom_timeout: 0.2          # [s] >= 1/rate_hz: odom older than this -> zero track_cmd, reset, WARN
     cmd_timeout: 0.5           # [s] >= 1/rate_hz: cmd_vel older than this -> the same (as twist_mux)
+    sync_to_odom: true         # step when an odom stamped in the 2nd half of a period arrives, not
+                               # at the tick: odom->track_cmd latency = compute time; false: timer only
     # The best gains the package has: SPSO-tuned in simulation on the V path (crawler_compare,
     # docs/tuning.md), the best all-rounder on held-out ground (mean position error 3.8 cm on U,
     # 4.6 cm on V). The paper's own tuned sets (u_spsma.yaml ...) were tuned for the authors'

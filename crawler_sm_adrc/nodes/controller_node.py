@@ -41,6 +41,10 @@ class ControllerNodeParams:
                                    "2-4 missed poses of a 10-20 Hz localisation")
     cmd_timeout: float = positive(0.5, unit="s", doc="cmd_vel older than this stops the robot "
                                   "(as twist_mux: 10 missed Nav2 commands at 20 Hz)")
+    sync_to_odom: bool = spec(True, doc="take the control step as soon as an odom message arrives "
+                              "within the last half of a period instead of at the timer's tick (that "
+                              "tick then passes): the odom->track_cmd latency is the step's compute "
+                              "time, not up to a period; false: every step at the timer")
     gains_file: str = spec("", doc="gains YAML (ROS parameter format, config/gains/*.yaml) loaded at "
                            "start and by ~/reload_gains; relative: against the package share; "
                            "'' = use the linear.*/angular.* parameters")
@@ -75,6 +79,7 @@ class ControllerNode(C.CrawlerNode):
         self._stopped_for: str | None = "starting"
         self._u = (0.0, 0.0)
         self._steps = 0
+        self._last_step_ns = None     # when the last step was due: its tick, or its odom's stamp
 
         self.track_pub = self.create_publisher(Float64MultiArray, "track_cmd", C.COMMAND_QOS)
         self.disturbance_pub = self.create_publisher(Float64MultiArray, "controller/disturbance",
@@ -84,7 +89,8 @@ class ControllerNode(C.CrawlerNode):
         self.create_service(Trigger, "~/reload_gains", self._on_reload_gains)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.diagnostics.values_fn = self._diagnostic_values
-        self.timer = self.create_timer(1.0 / self.p.rate_hz, self._step)
+        self._period_ns = round(1e9 / self.p.rate_hz)
+        self.timer = self.create_timer(1.0 / self.p.rate_hz, self._on_tick)
         self.warn_unknown_overrides()
         self.get_logger().info(
             f"SM-ADRC at {self.p.rate_hz:g} Hz, {self.config.output_mode} mode, "
@@ -98,6 +104,27 @@ class ControllerNode(C.CrawlerNode):
             return
         self._v, self._omega = v, omega
         self.odom_watch.feed()
+        if self.p.sync_to_odom and self._last_step_ns is not None:
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if self._odom_is_due(stamp, self.get_clock().now().nanoseconds):
+                self._last_step_ns = stamp
+                self._step()
+
+    def _odom_is_due(self, stamp: int, now: int) -> bool:
+        """This odom is the measurement of the next step: stamped at least half a period after
+        the last step was due, and not implausibly far ahead of the node's clock. The stamp, not
+        the clock: in a lock-step simulation the odom of step k comes before the /clock that
+        fires tick k. A stamp from a skewed clock (past, or over 2 periods ahead) never
+        triggers: the timer alone paces the steps then."""
+        half = self._period_ns // 2
+        return stamp - self._last_step_ns >= half and stamp <= now + 4 * half
+
+    def _on_tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self._last_step_ns is not None and now - self._last_step_ns < self._period_ns // 2:
+            return                   # this period's step was taken when its odom came
+        self._last_step_ns = now
+        self._step()
 
     def _on_cmd(self, msg: TwistStamped) -> None:
         v_d, omega_d = msg.twist.linear.x, msg.twist.angular.z

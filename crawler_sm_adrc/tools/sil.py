@@ -396,7 +396,10 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
         "sim_node": {**cfg.sections["sim_node"], "use_sim_time": True, **sim_params},
         "guidance_node": {**cfg.sections["guidance_node"], "use_sim_time": True,
                           "path_file": str(cfg.path_file)},
+        # Steps on the tick, not on odom: stepping on odom races guidance's cmd_vel of the same
+        # tick, and a lock-step run must repeat exactly (node_overrides can turn it back on).
         "controller_node": {**cfg.sections["controller_node"], "use_sim_time": True,
+                            "sync_to_odom": False,
                             **({"gains_file": str(cfg.gains_file)} if cfg.gains_file else {})},
     }
     if can:

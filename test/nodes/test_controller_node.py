@@ -207,6 +207,37 @@ def test_stale_odom_zeroes_within_timeout_plus_one_period_and_recovers(harness, 
     assert last_good is not None
 
 
+def _stamped(msg, ns):
+    msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 10**9, ns % 10**9
+    return msg
+
+
+@pytest.mark.parametrize("sync", [True, False])
+def test_odom_of_the_coming_step_is_used_at_once_and_the_tick_then_passes(harness, sim_clock, sync):
+    """sync_to_odom: odom stamped for the coming step (as a lock-step sim sends it, before its
+    /clock) is answered at once, one step per period; the tick passes. Unsynchronised, and for
+    odom stamped right after a tick (or unstamped), the step waits for the tick."""
+    node = make(harness, sync_to_odom=sync)
+    loop = Loop(harness, sim_clock, node)
+    loop.run(5)                                   # unstamped odom: the ticks step
+    plant, P = loop.plant, int(DT * 1e9)
+    for k in range(20):
+        n = len(loop.track)
+        loop.cmd_pub.publish(twist(0.5, 0.3))
+        assert harness.spin_until(lambda: node.cmd_watch.age() == 0.0, 2.0)
+        early_in_period = k % 5 == 4              # stamped just after the last tick: not due
+        stamp = sim_clock.ns + (P // 4 if early_in_period else P)
+        loop.odom_pub.publish(_stamped(plant.odometry(), stamp))
+        answered = harness.spin_until(lambda: len(loop.track) > n, 0.3)
+        assert answered == (sync and not early_in_period)
+        sim_clock.advance(DT)
+        assert harness.spin_until(lambda: len(loop.track) > n, 2.0)
+        harness.spin_for(0.02)
+        assert len(loop.track) == n + 1           # one step per period, early or at the tick
+        plant.step(*C.unpack_labelled(loop.track[-1], ("left", "right")), DT)
+    assert node._steps == 25
+
+
 def test_stale_cmd_vel_zeroes_the_command(harness, sim_clock):
     node = make(harness, cmd_timeout=0.1)
     loop = Loop(harness, sim_clock, node)
