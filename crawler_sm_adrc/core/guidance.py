@@ -150,15 +150,19 @@ class Guidance:
             dt = float(dt)
         except (TypeError, ValueError):
             dt = math.nan
-        ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(theta) & np.isfinite(v) & np.isfinite(phi)
-        if not (math.isfinite(dt) and dt >= 0.0):
-            ok, dt = np.zeros_like(ok), 0.0
-        if ok.all():  # the common case: no masking needed
+        # The common case, every input finite, in one test: a sum is finite only if every term is
+        # (an overflow to inf only sends a finite batch down the careful path below).
+        if (math.isfinite(dt) and dt >= 0.0
+                and _xp.all_true(np.isfinite(x + y + theta + v + phi))):  # no masking needed
+            ok = _xp.true_like(np, x)
             out, self.s_ref = _equations(np, self._params, self.path, self._window, x, y, theta, v, dt, phi,
                                          self.s_hint, self.s_ref, self.started, self.done)
             self.started = ok
             self.s_hint, self.done = out.progress, out.done
             return out
+        ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(theta) & np.isfinite(v) & np.isfinite(phi)
+        if not (math.isfinite(dt) and dt >= 0.0):
+            ok, dt = np.zeros_like(ok), 0.0
         # Robots with a non-finite input compute on harmless stand-ins (their last projection)
         # and are masked afterwards, so no warning or exception comes out of numpy.
         sx, sy = self.path.point_at(self.s_hint)
@@ -197,5 +201,5 @@ def _equations(xp, p: GuidanceParams, path: Path, window: int, x, y, theta, v, d
     omega_d = go * _clip(xp, P.kappa * v + p.k_theta * _xp.wrap_angle(xp, theta_d - theta),  # eq. 23
                            -p.omega_max, p.omega_max)
     heading = _xp.wrap_angle(xp, theta - P.alpha)
-    valid = xp.full_like(x, 1.0) > 0.0
+    valid = _xp.true_like(xp, x)
     return GuidanceOutput(v_d, omega_d, theta_d, y_e, e_lon, heading, P.s, done, valid), s_ref

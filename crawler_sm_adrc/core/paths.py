@@ -155,6 +155,8 @@ class Path:
         inv = np.where(l2 > 0.0, 1.0 / np.where(l2 > 0.0, l2, 1.0), 0.0)
         self._rows = np.ascontiguousarray(np.stack(
             [x[:-1], y[:-1], dx, dy, inv, alpha[:-1], np.diff(alpha), kappa[:-1], np.diff(kappa)], axis=1))
+        # row c - 1: chords c - 1 and c side by side, so a swarm's projection is one gather
+        self._chord_pairs = np.ascontiguousarray(np.concatenate([self._rows[:-1], self._rows[1:]], axis=1))
 
     def _windows(self, w: int, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Read-only views of x and y: row k holds the samples k, k + stride, ... of the window
@@ -287,8 +289,9 @@ def _chords(path: Path, i):
     """Index c and the rows of chords c-1 and c around nearest sample i (c in [1, n-2])."""
     if isinstance(i, np.ndarray):
         c = _clip(np, i, 1, len(path) - 2)
-        if c.ndim == 1:   # rows (N, 9) -> (9, N): the transpose is np.moveaxis(-1, 0), cheaper
-            return c, path._rows[c - 1].T, path._rows[c].T
+        if c.ndim == 1:   # rows (N, 18) -> (18, N): the transpose is np.moveaxis(-1, 0), cheaper
+            both = path._chord_pairs[c - 1].T
+            return c, both[:9], both[9:]
         return c, np.moveaxis(path._rows[c - 1], -1, 0), np.moveaxis(path._rows[c], -1, 0)
     c = min(max(i, 1), len(path) - 2)
     before, after = path._rows[c - 1:c + 1].tolist()

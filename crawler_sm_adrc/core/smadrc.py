@@ -246,6 +246,10 @@ class Channel:
         self._ref_a = self.dt / (self.config.ref_tau + self.dt)
         self._set(_gain_values(gains, shape))
         self.rejected_steps = 0 if shape is None else np.zeros(shape, dtype=int)
+        if shape is not None:   # shared read-only masks: every robot / none
+            self._every, self._none = np.ones(shape, dtype=bool), np.zeros(shape, dtype=bool)
+            self._every.setflags(write=False)
+            self._none.setflags(write=False)
         self.reset()
 
     # -- gains
@@ -278,6 +282,7 @@ class Channel:
         self._a1m1, self._a2m1 = g["alpha1"] - 1.0, g["alpha2"] - 1.0   # fal exponents (eq. 31)
         self._two_eps0 = 2.0 * g["eps0"]                               # smooth sign (eq. 32)
         self._h_b2, self._h_b3 = self._h * g["beta2"], self._h * g["beta3"]   # h * b2 * fal(...)
+        self._one_h_b1 = 1.0 - self._h * g["beta1"]                    # the error form of eq. 30
         self._neg_k1 = -g["k1"]                                        # -k1 * sfal(S) (eq. 34)
         self._dt_cs = self.dt * g["c_s"]                               # dt * c_s |e|^gamma sgn(e)
 
@@ -362,8 +367,13 @@ class Channel:
             except (OverflowError, ZeroDivisionError, ValueError):
                 return self._reject_scalar()
         y, y_ref = self._batch(y, "y"), self._batch(y_ref, "y_ref")
-        ok = np.isfinite(y) & np.isfinite(y_ref)
-        if not ok.all():                          # stand-ins for the rejected robots' inputs
+        return self._propose_batch(y, y_ref, np.isfinite(y) & np.isfinite(y_ref))
+
+    def _propose_batch(self, y, y_ref, ok):
+        """propose() on arrays the channel owns (copies), their finiteness ``ok`` known."""
+        if xpmod.all_true(ok):
+            ok = True                             # every robot: no masks below
+        else:                                     # stand-ins for the rejected robots' inputs
             y, y_ref = np.where(ok, y, self._z1), np.where(ok, y_ref, 0.0)
         with np.errstate(all="ignore"):
             return self._advance(np, y, y_ref, ok)
@@ -390,35 +400,40 @@ class Channel:
             z1, y_prev = xp.where(self._fresh, y, z1), xp.where(self._fresh, y, y_prev)
         z2, z3 = self._z2, self._z3
         bu = self._b0 * self._u_prev              # command held over the period (zero-order hold)
-        h, b1, b2, a1m1, a2m1, d = (self._h, self._beta1, self._beta2, self._a1m1, self._a2m1,
+        h, b2, a1m1, a2m1, d = (self._h, self._beta2, self._a1m1, self._a2m1,
                                     self._delta)
         abs_, max_ = xp.abs, xp.maximum
-        dy = (y - y_prev) / self._n_sub           # explicit Euler needs y at each sub-step's start:
-        yi = y_prev - dy                          # y interpolated linearly over the period
+        # Explicit Euler sub-steps of eq. 30, with y interpolated linearly over the period (Euler
+        # needs y at each sub-step's start, y_i = y_prev + i dy). The loop carries the observer
+        # error e1 = z1 - y_i rather than z1: eq. 30's first row minus y_{i+1} = y_i + dy is
+        #     e1' = z1 + h (z2 - b1 e1) - y_i - dy = (1 - h b1) e1 + h z2 - dy,
+        # the same step in fewer array operations (the step's cost is numpy's per-call
+        # overhead); after the last sub-step y_n = y, so z1 = e1 + y.
+        dy = (y - y_prev) / self._n_sub
+        e1 = z1 - y_prev
+        c1 = self._one_h_b1                       # 1 - h b1
         active = self._sub_active                 # None: every robot takes every sub-step
         # fal (eq. 31) is written out below, e1 * max(|e1|, d) ** (a - 1), with a - 1 precomputed
         if self._order3:
             h_b3 = self._h_b3
-            for k in range(self.substeps):            # eq. 30, explicit Euler sub-steps
-                yi = yi + dy
-                e1 = z1 - yi
+            for k in range(self.substeps):
                 m = max_(abs_(e1), d)
-                new = (z1 + h * (z2 - b1 * e1),
+                new = (e1 * c1 + h * z2 - dy,
                        z2 + h * (z3 - b2 * (e1 * m ** a1m1) + bu),
                        z3 - h_b3 * (e1 * m ** a2m1))
-                z1, z2, z3 = new if active is None else (xp.where(active[k], n, o) for n, o in
-                                                         zip(new, (z1, z2, z3)))
+                e1, z2, z3 = new if active is None else (xp.where(active[k], n, o) for n, o in
+                                                         zip(new, (e1, z2, z3)))
         else:
             h_b2 = self._h_b2
-            for k in range(self.substeps):            # second-order ESO: z1 ~ y, z3 ~ disturbance
-                yi = yi + dy
-                e1 = z1 - yi
-                z1n, z3n = z1 + h * (z3 + bu - b1 * e1), z3 - h_b2 * (e1 * max_(abs_(e1), d) ** a1m1)
+            c0 = h * bu - dy                          # second-order ESO: z2 = z3 + b0 u (below)
+            for k in range(self.substeps):            # z1 ~ y, z3 ~ disturbance
+                e1n, z3n = e1 * c1 + h * z3 + c0, z3 - h_b2 * (e1 * max_(abs_(e1), d) ** a1m1)
                 if active is None:
-                    z1, z3 = z1n, z3n
+                    e1, z3 = e1n, z3n
                 else:
-                    z1, z3 = xp.where(active[k], z1n, z1), xp.where(active[k], z3n, z3)
+                    e1, z3 = xp.where(active[k], e1n, e1), xp.where(active[k], z3n, z3)
             z2 = z3 + bu                              # the model's rate estimate
+        z1 = e1 + y
         if self._ref_a < 1.0:   # reference prefilter (backward Euler of tau dy_f/dt = y_ref - y_f)
             y_f = self._y_ref_prev + self._ref_a * (y_ref - self._y_ref_prev)
             y_ref = y_f if self._all_ref else xp.where(self._have_ref, y_f, y_ref)
@@ -439,13 +454,19 @@ class Channel:
                 self._z1, self._z2, self._z3 = old
                 return self._reject_scalar()
             self.last_step_rejected = False
-        else:
-            ok = ok & np.isfinite(u)
-            if not ok.all():
+        else:   # ok: True (every robot) or a bool array
+            finite = np.isfinite(u)
+            if ok is not True or not xpmod.all_true(finite):
+                ok = finite if ok is True else ok & finite
+                if xpmod.all_true(ok):
+                    ok = True
+            if ok is True:
+                self.last_step_rejected = self._none
+            else:
                 self._z1, self._z2, self._z3 = (np.where(ok, n, o) for n, o in zip((z1, z2, z3), old))
                 u = np.where(ok, u, 0.0)
                 self.rejected_steps = self.rejected_steps + ~ok
-            self.last_step_rejected = ~ok
+                self.last_step_rejected = ~ok
         self._pending = (ok, y, e, y_ref, ydot_ref, u0, u, e_pow, e_sign)
         return u
 
@@ -475,19 +496,20 @@ class Channel:
             self._fresh = self._any_fresh = False
             self._last = (ok, e, y_ref, ydot_ref, u)
             return
-        all_ok = bool(ok.all())
+        all_ok = ok is True
         if all_ok:
             self._I, self._u_prev, self._y_ref_prev, self._y_prev = self._I + dI, applied, y_ref, y
+            self._have_ref = self._every
         else:
             self._I = np.where(ok, self._I + dI, self._I)
             self._u_prev = np.where(ok, applied, 0.0)
             self._y_ref_prev = np.where(ok, y_ref, self._y_ref_prev)
             self._y_prev = np.where(ok, y, self._y_prev)
-        self._have_ref = ok.copy()
+            self._have_ref = ok.copy()
         self._all_ref = all_ok
         if self._any_fresh:
-            self._fresh = self._fresh & ~ok
-            self._any_fresh = bool(self._fresh.any())
+            self._fresh = self._none if all_ok else self._fresh & ~ok
+            self._any_fresh = xpmod.any_true(self._fresh)
         self._last = (ok, e, y_ref, ydot_ref, u)
 
     def step(self, y, y_ref):
@@ -566,6 +588,8 @@ class VelocityController:
             self.linear = _ChannelHalf(self._stacked, slice(0, n))
             self.angular = _ChannelHalf(self._stacked, slice(n, 2 * n))
             self._y, self._y_ref = np.empty(2 * n), np.empty(2 * n)   # inputs, stacked
+            self._none = np.zeros(self.linear.shape, dtype=bool)       # no robot rejected
+            self._none.setflags(write=False)
         self.shape = self.linear.shape
         self._xp = SCALAR if shape is None else np
         self.limit = self.config.limit
@@ -593,15 +617,17 @@ class VelocityController:
                 raise ValueError(f"v, omega, v_d, omega_d must be floats or arrays of shape "
                                  f"{self.shape}") from None
             ok = np.isfinite(y) & np.isfinite(y_ref)
-            if not ok.all():                     # both channels reject together
+            if not xpmod.all_true(ok):           # both channels reject together
                 bad = ~(ok[:n] & ok[n:])
                 y[:n][bad] = y[n:][bad] = np.nan
-            u = self._stacked.propose(y, y_ref)  # (copies y: the buffers are free again)
+                ok = np.isfinite(y)
+            # the stacked channel's own copies (the buffers are free again), finiteness known
+            u = self._stacked._propose_batch(y.copy(), y_ref.copy(), ok)
             u_v, u_w = u[:n], u[n:]
             rej = self._stacked.last_step_rejected
-            rejected = rej[:n] | rej[n:]
+            rejected = self._none if rej is self._stacked._none else rej[:n] | rej[n:]
         # a batch without a rejected robot (the common case) skips the masks: same values
-        masked = xp is SCALAR or rejected.any()
+        masked = xp is SCALAR or rejected is not self._none
         u_w_a = _clip(xp, u_w, -U, U)                               # angular share first
         if masked:
             u_w_a = xp.where(rejected, 0.0, u_w_a)
@@ -609,10 +635,12 @@ class VelocityController:
         u_v_a = _clip(xp, u_v, -room, room)
         if masked:
             u_v_a = xp.where(rejected, 0.0, u_v_a)
-        self.last_step_saturated = xp.logical_and(xp.logical_not(rejected),
-                                                  xp.logical_or(u_v_a != u_v, u_w_a != u_w))
+            self.last_step_saturated = xp.logical_and(xp.logical_not(rejected),
+                                                      xp.logical_or(u_v_a != u_v, u_w_a != u_w))
+            self.rejected_steps = self.rejected_steps + rejected
+        else:
+            self.last_step_saturated = (u_v_a != u_v) | (u_w_a != u_w)
         self.last_step_rejected = rejected
-        self.rejected_steps = self.rejected_steps + rejected
         # anti-windup and observer see the final clamp
         if xp is SCALAR:
             self.linear.commit(u_v_a)

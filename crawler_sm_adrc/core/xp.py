@@ -31,6 +31,7 @@ class _ScalarNamespace:
     hypot = staticmethod(math.hypot)
     isfinite = staticmethod(math.isfinite)
     floor = staticmethod(math.floor)
+    ceil = staticmethod(math.ceil)
 
     @staticmethod
     def sign(x):
@@ -88,6 +89,25 @@ def namespace(*values):
     return SCALAR
 
 
+_TWO_PI = 2.0 * math.pi
+
+
 def wrap_angle(xp, angle):
-    """Wrap an angle to (-pi, pi]."""
-    return xp.arctan2(xp.sin(angle), xp.cos(angle))
+    """Wrap an angle to (-pi, pi]: ``angle - 2 pi k`` with the one integer k that lands there
+    (exact to rounding of the subtraction; arctan2(sin, cos) costs three transcendental calls)."""
+    return angle - _TWO_PI * xp.ceil((angle - math.pi) / _TWO_PI)
+
+
+def true_like(xp, x):
+    """True, or an all-True bool array of x's shape."""
+    return True if xp is SCALAR else np.ones(np.shape(x), dtype=bool)
+
+
+def all_true(mask) -> bool:
+    """``bool(mask.all())`` for a bool array, at a third of the cost (no Python wrapper)."""
+    return np.count_nonzero(mask) == np.size(mask)
+
+
+def any_true(mask) -> bool:
+    """``bool(mask.any())`` for a bool array, at a third of the cost."""
+    return np.count_nonzero(mask) > 0
