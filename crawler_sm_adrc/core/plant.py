@@ -118,18 +118,21 @@ def load_plant_params(preset: str | Path) -> PlantParams:
     return validate(PlantParams, load_yaml(path) or {}, where=str(path), require_all=True)
 
 
+_EPS, _ZERO = np.array(1e-12), np.array(0.0)   # 0-d: see xp.step_constants
+
+
 def _phi1(xp, z):
     """(1 - exp(-z)) / z, 1 at z = 0: the exponential-Euler factor of a decay z = h lambda."""
     if xp is _xp.SCALAR:
         return -math.expm1(-z) / z if z > 1e-12 else 1.0
-    return (1e-12 - np.expm1(-z)) / (z + 1e-12)
+    return (_EPS - np.expm1(-z)) / (z + _EPS)
 
 
 def _soft_threshold(xp, free, impulse):
     """Backward Euler of a Coulomb term: move ``free`` toward 0 by ``impulse``, never past it."""
     if xp is _xp.SCALAR:
         return math.copysign(max(abs(free) - impulse, 0.0), free)
-    return np.copysign(np.maximum(np.abs(free) - impulse, 0.0), free)
+    return np.copysign(np.maximum(np.abs(free) - impulse, _ZERO), free)
 
 
 class CrawlerPlant:
@@ -187,6 +190,11 @@ class CrawlerPlant:
         self._hm, self._hJ, self._hJd, self._hJdd = h / m_e, h / J_e, h * d / J_e, h * d * d / J_e
         self._imp_v, self._imp_w = h * c["F_f"] / m_e, h * c["M_mu"] / J_e
         self._q_first_order = (_phi1(_xp.SCALAR, -h * p.a1), _phi1(_xp.SCALAR, -h * p.a2))
+        self._k = _xp.step_constants(
+            self._batched, kappa=self._kappa, one_m_alpha=1.0 - self._alpha, d=d, half_h=0.5 * h,
+            hm=self._hm, hJ=self._hJ, hJd=self._hJd, hJdd=self._hJdd, imp_v=self._imp_v,
+            imp_w=self._imp_w, Gu=self._Gu, De=self._De, Fmax=self._Fmax, neg_Fmax=-self._Fmax,
+            visc=self._visc, cmax=self._cmd_max, neg_cmax=-self._cmd_max)
         self._body = Body(p.m, d, p.g, c["F_f"], p.v_eps)
         # (2, 1, ...): track ground speeds (2, *shape) = v + (∓d) omega, eq. 3.
         self._dcol = np.array([-d, d]).reshape((2,) + (1,) * len(shape or ()))
@@ -292,10 +300,10 @@ class CrawlerPlant:
             cmd = np.empty((2,) + self.shape)
             cmd[0], cmd[1] = u_left, u_right
             ok = np.isfinite(cmd)
-            if not ok.all():
+            if not _xp.all_true(ok):
                 self.nonfinite_commands = self.nonfinite_commands + ~ok.all(axis=0)
                 cmd[~ok] = 0.0
-            np.minimum(np.maximum(cmd, -cmax, out=cmd), cmax, out=cmd)
+            cmd = np.minimum(np.maximum(cmd, self._k.neg_cmax), self._k.cmax)
         if self.params.delay_steps:
             self._buffer.append(cmd)
             return self._buffer.popleft()
@@ -311,25 +319,26 @@ class CrawlerPlant:
         x, y, theta, v, omega = self.x, self.y, self.theta, self.v, self.omega
         batched = self._batched
         xp = np if batched else _xp.SCALAR
+        k = self._k          # the constants below, as floats or 0-d arrays
         if self.terrain is not None:
             e = self.terrain.effects(x, y, theta, v, omega, self._body)
             F_c, M_c, phi, factor = e.F_c, e.M_c, e.phi, e.skid_factor
-            imp_v, imp_w = self._imp_v * e.resist_scale, self._imp_w * e.resist_scale
+            imp_v, imp_w = k.imp_v * e.resist_scale, k.imp_w * e.resist_scale
             self.F_c, self.M_c, self.phi, self._factor = F_c, M_c, phi, factor
         else:
             F_c = M_c = phi = factor = None
-            imp_v, imp_w = self._imp_v, self._imp_w
-        alpha, kappa, h, d, p = self._alpha, self._kappa, self._h, self._d, self.params
+            imp_v, imp_w = k.imp_v, k.imp_w
+        kappa, one_m_alpha, h, d, p = k.kappa, k.one_m_alpha, self._h, k.d, self.params
         for _ in range(p.substeps):
             # Driver lag, exact for the held command; u is its mean output over the sub-step.
             if batched:
                 err = cmd - self._lag
                 u = cmd - kappa * err
-                self._lag = cmd - (1.0 - alpha) * err
+                self._lag = cmd - one_m_alpha * err
             else:
                 err = (cmd[0] - self._lag[0], cmd[1] - self._lag[1])
                 u = (cmd[0] - kappa * err[0], cmd[1] - kappa * err[1])
-                self._lag = (cmd[0] - (1.0 - alpha) * err[0], cmd[1] - (1.0 - alpha) * err[1])
+                self._lag = (cmd[0] - one_m_alpha * err[0], cmd[1] - one_m_alpha * err[1])
             if p.model == "motor":
                 if batched:
                     vg = v + self._dcol * omega                           # eq. 3, (2, N)
@@ -342,15 +351,15 @@ class CrawlerPlant:
                 self._F = F
                 F_L, F_R, D_sum = F[0], F[1], D[0] + D[1]
                 if F_c is None:                                           # eq. 5, times h / m_e
-                    dv = (F_L + F_R) * self._hm
-                    dw = (F_R - F_L) * self._hJd
+                    dv = (F_L + F_R) * k.hm
+                    dw = (F_R - F_L) * k.hJd
                 else:
-                    dv = (F_L + F_R - F_c) * self._hm
-                    dw = ((F_R - F_L) * d - M_c) * self._hJ
+                    dv = (F_L + F_R - F_c) * k.hm
+                    dw = ((F_R - F_L) * d - M_c) * k.hJ
                 # Exponential Euler on the back-EMF damping of both tracks: exact for a linear
                 # system under a held input, stable at any step.
-                q_v = _phi1(xp, self._hm * D_sum)
-                q_w = _phi1(xp, self._hJdd * D_sum)
+                q_v = _phi1(xp, k.hm * D_sum)
+                q_w = _phi1(xp, k.hJdd * D_sum)
             else:
                 u_v, u_w = 0.5 * (u[1] + u[0]), 0.5 * (u[1] - u[0])         # eq. 10
                 dv = h * (p.a1 * v + p.b1 * u_v)                           # eq. 11
@@ -364,11 +373,11 @@ class CrawlerPlant:
             v_new = _soft_threshold(xp, v + dv * q_v, imp_v * q_v)
             w_new = _soft_threshold(xp, omega + dw * q_w, imp_w * q_w)
             # eq. 1 by the midpoint rule.
-            theta_new = theta + (0.5 * h) * (omega + w_new)
+            theta_new = theta + k.half_h * (omega + w_new)
             course = 0.5 * (theta + theta_new)
             if phi is not None:
                 course = course + phi
-            step_len = (0.5 * h) * (v + v_new)
+            step_len = k.half_h * (v + v_new)
             x = x + step_len * xp.cos(course)
             y = y + step_len * xp.sin(course)
             v, omega, theta = v_new, w_new, theta_new
@@ -385,13 +394,14 @@ class CrawlerPlant:
     # ---- the two drivers (one track, or both stacked) ------------------------------------------
     def _track_voltage(self, xp, u, vg, factor, integ):
         """Voltage mode (eq. 7, 9): (force N, slope -dF/d(ground speed), K_F i, u, integ)."""
+        k = self._k
         vt = vg if factor is None else vg * factor            # track surface speed
-        raw = self._Gu * u - self._De * vt                    # K_F (u - K_e v_t) / Ra, eq. 9
-        Fi = xp.minimum(xp.maximum(raw, -self._Fmax), self._Fmax)   # driver current limit
-        D = self._De * (xp.abs(raw) < self._Fmax)             # limited: no back-EMF slope
+        raw = k.Gu * u - k.De * vt                            # K_F (u - K_e v_t) / Ra, eq. 9
+        Fi = xp.minimum(xp.maximum(raw, k.neg_Fmax), k.Fmax)  # driver current limit
+        D = k.De * (xp.abs(raw) < k.Fmax)                     # limited: no back-EMF slope
         F = Fi
         if self._visc:
-            F, D = Fi - self._visc * vt, D + self._visc
+            F, D = Fi - k.visc * vt, D + k.visc
         if factor is not None:
             D = D * factor
         return F, D, Fi, u, integ

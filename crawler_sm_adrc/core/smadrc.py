@@ -244,6 +244,7 @@ class Channel:
         self.dt = self.config.dt
         self.limit = self.config.limit
         self._ref_a = self.dt / (self.config.ref_tau + self.dt)
+        self._k = xpmod.step_constants(shape is not None, ref_a=self._ref_a, dt=self.dt, zero=0.0)
         self._set(_gain_values(gains, shape))
         self.rejected_steps = 0 if shape is None else np.zeros(shape, dtype=int)
         if shape is not None:   # shared read-only masks: every robot / none
@@ -276,6 +277,8 @@ class Channel:
         self.substeps_each = self._n_sub if self.shape is None else np.broadcast_to(
             np.asarray(self._n_sub, dtype=float), self.shape).astype(int)
         self._h = self.dt / self._n_sub           # per robot: dt / n_i, the same division as alone
+        if self.shape is not None and self._sub_active is None:   # 0-d: see xp.step_constants
+            self._h, self._n_sub = np.array(self._h), np.array(float(self._n_sub))
         # Constants of the step's equations, computed once per gain set instead of every step
         # (the batched step's cost is numpy's per-call overhead); each is the same sub-expression
         # the equations evaluate first, so the results are bit-identical.
@@ -435,9 +438,9 @@ class Channel:
             z2 = z3 + bu                              # the model's rate estimate
         z1 = e1 + y
         if self._ref_a < 1.0:   # reference prefilter (backward Euler of tau dy_f/dt = y_ref - y_f)
-            y_f = self._y_ref_prev + self._ref_a * (y_ref - self._y_ref_prev)
+            y_f = self._y_ref_prev + self._k.ref_a * (y_ref - self._y_ref_prev)
             y_ref = y_f if self._all_ref else xp.where(self._have_ref, y_f, y_ref)
-        ydot_ref = (y_ref - self._y_ref_prev) / self.dt      # first step (or after a rejection): 0
+        ydot_ref = (y_ref - self._y_ref_prev) / self._k.dt   # first step (or after a rejection): 0
         if not self._all_ref:
             ydot_ref = xp.where(self._have_ref, ydot_ref, 0.0)
         e = y - y_ref                                                         # eq. 24
@@ -486,7 +489,8 @@ class Channel:
         # command is clamped, drop an increment that would push it further past the clamp
         # (a larger I lowers u, so winding means (u - applied) * dI < 0)
         dI = self._dt_cs * e_pow * e_sign
-        dI = xp.where((u - applied) * dI < 0.0, 0.0, dI)
+        zero = self._k.zero
+        dI = xp.where((u - applied) * dI < zero, zero, dI)
         self._I_last = self._I
         if xp is SCALAR:
             self._I = self._I + dI
@@ -593,6 +597,7 @@ class VelocityController:
         self.shape = self.linear.shape
         self._xp = SCALAR if shape is None else np
         self.limit = self.config.limit
+        self._k = xpmod.step_constants(shape is not None, U=self.limit, neg_U=-self.limit)
         self.last_step_saturated = False if self.shape is None else np.zeros(self.shape, dtype=bool)
         self.last_step_rejected = False if self.shape is None else np.zeros(self.shape, dtype=bool)
         self.rejected_steps = 0 if self.shape is None else np.zeros(self.shape, dtype=int)
@@ -600,7 +605,7 @@ class VelocityController:
     def step(self, v, omega, v_d, omega_d):
         """Track commands ``(u_left, u_right)`` for measured and desired velocities; a non-finite
         input (or an overflow in either channel) gives zero on both tracks for that robot."""
-        xp, U = self._xp, self.limit
+        xp, U = self._xp, self._k.U
         if xp is SCALAR:
             if not (math.isfinite(v) and math.isfinite(omega) and math.isfinite(v_d)
                     and math.isfinite(omega_d)):
@@ -628,7 +633,7 @@ class VelocityController:
             rejected = self._none if rej is self._stacked._none else rej[:n] | rej[n:]
         # a batch without a rejected robot (the common case) skips the masks: same values
         masked = xp is SCALAR or rejected is not self._none
-        u_w_a = _clip(xp, u_w, -U, U)                               # angular share first
+        u_w_a = _clip(xp, u_w, self._k.neg_U, U)                    # angular share first
         if masked:
             u_w_a = xp.where(rejected, 0.0, u_w_a)
         room = U - xp.abs(u_w_a)

@@ -223,6 +223,9 @@ class Terrain:
         E, cell = self.params.half_extent, self.params.cell
         self._inv_cell, self._offset = 1.0 / cell, E / cell
         self._top = self._n - 1 - 1e-9        # keeps the cell index within [0, n - 2]
+        self._k = _xp.step_constants(True, inv_cell=self._inv_cell, offset=self._offset,
+                                     top=self._top, zero=0.0)   # the array lookups' constants
+        self._body_constants: dict = {}
         self._cells = self._n - 1             # cells per row of the table
         self._sides = np.array([1.0, -1.0])   # the left track at +d, the right one at -d
         p = self.params
@@ -238,9 +241,10 @@ class Terrain:
             # wrapper costs more than the arithmetic on a swarm; same operations, same values
             f = np.empty((2,) + np.shape(x))
             f[0], f[1] = x, y
-            f *= self._inv_cell
-            f += self._offset
-            f = np.minimum(np.maximum(f, 0.0, out=f), self._top, out=f)
+            k = self._k
+            f *= k.inv_cell
+            f += k.offset
+            f = np.minimum(np.maximum(f, k.zero), k.top)
             i = f.astype(np.intp)
             t = f - i
             return i[1] * self._cells + i[0], t[0], t[1]
@@ -301,6 +305,20 @@ class Terrain:
         return self._fields(x, y)[3].real
 
     # ---- what the plant uses --------------------------------------------------------------------
+    def _effect_constants(self, body: Body, batched: bool):
+        """The constants of :meth:`effects` for ``body``, computed once (floats, or 0-d arrays)."""
+        key = (body, batched)
+        k = self._body_constants.get(key)
+        if k is None:
+            p, d, mg = self.params, body.d, body.m * body.g
+            lo, hi = self._skid_range
+            k = self._body_constants[key] = _xp.step_constants(
+                batched, inv_v_eps=1.0 / body.v_eps, mg=mg,
+                soft_yaw=-body.F_f * p.resist_var * d * d, slope_yaw=p.cross_slope_yaw * mg * d,
+                slip_slope=-p.slip_angle_slope, slip_lateral=-p.slip_angle_lateral / body.g,
+                skid_spread=p.skid_var * d, lo=lo, hi=hi)
+        return k
+
     def effects(self, x, y, theta, v, omega, body: Body) -> Effects:
         """The ground's action on robots at (x, y, theta) moving at (v, omega)."""
         p = self.params
@@ -321,26 +339,24 @@ class Terrain:
             g_body, s_body, scales = fields[0] * turn, fields[1] * turn, fields[2]
         grade, cross = g_body.real, g_body.imag         # dz/ds ahead, dz/dl to the left
         soft_left = s_body.imag                         # dσ/dl: softness change toward the left
-        d, mg = body.d, body.m * body.g
-        sign_v = xp.tanh(v * (1.0 / body.v_eps))        # which way the tracks roll over the ground
-        F_c = mg * grade                                # eq. 5: climbing, m g sin(pitch)
+        k = self._effect_constants(body, xp is np)
+        sign_v = xp.tanh(v * k.inv_v_eps)               # which way the tracks roll over the ground
+        F_c = k.mg * grade                              # eq. 5: climbing, m g sin(pitch)
         # eq. 5 M_c: softer ground under the right track (soft_r - soft_l = -2 d dσ/dl) holds it
         # back; on a side slope the downhill track (the right one if cross > 0) carries more and
         # lags. Both resist in the direction of travel.
-        M_c = sign_v * ((-body.F_f * p.resist_var * d * d) * soft_left
-                        + (p.cross_slope_yaw * mg * d) * cross)
+        M_c = sign_v * (k.soft_yaw * soft_left + k.slope_yaw * cross)
         # eq. 1 slip angle: the lateral velocity V sin(phi) points downhill and out of the turn,
         # whichever way the robot drives.
-        phi = sign_v * ((-p.slip_angle_slope) * cross
-                        + (-p.slip_angle_lateral / body.g) * v * omega)
+        phi = sign_v * (k.slip_slope * cross + k.slip_lateral * v * omega)
         # Each track's skid: the centre's plus the softness gradient across the body (the left
         # track sits at +d), kept within the range the softness field itself gives.
         base = scales.imag
-        spread = (p.skid_var * d) * soft_left
-        lo, hi = self._skid_range
+        spread = k.skid_spread * soft_left
+        lo, hi = k.lo, k.hi
         if xp is np:
             factor = base + np.multiply.outer(self._sides, spread)
-            factor = np.minimum(np.maximum(factor, lo, out=factor), hi, out=factor)
+            factor = np.minimum(np.maximum(factor, lo), hi)
         else:
             factor = (min(max(base + spread, lo), hi), min(max(base - spread, lo), hi))
         return Effects(F_c, M_c, scales.real, phi, factor)

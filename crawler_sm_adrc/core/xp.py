@@ -10,6 +10,7 @@ either with :data:`SCALAR` (``math`` on floats) or with numpy (arrays of any sha
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -111,3 +112,12 @@ def all_true(mask) -> bool:
 def any_true(mask) -> bool:
     """``bool(mask.any())`` for a bool array, at a third of the cost."""
     return np.count_nonzero(mask) > 0
+
+
+def step_constants(batched: bool, **values) -> SimpleNamespace:
+    """A step's constants: floats for one robot; 0-d arrays for a swarm, because numpy combines an
+    array with a 0-d array in about 70 % of the work it takes with a Python float (no weak-scalar
+    promotion), to the same values."""
+    if batched:
+        return SimpleNamespace(**{k: np.array(float(v)) for k, v in values.items()})
+    return SimpleNamespace(**{k: float(v) for k, v in values.items()})
