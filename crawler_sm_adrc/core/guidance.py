@@ -86,6 +86,7 @@ class Guidance:
         """New parameters, from the next step on (state kept; a live change is bumpless)."""
         # Re-validate: a dataclass built directly skips the range checks.
         self._params = validate(GuidanceParams, as_dict(params), where="GuidanceParams")
+        self._constants = {}
         if hasattr(self, "path"):
             self._window = window_size(self.path, self._params.search_back, self._params.search_ahead)
 
@@ -94,8 +95,15 @@ class Guidance:
         if not isinstance(path, Path):
             raise TypeError(f"Guidance needs a paths.Path, got {type(path).__name__}")
         self.path = path
+        self._constants = {}
         self._window = window_size(path, self._params.search_back, self._params.search_ahead)
         self.reset(s_hint)
+
+    def _k(self, batched: bool):
+        k = self._constants.get(batched)
+        if k is None:
+            k = self._constants[batched] = _constants(self._params, self.path, batched)
+        return k
 
     def reset(self, s_hint=0.0) -> None:
         """Restart: search from ``s_hint`` (float, or array (N,) for a swarm), not done."""
@@ -126,7 +134,7 @@ class Guidance:
             return self._invalid_scalar(0.0)
         if not (fin(x) and fin(y) and fin(theta) and fin(v) and fin(phi)):
             return self._invalid_scalar(dt)
-        out, self.s_ref = _equations(_xp.SCALAR, self._params, self.path, self._window, x, y, theta, v, dt,
+        out, self.s_ref = _equations(_xp.SCALAR, self._k(False), self.path, self._window, x, y, theta, v, dt,
                                      phi, self.s_hint, self.s_ref, self.started, self.done)
         self.s_hint, self.started, self.done = out.progress, True, out.done
         return out
@@ -155,7 +163,7 @@ class Guidance:
         if (math.isfinite(dt) and dt >= 0.0
                 and _xp.all_true(np.isfinite(x + y + theta + v + phi))):  # no masking needed
             ok = _xp.true_like(np, x)
-            out, self.s_ref = _equations(np, self._params, self.path, self._window, x, y, theta, v, dt, phi,
+            out, self.s_ref = _equations(np, self._k(True), self.path, self._window, x, y, theta, v, dt, phi,
                                          self.s_hint, self.s_ref, self.started, self.done)
             self.started = ok
             self.s_hint, self.done = out.progress, out.done
@@ -168,7 +176,7 @@ class Guidance:
         sx, sy = self.path.point_at(self.s_hint)
         x, y, theta, v, phi = (np.where(ok, a, b) for a, b in ((x, sx), (y, sy), (theta, 0.0), (v, 0.0),
                                                                 (phi, 0.0)))
-        out, s_ref = _equations(np, self._params, self.path, self._window, x, y, theta, v, dt, phi,
+        out, s_ref = _equations(np, self._k(True), self.path, self._window, x, y, theta, v, dt, phi,
                                 self.s_hint, self.s_ref, self.started, self.done)
         nan = np.nan
         res = GuidanceOutput(
@@ -185,21 +193,31 @@ class Guidance:
         return res
 
 
-def _equations(xp, p: GuidanceParams, path: Path, window: int, x, y, theta, v, dt, phi,
+def _constants(p: GuidanceParams, path: Path, batched: bool):
+    """The constants of :func:`_equations` (floats, or 0-d arrays: see xp.step_constants)."""
+    return _xp.step_constants(
+        batched, search_back=p.search_back, v0=p.v0, length=path.length,
+        lambda12=p.lambda1 * p.lambda2, lambda2=p.lambda2, one=1.0, zero=0.0,
+        done_at=path.length - p.goal_tolerance, k_s=p.k_s, v_max=p.v_max, k_theta=p.k_theta,
+        omega_max=p.omega_max, neg_omega_max=-p.omega_max)
+
+
+def _equations(xp, k, path: Path, window: int, x, y, theta, v, dt, phi,
                s_hint, s_ref, started, done):
-    """Eq. 18, 19, 23 and the along-track reference, once for floats and arrays."""
-    P = _project(path, x, y, s_hint, p.search_back, window)
+    """Eq. 18, 19, 23 and the along-track reference, once for floats and arrays; ``k``: the
+    parameters as :func:`_constants` gives them."""
+    P = _project(path, x, y, s_hint, float(k.search_back), window)
     # Reference point: the robot's projection on the first step, then v0 along the path.
-    s_ref = xp.where(started, xp.minimum(s_ref + p.v0 * dt, path.length), P.s)
+    s_ref = xp.where(started, xp.minimum(s_ref + float(k.v0) * dt, k.length), P.s)
     e_lon = s_ref - P.s
     y_e = P.y_e
-    delta_d = P.alpha - xp.arctan(p.lambda1 * p.lambda2 * y_e / (1.0 + p.lambda2 * xp.abs(y_e)))  # eq. 18
+    delta_d = P.alpha - xp.arctan(k.lambda12 * y_e / (k.one + k.lambda2 * xp.abs(y_e)))  # eq. 18
     theta_d = _xp.wrap_angle(xp, delta_d - phi)  # eq. 19
-    done = xp.logical_or(done, P.s >= path.length - p.goal_tolerance)
-    go = 1.0 - done  # zero command once done (latched)
-    v_d = go * _clip(xp, p.v0 * xp.cos(theta - P.alpha + phi) + p.k_s * e_lon, 0.0, p.v_max)  # eq. 23
-    omega_d = go * _clip(xp, P.kappa * v + p.k_theta * _xp.wrap_angle(xp, theta_d - theta),  # eq. 23
-                           -p.omega_max, p.omega_max)
+    done = xp.logical_or(done, P.s >= k.done_at)
+    go = k.one - done  # zero command once done (latched)
+    v_d = go * _clip(xp, k.v0 * xp.cos(theta - P.alpha + phi) + k.k_s * e_lon, k.zero, k.v_max)  # eq. 23
+    omega_d = go * _clip(xp, P.kappa * v + k.k_theta * _xp.wrap_angle(xp, theta_d - theta),  # eq. 23
+                           k.neg_omega_max, k.omega_max)
     heading = _xp.wrap_angle(xp, theta - P.alpha)
     valid = _xp.true_like(xp, x)
     return GuidanceOutput(v_d, omega_d, theta_d, y_e, e_lon, heading, P.s, done, valid), s_ref

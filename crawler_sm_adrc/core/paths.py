@@ -157,6 +157,8 @@ class Path:
             [x[:-1], y[:-1], dx, dy, inv, alpha[:-1], np.diff(alpha), kappa[:-1], np.diff(kappa)], axis=1))
         # row c - 1: chords c - 1 and c side by side, so a swarm's projection is one gather
         self._chord_pairs = np.ascontiguousarray(np.concatenate([self._rows[:-1], self._rows[1:]], axis=1))
+        consts = dict(zero=0.0, one=1.0, spacing=self.spacing, length=self.length)
+        self._k, self._k_scalar = _xp.step_constants(True, **consts), _xp.step_constants(False, **consts)
 
     def _windows(self, w: int, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Read-only views of x and y: row k holds the samples k, k + stride, ... of the window
@@ -307,8 +309,9 @@ def _refine(xp, path: Path, i, x, y) -> Projection:
     else:
         xj, yj, dxj, dyj, inv, aj, daj, kj, dkj = after if ahead else before
     j = xp.where(ahead, c, c - 1)
-    u = _clip(xp, ((x - xj) * dxj + (y - yj) * dyj) * inv, 0.0, 1.0)
-    s = xp.minimum((j + u) * path.spacing, path.length)
+    k = path._k if xp is np else path._k_scalar
+    u = _clip(xp, ((x - xj) * dxj + (y - yj) * dyj) * inv, k.zero, k.one)
+    s = xp.minimum((j + u) * k.spacing, k.length)
     x_p = xj + u * dxj
     y_p = yj + u * dyj
     alpha = aj + u * daj

@@ -91,11 +91,14 @@ def namespace(*values):
 
 
 _TWO_PI = 2.0 * math.pi
+_PI_0D, _TWO_PI_0D = np.array(math.pi), np.array(_TWO_PI)   # 0-d: see step_constants
 
 
 def wrap_angle(xp, angle):
     """Wrap an angle to (-pi, pi]: ``angle - 2 pi k`` with the one integer k that lands there
     (exact to rounding of the subtraction; arctan2(sin, cos) costs three transcendental calls)."""
+    if xp is np:
+        return angle - _TWO_PI_0D * np.ceil((angle - _PI_0D) / _TWO_PI_0D)
     return angle - _TWO_PI * xp.ceil((angle - math.pi) / _TWO_PI)
 
 
