@@ -97,6 +97,11 @@ def _moving_average(values: np.ndarray, width: int) -> np.ndarray:
     return (c[hi] - c[lo]) / (hi - lo)
 
 
+#: Window tables up to this many samples are kept as contiguous copies (8 MB each), longer ones
+#: as views of the path (a 10^6-sample path would need 150 MB per table).
+_CONTIGUOUS_WINDOWS = 1 << 20
+
+
 class Path:
     """A polyline resampled at uniform arc length, with tangent angle and curvature.
 
@@ -168,8 +173,11 @@ class Path:
         if key not in self._window_views:
             span = (w - 1) // stride * stride + 1          # first to last sample taken
             view = np.lib.stride_tricks.sliding_window_view
-            self._window_views[key] = (view(self.x, span)[: len(self) - w + 1, ::stride],
-                                       view(self.y, span)[: len(self) - w + 1, ::stride])
+            xs = view(self.x, span)[: len(self) - w + 1, ::stride]
+            ys = view(self.y, span)[: len(self) - w + 1, ::stride]
+            if xs.size <= _CONTIGUOUS_WINDOWS:   # a contiguous copy: take() gathers its rows
+                xs, ys = np.ascontiguousarray(xs), np.ascontiguousarray(ys)   # 2x faster
+            self._window_views[key] = (xs, ys)
         return self._window_views[key]
 
     def __len__(self) -> int:
@@ -270,10 +278,11 @@ def _nearest_in(windows, rows, x, y):
     to rounding, and the same arithmetic as :func:`_nearest_in_slice`, so one robot and a swarm
     pick the same sample."""
     xs, ys = windows
-    dx = xs[rows]  # (..., w) copy of each robot's window, then updated in place:
-    dx -= x[..., None]  # more large temporaries would cost page faults
+    contiguous = xs.flags.c_contiguous
+    dx = xs.take(rows, axis=0) if contiguous else xs[rows]  # (..., w) copy of each robot's
+    dx -= x[..., None]  # window, then updated in place: more temporaries would cost page faults
     dx *= dx
-    dy = ys[rows]
+    dy = ys.take(rows, axis=0) if contiguous else ys[rows]
     dy -= y[..., None]
     dy *= dy
     dx += dy
