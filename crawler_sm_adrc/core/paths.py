@@ -301,7 +301,7 @@ def _chords(path: Path, i):
     if isinstance(i, np.ndarray):
         c = _clip(np, i, 1, len(path) - 2)
         if c.ndim == 1:   # rows (N, 18) -> (18, N): the transpose is np.moveaxis(-1, 0), cheaper
-            both = path._chord_pairs[c - 1].T
+            both = path._chord_pairs.take(c - 1, axis=0).T
             return c, both[:9], both[9:]
         return c, np.moveaxis(path._rows[c - 1], -1, 0), np.moveaxis(path._rows[c], -1, 0)
     c = min(max(i, 1), len(path) - 2)
