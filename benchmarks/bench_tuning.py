@@ -22,8 +22,19 @@ import time
 
 import numpy as np
 
-from crawler_sm_adrc.tools.tune import make_problem
+from crawler_sm_adrc.tools.tune import evaluator, make_problem
 from crawler_sm_adrc.tuning import ChunkedPoolEvaluator, optimise
+
+
+def machine_speed() -> float:
+    """Seconds for a fixed pure-Python loop (best of 3): this shared machine's speed drifts by
+    +-30 % from minute to minute, so timings are printed beside it (0.15 s when it is quiet)."""
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        sum(range(10_000_000))
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def swarm(problem, particles, seed=0):
@@ -85,7 +96,8 @@ def main(argv=None):
     x = swarm(problem, P)
     print(f"path {args.path}, {problem.space.dim} gains, {P} particles, horizon {f.horizon:.2f} s "
           f"({steps} control steps), path length {f.scenario.path.length:.2f} m, "
-          f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+          f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores, "
+          f"machine speed {machine_speed():.3f} s (fixed Python loop; 0.15 s quiet)")
 
     rows = []
     f(x[:2])  # warm caches (terrain grid, imports)
@@ -132,14 +144,20 @@ def main(argv=None):
     for tt, name in funcs:
         print(f"  {100 * tt / total:5.1f} %  {name}")
 
-    if args.full:
-        with ChunkedPoolEvaluator(f.terms(), workers=args.workers) as pool:
+    if args.full:   # as crawler_tune evaluates (one process for one seed, see tools/tune.py)
+        run_problem = make_problem(args.path, horizon=horizon, workers=args.workers)
+        evaluate, pool = evaluator(run_problem, P)
+        where = "in one process" if pool is None else f"on {args.workers} workers"
+        try:
             t0 = time.perf_counter()
-            res = optimise(None, problem.space.bounds, evaluate=pool, algorithm="spso", particles=P,
-                           iterations=N, seed=1, init=problem.init)
+            res = optimise(None, problem.space.bounds, evaluate=evaluate, algorithm="spso",
+                           particles=P, iterations=N, seed=1, init=problem.init)
             el = time.perf_counter() - t0
-        print(f"\nfull run: SPSO {P} x {N} on {args.workers} workers: {el:.0f} s ({el / 60:.1f} min), "
-              f"best fitness {res.best_fitness:.4g}")
+        finally:
+            if pool is not None:
+                pool.close()
+        print(f"\nfull run: SPSO {P} x {N} {where}: {el:.0f} s ({el / 60:.1f} min), "
+              f"best fitness {res.best_fitness:.4g}; machine speed after: {machine_speed():.3f} s")
 
 
 if __name__ == "__main__":
