@@ -56,6 +56,9 @@ class Odometry(NamedTuple):
     twist_time: float  # when the held velocities were taken (s)
 
 
+_BLOCK = 1024   # normals drawn at a time (SensorModel._normals)
+
+
 class SensorModel:
     """``SensorModel(params, seed, shape)``: :meth:`measure` ``(t, plant)`` gives an :class:`Odometry`.
 
@@ -79,15 +82,28 @@ class SensorModel:
     def reset(self):
         """Restart the noise stream from the seed and forget the held samples."""
         self._rng = np.random.default_rng(self.seed)
+        self._normals_buf, self._normals_pos = np.empty(0), 0
         self._pose = self._twist = None
         self._pose_k = self._twist_k = None
         self._pose_time = self._twist_time = math.nan
         self._last_t = -math.inf
 
+    def _normals(self, n: int) -> np.ndarray:
+        """The next ``n`` standard normals of the seeded stream. Drawn in blocks: a Generator's
+        draws are one sequence however they are split, so these are the numbers one draw per
+        reading would give, without a generator call per reading."""
+        buf, pos = self._normals_buf, self._normals_pos
+        if pos + n > len(buf):
+            rest = buf[pos:]
+            buf = np.concatenate([rest, self._rng.standard_normal(max(_BLOCK, n - len(rest)))])
+            self._normals_buf, pos = buf, 0
+        self._normals_pos = pos + n
+        return buf[pos:pos + n]
+
     def _noise(self, shape, std, count):
         if shape is None:
-            return [std * float(z) for z in self._rng.standard_normal(count)]
-        return list(std * self._rng.standard_normal((count,) + shape))
+            return (std * self._normals(count)).tolist()
+        return list(std * self._normals(count * math.prod(shape)).reshape((count,) + shape))
 
     def measure(self, t: float, plant) -> Odometry:
         """The odometry a controller would read at time ``t`` (s) from ``plant``'s true state.

@@ -86,6 +86,26 @@ def test_same_seed_same_noise_other_seed_other_noise():
     assert SensorModel(SensorParams(seed=9)).measure(0.0, plant) == first
 
 
+def test_noise_is_the_seeded_stream_drawn_reading_by_reading():
+    """Blocks of normals (drawn ahead, served in order) give the numbers one draw per reading
+    gives: a pose fix takes 3, an encoder sample 2, from the seed's stream, for >1 block."""
+    p = SensorParams(pose_rate=20.0, encoder_rate=100.0)
+    plant = CrawlerPlant(PlantParams(), dt=DT)
+    out = readings(SensorModel(p, seed=3), plant, 12.0)
+    rng = np.random.default_rng(3)
+    plant = CrawlerPlant(PlantParams(), dt=DT)
+    for k, r in enumerate(out):
+        if k % 5 == 0:
+            nx, ny, nt = rng.standard_normal(3)
+            pose = (plant.x + p.pose_noise * nx, plant.y + p.pose_noise * ny,
+                    plant.theta + p.heading_noise * nt)
+        nl, nr = p.track_speed_noise * rng.standard_normal(2)
+        v_l, v_r = plant.v_left + nl, plant.v_right + nr
+        assert (r.x, r.y, r.theta) == pose
+        assert (r.v, r.omega) == (0.5 * (v_l + v_r), (v_r - v_l) / plant.params.b)
+        plant.step(6.0, 7.0)
+
+
 def test_batched_readings_have_the_plant_shape():
     plant = CrawlerPlant(PlantParams(), dt=DT, shape=5)
     out = readings(SensorModel(SensorParams(), seed=2, shape=5), plant, 0.2, u=(np.full(5, 6.0), np.arange(5.0)))
