@@ -321,7 +321,6 @@ class Terrain:
 
     def effects(self, x, y, theta, v, omega, body: Body) -> Effects:
         """The ground's action on robots at (x, y, theta) moving at (v, omega)."""
-        p = self.params
         if self.is_flat:
             xp = _xp.namespace(x, y, theta, v, omega)
             zero = xp.zeros_like(x + y + theta + v + omega)
