@@ -188,14 +188,6 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
         guidance.reset(np.zeros(2 * n))
         both = [np.empty(2 * n) for _ in range(5)]       # x, y, theta, v, phi of the 2N robots
         lower, upper = slice(0, n), slice(n, 2 * n)
-        # the fields each half needs: the controller's and the loop's, and the recorded series
-        g_series = {"v_d": "v_d", "omega_d": "omega_d", "guidance_lateral": "lateral",
-                    "guidance_longitudinal": "longitudinal", "guidance_heading": "heading",
-                    "progress": "progress"}
-        g_need = {"v_d", "omega_d"} | {g_series[k] for k in keys if k in g_series}
-        tr_need = {"lateral", "done"} | {k for k in keys if k in _TRUTH}
-        g_fields = [f in g_need for f in GuidanceOutput._fields]
-        tr_fields = [f in tr_need for f in GuidanceOutput._fields]
     g = tr = u_l = u_r = None
     sources = {   # series name -> its value now (read after the controller, before the plant step)
         "x": lambda: plant.x, "y": lambda: plant.y, "theta": lambda: plant.theta,
@@ -227,8 +219,8 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
                     (m.x, m.y, m.theta, m.v, 0.0), (plant.x, plant.y, plant.theta, plant.v, plant.phi),
                     both))
                 gt = guidance.step(x, y, theta, v, dt_g, phi)
-                g = GuidanceOutput(*(f[lower] if use else None for f, use in zip(gt, g_fields)))
-                tr = GuidanceOutput(*(f[upper] if use else None for f, use in zip(gt, tr_fields)))
+                g = GuidanceOutput(*(f[lower] for f in gt))
+                tr = GuidanceOutput(*(f[upper] for f in gt))
         u_l, u_r = controller.step(m.v, m.omega, g.v_d, g.omega_d)
         for key, row in rows.items():
             row.append(sources[key]())      # only the requested series are looked up
