@@ -7,7 +7,7 @@
 # Optional quantities (mode, enable, counter, checksum, current, faults, battery, heartbeat) may be
 # left out or set to null when the board's frame has no such field.
 
-track:                  # motor shaft -> track surface (method notes, table 1-2)
+track:                  # motor shaft -> track surface (docs/errata.md: the plant, Tables 1-2)
   gear_ratio: 30.0      # motor revolutions per drive-sprocket revolution
   wheel_radius: 0.09    # m, 0.18 m drive wheel
   left_sign: 1          # -1 if that motor is mounted mirrored: applied to setpoints and speeds

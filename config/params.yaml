@@ -74,7 +74,6 @@ controller_node:
     #   a3, a4, a5            > 0: sfal exponents in the NLSEF (eq. 34)
     #   eps0                  > 0: smooth-sign width (eq. 32)
 
-# BEGIN sim_node (this block belongs to the sim_node author; only they edit it)
 # The simulated crawler for software in the loop (docs/sil.md): the core's plant, seeded
 # terrain and sensor model. With publish_clock it is the /clock source: run every other node
 # with use_sim_time true (sil.launch.py and crawler_bringup --nodes sim,... do).
@@ -99,9 +98,7 @@ sim_node:
     # start_time: 0.1          # [s] >= 0, read-only: sim time of the first step (docs/sil.md)
     # odom_frame: odom         # read-only, set in /** above: frame of odom, wheel_odom, ground_truth
     # base_frame: base_link    # read-only, set in /** above: their child frame
-# END sim_node
 
-# BEGIN can_bridge_node (this block belongs to the can_bridge_node author; only they edit it)
 # track_cmd -> CAN command frames to the TrongLong M8 board; its feedback -> joint_states,
 # wheel_odom, /diagnostics (docs/can_bridge_node.md). The frame layout is config/m8.dbc +
 # config/m8_mapping.yaml: a DEFAULT, to be replaced by the board's real layout (no code change).
@@ -131,4 +128,3 @@ can_bridge_node:
     # odom_frame: odom         # read-only, set in /** above: frame of wheel_odom
     # base_frame: base_link    # read-only, set in /** above: its child frame
     # sim_board: false         # read-only, SIL only: lock-step simulated board on a virtual bus
-# END can_bridge_node

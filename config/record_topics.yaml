@@ -1,4 +1,4 @@
-# The topics crawler_record records by default (docs/record_report.md; interfaces.md for types).
+# The topics crawler_record records by default (docs/record_report.md; docs/interfaces.md for types).
 #
 # name: relative names resolve in the recorder's namespace (a namespace or a remap moves them, as
 #       for the nodes); '/diagnostics' and '/parameter_events' are absolute.

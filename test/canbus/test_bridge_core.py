@@ -89,6 +89,23 @@ def test_estop_latches_zero_and_release_needs_a_fresh_command(rig):
     assert rig.core.set_estop(False) == "estop was not latched"
 
 
+def test_a_command_from_before_a_backward_clock_jump_is_stale(rig):
+    # sim time, a bag looping or a restarted simulation: the clock goes back 60 s
+    rig.core.on_track_cmd([5.0, 5.0])
+    assert setpoints(rig.frame()) == (5.0, 5.0, True)
+    rig.clock.t -= 60.0
+    assert setpoints(rig.frame()) == (0.0, 0.0, False)   # the old command is not held
+    rig.core.on_track_cmd([3.0, 3.0])                     # a command after the jump is used
+    assert setpoints(rig.frame()) == (3.0, 3.0, True)
+
+
+def test_a_command_stamped_a_moment_after_the_tx_clock_read_is_fresh(rig):
+    # The TX thread reads the clock before it takes the core's lock; a track_cmd arriving in
+    # between is stamped a little later than the 'now' of the frame it goes into.
+    rig.core.on_track_cmd([2.0, 2.0], now=rig.clock.t + 0.001)
+    assert setpoints(rig.frame(dt=0.0)) == (2.0, 2.0, True)
+
+
 @pytest.mark.parametrize("bad", [[math.nan, 1.0], [1.0, math.inf], [-math.inf, 0.0], [1.0], [1, 2, 3],
                                  None, ["a", "b"], 5.0])
 def test_non_finite_or_malformed_track_cmd_is_ignored_and_counted(rig, bad):

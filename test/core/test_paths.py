@@ -119,6 +119,19 @@ def test_bad_paths_raise_a_clear_error(waypoints, message):
         Path(waypoints)
 
 
+@pytest.mark.parametrize("waypoints", [[(-1e308, 0.0), (1e308, 0.0)],    # length overflows to inf
+                                       [(0.0, 0.0), (1e5, 0.0)],          # 10^7 samples at 1 cm
+                                       [(0.0, 0.0), (0.0, 1e12)]])        # 10^14 samples
+def test_a_path_too_long_to_resample_is_a_value_error(waypoints):
+    # not an OverflowError, nor seconds and gigabytes of resampling (100 km at 1 cm: 1.7 GB)
+    with pytest.raises(ValueError, match="samples|length"):
+        Path(waypoints)
+
+
+def test_a_long_path_at_a_coarser_spacing_is_fine():
+    assert Path([(0.0, 0.0), (1e5, 0.0)], spacing=1.0).length == pytest.approx(1e5)
+
+
 def test_bad_resampling_parameters_are_refused():
     with pytest.raises(ParameterError, match="spacing"):
         Path([(0, 0), (1, 0)], spacing=0.0)

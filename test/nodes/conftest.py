@@ -172,14 +172,19 @@ class TrackPlant:
 
 
 def params_yaml_section(node_name: str) -> str:
-    """The text of ``node_name``'s section in config/params.yaml (comments included)."""
+    """The text of ``node_name``'s section in config/params.yaml, comments included: its key's
+    line and the indented lines under it. The top-level key is found by parsing the YAML, so a
+    comment or a nested key of the same name cannot be taken for it."""
     from pathlib import Path
+    import yaml
     text = (Path(__file__).resolve().parents[2] / "config" / "params.yaml").read_text()
-    start = text.index(f"\n{node_name}:\n")
-    rest = text[start + 1:]
-    ends = [i for i in (rest.find("\n# BEGIN"), *(rest.find(f"\n{k}") for k in "abcdefghijklmnopqrstuvwxyz/"))
-            if i > 0]
-    return rest[:min(ends)] if ends else rest
+    root = yaml.compose(text)
+    keys = [k for k, _ in root.value if k.value == node_name]
+    assert len(keys) == 1, f"config/params.yaml has {len(keys)} top-level '{node_name}' sections"
+    lines = text.splitlines()[keys[0].start_mark.line:]
+    end = next((i for i, line in enumerate(lines[1:], 1) if line and not line[0].isspace()),
+               len(lines))
+    return "\n".join(lines[:end]) + "\n"
 
 
 def undocumented_parameters(node) -> list[str]:

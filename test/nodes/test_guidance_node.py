@@ -145,6 +145,8 @@ def test_a_new_path_replaces_the_old_one(harness, sim_clock):
     (path_msg([(1.0, 1.0)]), "at least two distinct points"),
     (path_msg([(0.0, 0.0), (0.0, 0.0)]), "same point"),
     (path_msg(STRAIGHT, frame="map"), "frame 'map' but path_frame is 'odom'"),
+    (path_msg([(-1e308, 0.0), (1e308, 0.0)]), "path length overflows"),   # finite, far apart
+    (path_msg([(0.0, 0.0), (1e5, 0.0)]), "samples"),                      # 10^7 samples at 1 cm
 ])
 def test_a_bad_path_is_refused_with_its_reason_and_the_old_one_kept(harness, sim_clock, msg, reason):
     node = make(harness)
@@ -198,6 +200,25 @@ def test_bad_odometry_is_ignored_and_counted(harness, sim_clock):
     loop.odom_pub.publish(odometry(frame="map"))
     assert harness.spin_until(lambda: node.rejects.counts.get("odom", 0) == 2, 2.0)
     assert loop.step() != (0.0, 0.0)
+
+
+@pytest.mark.parametrize("q_xyzw", [(1e200, -1e200, 1e200, 1e200),   # finite; the yaw is inf - inf
+                                    (0.0, 0.0, 0.0, 0.0),              # an unset orientation
+                                    (0.0, 0.0, 3.0, 3.0)])             # not a unit quaternion
+def test_an_odometry_without_a_heading_is_ignored_and_counted(harness, sim_clock, q_xyzw):
+    node = make(harness)
+    loop = Loop(harness, sim_clock, node)
+    loop.send_path(path_msg(STRAIGHT))
+    bad = odometry()
+    q = bad.pose.pose.orientation
+    q.x, q.y, q.z, q.w = q_xyzw
+    loop.odom_pub.publish(bad)
+    assert harness.spin_until(lambda: node.rejects.counts.get("odom", 0) == 1, 2.0)
+    n = len(loop.errors)
+    assert loop.step(odom=False) == (0.0, 0.0)        # it did not count as a pose: no odom yet
+    assert node.diagnostics.message == "odom stale" and len(loop.errors) == n
+    assert loop.step() != (0.0, 0.0)                  # a good odom is taken
+    assert all(math.isfinite(v) for v in loop.errors[-1].data)
 
 
 def test_live_parameters_validated_and_applied(harness, sim_clock):
