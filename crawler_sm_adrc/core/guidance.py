@@ -25,7 +25,7 @@ import numpy as np
 
 from . import xp as _xp
 from .params import as_dict, positive, spec, validate
-from .paths import Path, _arrays, _clip, _project, window_size
+from .paths import Path, _arrays, _project, window_size
 
 
 @dataclasses.dataclass(frozen=True)
@@ -215,8 +215,8 @@ def _equations(xp, k, path: Path, window: int, x, y, theta, v, dt, phi,
     theta_d = _xp.wrap_angle(xp, delta_d - phi)  # eq. 19
     done = xp.logical_or(done, P.s >= k.done_at)
     go = k.one - done  # zero command once done (latched)
-    v_d = go * _clip(xp, k.v0 * xp.cos(theta - P.alpha + phi) + k.k_s * e_lon, k.zero, k.v_max)  # eq. 23
-    omega_d = go * _clip(xp, P.kappa * v + k.k_theta * _xp.wrap_angle(xp, theta_d - theta),  # eq. 23
+    v_d = go * _xp.clip(xp, k.v0 * xp.cos(theta - P.alpha + phi) + k.k_s * e_lon, k.zero, k.v_max)  # eq. 23
+    omega_d = go * _xp.clip(xp, P.kappa * v + k.k_theta * _xp.wrap_angle(xp, theta_d - theta),  # eq. 23
                            k.neg_omega_max, k.omega_max)
     heading = _xp.wrap_angle(xp, theta - P.alpha)
     valid = _xp.true_like(xp, x)

@@ -219,13 +219,8 @@ def _check_window(back, ahead):
         raise ValueError(f"search window 'ahead' must be a finite number > 0, got {ahead!r}")
 
 
-# A batched closed-loop step costs numpy's per-call overhead, not arithmetic: the two helpers
-# below do what np.clip / np.broadcast_arrays do, without their Python wrappers' cost.
-
-def _clip(xp, x, lo, hi):
-    """``xp.clip``; on arrays ``np.minimum(np.maximum(x, lo), hi)``: np.clip's result at half its cost."""
-    return np.minimum(np.maximum(x, lo), hi) if xp is np else xp.clip(x, lo, hi)
-
+# A batched closed-loop step costs numpy's per-call overhead, not arithmetic: the helper below
+# does what np.broadcast_arrays does, without its Python wrapper's cost (and xp.clip, np.clip's).
 
 def _arrays(*values):
     """Float arrays of one shape: broadcast only if the shapes differ (as np.broadcast_arrays)."""
@@ -257,11 +252,11 @@ def _nearest_index(path: Path, x, y, s_hint, back: float, w: int):
     k = COARSE_STRIDE
     fine = 2 * k + 1
     if isinstance(x, np.ndarray):
-        first = _clip(np, np.floor((_clip(np, s_hint, 0.0, path.length) - back) / h).astype(int), 0, last_first)
+        first = _xp.clip(np, np.floor((_xp.clip(np, s_hint, 0.0, path.length) - back) / h).astype(int), 0, last_first)
         if w <= 2 * fine:                       # a short window: every sample
             return first + _nearest_in(path._windows(w), first, x, y)
         c = first + k * _nearest_in(path._windows(w, k), first, x, y)
-        lo = _clip(np, c - k, first, first + (w - fine))
+        lo = _xp.clip(np, c - k, first, first + (w - fine))
         return lo + _nearest_in(path._windows(fine), lo, x, y)
     first = min(max(math.floor((s_hint - back) / h), 0), last_first)
     if w <= 2 * fine:
@@ -299,7 +294,7 @@ def _nearest_in_slice(path: Path, start: int, w: int, stride: int, x: float, y: 
 def _chords(path: Path, i):
     """Index c and the rows of chords c-1 and c around nearest sample i (c in [1, n-2])."""
     if isinstance(i, np.ndarray):
-        c = _clip(np, i, 1, len(path) - 2)
+        c = _xp.clip(np, i, 1, len(path) - 2)
         if c.ndim == 1:   # rows (N, 18) -> (18, N): the transpose is np.moveaxis(-1, 0), cheaper
             both = path._chord_pairs.take(c - 1, axis=0).T
             return c, both[:9], both[9:]
@@ -319,7 +314,7 @@ def _refine(xp, path: Path, i, x, y) -> Projection:
         xj, yj, dxj, dyj, inv, aj, daj, kj, dkj = after if ahead else before
     j = xp.where(ahead, c, c - 1)
     k = path._k if xp is np else path._k_scalar
-    u = _clip(xp, ((x - xj) * dxj + (y - yj) * dyj) * inv, k.zero, k.one)
+    u = _xp.clip(xp, ((x - xj) * dxj + (y - yj) * dyj) * inv, k.zero, k.one)
     s = xp.minimum((j + u) * k.spacing, k.length)
     x_p = xj + u * dxj
     y_p = yj + u * dyj

@@ -17,10 +17,10 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from . import params, xp as xpmod
+from . import params, xp as _xp
 from .params import ParameterError, positive, spec
 
-SCALAR = xpmod.SCALAR
+SCALAR = _xp.SCALAR
 _REJECTED = object()   # marks a scalar step that returned a zero command
 
 
@@ -49,17 +49,17 @@ def _sfal2(xp, x, a, delta, two_eps0):
 
 def fal(x, a, delta):
     """Han's fal (eq. 31): ``|x|^a sgn(x)`` outside ``[-delta, delta]``, linear inside."""
-    return _fal(xpmod.namespace(x, a, delta), x, a, delta)
+    return _fal(_xp.namespace(x, a, delta), x, a, delta)
 
 
 def smooth_sign(x, eps0):
     """The smoothed sign of eq. 32 (corrected): ``2/(1+exp(-x/eps0)) - 1 = tanh(x/(2 eps0))``."""
-    return _smooth_sign(xpmod.namespace(x, eps0), x, eps0)
+    return _smooth_sign(_xp.namespace(x, eps0), x, eps0)
 
 
 def sfal(x, a, delta, eps0):
     """eq. 33: ``max(|x|, delta)^a * smooth_sign(x, eps0)``; continuous at ``|x| = delta``, odd."""
-    return _sfal(xpmod.namespace(x, a, delta, eps0), x, a, delta, eps0)
+    return _sfal(_xp.namespace(x, a, delta, eps0), x, a, delta, eps0)
 
 
 def _sfal_inverse(xp, t, a, delta, eps0):
@@ -244,7 +244,7 @@ class Channel:
         self.dt = self.config.dt
         self.limit = self.config.limit
         self._ref_a = self.dt / (self.config.ref_tau + self.dt)
-        self._k = xpmod.step_constants(shape is not None, ref_a=self._ref_a, dt=self.dt, zero=0.0)
+        self._k = _xp.step_constants(shape is not None, ref_a=self._ref_a, dt=self.dt, zero=0.0)
         self._set(_gain_values(gains, shape))
         self.rejected_steps = 0 if shape is None else np.zeros(shape, dtype=int)
         if shape is not None:   # shared read-only masks: every robot / none
@@ -374,7 +374,7 @@ class Channel:
 
     def _propose_batch(self, y, y_ref, ok):
         """propose() on arrays the channel owns (copies), their finiteness ``ok`` known."""
-        if xpmod.all_true(ok):
+        if _xp.all_true(ok):
             ok = True                             # every robot: no masks below
         else:                                     # stand-ins for the rejected robots' inputs
             y, y_ref = np.where(ok, y, self._z1), np.where(ok, y_ref, 0.0)
@@ -459,9 +459,9 @@ class Channel:
             self.last_step_rejected = False
         else:   # ok: True (every robot) or a bool array
             finite = np.isfinite(u)
-            if ok is not True or not xpmod.all_true(finite):
+            if ok is not True or not _xp.all_true(finite):
                 ok = finite if ok is True else ok & finite
-                if xpmod.all_true(ok):
+                if _xp.all_true(ok):
                     ok = True
             if ok is True:
                 self.last_step_rejected = self._none
@@ -513,7 +513,7 @@ class Channel:
         self._all_ref = all_ok
         if self._any_fresh:
             self._fresh = self._none if all_ok else self._fresh & ~ok
-            self._any_fresh = xpmod.any_true(self._fresh)
+            self._any_fresh = _xp.any_true(self._fresh)
         self._last = (ok, e, y_ref, ydot_ref, u)
 
     def step(self, y, y_ref):
@@ -527,14 +527,6 @@ class Channel:
 
 
 # ------------------------------------------------------------------------- two-track controller
-
-def _clip(xp, x, lo, hi):
-    """``xp.clip``; on arrays as ``np.minimum(np.maximum(x, lo), hi)``, which is what np.clip
-    computes (NaN propagates through both) at half the cost of np.clip's Python wrapper."""
-    if xp is SCALAR:
-        return SCALAR.clip(x, lo, hi)
-    return np.minimum(np.maximum(x, lo), hi)
-
 
 class _ChannelHalf:
     """The linear or the angular half of a batched controller's stacked channel (read-only):
@@ -597,7 +589,7 @@ class VelocityController:
         self.shape = self.linear.shape
         self._xp = SCALAR if shape is None else np
         self.limit = self.config.limit
-        self._k = xpmod.step_constants(shape is not None, U=self.limit, neg_U=-self.limit)
+        self._k = _xp.step_constants(shape is not None, U=self.limit, neg_U=-self.limit)
         self.last_step_saturated = False if self.shape is None else np.zeros(self.shape, dtype=bool)
         self.last_step_rejected = False if self.shape is None else np.zeros(self.shape, dtype=bool)
         self.rejected_steps = 0 if self.shape is None else np.zeros(self.shape, dtype=int)
@@ -622,7 +614,7 @@ class VelocityController:
                 raise ValueError(f"v, omega, v_d, omega_d must be floats or arrays of shape "
                                  f"{self.shape}") from None
             ok = np.isfinite(y) & np.isfinite(y_ref)
-            if not xpmod.all_true(ok):           # both channels reject together
+            if not _xp.all_true(ok):           # both channels reject together
                 bad = ~(ok[:n] & ok[n:])
                 y[:n][bad] = y[n:][bad] = np.nan
                 ok = np.isfinite(y)
@@ -633,11 +625,11 @@ class VelocityController:
             rejected = self._none if rej is self._stacked._none else rej[:n] | rej[n:]
         # a batch without a rejected robot (the common case) skips the masks: same values
         masked = xp is SCALAR or rejected is not self._none
-        u_w_a = _clip(xp, u_w, self._k.neg_U, U)                    # angular share first
+        u_w_a = _xp.clip(xp, u_w, self._k.neg_U, U)                    # angular share first
         if masked:
             u_w_a = xp.where(rejected, 0.0, u_w_a)
         room = U - xp.abs(u_w_a)
-        u_v_a = _clip(xp, u_v, -room, room)
+        u_v_a = _xp.clip(xp, u_v, -room, room)
         if masked:
             u_v_a = xp.where(rejected, 0.0, u_v_a)
             self.last_step_saturated = xp.logical_and(xp.logical_not(rejected),

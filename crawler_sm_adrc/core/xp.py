@@ -5,6 +5,12 @@ overhead on tiny arrays dominates; the tuner needs the same equations over array
 So every equation in the core is written once against a small namespace ``xp`` and evaluated
 either with :data:`SCALAR` (``math`` on floats) or with numpy (arrays of any shape).
 ``namespace(*values)`` picks the right one.
+
+:data:`SCALAR` gives numpy's values, NaN, infinities and signed zeros included, so a robot
+alone and the same robot in a swarm take the same branches: ``minimum`` and ``maximum``
+propagate NaN whichever side it is on, ``sin(inf)`` is NaN rather than an exception, ``ceil``
+returns a float. The transcendental functions round as libm does, which is within a few ulp
+of numpy's own SIMD loops (test/core/test_xp.py states the bound).
 """
 
 from __future__ import annotations
@@ -16,55 +22,61 @@ import numpy as np
 
 
 class _ScalarNamespace:
-    """The subset of numpy's functions the core uses, on Python floats, via ``math``."""
+    """The subset of numpy's functions the core uses, on Python floats."""
 
     pi = math.pi
-    inf = math.inf
     abs = staticmethod(abs)
-    sqrt = staticmethod(math.sqrt)
-    exp = staticmethod(math.exp)
     tanh = staticmethod(math.tanh)
-    sin = staticmethod(math.sin)
-    cos = staticmethod(math.cos)
-    tan = staticmethod(math.tan)
     arctan = staticmethod(math.atan)
-    arctan2 = staticmethod(math.atan2)
-    hypot = staticmethod(math.hypot)
     isfinite = staticmethod(math.isfinite)
-    floor = staticmethod(math.floor)
-    ceil = staticmethod(math.ceil)
+
+    @staticmethod
+    def sin(x):
+        try:
+            return math.sin(x)
+        except ValueError:          # +-inf: numpy's NaN
+            return math.nan
+
+    @staticmethod
+    def cos(x):
+        try:
+            return math.cos(x)
+        except ValueError:          # +-inf: numpy's NaN
+            return math.nan
+
+    @staticmethod
+    def ceil(x):
+        try:
+            return math.copysign(math.ceil(x), x)     # a float; ceil(-0.5) is -0.0
+        except (ValueError, OverflowError):           # NaN, +-inf are their own ceiling
+            return x
 
     @staticmethod
     def sign(x):
-        return (x > 0.0) - (x < 0.0) + 0.0
+        return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else (0.0 if x == 0.0 else x))  # NaN: NaN
 
     @staticmethod
     def where(cond, a, b):
         return a if cond else b
 
+    # numpy's rule: the first argument if it wins or is NaN, else the second (so NaN on either
+    # side gives NaN, and of two equal zeros the second)
     @staticmethod
     def minimum(a, b):
-        return a if a < b else b
+        return a if (a < b or a != a) else b
 
     @staticmethod
     def maximum(a, b):
-        return a if a > b else b
+        return a if (a > b or a != a) else b
 
     @staticmethod
     def clip(x, lo, hi):
-        return lo if x < lo else (hi if x > hi else x)
-
-    @staticmethod
-    def asarray(x):
-        return float(x)
+        x = x if (x > lo or x != x) else lo      # maximum(x, lo)
+        return x if (x < hi or x != x) else hi   # then minimum(., hi), as np.clip
 
     @staticmethod
     def zeros_like(x):
         return 0.0
-
-    @staticmethod
-    def full_like(x, value):
-        return float(value)
 
     @staticmethod
     def logical_and(a, b):
@@ -88,6 +100,14 @@ def namespace(*values):
         if isinstance(value, np.ndarray):
             return np
     return SCALAR
+
+
+def clip(xp, x, lo, hi):
+    """``xp.clip``; on arrays as ``np.minimum(np.maximum(x, lo), hi)``, which is what np.clip
+    computes (NaN propagates through both) at half the cost of np.clip's Python wrapper."""
+    if xp is np:
+        return np.minimum(np.maximum(x, lo), hi)
+    return xp.clip(x, lo, hi)
 
 
 _TWO_PI = 2.0 * math.pi

@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..core import xp as xpm
+from ..core import xp as _xp
 from ..core.params import ParameterError, describe, spec
 
 
@@ -61,7 +61,7 @@ def _check_ranges(instance) -> None:
 
 def similarity(d, d_min, d_max):
     """s of a particle at distance d from the global best: 1 near it, 0 beyond d_max (eq. 43)."""
-    xp = xpm.namespace(d)
+    xp = _xp.namespace(d)
     return xp.where(d < d_min, 1.0, xp.where(d <= d_max, 1.0 - d / d_max, 0.0))  # eq. 43
 
 
@@ -72,13 +72,13 @@ def epsilon(k, n):
 
 def inertia(s, eps, w_max, w_min):
     """w = w_max − (w_max − w_min)(1 + tanh(s − ε))/2: similar particles slow down (eq. 44)."""
-    xp = xpm.namespace(s)
+    xp = _xp.namespace(s)
     return w_max - (w_max - w_min) * (1.0 + xp.tanh(s - eps)) / 2.0  # eq. 44
 
 
 def learning_factors(s, c1_min, c1_max, c2_min, c2_max):
     """Sine-cosine learning factors (eq. 45): c1 peaks at s = 1/2, c2 grows with s."""
-    xp = xpm.namespace(s)
+    xp = _xp.namespace(s)
     c1 = c1_min + (c1_max - c1_min) * (1.0 + xp.sin(xp.pi * s)) / 2.0  # eq. 45
     c2 = c2_min + (c2_max - c2_min) * (1.0 + xp.cos(xp.pi * (1.0 - s))) / 2.0  # eq. 45
     return c1, c2
