@@ -19,7 +19,18 @@ from crawler_sm_adrc.core.smadrc import VelocityController, stack_gains
 from crawler_sm_adrc.core.gainfile import load_gains_file
 
 
+def machine_speed() -> float:
+    """Seconds for a fixed pure-Python loop (best of 3; 0.15 s when this machine is quiet)."""
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        sum(range(10_000_000))
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def main() -> None:
+    print(f"machine speed {machine_speed():.3f} s (fixed Python loop; 0.15 s quiet)")
     lin, ang = load_gains_file(config_path("gains", "u_sma.yaml"))
     sc = simulate.make_scenario("u")
     rec = simulate.run(sc, lin, ang, terrain_seed=1, sensor_seed=1)
@@ -55,6 +66,7 @@ def main() -> None:
         ctrl_b.step(vs[k] + noise, ws[k] + noise, g.v_d, g.omega_d)
     per = (time.perf_counter() - t0) / steps
     print(f"batched N={N}: {per * 1e6:.0f} us per step = {per * 1e6 / N:.2f} us per robot-step")
+    print(f"machine speed after: {machine_speed():.3f} s")
 
 
 if __name__ == "__main__":

@@ -1,11 +1,12 @@
 """SM-ADRC velocity controller (paper §3.2): fal/sfal (eq. 31-33), NLESO (eq. 30), integral
 terminal sliding surface (eq. 25) and NLSEF (eq. 34-35), for one robot (floats) or a swarm.
 
-One :class:`Channel` regulates one velocity (v or omega); :class:`VelocityController` runs the
-linear and angular channels and mixes them into the two track commands. Every equation is written
-once against the ``xp`` namespace, so the same code runs on Python floats and on arrays ``(N,)``.
-Decisions against the paper (signs, ESO order, sub-steps, anti-windup, bumpless gain change) are
-explained in ``docs/smadrc.md``.
+Each equation is one plain function below, in the paper's form, with its number, written against
+the ``xp`` namespace (:mod:`.xp`): the same function runs on Python floats (one robot) and on
+arrays ``(N,)`` (a swarm). One :class:`Channel` regulates one velocity (v or omega) with them;
+:class:`VelocityController` runs the linear and angular channels and mixes them into the two
+track commands. Decisions against the paper (signs, ESO order, sub-steps, anti-windup, bumpless
+gain change) are explained in ``docs/smadrc.md``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -21,60 +22,101 @@ from . import params, xp as _xp
 from .params import ParameterError, positive, spec
 
 SCALAR = _xp.SCALAR
-_REJECTED = object()   # marks a scalar step that returned a zero command
 
 
-# ---------------------------------------------------------------- nonlinear functions (eq. 31-33)
+# ------------------------------------------------------------------------- the paper's equations
 
-def _fal(xp, x, a, delta):
-    # eq. 31 in one branch-free line: |x| > delta -> |x|^a sgn(x); |x| <= delta -> x / delta^(1-a)
-    return x * xp.maximum(xp.abs(x), delta) ** (a - 1.0)
+def fal(xp, x, a, delta):
+    """Han's fal (eq. 31): ``|x|^a sgn(x)`` for ``|x| > delta``, ``x / delta^(1-a)`` inside."""
+    return x * xp.maximum(xp.abs(x), delta) ** (a - 1.0)   # both branches in one expression
 
 
-def _smooth_sign(xp, x, eps0):
-    # eq. 32 corrected: 2 / (1 + exp(-x/eps0)) - 1, evaluated as tanh so it never overflows
+def smooth_sign(xp, x, eps0):
+    """The smoothed sign of eq. 32, corrected (docs/smadrc.md): ``2/(1+exp(-x/eps0)) - 1``,
+    evaluated as the equal ``tanh(x/(2 eps0))``, which never overflows."""
     return xp.tanh(x / (2.0 * eps0))
 
 
-def _sfal(xp, x, a, delta, eps0):
-    # eq. 33 with sgn -> smooth sign; the small branch delta^a * ssign(x) meets |x|^a * ssign(x)
-    # at |x| = delta, so sfal is continuous and odd
-    return _sfal2(xp, x, a, delta, 2.0 * eps0)
+def sfal(xp, x, a, delta, eps0):
+    """eq. 33, fal with sgn -> smooth_sign: ``|x|^a ssign(x)`` for ``|x| > delta``,
+    ``delta^a ssign(x)`` inside (the branch made continuous at ``|x| = delta``); odd."""
+    return xp.maximum(xp.abs(x), delta) ** a * smooth_sign(xp, x, eps0)
 
 
-def _sfal2(xp, x, a, delta, two_eps0):
-    # _sfal with 2 eps0 given (the controller precomputes it per gain set)
-    return xp.maximum(xp.abs(x), delta) ** a * xp.tanh(x / two_eps0)
+def nleso(xp, z1, z2, z3, y0, y, bu, n, h, beta1, beta2, beta3, alpha1, alpha2, delta,
+          active=None):
+    """Han's third-order NLESO (eq. 30) over one period: n explicit Euler sub-steps of h, with y
+    interpolated linearly from ``y0`` (Euler needs y at each sub-step's start); ``bu`` =
+    b0 u held over the period. ``active[k]``: the robots that take sub-step k (None: all)."""
+    dy, y_k = (y - y0) / n, y0
+    for k in range(len(active) if active is not None else int(n)):
+        e1 = z1 - y_k                                                   # eq. 30
+        new = (z1 + h * (z2 - beta1 * e1),                                 # eq. 30
+               z2 + h * (z3 - beta2 * fal(xp, e1, alpha1, delta) + bu),    # eq. 30
+               z3 - h * (beta3 * fal(xp, e1, alpha2, delta)))              # eq. 30
+        z1, z2, z3 = new if active is None else _where(xp, active[k], new, (z1, z2, z3))
+        y_k = y_k + dy
+    return z1, z2, z3
 
 
-def fal(x, a, delta):
-    """Han's fal (eq. 31): ``|x|^a sgn(x)`` outside ``[-delta, delta]``, linear inside."""
-    return _fal(_xp.namespace(x, a, delta), x, a, delta)
+def eso2(xp, z1, z3, y0, y, bu, n, h, beta1, beta2, alpha1, delta, active=None):
+    """The second-order ESO (eso_order 2, for a first-order loop) over one period, as
+    :func:`nleso`: eq. 30 with the rate state dropped, ``dz1/dt = z3 - beta1 e1 + b0 u``,
+    ``dz3/dt = -beta2 fal(e1, alpha1)``; returns (z1, z3)."""
+    dy, y_k = (y - y0) / n, y0
+    for k in range(len(active) if active is not None else int(n)):
+        e1 = z1 - y_k                                                   # eq. 30, reduced
+        new = (z1 + h * (z3 - beta1 * e1 + bu),                            # eq. 30, reduced
+               z3 - h * (beta2 * fal(xp, e1, alpha1, delta)))              # eq. 30, reduced
+        z1, z3 = new if active is None else _where(xp, active[k], new, (z1, z3))
+        y_k = y_k + dy
+    return z1, z3
 
 
-def smooth_sign(x, eps0):
-    """The smoothed sign of eq. 32 (corrected): ``2/(1+exp(-x/eps0)) - 1 = tanh(x/(2 eps0))``."""
-    return _smooth_sign(_xp.namespace(x, eps0), x, eps0)
+def _where(xp, mask, new, old):
+    """Per robot: the tuple ``new`` where ``mask``, ``old`` elsewhere."""
+    return tuple(xp.where(mask, n, o) for n, o in zip(new, old))
 
 
-def sfal(x, a, delta, eps0):
-    """eq. 33: ``max(|x|, delta)^a * smooth_sign(x, eps0)``; continuous at ``|x| = delta``, odd."""
-    return _sfal(_xp.namespace(x, a, delta, eps0), x, a, delta, eps0)
+def sliding_rate(xp, e, c_s, gamma):
+    """The integrand of the sliding surface (eq. 25), ``c_s |e|^gamma sgn(e)``."""
+    return c_s * xp.abs(e) ** gamma * xp.sign(e)
 
 
-def _sfal_inverse(xp, t, a, delta, eps0):
+def nlsef(xp, S, e1, de1, k1, k2, k3, a3, a4, a5, delta, eps0):
+    """eq. 34, ``u0 = -k1 sfal(S, a3) + k2 sfal(e1', a4) + k3 sfal(de1', a5)`` with
+    ``e1' = y_d - z1``, ``de1' = dy_d/dt - z2``. The S term enters with a minus sign (S grows
+    with y - y_d): the closed-loop tests fixed the signs, the paper's print is inconsistent."""
+    return (-k1 * sfal(xp, S, a3, delta, eps0) + k2 * sfal(xp, e1, a4, delta, eps0)
+            + k3 * sfal(xp, de1, a5, delta, eps0))
+
+
+def nlsef_first_order(xp, S, e1, ydot_ref, rate, k1, k2, a3, a4, delta, eps0):
+    """eq. 34 for a first-order loop (eso_order 2, dy/dt ~ u0): the k3 term gives way to the
+    equivalent control of eq. 25-27, ``dy_d/dt - rate`` (``rate``: :func:`sliding_rate`), which
+    makes ``dS/dt = -k1 sfal(S) + k2 sfal(e1')`` under a converged ESO."""
+    return (-k1 * sfal(xp, S, a3, delta, eps0) + k2 * sfal(xp, e1, a4, delta, eps0)
+            + ydot_ref - rate)
+
+
+def control(u0, z3, b0):
+    """eq. 35: the NLSEF output with the disturbance estimate removed, ``u = (u0 - z3) / b0``."""
+    return (u0 - z3) / b0
+
+
+def sfal_inverse(xp, t, a, delta, eps0):
     """The S with sfal(S) = t (sfal is odd and strictly increasing), by bisection on |S|."""
     target = xp.abs(t)
     hi = xp.maximum(delta, target ** (1.0 / a))   # sfal(S) <= |S|^a: the root is above this...
     for _ in range(1100):                         # ...so doubling brackets it within a factor 2
-        short = _sfal(xp, hi, a, delta, eps0) < target
+        short = sfal(xp, hi, a, delta, eps0) < target
         if not np.any(short):
             break
         hi = xp.where(short, 2.0 * hi, hi)
     lo = xp.zeros_like(target)
     for _ in range(100):                      # 2^-100 of the bracket: below rounding
         mid = 0.5 * (lo + hi)
-        above = _sfal(xp, mid, a, delta, eps0) > target
+        above = sfal(xp, mid, a, delta, eps0) > target
         lo, hi = xp.where(above, lo, mid), xp.where(above, mid, hi)
     return xp.sign(t) * 0.5 * (lo + hi)
 
@@ -222,12 +264,28 @@ def _gain_values(gains, shape) -> dict:
 
 # ------------------------------------------------------------------------------------ channel
 
+class _Period(NamedTuple):
+    """One control period, from propose() to commit() (and kept for a bumpless gain change)."""
+
+    ok: Any          # True: every robot; else False or a bool array: the rejected robots
+    y: Any           # the measurement (a stand-in where rejected)
+    e: Any           # eq. 24
+    y_ref: Any       # the reference used (after the prefilter)
+    ydot_ref: Any    # its rate
+    rate: Any        # eq. 25's integrand at e
+    u: Any           # eq. 35, unclamped; 0 where rejected
+
+
 class Channel:
     """One SM-ADRC velocity channel: NLESO (eq. 30), sliding surface (eq. 25), NLSEF (eq. 34-35).
 
     ``step(y, y_ref)`` returns the command clamped to ``config.limit``. A caller that clamps the
     command itself (the two-track mixer) uses ``propose`` then ``commit(applied)`` instead, so the
     observer and the anti-windup see the command that was really applied.
+
+    One robot (``shape=None``, floats) and a swarm (``shape=(N,)``, arrays) run the same code:
+    ``ok`` is True when every robot's step is good (then no masks are needed), else False or a
+    bool array, and a rejected robot keeps its state and gets a zero command.
     """
 
     def __init__(self, gains=None, config: ControllerConfig | None = None, shape=None):
@@ -245,12 +303,14 @@ class Channel:
         self.limit = self.config.limit
         self._ref_a = self.dt / (self.config.ref_tau + self.dt)
         self._k = _xp.step_constants(shape is not None, ref_a=self._ref_a, dt=self.dt, zero=0.0)
-        self._set(_gain_values(gains, shape))
-        self.rejected_steps = 0 if shape is None else np.zeros(shape, dtype=int)
-        if shape is not None:   # shared read-only masks: every robot / none
+        if shape is None:
+            self._every, self._none = True, False
+        else:   # shared read-only masks: every robot / none
             self._every, self._none = np.ones(shape, dtype=bool), np.zeros(shape, dtype=bool)
             self._every.setflags(write=False)
             self._none.setflags(write=False)
+        self._set(_gain_values(gains, shape))
+        self.rejected_steps = 0 if shape is None else np.zeros(shape, dtype=int)
         self.reset()
 
     # -- gains
@@ -279,15 +339,6 @@ class Channel:
         self._h = self.dt / self._n_sub           # per robot: dt / n_i, the same division as alone
         if self.shape is not None and self._sub_active is None:   # 0-d: see xp.step_constants
             self._h, self._n_sub = np.array(self._h), np.array(float(self._n_sub))
-        # Constants of the step's equations, computed once per gain set instead of every step
-        # (the batched step's cost is numpy's per-call overhead); each is the same sub-expression
-        # the equations evaluate first, so the results are bit-identical.
-        self._a1m1, self._a2m1 = g["alpha1"] - 1.0, g["alpha2"] - 1.0   # fal exponents (eq. 31)
-        self._two_eps0 = 2.0 * g["eps0"]                               # smooth sign (eq. 32)
-        self._h_b2, self._h_b3 = self._h * g["beta2"], self._h * g["beta3"]   # h * b2 * fal(...)
-        self._one_h_b1 = 1.0 - self._h * g["beta1"]                    # the error form of eq. 30
-        self._neg_k1 = -g["k1"]                                        # -k1 * sfal(S) (eq. 34)
-        self._dt_cs = self.dt * g["c_s"]                               # dt * c_s |e|^gamma sgn(e)
 
     @property
     def gains(self):
@@ -309,21 +360,20 @@ class Channel:
             return
         xp = self._xp
         z3 = self._z3 + (self._b0 - new["b0"]) * self._u_prev              # keep z3 + b0 u
-        last, old_S = self._last, None
-        if last is not None:
-            old_S = last[1] + self._I_last
+        last = self._last
         # robots whose gains stay as they were keep their integral exactly (the inverse below
         # is exact only to rounding)
         changed = xp.logical_not(_all_equal(xp, self._g, new))
         self._set(new)
         self._z3 = z3
-        if last is None:                  # no command yet (or the last one was a rejected zero)
+        if last is None:                  # no command yet
             return
-        ok, e, y_ref, ydot_ref, u = last
-        u0_target = self._b0 * u + z3                     # eq. 35 solved for u0 at the last command
-        rest = self._rest(xp, e, y_ref, ydot_ref)
-        S = _sfal_inverse(xp, (rest - u0_target) / self._k1, self._a3, self._delta, self._eps0)
-        self._I = self._I + xp.where(xp.logical_and(ok, changed), S - old_S, 0.0)
+        old_S = last.e + self._I_last
+        u0_target = self._b0 * last.u + z3                # eq. 35 solved for u0 at the last command
+        rate = sliding_rate(xp, last.e, self._c_s, self._gamma)
+        others = self._u0(xp, 0.0, self._z1, self._z2, last.y_ref, last.ydot_ref, rate)  # eq. 34 less S
+        S = sfal_inverse(xp, (others - u0_target) / self._k1, self._a3, self._delta, self._eps0)
+        self._I = self._I + xp.where(xp.logical_and(last.ok, changed), S - old_S, 0.0)
 
     # -- state
     def reset(self) -> None:
@@ -331,12 +381,11 @@ class Channel:
         zero = 0.0 if self.shape is None else np.zeros(self.shape)
         self._z1 = self._z2 = self._z3 = self._I = self._I_last = self._u_prev = zero
         self._y_ref_prev = self._y_prev = zero
-        self._fresh = True if self.shape is None else np.ones(self.shape, dtype=bool)
-        self._have_ref = False if self.shape is None else np.zeros(self.shape, dtype=bool)
+        self._fresh, self._have_ref = self._every, self._none
         self._any_fresh, self._all_ref = True, False      # Python bools: skip masks when uniform
         self._pending = None
         self._last = None
-        self.last_step_rejected = False if self.shape is None else np.zeros(self.shape, dtype=bool)
+        self.last_step_rejected = self._none
 
     z1 = property(lambda self: self._z1, doc="NLESO estimate of y")
     z2 = property(lambda self: self._z2, doc="NLESO estimate of dy/dt (order 2: the model rate z3 + b0 u)")
@@ -344,42 +393,16 @@ class Channel:
     disturbance = property(lambda self: self._z3, doc="the ESO's total-disturbance estimate (z3)")
     sliding_integral = property(lambda self: self._I, doc="the integral term of S (eq. 25)")
 
-    def _rest(self, xp, e, y_ref, ydot_ref, e_pow=None, e_sign=None):
-        """eq. 34 without its k1 sfal(S) term (e1' = y_d - z1, de1' = dy_d/dt - z2).
-        ``e_pow``, ``e_sign``: |e|^gamma and sgn(e) if already computed."""
-        rest = self._k2 * _sfal2(xp, y_ref - self._z1, self._a4, self._delta, self._two_eps0)
-        if self._order3:
-            return rest + self._k3 * _sfal2(xp, ydot_ref - self._z2, self._a5, self._delta, self._two_eps0)
-        # first-order loop (dy/dt ~ u0): the equivalent control of eq. 25-27, dy_d/dt minus the
-        # surface's integrand, makes dS/dt = -k1 sfal(S) + k2 sfal(e1') under a converged ESO
-        if e_pow is None:
-            e_pow, e_sign = xp.abs(e) ** self._gamma, xp.sign(e)
-        return rest + ydot_ref - self._c_s * e_pow * e_sign
-
     # -- one control period
     def propose(self, y, y_ref):
         """Advance the observer with measurement ``y`` and return the unclamped command for
         reference ``y_ref``; ``commit(applied)`` must follow before the next ``propose``."""
-        xp = self._xp
-        if xp is SCALAR:
+        if self.shape is None:
             y, y_ref = float(y), float(y_ref)
-            if not (math.isfinite(y) and math.isfinite(y_ref)):
-                return self._reject_scalar()
-            try:
-                return self._advance(xp, y, y_ref, True)
-            except (OverflowError, ZeroDivisionError, ValueError):
-                return self._reject_scalar()
+            return self._propose(y, y_ref, math.isfinite(y) and math.isfinite(y_ref))
         y, y_ref = self._batch(y, "y"), self._batch(y_ref, "y_ref")
-        return self._propose_batch(y, y_ref, np.isfinite(y) & np.isfinite(y_ref))
-
-    def _propose_batch(self, y, y_ref, ok):
-        """propose() on arrays the channel owns (copies), their finiteness ``ok`` known."""
-        if _xp.all_true(ok):
-            ok = True                             # every robot: no masks below
-        else:                                     # stand-ins for the rejected robots' inputs
-            y, y_ref = np.where(ok, y, self._z1), np.where(ok, y_ref, 0.0)
         with np.errstate(all="ignore"):
-            return self._advance(np, y, y_ref, ok)
+            return self._propose(y, y_ref, _xp.every_or_mask(np.isfinite(y) & np.isfinite(y_ref)))
 
     def _batch(self, value, name):
         value = np.array(value, dtype=float)      # a copy: the state must not alias a caller's array
@@ -389,132 +412,99 @@ class Channel:
                 raise ValueError(f"{name} must have shape {self.shape}")
         return value
 
-    def _reject_scalar(self):
-        self.last_step_rejected = True
-        self.rejected_steps += 1
-        self._pending = _REJECTED
-        self._last = None
-        return 0.0
-
-    def _advance(self, xp, y, y_ref, ok):
+    def _propose(self, y, y_ref, ok):
+        """propose() on inputs the channel owns; ``ok``: True if all are finite, else the mask."""
+        xp = self._xp
+        if ok is not True:                        # stand-ins for the rejected robots' inputs
+            y, y_ref = xp.where(ok, y, self._z1), xp.where(ok, y_ref, 0.0)
         old = (self._z1, self._z2, self._z3)
+        try:
+            z = self._observe(xp, y)
+            e, y_ref, ydot_ref, rate, u = self._command(xp, z, y, y_ref)
+        except ArithmeticError:                   # a float overflowed (arrays give inf instead)
+            z, (e, y_ref, ydot_ref, rate, u) = old, (0.0, 0.0, 0.0, 0.0, math.nan)
+        finite = _xp.every_or_mask(xp.isfinite(u))
+        ok = finite if ok is True else xp.logical_and(ok, finite)   # a rejected input stays so
+        if ok is True:
+            self.last_step_rejected = self._none
+        else:                                     # the rejected robots keep their state
+            z = _where(xp, ok, z, old)
+            u = xp.where(ok, u, 0.0)
+            self.last_step_rejected = xp.logical_not(ok)
+            self.rejected_steps = self.rejected_steps + self.last_step_rejected
+        self._z1, self._z2, self._z3 = z
+        self._pending = _Period(ok, y, e, y_ref, ydot_ref, rate, u)
+        return u
+
+    def _observe(self, xp, y):
+        """The observer's state after this period's measurement (eq. 30)."""
         z1, y_prev = self._z1, self._y_prev
         if self._any_fresh:                       # start the observer at the measurement: no jump
             z1, y_prev = xp.where(self._fresh, y, z1), xp.where(self._fresh, y, y_prev)
-        z2, z3 = self._z2, self._z3
         bu = self._b0 * self._u_prev              # command held over the period (zero-order hold)
-        h, b2, a1m1, a2m1, d = (self._h, self._beta2, self._a1m1, self._a2m1,
-                                    self._delta)
-        abs_, max_ = xp.abs, xp.maximum
-        # Explicit Euler sub-steps of eq. 30, with y interpolated linearly over the period (Euler
-        # needs y at each sub-step's start, y_i = y_prev + i dy). The loop carries the observer
-        # error e1 = z1 - y_i rather than z1: eq. 30's first row minus y_{i+1} = y_i + dy is
-        #     e1' = z1 + h (z2 - b1 e1) - y_i - dy = (1 - h b1) e1 + h z2 - dy,
-        # the same step in fewer array operations (the step's cost is numpy's per-call
-        # overhead); after the last sub-step y_n = y, so z1 = e1 + y.
-        dy = (y - y_prev) / self._n_sub
-        e1 = z1 - y_prev
-        c1 = self._one_h_b1                       # 1 - h b1
-        active = self._sub_active                 # None: every robot takes every sub-step
-        # fal (eq. 31) is written out below, e1 * max(|e1|, d) ** (a - 1), with a - 1 precomputed
         if self._order3:
-            h_b3 = self._h_b3
-            for k in range(self.substeps):
-                m = max_(abs_(e1), d)
-                new = (e1 * c1 + h * z2 - dy,
-                       z2 + h * (z3 - b2 * (e1 * m ** a1m1) + bu),
-                       z3 - h_b3 * (e1 * m ** a2m1))
-                e1, z2, z3 = new if active is None else (xp.where(active[k], n, o) for n, o in
-                                                         zip(new, (e1, z2, z3)))
-        else:
-            h_b2 = self._h_b2
-            c0 = h * bu - dy                          # second-order ESO: z2 = z3 + b0 u (below)
-            for k in range(self.substeps):            # z1 ~ y, z3 ~ disturbance
-                e1n, z3n = e1 * c1 + h * z3 + c0, z3 - h_b2 * (e1 * max_(abs_(e1), d) ** a1m1)
-                if active is None:
-                    e1, z3 = e1n, z3n
-                else:
-                    e1, z3 = xp.where(active[k], e1n, e1), xp.where(active[k], z3n, z3)
-            z2 = z3 + bu                              # the model's rate estimate
-        z1 = e1 + y
-        if self._ref_a < 1.0:   # reference prefilter (backward Euler of tau dy_f/dt = y_ref - y_f)
+            return nleso(xp, z1, self._z2, self._z3, y_prev, y, bu, self._n_sub, self._h,
+                         self._beta1, self._beta2, self._beta3, self._alpha1, self._alpha2,
+                         self._delta, self._sub_active)
+        z1, z3 = eso2(xp, z1, self._z3, y_prev, y, bu, self._n_sub, self._h, self._beta1,
+                      self._beta2, self._alpha1, self._delta, self._sub_active)
+        return z1, z3 + bu, z3                    # z2: the second-order ESO's model rate
+
+    def _reference(self, xp, y_ref):
+        """The reference and its rate. The prefilter (ADRC's tracking differentiator in first-order
+        form, not in the paper) is backward Euler of tau dy_f/dt = y_ref - y_f; the rate is its
+        difference, 0 on the first step and after a rejection."""
+        if self._ref_a < 1.0:
             y_f = self._y_ref_prev + self._k.ref_a * (y_ref - self._y_ref_prev)
             y_ref = y_f if self._all_ref else xp.where(self._have_ref, y_f, y_ref)
-        ydot_ref = (y_ref - self._y_ref_prev) / self._k.dt   # first step (or after a rejection): 0
+        ydot_ref = (y_ref - self._y_ref_prev) / self._k.dt
         if not self._all_ref:
             ydot_ref = xp.where(self._have_ref, ydot_ref, 0.0)
-        e = y - y_ref                                                         # eq. 24
-        S = e + self._I                                                       # eq. 25
-        self._z1, self._z2, self._z3 = z1, z2, z3
-        # eq. 34: the S term enters with a minus sign (S grows with y - y_d); the signs were
-        # fixed by the closed-loop tests, the paper's print is inconsistent
-        e_pow, e_sign = xp.abs(e) ** self._gamma, xp.sign(e)     # shared by eq. 34 and commit's dI
-        u0 = (self._neg_k1 * _sfal2(xp, S, self._a3, d, self._two_eps0)
-              + self._rest(xp, e, y_ref, ydot_ref, e_pow, e_sign))
-        u = (u0 - z3) / self._b0                                              # eq. 35
-        if xp is SCALAR:
-            if not math.isfinite(u):
-                self._z1, self._z2, self._z3 = old
-                return self._reject_scalar()
-            self.last_step_rejected = False
-        else:   # ok: True (every robot) or a bool array
-            finite = np.isfinite(u)
-            if ok is not True or not _xp.all_true(finite):
-                ok = finite if ok is True else ok & finite
-                if _xp.all_true(ok):
-                    ok = True
-            if ok is True:
-                self.last_step_rejected = self._none
-            else:
-                self._z1, self._z2, self._z3 = (np.where(ok, n, o) for n, o in zip((z1, z2, z3), old))
-                u = np.where(ok, u, 0.0)
-                self.rejected_steps = self.rejected_steps + ~ok
-                self.last_step_rejected = ~ok
-        self._pending = (ok, y, e, y_ref, ydot_ref, u0, u, e_pow, e_sign)
-        return u
+        return y_ref, ydot_ref
+
+    def _command(self, xp, z, y, y_ref):
+        """eq. 24, 25, 34, 35 for the observer's new state ``z``: (e, y_ref, ydot_ref, rate, u)."""
+        z1, z2, z3 = z
+        y_ref, ydot_ref = self._reference(xp, y_ref)
+        e = y - y_ref                                           # eq. 24
+        S = e + self._I                                         # eq. 25 (commit integrates I)
+        rate = sliding_rate(xp, e, self._c_s, self._gamma)      # eq. 25
+        u0 = self._u0(xp, S, z1, z2, y_ref, ydot_ref, rate)     # eq. 34
+        return e, y_ref, ydot_ref, rate, control(u0, z3, self._b0)   # eq. 35
+
+    def _u0(self, xp, S, z1, z2, y_ref, ydot_ref, rate):
+        """eq. 34 with this channel's gains, in the form of its ESO order."""
+        if self._order3:
+            return nlsef(xp, S, y_ref - z1, ydot_ref - z2, self._k1, self._k2, self._k3,
+                         self._a3, self._a4, self._a5, self._delta, self._eps0)
+        return nlsef_first_order(xp, S, y_ref - z1, ydot_ref, rate, self._k1, self._k2,
+                                 self._a3, self._a4, self._delta, self._eps0)
 
     def commit(self, applied) -> None:
         """Tell the channel the command really applied (after any external clamp)."""
-        xp = self._xp
         if self._pending is None:
             raise ValueError("commit() needs a preceding propose()")
-        if self._pending is _REJECTED:   # a rejected scalar step: a zero command was sent
-            self._pending = None
-            self._u_prev = 0.0
-            self._have_ref = self._all_ref = False
-            return
-        ok, y, e, y_ref, ydot_ref, u0, u, e_pow, e_sign = self._pending
-        self._pending = None
-        # eq. 25 integrand, c_s |e|^gamma sgn(e); conditional integration (anti-windup): while the
+        p, self._pending = self._pending, None
+        xp, zero = self._xp, self._k.zero
+        # eq. 25's integral, one Euler step; conditional integration (anti-windup): while the
         # command is clamped, drop an increment that would push it further past the clamp
         # (a larger I lowers u, so winding means (u - applied) * dI < 0)
-        dI = self._dt_cs * e_pow * e_sign
-        zero = self._k.zero
-        dI = xp.where((u - applied) * dI < zero, zero, dI)
+        dI = self._k.dt * p.rate
+        dI = xp.where((p.u - applied) * dI < zero, zero, dI)
         self._I_last = self._I
-        if xp is SCALAR:
-            self._I = self._I + dI
-            self._u_prev = applied
-            self._y_ref_prev, self._y_prev = y_ref, y
-            self._have_ref = self._all_ref = True
-            self._fresh = self._any_fresh = False
-            self._last = (ok, e, y_ref, ydot_ref, u)
-            return
-        all_ok = ok is True
-        if all_ok:
-            self._I, self._u_prev, self._y_ref_prev, self._y_prev = self._I + dI, applied, y_ref, y
-            self._have_ref = self._every
-        else:
-            self._I = np.where(ok, self._I + dI, self._I)
-            self._u_prev = np.where(ok, applied, 0.0)
-            self._y_ref_prev = np.where(ok, y_ref, self._y_ref_prev)
-            self._y_prev = np.where(ok, y, self._y_prev)
-            self._have_ref = ok.copy()
-        self._all_ref = all_ok
+        if p.ok is True:
+            self._I, self._u_prev, self._y_ref_prev, self._y_prev = self._I + dI, applied, p.y_ref, p.y
+            self._have_ref, self._all_ref = self._every, True
+        else:                                     # a rejected robot sent a zero command
+            self._I = xp.where(p.ok, self._I + dI, self._I)
+            self._u_prev = xp.where(p.ok, applied, 0.0)
+            self._y_ref_prev = xp.where(p.ok, p.y_ref, self._y_ref_prev)
+            self._y_prev = xp.where(p.ok, p.y, self._y_prev)
+            self._have_ref, self._all_ref = p.ok, False
         if self._any_fresh:
-            self._fresh = self._none if all_ok else self._fresh & ~ok
+            self._fresh = xp.logical_and(self._fresh, xp.logical_not(p.ok))
             self._any_fresh = _xp.any_true(self._fresh)
-        self._last = (ok, e, y_ref, ydot_ref, u)
+        self._last = p
 
     def step(self, y, y_ref):
         """One control period: the command for measurement ``y`` and reference ``y_ref``,
@@ -525,8 +515,6 @@ class Channel:
         self.commit(applied)
         return applied
 
-
-# ------------------------------------------------------------------------- two-track controller
 
 class _ChannelHalf:
     """The linear or the angular half of a batched controller's stacked channel (read-only):
@@ -576,6 +564,7 @@ class VelocityController:
             self._stacked = None
             self.linear = Channel(linear, self.config)
             self.angular = Channel(angular, self.config)
+            self._none = False                                          # no robot rejected
         else:
             probe = Channel(None, self.config, shape)      # checks config and shape
             n = probe.shape[0]
@@ -598,33 +587,9 @@ class VelocityController:
         """Track commands ``(u_left, u_right)`` for measured and desired velocities; a non-finite
         input (or an overflow in either channel) gives zero on both tracks for that robot."""
         xp, U = self._xp, self._k.U
-        if xp is SCALAR:
-            if not (math.isfinite(v) and math.isfinite(omega) and math.isfinite(v_d)
-                    and math.isfinite(omega_d)):
-                v = omega = math.nan             # both channels reject together
-            u_v = self.linear.propose(v, v_d)
-            u_w = self.angular.propose(omega, omega_d)
-            rejected = self.linear.last_step_rejected or self.angular.last_step_rejected
-        else:
-            n = self.shape[0]
-            y, y_ref = self._y, self._y_ref
-            try:
-                y[:n], y[n:], y_ref[:n], y_ref[n:] = v, omega, v_d, omega_d
-            except ValueError:
-                raise ValueError(f"v, omega, v_d, omega_d must be floats or arrays of shape "
-                                 f"{self.shape}") from None
-            ok = np.isfinite(y) & np.isfinite(y_ref)
-            if not _xp.all_true(ok):           # both channels reject together
-                bad = ~(ok[:n] & ok[n:])
-                y[:n][bad] = y[n:][bad] = np.nan
-                ok = np.isfinite(y)
-            # the stacked channel's own copies (the buffers are free again), finiteness known
-            u = self._stacked._propose_batch(y.copy(), y_ref.copy(), ok)
-            u_v, u_w = u[:n], u[n:]
-            rej = self._stacked.last_step_rejected
-            rejected = self._none if rej is self._stacked._none else rej[:n] | rej[n:]
-        # a batch without a rejected robot (the common case) skips the masks: same values
-        masked = xp is SCALAR or rejected is not self._none
+        u_v, u_w, rejected = self._propose(v, omega, v_d, omega_d)
+        # without a rejected robot (the common case) the masks are skipped: the same values
+        masked = rejected is not self._none
         u_w_a = _xp.clip(xp, u_w, self._k.neg_U, U)                    # angular share first
         if masked:
             u_w_a = xp.where(rejected, 0.0, u_w_a)
@@ -638,13 +603,42 @@ class VelocityController:
         else:
             self.last_step_saturated = (u_v_a != u_v) | (u_w_a != u_w)
         self.last_step_rejected = rejected
-        # anti-windup and observer see the final clamp
-        if xp is SCALAR:
-            self.linear.commit(u_v_a)
-            self.angular.commit(u_w_a)
-        else:
-            self._stacked.commit(np.concatenate((u_v_a, u_w_a)))
+        self._commit(u_v_a, u_w_a)            # anti-windup and observer see the final clamp
         return u_v_a - u_w_a, u_v_a + u_w_a
+
+    def _propose(self, v, omega, v_d, omega_d):
+        """Both channels' proposals and the robots rejected (``self._none`` if none): a pair of
+        float channels, or the stacked channel of a batch."""
+        if self._stacked is None:
+            if not (math.isfinite(v) and math.isfinite(omega) and math.isfinite(v_d)
+                    and math.isfinite(omega_d)):
+                v = omega = math.nan             # both channels reject together
+            u_v = self.linear.propose(v, v_d)
+            u_w = self.angular.propose(omega, omega_d)
+            return u_v, u_w, self.linear.last_step_rejected or self.angular.last_step_rejected
+        n = self.shape[0]
+        y, y_ref = self._y, self._y_ref
+        try:
+            y[:n], y[n:], y_ref[:n], y_ref[n:] = v, omega, v_d, omega_d
+        except ValueError:
+            raise ValueError(f"v, omega, v_d, omega_d must be floats or arrays of shape "
+                             f"{self.shape}") from None
+        ok = np.isfinite(y) & np.isfinite(y_ref)
+        if not _xp.all_true(ok):                 # both channels reject together
+            bad = ~(ok[:n] & ok[n:])
+            y[:n][bad] = y[n:][bad] = np.nan
+            ok = np.isfinite(y)
+        with np.errstate(all="ignore"):          # the stacked channel's own copies, finiteness known
+            u = self._stacked._propose(y.copy(), y_ref.copy(), _xp.every_or_mask(ok))
+        rej = self._stacked.last_step_rejected
+        return u[:n], u[n:], self._none if rej is self._stacked._none else rej[:n] | rej[n:]
+
+    def _commit(self, u_v, u_w):
+        if self._stacked is None:
+            self.linear.commit(u_v)
+            self.angular.commit(u_w)
+        else:
+            self._stacked.commit(np.concatenate((u_v, u_w)))
 
     def reset(self) -> None:
         """Zero both channels' observers and integrators."""

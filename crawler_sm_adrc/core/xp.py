@@ -144,3 +144,11 @@ def step_constants(batched: bool, **values) -> SimpleNamespace:
     if batched:
         return SimpleNamespace(**{k: np.array(float(v)) for k, v in values.items()})
     return SimpleNamespace(**{k: float(v) for k, v in values.items()})
+
+
+def every_or_mask(mask):
+    """True if every element of ``mask`` (a bool or a bool array) is true, else ``mask``: code
+    that tests ``ok is True`` then skips its masks in the common case, for one robot or many."""
+    if not isinstance(mask, np.ndarray):
+        return bool(mask)
+    return True if all_true(mask) else mask

@@ -11,8 +11,8 @@ from hypothesis import given, settings, strategies as st
 from crawler_sm_adrc.core import params
 from crawler_sm_adrc.core.params import ParameterError
 from crawler_sm_adrc.core.smadrc import (
-    Channel, ChannelGains, ControllerConfig, VelocityController, _sfal_inverse, fal, sfal,
-    smooth_sign, stack_gains)
+    Channel, ChannelGains, ControllerConfig, VelocityController, fal, sfal, sfal_inverse,
+    sliding_rate, smooth_sign, stack_gains)
 from crawler_sm_adrc.core.xp import SCALAR
 
 DT = 0.01
@@ -85,11 +85,11 @@ widths = st.floats(1e-3, 2.0)
 
 @given(a=exponents, delta=widths, x=st.floats(-50.0, 50.0))
 def test_fal_is_odd_and_matches_both_branches(a, delta, x):
-    assert fal(-x, a, delta) == pytest.approx(-fal(x, a, delta), rel=1e-12, abs=1e-300)
+    assert fal(SCALAR, -x, a, delta) == pytest.approx(-fal(SCALAR, x, a, delta), rel=1e-12, abs=1e-300)
     if abs(x) > delta:
-        assert fal(x, a, delta) == pytest.approx(abs(x) ** a * math.copysign(1.0, x), rel=1e-12)
+        assert fal(SCALAR, x, a, delta) == pytest.approx(abs(x) ** a * math.copysign(1.0, x), rel=1e-12)
     else:  # linear branch, slope delta^(a-1)
-        assert fal(x, a, delta) == pytest.approx(x * delta ** (a - 1.0), rel=1e-12, abs=1e-300)
+        assert fal(SCALAR, x, a, delta) == pytest.approx(x * delta ** (a - 1.0), rel=1e-12, abs=1e-300)
 
 
 @given(a=exponents, delta=widths, eps0=widths)
@@ -97,14 +97,14 @@ def test_fal_and_sfal_are_continuous_at_plus_minus_delta(a, delta, eps0):
     for edge in (delta, -delta):
         below, above = edge * (1 - 1e-9), edge * (1 + 1e-9)
         scale = delta ** a
-        assert abs(fal(above, a, delta) - fal(below, a, delta)) <= 1e-7 * scale
-        assert abs(sfal(above, a, delta, eps0) - sfal(below, a, delta, eps0)) <= 1e-7 * scale
+        assert abs(fal(SCALAR, above, a, delta) - fal(SCALAR, below, a, delta)) <= 1e-7 * scale
+        assert abs(sfal(SCALAR, above, a, delta, eps0) - sfal(SCALAR, below, a, delta, eps0)) <= 1e-7 * scale
 
 
 @given(x=st.floats(-1e6, 1e6), eps0=widths)
 def test_smooth_sign_is_odd_bounded_and_the_corrected_eq_32(x, eps0):
-    s = smooth_sign(x, eps0)
-    assert smooth_sign(-x, eps0) == -s
+    s = smooth_sign(SCALAR, x, eps0)
+    assert smooth_sign(SCALAR, -x, eps0) == -s
     assert -1.0 <= s <= 1.0
     if abs(x / eps0) < 30:  # strictly inside (-1, 1) while tanh is not rounded to 1
         assert -1.0 < s < 1.0
@@ -113,21 +113,21 @@ def test_smooth_sign_is_odd_bounded_and_the_corrected_eq_32(x, eps0):
 
 @given(a=exponents, delta=widths, eps0=widths, x=st.floats(-20.0, 20.0), dx=st.floats(1e-6, 1.0))
 def test_sfal_is_odd_and_increasing(a, delta, eps0, x, dx):
-    assert sfal(-x, a, delta, eps0) == -sfal(x, a, delta, eps0)
-    assert sfal(x + dx, a, delta, eps0) >= sfal(x, a, delta, eps0)
+    assert sfal(SCALAR, -x, a, delta, eps0) == -sfal(SCALAR, x, a, delta, eps0)
+    assert sfal(SCALAR, x + dx, a, delta, eps0) >= sfal(SCALAR, x, a, delta, eps0)
 
 
 @given(a=exponents, delta=widths, eps0=widths, t=st.floats(-100.0, 100.0))
 def test_sfal_inverse_round_trip(a, delta, eps0, t):
-    S = _sfal_inverse(SCALAR, t, a, delta, eps0)
-    assert sfal(S, a, delta, eps0) == pytest.approx(t, rel=1e-9, abs=1e-12)
+    S = sfal_inverse(SCALAR, t, a, delta, eps0)
+    assert sfal(SCALAR, S, a, delta, eps0) == pytest.approx(t, rel=1e-9, abs=1e-12)
 
 
 def test_scalar_and_array_nonlinearities_agree():
     x = np.linspace(-3, 3, 601)
     for a in (0.25, 0.5, 0.75, 1.25, 1.5):
-        assert np.allclose(fal(x, a, 0.1), [fal(float(v), a, 0.1) for v in x], rtol=1e-15, atol=0)
-        assert np.allclose(sfal(x, a, 0.1, 0.7), [sfal(float(v), a, 0.1, 0.7) for v in x],
+        assert np.allclose(fal(np, x, a, 0.1), [fal(SCALAR, float(v), a, 0.1) for v in x], rtol=1e-15, atol=0)
+        assert np.allclose(sfal(np, x, a, 0.1, 0.7), [sfal(SCALAR, float(v), a, 0.1, 0.7) for v in x],
                            rtol=1e-15, atol=0)
 
 
@@ -360,14 +360,15 @@ def test_set_gains_keeps_the_command_for_the_last_inputs(order):
     y = 0.0
     for k in range(40):
         y = plant.step(ch.step(y, 0.4))
-    _, e, y_ref, ydot_ref, u_last = ch._last
+    last = ch._last
+    e, y_ref, ydot_ref, u_last = last.e, last.y_ref, last.ydot_ref, last.u
     model_rate = ch.z3 + ch.gains.b0 * ch._u_prev
     I_before = ch.sliding_integral
     ch.set_gains(ChannelGains(**TUNED_W))
     g = ch.gains
     assert ch.z3 + g.b0 * ch._u_prev == pytest.approx(model_rate, abs=1e-9)
     S = e + ch._I_last + (ch.sliding_integral - I_before)       # the S the last command saw
-    u0 = -g.k1 * sfal(S, g.a3, g.delta, g.eps0) + ch._rest(SCALAR, e, y_ref, ydot_ref)
+    u0 = ch._u0(SCALAR, S, ch.z1, ch.z2, y_ref, ydot_ref, sliding_rate(SCALAR, e, g.c_s, g.gamma))
     assert (u0 - ch.z3) / g.b0 == pytest.approx(u_last, abs=1e-9)
 
 
@@ -527,7 +528,7 @@ def test_tracks_are_clamped_and_the_angular_share_is_kept_first(v, w, v_d, w_d, 
     assert abs(u_l) <= limit + 1e-12 and abs(u_r) <= limit + 1e-12
     u_w = (u_r - u_l) / 2
     assert u_w == pytest.approx(max(-limit, min(limit, twin_w)), abs=1e-9)
-    assert ctrl.last_step_saturated == (abs(ctrl.linear._last[4]) + abs(twin_w) > limit)
+    assert ctrl.last_step_saturated == (abs(ctrl.linear._last.u) + abs(twin_w) > limit)
 
 
 def test_reset_restarts_the_observer_at_the_measurement():
