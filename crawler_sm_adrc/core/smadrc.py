@@ -360,7 +360,7 @@ class Channel:
             return
         xp = self._xp
         z3 = self._z3 + (self._b0 - new["b0"]) * self._u_prev              # keep z3 + b0 u
-        last = self._last
+        last = None if self._last is None else _Period(*self._last)
         # robots whose gains stay as they were keep their integral exactly (the inverse below
         # is exact only to rounding)
         changed = xp.logical_not(_all_equal(xp, self._g, new))
@@ -419,10 +419,9 @@ class Channel:
             y, y_ref = xp.where(ok, y, self._z1), xp.where(ok, y_ref, 0.0)
         old = (self._z1, self._z2, self._z3)
         try:
-            z = self._observe(xp, y)
-            e, y_ref, ydot_ref, rate, u = self._command(xp, z, y, y_ref)
+            z, e, y_ref, ydot_ref, rate, u = self._period(xp, y, y_ref)
         except ArithmeticError:                   # a float overflowed (arrays give inf instead)
-            z, (e, y_ref, ydot_ref, rate, u) = old, (0.0, 0.0, 0.0, 0.0, math.nan)
+            z, e, y_ref, ydot_ref, rate, u = old, 0.0, 0.0, 0.0, 0.0, math.nan
         finite = _xp.every_or_mask(xp.isfinite(u))
         ok = finite if ok is True else xp.logical_and(ok, finite)   # a rejected input stays so
         if ok is True:
@@ -433,44 +432,38 @@ class Channel:
             self.last_step_rejected = xp.logical_not(ok)
             self.rejected_steps = self.rejected_steps + self.last_step_rejected
         self._z1, self._z2, self._z3 = z
-        self._pending = _Period(ok, y, e, y_ref, ydot_ref, rate, u)
+        self._pending = (ok, y, e, y_ref, ydot_ref, rate, u)     # a _Period
         return u
 
-    def _observe(self, xp, y):
-        """The observer's state after this period's measurement (eq. 30)."""
+    def _period(self, xp, y, y_ref):
+        """One period's equations: the observer's new state (eq. 30), then the command for it
+        (eq. 24, 25, 34, 35). Returns (z, e, y_ref, ydot_ref, rate, u) and changes nothing."""
         z1, y_prev = self._z1, self._y_prev
         if self._any_fresh:                       # start the observer at the measurement: no jump
             z1, y_prev = xp.where(self._fresh, y, z1), xp.where(self._fresh, y, y_prev)
         bu = self._b0 * self._u_prev              # command held over the period (zero-order hold)
         if self._order3:
-            return nleso(xp, z1, self._z2, self._z3, y_prev, y, bu, self._n_sub, self._h,
-                         self._beta1, self._beta2, self._beta3, self._alpha1, self._alpha2,
-                         self._delta, self._sub_active)
-        z1, z3 = eso2(xp, z1, self._z3, y_prev, y, bu, self._n_sub, self._h, self._beta1,
-                      self._beta2, self._alpha1, self._delta, self._sub_active)
-        return z1, z3 + bu, z3                    # z2: the second-order ESO's model rate
-
-    def _reference(self, xp, y_ref):
-        """The reference and its rate. The prefilter (ADRC's tracking differentiator in first-order
-        form, not in the paper) is backward Euler of tau dy_f/dt = y_ref - y_f; the rate is its
-        difference, 0 on the first step and after a rejection."""
+            z = nleso(xp, z1, self._z2, self._z3, y_prev, y, bu, self._n_sub, self._h,
+                      self._beta1, self._beta2, self._beta3, self._alpha1, self._alpha2,
+                      self._delta, self._sub_active)
+        else:
+            z1, z3 = eso2(xp, z1, self._z3, y_prev, y, bu, self._n_sub, self._h, self._beta1,
+                          self._beta2, self._alpha1, self._delta, self._sub_active)
+            z = (z1, z3 + bu, z3)                 # z2: the second-order ESO's model rate
+        # The reference prefilter (ADRC's tracking differentiator in first-order form, not in the
+        # paper) is backward Euler of tau dy_f/dt = y_ref - y_f; the reference's rate is its
+        # difference, 0 on the first step and after a rejection.
         if self._ref_a < 1.0:
             y_f = self._y_ref_prev + self._k.ref_a * (y_ref - self._y_ref_prev)
             y_ref = y_f if self._all_ref else xp.where(self._have_ref, y_f, y_ref)
         ydot_ref = (y_ref - self._y_ref_prev) / self._k.dt
         if not self._all_ref:
             ydot_ref = xp.where(self._have_ref, ydot_ref, 0.0)
-        return y_ref, ydot_ref
-
-    def _command(self, xp, z, y, y_ref):
-        """eq. 24, 25, 34, 35 for the observer's new state ``z``: (e, y_ref, ydot_ref, rate, u)."""
-        z1, z2, z3 = z
-        y_ref, ydot_ref = self._reference(xp, y_ref)
         e = y - y_ref                                           # eq. 24
         S = e + self._I                                         # eq. 25 (commit integrates I)
         rate = sliding_rate(xp, e, self._c_s, self._gamma)      # eq. 25
-        u0 = self._u0(xp, S, z1, z2, y_ref, ydot_ref, rate)     # eq. 34
-        return e, y_ref, ydot_ref, rate, control(u0, z3, self._b0)   # eq. 35
+        u0 = self._u0(xp, S, z[0], z[1], y_ref, ydot_ref, rate)  # eq. 34
+        return z, e, y_ref, ydot_ref, rate, control(u0, z[2], self._b0)   # eq. 35
 
     def _u0(self, xp, S, z1, z2, y_ref, ydot_ref, rate):
         """eq. 34 with this channel's gains, in the form of its ESO order."""
@@ -484,25 +477,26 @@ class Channel:
         """Tell the channel the command really applied (after any external clamp)."""
         if self._pending is None:
             raise ValueError("commit() needs a preceding propose()")
-        p, self._pending = self._pending, None
+        ok, y, e, y_ref, ydot_ref, rate, u = p = self._pending   # a _Period
+        self._pending = None
         xp, zero = self._xp, self._k.zero
         # eq. 25's integral, one Euler step; conditional integration (anti-windup): while the
         # command is clamped, drop an increment that would push it further past the clamp
         # (a larger I lowers u, so winding means (u - applied) * dI < 0)
-        dI = self._k.dt * p.rate
-        dI = xp.where((p.u - applied) * dI < zero, zero, dI)
+        dI = self._k.dt * rate
+        dI = xp.where((u - applied) * dI < zero, zero, dI)
         self._I_last = self._I
-        if p.ok is True:
-            self._I, self._u_prev, self._y_ref_prev, self._y_prev = self._I + dI, applied, p.y_ref, p.y
+        if ok is True:
+            self._I, self._u_prev, self._y_ref_prev, self._y_prev = self._I + dI, applied, y_ref, y
             self._have_ref, self._all_ref = self._every, True
         else:                                     # a rejected robot sent a zero command
-            self._I = xp.where(p.ok, self._I + dI, self._I)
-            self._u_prev = xp.where(p.ok, applied, 0.0)
-            self._y_ref_prev = xp.where(p.ok, p.y_ref, self._y_ref_prev)
-            self._y_prev = xp.where(p.ok, p.y, self._y_prev)
-            self._have_ref, self._all_ref = p.ok, False
+            self._I = xp.where(ok, self._I + dI, self._I)
+            self._u_prev = xp.where(ok, applied, 0.0)
+            self._y_ref_prev = xp.where(ok, y_ref, self._y_ref_prev)
+            self._y_prev = xp.where(ok, y, self._y_prev)
+            self._have_ref, self._all_ref = ok, False
         if self._any_fresh:
-            self._fresh = xp.logical_and(self._fresh, xp.logical_not(p.ok))
+            self._fresh = xp.logical_and(self._fresh, xp.logical_not(ok))
             self._any_fresh = _xp.any_true(self._fresh)
         self._last = p
 

@@ -192,6 +192,35 @@ def test_observer_stable_over_the_tuner_ranges(order, betas):
     assert np.max(np.abs(z3[t > 4.0] - dk[t > 4.0])) < 1.5
 
 
+@settings(max_examples=40, deadline=None)
+@given(beta1=st.floats(60.0, 1000.0), beta2=st.floats(200.0, 1000.0), b0=st.floats(5.0, 30.0),
+       ys=st.lists(st.floats(-2.0, 2.0), min_size=3, max_size=30),
+       us=st.lists(st.floats(-24.0, 24.0), min_size=30, max_size=30))
+def test_order_2_observer_is_eq_30_in_error_form_to_rounding(beta1, beta2, b0, ys, us):
+    """The observer integrates eq. 30 in its own form; carried in the observer error
+    e1 = z1 - y_k instead (the form the loop used before, with y_k interpolated over the period)
+    the same Euler sub-steps agree to rounding: |dz1| <= 1e-12 (|y| + 1), |dz3| <= 1e-10 |z3|.
+    That is how much a run's numbers moved when the core took eq. 30's form."""
+    g = ChannelGains(beta1=beta1, beta2=beta2, b0=b0)
+    ch = Channel(g)
+    n, h = ch.substeps, DT / ch.substeps
+    z1 = z3 = u_prev = y_prev = None
+    for k, y in enumerate(ys):
+        ch.propose(y, 0.0)
+        ch.commit(us[k])
+        if z1 is None:                 # the observer starts at the first measurement
+            z1, z3, y_prev = y, 0.0, y
+        else:
+            e1, dy, bu = z1 - y_prev, (y - y_prev) / n, b0 * u_prev
+            for _ in range(n):
+                e1, z3 = ((1.0 - h * beta1) * e1 + h * z3 + h * bu - dy,
+                          z3 - h * beta2 * fal(SCALAR, e1, g.alpha1, g.delta))
+            z1, y_prev = e1 + y, y
+        u_prev = us[k]
+        assert abs(ch.z1 - z1) <= 1e-12 * (abs(y) + 1.0)
+        assert abs(ch.z3 - z3) <= 1e-10 * max(abs(z3), 1.0)
+
+
 def test_substeps_grow_with_beta1():
     assert Channel(ChannelGains(beta1=400.0)).substeps == 4
     ch = Channel(ChannelGains(beta1=1000.0))
@@ -360,8 +389,7 @@ def test_set_gains_keeps_the_command_for_the_last_inputs(order):
     y = 0.0
     for k in range(40):
         y = plant.step(ch.step(y, 0.4))
-    last = ch._last
-    e, y_ref, ydot_ref, u_last = last.e, last.y_ref, last.ydot_ref, last.u
+    _, _, e, y_ref, ydot_ref, _, u_last = ch._last     # the last period (smadrc._Period)
     model_rate = ch.z3 + ch.gains.b0 * ch._u_prev
     I_before = ch.sliding_integral
     ch.set_gains(ChannelGains(**TUNED_W))
@@ -528,7 +556,7 @@ def test_tracks_are_clamped_and_the_angular_share_is_kept_first(v, w, v_d, w_d, 
     assert abs(u_l) <= limit + 1e-12 and abs(u_r) <= limit + 1e-12
     u_w = (u_r - u_l) / 2
     assert u_w == pytest.approx(max(-limit, min(limit, twin_w)), abs=1e-9)
-    assert ctrl.last_step_saturated == (abs(ctrl.linear._last.u) + abs(twin_w) > limit)
+    assert ctrl.last_step_saturated == (abs(ctrl.linear._last[-1]) + abs(twin_w) > limit)
 
 
 def test_reset_restarts_the_observer_at_the_measurement():
