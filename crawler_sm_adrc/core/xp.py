@@ -21,6 +21,16 @@ from types import SimpleNamespace
 import numpy as np
 
 
+def _nan_for_infinity(f):
+    """``math``'s f with numpy's NaN where math raises (f(+-inf) for sin, cos)."""
+    def f_or_nan(x):
+        try:
+            return f(x)
+        except ValueError:
+            return math.nan
+    return staticmethod(f_or_nan)
+
+
 class _ScalarNamespace:
     """The subset of numpy's functions the core uses, on Python floats."""
 
@@ -29,20 +39,8 @@ class _ScalarNamespace:
     tanh = staticmethod(math.tanh)
     arctan = staticmethod(math.atan)
     isfinite = staticmethod(math.isfinite)
-
-    @staticmethod
-    def sin(x):
-        try:
-            return math.sin(x)
-        except ValueError:          # +-inf: numpy's NaN
-            return math.nan
-
-    @staticmethod
-    def cos(x):
-        try:
-            return math.cos(x)
-        except ValueError:          # +-inf: numpy's NaN
-            return math.nan
+    sin = _nan_for_infinity(math.sin)
+    cos = _nan_for_infinity(math.cos)
 
     @staticmethod
     def ceil(x):
