@@ -18,15 +18,7 @@ from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.core.smadrc import VelocityController, stack_gains
 from crawler_sm_adrc.core.gainfile import load_gains_file
 
-
-def machine_speed() -> float:
-    """Seconds for a fixed pure-Python loop (best of 3; 0.15 s when this machine is quiet)."""
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        sum(range(10_000_000))
-        best = min(best, time.perf_counter() - t0)
-    return best
+from bench_tuning import machine_speed   # this folder's scripts: the same speed loop beside each figure
 
 
 def main() -> None:
