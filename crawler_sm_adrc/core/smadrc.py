@@ -604,11 +604,11 @@ class VelocityController:
         """Both channels' proposals and the robots rejected (``self._none`` if none): a pair of
         float channels, or the stacked channel of a batch."""
         if self._stacked is None:
-            if not (math.isfinite(v) and math.isfinite(omega) and math.isfinite(v_d)
-                    and math.isfinite(omega_d)):
-                v = omega = math.nan             # both channels reject together
-            u_v = self.linear.propose(v, v_d)
-            u_w = self.angular.propose(omega, omega_d)
+            v, omega, v_d, omega_d = float(v), float(omega), float(v_d), float(omega_d)
+            ok = (math.isfinite(v) and math.isfinite(omega) and math.isfinite(v_d)
+                  and math.isfinite(omega_d))    # both channels reject together
+            u_v = self.linear._propose(v, v_d, ok)
+            u_w = self.angular._propose(omega, omega_d, ok)
             return u_v, u_w, self.linear.last_step_rejected or self.angular.last_step_rejected
         n = self.shape[0]
         y, y_ref = self._y, self._y_ref
