@@ -35,10 +35,11 @@ import can
 from ..core.params import positive, spec
 from . import errorframe
 from .codec import CommandFrame, FeedbackFrame, M8Codec, Reason, Rejection, StatusFrame
+from ..interfaces import JOINTS
 from .mapping import MODES, SIDES
 from .odometry import DeadReckoning
 
-JOINT_NAMES = ("left_track", "right_track")
+JOINT_NAMES = JOINTS
 
 
 @dataclass(frozen=True)

@@ -20,9 +20,11 @@ import cantools
 
 from ..core import resources
 from ..core.params import ParameterError, load_yaml, positive, spec, validate
+from ..interfaces import TRACK_LABELS
 from . import checksum as checksum_mod
 
-SIDES = ("left", "right")
+#: The board's two sides: the tracks, in the order of the ROS interface.
+SIDES = TRACK_LABELS
 MODES = ("voltage", "speed")
 SPEED_UNITS = ("m/s", "rpm")
 

@@ -21,9 +21,9 @@ from typing import Any, Mapping
 
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains
+from crawler_sm_adrc.interfaces import CHANNELS
 
 NODE = "controller_node"
-CHANNELS = ("linear", "angular")
 
 
 def gains_from_parameters(flat: Mapping[str, Any], *, where: str = "gains",

@@ -43,12 +43,12 @@ from std_srvs.srv import SetBool
 from crawler_sm_adrc.canbus.bridge import JOINT_NAMES, BridgeCore, BridgeParams, Level
 from crawler_sm_adrc.canbus.bus import BusSupervisor
 from crawler_sm_adrc.canbus.codec import CommandFrame, FeedbackFrame, M8Codec, Rejection
-from crawler_sm_adrc.canbus.mapping import SIDES
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.params import spec
+from crawler_sm_adrc.interfaces import TRACK_LABELS
+from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.nodes import common as C
 
-TRACK_LABELS = ("left", "right")
 
 #: BridgeParams fields that change live (the rest define the bus, the protocol or the odometry,
 #: and are fixed at start: changing them means reopening the bus or rebuilding the codec).
@@ -66,8 +66,8 @@ class CanBridgeNodeParams:
     send_on_track_cmd: bool = spec(True, doc="send a command frame as soon as a track_cmd arrives "
                                    "(the steady tx_rate_hz grid restarts one period later); false: "
                                    "strictly tx_rate_hz frames, up to one period of latency")
-    odom_frame: str = spec("odom", doc="frame of wheel_odom's pose (read-only)")
-    base_frame: str = spec("base_link", doc="child frame of wheel_odom (read-only)")
+    odom_frame: str = spec(I.ODOM_FRAME, doc="frame of wheel_odom's pose (read-only)")
+    base_frame: str = spec(I.BASE_FRAME, doc="child frame of wheel_odom (read-only)")
     sim_board: bool = spec(False, doc="SIL only (read-only): a lock-step simulated M8 board on "
                            "the same virtual bus, fed by sim_node's joint_states remapped to "
                            "m8_board/encoders, driving sim_node through m8_board/motor_input")
@@ -212,7 +212,7 @@ class CanBridgeNode(C.CrawlerNode):
     # ------------------------------------------------------------------ inputs
     def _on_track_cmd(self, msg: Float64MultiArray) -> None:
         try:
-            values = C.unpack_labelled(msg, TRACK_LABELS)
+            values = I.unpack_array(msg, TRACK_LABELS)
         except ValueError as exc:
             self.core.on_track_cmd(())     # counted as ignored: not two values
             self.rejects.reject("track_cmd", str(exc))
@@ -313,7 +313,7 @@ class CanBridgeNode(C.CrawlerNode):
     # ------------------------------------------------------------------ feedback (Notifier thread)
     def _on_feedback(self, event: FeedbackFrame) -> None:
         self._reported.add(event.side)
-        if len(self._reported) < len(SIDES) or self._closing:
+        if len(self._reported) < len(TRACK_LABELS) or self._closing:
             return
         self._reported.clear()
         try:
@@ -342,7 +342,7 @@ class CanBridgeNode(C.CrawlerNode):
         om.header.stamp = stamp
         om.pose.pose.position.x, om.pose.pose.position.y = float(o.x), float(o.y)
         q = om.pose.pose.orientation
-        q.x, q.y, q.z, q.w = C.quaternion_from_yaw(float(o.theta))
+        q.x, q.y, q.z, q.w = I.quaternion_from_yaw(float(o.theta))
         om.twist.twist.linear.x, om.twist.twist.angular.z = float(o.v), float(o.omega)
         self.odom_pub.publish(om)
 
@@ -450,7 +450,7 @@ class LockstepBoard:
             speeds = dict(zip(msg.name, msg.velocity))
             currents = dict(zip(msg.name, msg.effort))
             values = [(side, float(speeds[f"{side}_track"]), float(currents.get(f"{side}_track", 0.0)))
-                      for side in SIDES]
+                      for side in TRACK_LABELS]
         except (KeyError, TypeError, ValueError):
             return
         with self._lock:

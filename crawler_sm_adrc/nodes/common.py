@@ -23,7 +23,6 @@ import math
 import signal
 import sys
 import threading
-from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import rclpy
@@ -43,7 +42,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from crawler_sm_adrc.core import params as P
-from crawler_sm_adrc.core import resources
+from crawler_sm_adrc import interfaces
 
 # --------------------------------------------------------------------------------------------
 # QoS (docs/nodes.md explains each choice)
@@ -534,49 +533,12 @@ class RejectCounter:
 # --------------------------------------------------------------------------------------------
 # Messages
 
-def yaw_from_quaternion(q) -> float:
-    """Yaw [rad] of a geometry_msgs Quaternion (z-axis rotation of a roll-pitch-yaw frame)."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation by ``yaw`` about z."""
-    return 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
-
-
-def odom_state(msg) -> tuple[float, float, float, float, float]:
-    """(x, y, theta, v, omega) of a nav_msgs/Odometry: pose in its frame, body-frame twist."""
-    p, t = msg.pose.pose, msg.twist.twist
-    return (p.position.x, p.position.y, yaw_from_quaternion(p.orientation),
-            t.linear.x, t.angular.z)
-
-
 def labelled_array(labels: Sequence[str], values: Sequence[float]) -> Float64MultiArray:
     """A Float64MultiArray with one layout dimension per element, labelled (size 1, stride 1)."""
-    if len(labels) != len(values):
-        raise ValueError(f"{len(values)} values for {len(labels)} labels {list(labels)}")
-    msg = Float64MultiArray(data=[float(v) for v in values])
+    labels, data = interfaces.pack_labelled(labels, values)
+    msg = Float64MultiArray(data=data)
     msg.layout.dim = [MultiArrayDimension(label=lab, size=1, stride=1) for lab in labels]
     return msg
-
-
-def unpack_labelled(msg: Float64MultiArray, labels: Sequence[str]) -> list[float]:
-    """The values of ``labels`` from a labelled array, by label if labelled, else by position."""
-    data = list(msg.data)
-    given = [d.label for d in msg.layout.dim]
-    if len(given) == len(data) and all(given):
-        missing = [lab for lab in labels if lab not in given]
-        if missing:
-            raise ValueError(f"array labelled {given} lacks {missing}")
-        return [data[given.index(lab)] for lab in labels]
-    if len(data) != len(labels):
-        raise ValueError(f"expected {len(labels)} values {list(labels)}, got {len(data)}")
-    return data
-
-
-def resolve_file(value: str) -> Path | None:
-    """A file parameter: '' is none; relative resolves against the package share (never cwd)."""
-    return resources.resolve(value) if value else None
 
 
 # --------------------------------------------------------------------------------------------

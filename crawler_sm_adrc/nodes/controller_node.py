@@ -24,11 +24,10 @@ from std_srvs.srv import Trigger
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains, ControllerConfig, VelocityController
+from crawler_sm_adrc.core.gainfile import load_gains_file
+from crawler_sm_adrc import interfaces as I
+from crawler_sm_adrc.interfaces import CHANNELS, DISTURBANCE_LABELS, TRACK_LABELS
 from crawler_sm_adrc.nodes import common as C
-from crawler_sm_adrc.core.gainfile import CHANNELS, load_gains_file
-
-TRACK_LABELS = ("left", "right")
-DISTURBANCE_LABELS = ("linear", "angular")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,7 +69,7 @@ class ControllerNode(C.CrawlerNode):
             if not result.successful:
                 raise P.ParameterError(result.reason)
             self.parameter_gate.take_pending()
-            self.get_logger().info(f"gains from {C.resolve_file(self.p.gains_file)}")
+            self.get_logger().info(f"gains from {I.resolve_parameter_file(self.p.gains_file)}")
         self.controller = VelocityController(linear, angular, self.config)
 
         self.odom_watch = self.watchdog(self.p.odom_timeout)
@@ -196,7 +195,7 @@ class ControllerNode(C.CrawlerNode):
         if not value:
             raise P.ParameterError("parameter 'gains_file' is empty: no file to read")
         try:
-            path = C.resolve_file(value)
+            path = I.resolve_parameter_file(value)
         except OSError as exc:
             raise P.ParameterError(f"cannot resolve gains_file '{value}': {exc}") from exc
         return load_gains_file(path, self.NAME)

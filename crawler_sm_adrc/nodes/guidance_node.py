@@ -23,9 +23,9 @@ from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
 from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
+from crawler_sm_adrc import interfaces as I
+from crawler_sm_adrc.interfaces import TRACKING_ERROR_LABELS as ERROR_LABELS
 from crawler_sm_adrc.nodes import common as C
-
-ERROR_LABELS = ("lateral", "longitudinal", "heading", "progress")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,7 +37,7 @@ class GuidanceNodeParams:
     odom_timeout: float = positive(0.2, unit="s", doc="odom older than this -> zero cmd_vel, WARN")
     path_file: str = spec("", doc="CSV (x, y) or YAML waypoints loaded at start, in path_frame; "
                           "relative: against the package share; '' = wait for 'path' (read-only)")
-    path_frame: str = spec("odom", doc="frame of paths and odometry poses; a path or odom in another "
+    path_frame: str = spec(I.ODOM_FRAME, doc="frame of paths and odometry poses; a path or odom in another "
                            "frame is refused (no tf2 here) (read-only)")
 
 
@@ -64,7 +64,7 @@ class GuidanceNode(C.CrawlerNode):
         self.last_refusal = ""
         self.paths_accepted = 0
         if self.p.path_file:
-            path = C.resolve_file(self.p.path_file)
+            path = I.resolve_parameter_file(self.p.path_file)
             self._set_path(Path(load_waypoints(path), spacing=self.path_params.spacing,
                                 smooth=self.path_params.smooth), f"file {path}")
 
@@ -113,7 +113,7 @@ class GuidanceNode(C.CrawlerNode):
         if frame and frame != self.p.path_frame:
             self.rejects.reject("odom", f"pose in frame '{frame}', path_frame is '{self.p.path_frame}'")
             return
-        x, y, theta, v, _ = C.odom_state(msg)
+        x, y, theta, v, _ = I.odom_state(msg)
         q = msg.pose.pose.orientation
         if not C.finite(x, y, theta, v, (q.x, q.y, q.z, q.w)):  # theta: a huge q overflows to NaN
             self.rejects.reject("odom", f"non-finite pose or twist x={x}, y={y}, theta={theta}, v={v}")

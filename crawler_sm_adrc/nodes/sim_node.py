@@ -35,10 +35,9 @@ from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc.core.plant import CrawlerPlant, load_plant_params
 from crawler_sm_adrc.core.sensors import SensorModel, load_sensor_params
 from crawler_sm_adrc.core.terrain import Terrain, load_terrain_params
+from crawler_sm_adrc import interfaces as I
+from crawler_sm_adrc.interfaces import JOINTS, TRACK_LABELS
 from crawler_sm_adrc.nodes import common as C
-
-TRACK_LABELS = ("left", "right")
-JOINTS = ("left_track", "right_track")
 _HOLD_PERIOD = 0.1        # s wall: state and /clock re-published while sim time is held
 _REPUBLISH_PERIOD = 0.02  # s wall: /clock re-published while waiting for a lock-step command
 
@@ -190,7 +189,7 @@ class SimNode(C.CrawlerNode):
     # -- input
     def _on_track_cmd(self, msg: Float64MultiArray) -> None:
         try:
-            u_l, u_r = C.unpack_labelled(msg, TRACK_LABELS)
+            u_l, u_r = I.unpack_array(msg, TRACK_LABELS)
         except ValueError as exc:
             self.rejects.reject("track_cmd", str(exc))
             return
@@ -392,7 +391,7 @@ class SimNode(C.CrawlerNode):
         """Fill a reused message (publish serialises at once; building one costs more)."""
         msg.header.stamp = stamp
         msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
-        qx, qy, qz, qw = C.quaternion_from_yaw(float(theta))
+        qx, qy, qz, qw = I.quaternion_from_yaw(float(theta))
         o = msg.pose.pose.orientation
         o.x, o.y, o.z, o.w = qx, qy, qz, qw
         msg.twist.twist.linear.x, msg.twist.twist.angular.z = float(v), float(omega)

@@ -60,18 +60,13 @@ def resolve_params_file(value: str | None) -> Path | None:
     """A ``--params-file`` as given (relative to the current directory) if it exists, else
     relative to the package share (``config/params.yaml`` works from anywhere); None: the
     package's default ``config/params.yaml`` if installed."""
+    from crawler_sm_adrc import interfaces
     from crawler_sm_adrc.core import resources
 
     if value is None:
         default = resources.config_path("params.yaml")
         return default if default.is_file() else None
-    p = Path(value).expanduser()
-    if p.is_file():
-        return p.resolve()
-    shared = resources.resolve(value)
-    if shared.is_file():
-        return shared
-    raise ValueError(f"--params-file '{value}' not found (nor under {resources.share_dir()})")
+    return interfaces.find_file(value, "--params-file")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -32,6 +32,7 @@ from std_srvs.srv import SetBool
 
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.params import positive, spec
+from crawler_sm_adrc import interfaces
 from crawler_sm_adrc.nodes import common as C
 from crawler_sm_adrc.tools.bagwrite import STORAGES, BagWriter
 from crawler_sm_adrc.tools.bagwrite import qos as bag_qos
@@ -213,7 +214,7 @@ class Recorder(C.CrawlerNode):
         self.warn_unknown_overrides()
         specs = []
         if self.p.preset:
-            preset = C.resolve_file(self.p.preset)
+            preset = interfaces.resolve_parameter_file(self.p.preset)
             if not preset.is_file():
                 raise ValueError(f"topic preset '{self.p.preset}' not found ({preset})")
             specs = load_preset(preset)
@@ -461,7 +462,7 @@ def main(args=None) -> int:
         overrides["autostart"] = False
     if opts.print_ros2_command:
         try:
-            specs = load_preset(C.resolve_file(overrides.get("preset", PRESET))) \
+            specs = load_preset(interfaces.resolve_parameter_file(overrides.get("preset", PRESET))) \
                 if overrides.get("preset", PRESET) else []
         except (ValueError, OSError) as exc:
             print(f"{NAME}: {exc}", file=sys.stderr)

@@ -17,25 +17,26 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import math
 import sys
 from pathlib import Path as FilePath
 from typing import Sequence
 
 import numpy as np
 
+from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core import metrics
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.guidance import GuidanceParams
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
-from crawler_sm_adrc.core.resources import config_path, resolve
+from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.tools.bagio import Bag, BagError, read_bag
 
 #: The topics the report looks for (relative names: found in any namespace, or --namespace).
-TOPICS = {"path": "path", "odom": "odom", "ground_truth": "ground_truth", "cmd_vel": "cmd_vel",
-          "track_cmd": "track_cmd", "joint_states": "joint_states", "wheel_odom": "wheel_odom",
-          "tracking_error": "guidance/tracking_error", "disturbance": "controller/disturbance",
-          "diagnostics": "diagnostics", "parameter_events": "parameter_events"}
+TOPICS = {"path": I.PATH, "odom": I.ODOM, "ground_truth": I.GROUND_TRUTH, "cmd_vel": I.CMD_VEL,
+          "track_cmd": I.TRACK_CMD, "joint_states": I.JOINT_STATES, "wheel_odom": I.WHEEL_ODOM,
+          "tracking_error": I.TRACKING_ERROR, "disturbance": I.DISTURBANCE,
+          "diagnostics": I.DIAGNOSTICS.lstrip("/"),
+          "parameter_events": I.PARAMETER_EVENTS.lstrip("/")}
 #: What is lost without each topic (said in the report when it is missing).
 CONSEQUENCE = {
     "path": "no reference path in the bag (give --path-file)",
@@ -49,7 +50,6 @@ CONSEQUENCE = {
     "cmd_vel": "not needed by the report", "wheel_odom": "not needed by the report",
     "tracking_error": "not needed by the report (errors are recomputed)",
 }
-PATH_FILES = {"u": "config/paths/u_path.csv", "v": "config/paths/v_path.yaml"}
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 GAP = 1.0  # s: a pose gap longer than this (and 20 median periods) is reported
 
@@ -85,19 +85,21 @@ class Run:
 # Messages -> arrays
 
 def _stamp(h) -> float:
-    return h.stamp.sec + h.stamp.nanosec * 1e-9
+    return I.stamp_seconds(h.stamp)
 
 
-def _yaw(q) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def _labelled(msg, labels: Sequence[str]) -> list[float] | None:
-    data = [float(v) for v in msg.data]
-    given = [d.label for d in msg.layout.dim]
-    if len(given) == len(data) and all(given):
-        return [data[given.index(k)] for k in labels] if all(k in given for k in labels) else None
-    return data[:len(labels)] if len(data) >= len(labels) else None
+def _labelled_rows(rows, topic: str, labels: Sequence[str], notes: list[str]) -> list:
+    """(receive time, values) of the arrays that have ``labels``; the others are counted in
+    ``notes`` with the first reason, not dropped silently."""
+    out, bad, reason = [], 0, ""
+    for tb, msg in rows:
+        try:
+            out.append((tb, I.unpack_array(msg, labels)))
+        except ValueError as exc:
+            bad, reason = bad + 1, reason or str(exc)
+    if bad:
+        notes.append(f"{topic}: {bad} of {len(rows)} message(s) skipped ({reason})")
+    return out
 
 
 class _Clock:
@@ -182,17 +184,11 @@ def _guidance_parameters(params_file, bag: Bag, events: str | None, v0: float | 
 
 
 def resolve_path_file(name) -> FilePath:
-    """'u' / 'v' -> the package's trial path files; otherwise the file given (then the share)."""
-    key = str(name).lower()
-    if key in PATH_FILES:
-        return resolve(PATH_FILES[key])
-    p = FilePath(name).expanduser()
-    if p.is_file():
-        return p
-    shared = resolve(str(name))
-    if shared.is_file():
-        return shared
-    raise ReportError(f"path file '{name}' not found (give a CSV/YAML waypoint file, 'u' or 'v')")
+    """:func:`interfaces.resolve_path_file`, its error a ReportError."""
+    try:
+        return I.resolve_path_file(name)
+    except ValueError as exc:
+        raise ReportError(str(exc)) from None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -232,7 +228,7 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
         ts = tb.copy()
     x = np.array([m.pose.pose.position.x for _, m in rows])
     y = np.array([m.pose.pose.position.y for _, m in rows])
-    th = np.array([_yaw(m.pose.pose.orientation) for _, m in rows])
+    th = np.array([I.yaw_from_quaternion(m.pose.pose.orientation) for _, m in rows])
     keep = _monotonic(ts, src, notes)
     tb, ts, x, y, th = tb[keep], ts[keep], x[keep], y[keep], th[keep]
     clock = _Clock(tb, ts)
@@ -290,7 +286,7 @@ def _side_series(run: Run, topic: dict, clock: _Clock) -> None:
             names = list(msg.name)
             vel = list(msg.velocity)
             try:
-                il, ir = names.index("left_track"), names.index("right_track")
+                il, ir = (names.index(j) for j in I.JOINTS)
             except ValueError:
                 il, ir = 0, 1
             if len(vel) > max(il, ir):
@@ -300,14 +296,14 @@ def _side_series(run: Run, topic: dict, clock: _Clock) -> None:
                 vr.append(vel[ir])
         run.tracks.update(t=np.array(t), v_left=np.array(vl), v_right=np.array(vr))
     if topic["track_cmd"]:
-        rows = [(tb, _labelled(m, ("left", "right"))) for tb, m in bag.messages[topic["track_cmd"]]]
-        rows = [(tb, v) for tb, v in rows if v is not None]
+        rows = _labelled_rows(bag.messages[topic["track_cmd"]], topic["track_cmd"], I.TRACK_LABELS,
+                              run.notes)
         run.tracks.update(t_cmd=clock(np.array([tb for tb, _ in rows]) * 1e-9),
                           u_left=np.array([v[0] for _, v in rows]),
                           u_right=np.array([v[1] for _, v in rows]))
     if topic["disturbance"]:
-        rows = [(tb, _labelled(m, ("linear", "angular"))) for tb, m in bag.messages[topic["disturbance"]]]
-        rows = [(tb, v) for tb, v in rows if v is not None]
+        rows = _labelled_rows(bag.messages[topic["disturbance"]], topic["disturbance"],
+                              I.DISTURBANCE_LABELS, run.notes)
         if rows:
             run.disturbance.update(t=clock(np.array([tb for tb, _ in rows]) * 1e-9),
                                    z3_v=np.array([v[0] for _, v in rows]),

@@ -38,14 +38,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core import metrics
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
 from crawler_sm_adrc.core.resources import config_path, resolve
 
-#: Trial paths by name: the files guidance_node loads (the same waypoints as paths.u_path/v_path).
-PATH_FILES = {"u": "config/paths/u_path.csv", "v": "config/paths/v_path.yaml"}
 _RUN_IDS = itertools.count()
 
 #: What the recorder keeps, per topic: the column names (after 't').
@@ -118,20 +117,6 @@ def _own_section(doc, node: str) -> dict[str, Any]:
     return out
 
 
-def resolve_path_file(path: str | os.PathLike) -> FilePath:
-    """'u' / 'v' -> the package's waypoint file; a file -> as given (relative: cwd, then share)."""
-    name = str(path)
-    if name.lower() in PATH_FILES:
-        return resolve(PATH_FILES[name.lower()])
-    p = FilePath(name).expanduser()
-    if p.is_file():
-        return p.resolve()
-    shared = resolve(name)
-    if shared.is_file():
-        return shared
-    raise ValueError(f"path {name!r} is neither 'u', 'v' nor an existing waypoint file")
-
-
 def load_config(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
                 gains_file: str | os.PathLike | None = None, seed: int | None = None,
                 terrain: str | None = None) -> SilConfig:
@@ -144,18 +129,14 @@ def load_config(path: str | os.PathLike = "u", params_file: str | os.PathLike | 
     s_flat = _section(doc, "sim_node", where)
     guidance = P.validate(GuidanceParams, _pick(GuidanceParams, g_flat), where=f"{where}: guidance_node")
     path_params = P.validate(PathParams, _pick(PathParams, g_flat, "path"), where=f"{where}: guidance_node")
-    path_file = resolve_path_file(path)
+    path_file = I.resolve_path_file(path)
     track = Path(load_waypoints(path_file), spacing=path_params.spacing, smooth=path_params.smooth)
     rate = float(c_flat.get("rate_hz", 100.0))
     if not (math.isfinite(rate) and rate > 0):
         raise P.ParameterError(f"{where}: controller_node rate_hz must be > 0, got {rate!r}")
     controller = {k: v for k, v in c_flat.items() if not k.startswith(("/", "use_sim_time"))}
     if gains_file is not None:
-        gf = FilePath(gains_file).expanduser()
-        gf = gf.resolve() if gf.is_file() else resolve(gains_file)
-        if not gf.is_file():
-            raise ValueError(f"gains file '{gains_file}' not found")
-        controller["gains_file"] = str(gf)
+        controller["gains_file"] = str(I.find_file(gains_file, "gains file"))
     g = controller.get("gains_file") or None
     sim = dict(s_flat)
     if seed is not None:
@@ -283,7 +264,7 @@ class _Recorder:
         return stamp.sec + stamp.nanosec * 1e-9
 
     def _odom(self, key, msg) -> tuple:
-        row = (self._t(msg.header.stamp),) + tuple(self.C.odom_state(msg))
+        row = (self._t(msg.header.stamp),) + tuple(I.odom_state(msg))
         self.rows[key].append(row)
         return row
 

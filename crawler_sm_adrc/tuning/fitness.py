@@ -35,9 +35,9 @@ from ..core import simulate
 from ..core.params import ParameterError, as_dict, load_yaml, positive, spec, validate
 from ..core.resources import config_path
 from ..core.smadrc import GAIN_NAMES, ChannelGains
+from ..interfaces import CHANNELS
 from .swarm import Bounds
 
-CHANNELS = ("linear", "angular")
 _FIELDS = {f.name: f for f in dataclasses.fields(ChannelGains)}
 #: Curvature above which a path sample counts as part of a turn (1/m; radius below 5 m).
 TURN_CURVATURE = 0.2

@@ -21,11 +21,10 @@ from rclpy.clock import ClockType, ROSClock
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Quaternion
 from std_msgs.msg import Float64MultiArray
 
 from crawler_sm_adrc.core import params as P
-from crawler_sm_adrc.core import resources
+from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.nodes import common as C
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -188,30 +187,15 @@ def test_finite_matches_math_isfinite(values, scalar):
     assert C.finite(values, scalar) == (all(map(math.isfinite, values)) and math.isfinite(scalar))
 
 
-@given(st.floats(-math.pi + 1e-9, math.pi - 1e-9))
-def test_yaw_quaternion_round_trip(yaw):
-    x, y, z, w = C.quaternion_from_yaw(yaw)
-    assert C.yaw_from_quaternion(Quaternion(x=x, y=y, z=z, w=w)) == pytest.approx(yaw, abs=1e-9)
-
-
-def test_labelled_arrays():
+def test_labelled_array_messages():
     msg = C.labelled_array(("left", "right"), (1.0, -2.0))
     assert [d.label for d in msg.layout.dim] == ["left", "right"]
-    assert C.unpack_labelled(msg, ("right", "left")) == [-2.0, 1.0]
-    assert C.unpack_labelled(Float64MultiArray(data=[3.0, 4.0]), ("left", "right")) == [3.0, 4.0]
-    with pytest.raises(ValueError, match="expected 2 values"):
-        C.unpack_labelled(Float64MultiArray(data=[3.0]), ("left", "right"))
+    assert I.unpack_array(msg, ("right", "left")) == [-2.0, 1.0]
+    assert I.unpack_array(Float64MultiArray(data=[3.0, 4.0]), ("left", "right")) == [3.0, 4.0]
     with pytest.raises(ValueError, match="lacks"):
-        C.unpack_labelled(C.labelled_array(("a", "b"), (1, 2)), ("left", "right"))
+        I.unpack_array(C.labelled_array(("a", "b"), (1, 2)), ("left", "right"))
     with pytest.raises(ValueError, match="labels"):
         C.labelled_array(("left",), (1.0, 2.0))
-
-
-def test_relative_file_parameters_ignore_the_working_directory(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    assert C.resolve_file("") is None
-    assert C.resolve_file("config/params.yaml") == resources.share_dir() / "config/params.yaml"
-    assert C.resolve_file(str(tmp_path / "x.yaml")) == tmp_path / "x.yaml"
 
 
 def test_reject_counter_counts_per_topic(harness):

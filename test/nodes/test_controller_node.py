@@ -21,6 +21,7 @@ from std_srvs.srv import Trigger
 
 from conftest import TrackPlant, odometry, twist, undocumented_parameters
 from crawler_sm_adrc.core.smadrc import ChannelGains, ControllerConfig, VelocityController
+from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.nodes import common as C
 from crawler_sm_adrc.nodes.controller_node import ControllerNode
 from crawler_sm_adrc.core.gainfile import dump_gains, load_gains_file
@@ -61,7 +62,7 @@ class Loop:
         self.clock.advance(DT)
         assert self.h.spin_until(lambda: len(self.track) > n, 2.0), "no track_cmd for this step"
         assert len(self.track) == n + 1
-        u = C.unpack_labelled(self.track[-1], ("left", "right"))
+        u = I.unpack_array(self.track[-1], ("left", "right"))
         self.plant.step(*u, DT)
         return tuple(u)
 
@@ -234,7 +235,7 @@ def test_odom_of_the_coming_step_is_used_at_once_and_the_tick_then_passes(harnes
         assert harness.spin_until(lambda: len(loop.track) > n, 2.0)
         harness.spin_for(0.02)
         assert len(loop.track) == n + 1           # one step per period, early or at the tick
-        plant.step(*C.unpack_labelled(loop.track[-1], ("left", "right")), DT)
+        plant.step(*I.unpack_array(loop.track[-1], ("left", "right")), DT)
     assert node._steps == 25
 
 

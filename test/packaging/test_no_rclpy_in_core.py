@@ -12,6 +12,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = "crawler_sm_adrc"
 PURE = ("core", "tuning", "canbus")
+#: Single modules of the pure floor outside those folders.
+PURE_MODULES = ("interfaces",)
 
 # Top-level modules that belong to ROS' runtime (rclpy, its C layers, launch) ...
 ROS_MODULES = {
@@ -75,7 +77,7 @@ def _pure_files():
     files = []
     for floor in PURE:
         files += sorted((ROOT / PACKAGE / floor).rglob("*.py"))
-    return files
+    return files + [ROOT / PACKAGE / f"{m}.py" for m in PURE_MODULES]
 
 
 def _module_name(path: Path) -> str:
@@ -128,7 +130,7 @@ for floor in sys.argv[1:]:
         if e.name == floor:  # the floor does not exist (yet): nothing to import
             continue
         raise
-    names = [floor] + [m.name for m in pkgutil.walk_packages(pkg.__path__, floor + ".")]
+    names = [floor] + [m.name for m in pkgutil.walk_packages(getattr(pkg, "__path__", []), floor + ".")]
     for name in names:
         try:
             importlib.import_module(name)
@@ -141,13 +143,14 @@ print(json.dumps({"imported": imported, "failed": failed, "modules": sorted(sys.
 
 def test_importing_pure_floors_loads_no_ros():
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    floors = [f"{PACKAGE}.{floor}" for floor in PURE]
+    floors = [f"{PACKAGE}.{floor}" for floor in PURE + PURE_MODULES]
     out = subprocess.run(
         [sys.executable, "-c", _IMPORT_ALL, *floors],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=120, check=True,
     ).stdout
     report = json.loads(out.strip().splitlines()[-1])
     assert f"{PACKAGE}.core.params" in report["imported"]
+    assert f"{PACKAGE}.interfaces" in report["imported"]
     assert not report["failed"], f"modules that fail to import: {report['failed']}"
     loaded = sorted(m for m in report["modules"] if _forbidden(m))
     assert not loaded, f"importing {', '.join(floors)} loaded ROS modules: {loaded}"
