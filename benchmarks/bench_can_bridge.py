@@ -79,7 +79,7 @@ def _node(context, channel, executor_kind, **params):
     from rclpy.parameter import Parameter
 
     from crawler_sm_adrc.nodes.can_bridge_node import CanBridgeNode
-    from crawler_sm_adrc.tools.bringup import make_executor
+    from crawler_sm_adrc.nodes.common import make_executor
 
     values = dict(interface="virtual", channel=channel, bitrate=0, tx_rate_hz=50.0, **params)
     node = CanBridgeNode(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])

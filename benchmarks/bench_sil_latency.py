@@ -2,7 +2,7 @@
 
     python benchmarks/bench_sil_latency.py [--sim-seconds 10] [--executors events single multi]
 
-Runs sim_node + guidance_node + controller_node in one process on the U path (tools/sil.py,
+Runs sim_node + guidance_node + controller_node in one process on the U path (crawler_sm_adrc.sil,
 lock-step sim time) and times, per control step (100 Hz of sim time):
 
 - odom -> track_cmd: sim_node publishes odom (then /clock) -> controller_node's odom callback
@@ -29,7 +29,7 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 from crawler_sm_adrc.core import simulate  # noqa: E402
 from crawler_sm_adrc.core.resources import config_path  # noqa: E402
-from crawler_sm_adrc.tools import sil  # noqa: E402
+from crawler_sm_adrc.sil.run import EXECUTORS, run_sil  # noqa: E402
 
 SKIP = 20   # first control steps not timed (start-up)
 
@@ -110,7 +110,7 @@ def pct(values, q):
 
 def run(executor: str, sim_seconds: float, sync: bool) -> None:
     probe = Probe()
-    r = sil.run_sil("u", gains_file=config_path("gains", "u_psma.yaml"), seed=1, timeout=600.0,
+    r = run_sil("u", gains_file=config_path("gains", "u_psma.yaml"), seed=1, timeout=600.0,
                     executor=executor, sim_config=simulate.SimConfig(t_max=sim_seconds),
                     instrument=probe.attach,
                     node_overrides={"controller_node": {"sync_to_odom": sync}})
@@ -141,7 +141,7 @@ def run(executor: str, sim_seconds: float, sync: bool) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sim-seconds", type=float, default=10.0)
-    ap.add_argument("--executors", nargs="+", default=list(sil.EXECUTORS), choices=sil.EXECUTORS)
+    ap.add_argument("--executors", nargs="+", default=list(EXECUTORS), choices=EXECUTORS)
     ap.add_argument("--sync", nargs="+", default=["true", "false"], choices=["true", "false"],
                     help="controller_node's sync_to_odom: true (params.yaml, the robot) steps on "
                          "the odom of the coming step; false (run_sil's default) on the tick")

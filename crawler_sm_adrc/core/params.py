@@ -16,6 +16,8 @@ from typing import Any, Mapping, TypeVar
 
 import yaml
 
+from crawler_sm_adrc.interfaces import BASE_FRAME, ODOM_FRAME
+
 T = TypeVar("T")
 
 
@@ -172,3 +174,46 @@ def sub_mapping(flat: Mapping[str, Any], prefix: str) -> dict[str, Any]:
     """{'linear.k1': 1, 'x': 2}, 'linear' -> {'k1': 1}."""
     p = prefix + "."
     return {k[len(p):]: v for k, v in flat.items() if k.startswith(p)}
+
+
+# --------------------------------------------------------------------------------------------
+# The simulated robot's world (sim_node, the SIL and its core reference read the same set)
+
+@dataclasses.dataclass(frozen=True)
+class SimNodeParams:
+    """sim_node's parameters (the robot's, the ground's and the sensors' are presets)."""
+
+    plant: str = spec("default", doc="plant preset: a name under config/plant/ or a YAML file")
+    terrain: str = spec("grass", doc="terrain preset: a name under config/terrain/ or a YAML file")
+    terrain_seed: int = spec(0, lo=0, doc="seed of the ground (same seed, same bumps)")
+    sensors: str = spec("default", doc="sensor preset: a name under config/sensors/ or a YAML file")
+    sensor_seed: int = spec(0, lo=0, doc="seed of the sensor noise")
+    initial_x: float = spec(0.0, unit="m", doc="start pose x in odom_frame")
+    initial_y: float = spec(0.2, unit="m", doc="start pose y (the paper starts 20 cm left of a path "
+                            "that begins at the origin heading +x)")
+    initial_theta: float = spec(0.0, unit="rad", doc="start heading")
+    initial_speed: float = spec(0.0, unit="m/s", lo=0.0, doc="start speed (the paper: at rest)")
+    dt: float = positive(0.01, unit="s", hi=1.0, doc="plant step: one control period (the plant's "
+                         "delay_steps count these); match the controller's 1/rate_hz")
+    output_mode: str = spec("voltage", choices=("voltage", "speed"),
+                            doc="what track_cmd carries: V ('voltage') or track m/s ('speed'); "
+                                "must match controller_node's output_mode")
+    publish_clock: bool = spec(True, doc="publish /clock (sim time); false: step on the node's clock "
+                               "at real time, no lock-step")
+    real_time_factor: float = spec(0.0, lo=0.0, doc="sim seconds per wall second; 0 = as fast as the "
+                                   "lock-step allows")
+    lockstep: bool = spec(True, doc="after each /clock, wait for the controller's track_cmd before "
+                          "stepping (needs publish_clock)")
+    lockstep_timeout: float = positive(0.5, unit="s", doc="wall-clock wait for that track_cmd; then "
+                                       "step without it (counted, WARN)")
+    cmd_timeout: float = positive(0.1, unit="s", doc="sim time without track_cmd -> zero input")
+    start_time: float = spec(0.1, unit="s", lo=0.0, hi=1e6, doc="sim time of the first step: above "
+                             "the slowest node timer's period and below the nodes' odom_timeout, so "
+                             "every timer fires on the first tick, with fresh odometry (docs/sil.md)")
+    odom_frame: str = spec(ODOM_FRAME, doc="frame of odom, wheel_odom and ground_truth poses")
+    base_frame: str = spec(BASE_FRAME, doc="child frame of the odometry messages")
+
+    def __post_init__(self):
+        for name in ("plant", "terrain", "sensors", "odom_frame", "base_frame"):
+            if not getattr(self, name):
+                raise ValueError(f"'{name}' must not be empty")

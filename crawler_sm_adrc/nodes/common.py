@@ -19,6 +19,7 @@ one invalid value is refused whole, not half applied.
 from __future__ import annotations
 
 import dataclasses
+import io
 import math
 import signal
 import sys
@@ -33,7 +34,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterNotDeclaredException)
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
+                             SingleThreadedExecutor)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_service import ParameterService
@@ -626,6 +628,29 @@ def spin_until_signal(nodes: Sequence[Node], executor=None) -> None:
         executor.shutdown()
         for sig, h in previous.items():
             signal.signal(sig, h)
+
+
+def make_executor(kind: str, context=None, threads: int | None = None):
+    """'multi': MultiThreadedExecutor (crawler_bringup's default); 'single': SingleThreadedExecutor;
+    'events': rclpy's EventsExecutor (Jazzy, experimental: a C++ event queue, no wait set
+    rebuilt per wake-up; about a third of the CPU per control step, docs/sil.md), falling back
+    to 'single' where rclpy has none."""
+    if kind == "multi":
+        return MultiThreadedExecutor(num_threads=threads, context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    if kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            return SingleThreadedExecutor(context=context)
+        try:
+            return EventsExecutor(context=context)
+        except (io.UnsupportedOperation, AttributeError, ValueError):
+            # It calls faulthandler.enable(), which needs a real stderr file descriptor; where
+            # stderr is redirected in-process (pytest capture, notebooks) fall back.
+            return SingleThreadedExecutor(context=context)
+    raise ValueError(f"executor must be 'multi', 'single' or 'events', got {kind!r}")
 
 
 def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, **node_kwargs) -> int:

@@ -31,7 +31,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from crawler_sm_adrc.core.params import positive, spec
+from crawler_sm_adrc.core.params import SimNodeParams
 from crawler_sm_adrc.core.plant import CrawlerPlant, load_plant_params
 from crawler_sm_adrc.core.sensors import SensorModel, load_sensor_params
 from crawler_sm_adrc.core.terrain import Terrain, load_terrain_params
@@ -43,46 +43,6 @@ _REPUBLISH_PERIOD = 0.02  # s wall: /clock re-published while waiting for a lock
 
 #: Parameters that may change while running (the rest are read-only: they define the world).
 LIVE = ("real_time_factor", "lockstep", "lockstep_timeout", "cmd_timeout")
-
-
-@dataclasses.dataclass(frozen=True)
-class SimNodeParams:
-    """sim_node's parameters (the robot's, the ground's and the sensors' are presets)."""
-
-    plant: str = spec("default", doc="plant preset: a name under config/plant/ or a YAML file")
-    terrain: str = spec("grass", doc="terrain preset: a name under config/terrain/ or a YAML file")
-    terrain_seed: int = spec(0, lo=0, doc="seed of the ground (same seed, same bumps)")
-    sensors: str = spec("default", doc="sensor preset: a name under config/sensors/ or a YAML file")
-    sensor_seed: int = spec(0, lo=0, doc="seed of the sensor noise")
-    initial_x: float = spec(0.0, unit="m", doc="start pose x in odom_frame")
-    initial_y: float = spec(0.2, unit="m", doc="start pose y (the paper starts 20 cm left of a path "
-                            "that begins at the origin heading +x)")
-    initial_theta: float = spec(0.0, unit="rad", doc="start heading")
-    initial_speed: float = spec(0.0, unit="m/s", lo=0.0, doc="start speed (the paper: at rest)")
-    dt: float = positive(0.01, unit="s", hi=1.0, doc="plant step: one control period (the plant's "
-                         "delay_steps count these); match the controller's 1/rate_hz")
-    output_mode: str = spec("voltage", choices=("voltage", "speed"),
-                            doc="what track_cmd carries: V ('voltage') or track m/s ('speed'); "
-                                "must match controller_node's output_mode")
-    publish_clock: bool = spec(True, doc="publish /clock (sim time); false: step on the node's clock "
-                               "at real time, no lock-step")
-    real_time_factor: float = spec(0.0, lo=0.0, doc="sim seconds per wall second; 0 = as fast as the "
-                                   "lock-step allows")
-    lockstep: bool = spec(True, doc="after each /clock, wait for the controller's track_cmd before "
-                          "stepping (needs publish_clock)")
-    lockstep_timeout: float = positive(0.5, unit="s", doc="wall-clock wait for that track_cmd; then "
-                                       "step without it (counted, WARN)")
-    cmd_timeout: float = positive(0.1, unit="s", doc="sim time without track_cmd -> zero input")
-    start_time: float = spec(0.1, unit="s", lo=0.0, hi=1e6, doc="sim time of the first step: above "
-                             "the slowest node timer's period and below the nodes' odom_timeout, so "
-                             "every timer fires on the first tick, with fresh odometry (docs/sil.md)")
-    odom_frame: str = spec("odom", doc="frame of odom, wheel_odom and ground_truth poses")
-    base_frame: str = spec("base_link", doc="child frame of the odometry messages")
-
-    def __post_init__(self):
-        for name in ("plant", "terrain", "sensors", "odom_frame", "base_frame"):
-            if not getattr(self, name):
-                raise ValueError(f"'{name}' must not be empty")
 
 
 def _stamp(ns: int) -> TimeMsg:
@@ -159,7 +119,7 @@ class SimNode(C.CrawlerNode):
         if autostart:
             self.start()
 
-    # -- public control (bringup starts at once; tools/sil.py starts when its recorder is ready)
+    # -- public control (bringup starts at once; crawler_sm_adrc.sil starts when its recorder is ready)
     @property
     def t(self) -> float:
         """Sim time (s) of the state last published (start_time + steps * dt)."""

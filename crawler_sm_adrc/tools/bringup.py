@@ -16,8 +16,6 @@ command), then the nodes are destroyed. Exit code 0 after a signal, 1 if a node 
 
 from __future__ import annotations
 
-import io
-
 import argparse
 import importlib
 import os
@@ -108,31 +106,6 @@ def ros_arguments(params_file: Path | None, sim_time: bool | None, ros_args: Seq
     return out + list(ros_args)
 
 
-def make_executor(kind: str, context=None, threads: int | None = None):
-    """'multi': MultiThreadedExecutor (the default here); 'single': SingleThreadedExecutor;
-    'events': rclpy's EventsExecutor (Jazzy, experimental: a C++ event queue, no wait set
-    rebuilt per wake-up; about a third of the CPU per control step, docs/sil.md), falling back
-    to 'single' where rclpy has none."""
-    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
-
-    if kind == "multi":
-        return MultiThreadedExecutor(num_threads=threads, context=context)
-    if kind == "single":
-        return SingleThreadedExecutor(context=context)
-    if kind == "events":
-        try:
-            from rclpy.experimental import EventsExecutor
-        except ImportError:
-            return SingleThreadedExecutor(context=context)
-        try:
-            return EventsExecutor(context=context)
-        except (io.UnsupportedOperation, AttributeError, ValueError):
-            # It calls faulthandler.enable(), which needs a real stderr file descriptor; where
-            # stderr is redirected in-process (pytest capture, notebooks) fall back.
-            return SingleThreadedExecutor(context=context)
-    raise ValueError(f"executor must be 'multi', 'single' or 'events', got {kind!r}")
-
-
 def create_nodes(keys: Sequence[str], **node_kwargs) -> list:
     """Build the nodes of ``keys`` in start order; on failure destroy those built and re-raise."""
     nodes = []
@@ -167,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from crawler_sm_adrc.core.params import ParameterError
-    from crawler_sm_adrc.nodes.common import spin_until_signal
+    from crawler_sm_adrc.nodes.common import make_executor, spin_until_signal
 
     rclpy.init(args=["crawler_bringup", *ros_arguments(params_file, sim_time, ros_args)],
                signal_handler_options=SignalHandlerOptions.NO)

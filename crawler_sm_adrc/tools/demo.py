@@ -39,24 +39,18 @@ def gain_sets(path_name: str, which: list[str] | None = None) -> dict[str, FileP
     return {k: found[k] for k in order}
 
 
-def run_core(path_name: str, gains_file: FilePath, seed: int, terrain: str) -> dict:
-    from crawler_sm_adrc.core import simulate
-    from crawler_sm_adrc.core.gainfile import load_gains_file
+def core_backend(path_name: str, gains_file: FilePath, seed: int, terrain: str) -> dict:
+    """One trial in the pure core, from the same config/params.yaml as the nodes."""
+    from crawler_sm_adrc.sil.reference import core_trial
 
-    linear, angular = load_gains_file(gains_file)
-    scenario = simulate.make_scenario(path_name, terrain=terrain)
-    res = simulate.run(scenario, linear, angular, terrain_seed=seed, sensor_seed=seed)
-    s = res.series
-    return dict(t=res.t, x=s["x"], y=s["y"], lateral=s["lateral"], longitudinal=s["longitudinal"],
-                heading=s["heading"], v_left=s["v_left"], v_right=s["v_right"], u_left=s["u_left"],
-                u_right=s["u_right"], z3_v=s["z3_v"], z3_w=s["z3_w"], metrics=res.metrics,
-                done=res.done, path=scenario.path)
+    return core_trial(path_name, gains_file=gains_file, seed=seed, terrain=terrain)
 
 
-def run_nodes(path_name: str, gains_file: FilePath, seed: int, terrain: str, can: bool = False) -> dict:
-    from crawler_sm_adrc.tools import sil
+def nodes_backend(path_name: str, gains_file: FilePath, seed: int, terrain: str, can: bool = False) -> dict:
+    """One trial through the nodes over DDS (:func:`crawler_sm_adrc.sil.run_demo_trial`)."""
+    from crawler_sm_adrc.sil.run import run_demo_trial
 
-    return sil.run_demo_trial(path_name, gains_file=gains_file, seed=seed, terrain=terrain, can=can)
+    return run_demo_trial(path_name, gains_file=gains_file, seed=seed, terrain=terrain, can=can)
 
 
 def main(argv=None) -> int:
@@ -77,11 +71,11 @@ def main(argv=None) -> int:
 
     from crawler_sm_adrc.tools import plots
 
-    runner = run_nodes if args.backend == "nodes" else run_core
+    runner = nodes_backend if args.backend == "nodes" else core_backend
     if args.can:
         if args.backend != "nodes":
             ap.error("--can needs --backend nodes")
-        runner = functools.partial(run_nodes, can=True)
+        runner = functools.partial(nodes_backend, can=True)
     if args.backend == "nodes" and not args.verbose:
         import rclpy.logging
 

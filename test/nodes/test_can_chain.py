@@ -25,7 +25,7 @@ from crawler_sm_adrc.canbus.codec import CommandFrame, FeedbackFrame, M8Codec, S
 from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.nodes import common as C
-from crawler_sm_adrc.tools import sil
+from crawler_sm_adrc.sil.run import run_sil
 
 ROOT = Path(__file__).resolve().parents[2]
 DBC, MAPPING = ROOT / "config" / "m8.dbc", ROOT / "config" / "m8_mapping.yaml"
@@ -43,8 +43,8 @@ DIST_KEYS = ("max_lateral", "mean_lateral", "max_longitudinal", "mean_longitudin
 
 
 def test_the_u_run_through_can_follows_the_direct_sil_run():
-    r = sil.run_sil("u", gains_file=GAINS, seed=1, timeout=100.0, can=True)
-    d = sil.run_sil("u", gains_file=GAINS, seed=1, timeout=100.0)
+    r = run_sil("u", gains_file=GAINS, seed=1, timeout=100.0, can=True)
+    d = run_sil("u", gains_file=GAINS, seed=1, timeout=100.0)
     assert r.done and d.done and not r.timed_out and r.lockstep_timeouts == 0
     assert r.progress[-1] > r.path.length - 0.1
     n = min(len(r.t), len(d.t))
@@ -77,8 +77,8 @@ def test_the_u_run_through_can_follows_the_direct_sil_run():
 
 
 def test_can_runs_repeat_exactly():
-    a = sil.run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT, can=True)
-    b = sil.run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT, can=True)
+    a = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT, can=True)
+    b = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT, can=True)
     assert a.can["channel"] != b.can["channel"]          # a private bus per run
     n = min(len(a.t), len(b.t))
     assert n > 250 and a.lockstep_timeouts == b.lockstep_timeouts == 0
@@ -175,7 +175,7 @@ def test_bridge_and_board_as_separate_processes_frames_both_ways(harness, can_re
 
 
 def test_crawler_bringup_runs_the_can_chain_with_remaps(harness):
-    """The SIL through CAN without tools/sil.py: the four nodes in one crawler_bringup process,
+    """The SIL through CAN without crawler_sm_adrc.sil: the four nodes in one crawler_bringup process,
     sim_node remapped onto the board (docs/can_bridge_node.md), the bridge's simulated board."""
     from nav_msgs.msg import Odometry
 

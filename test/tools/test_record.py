@@ -233,9 +233,10 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
     """A SIL run (three nodes over DDS) recorded by crawler_record in its own context: the bag
     holds what the nodes published, and the report's metrics equal the SIL runner's."""
     from crawler_sm_adrc.core import simulate
-    from crawler_sm_adrc.tools import sil
+    from crawler_sm_adrc.sil import run as sil_run
+    from crawler_sm_adrc.sil.recorder import Recorder as SilRecorder
 
-    monkeypatch.setattr(sil, "_RUN_IDS", itertools.count(7))
+    monkeypatch.setattr(sil_run, "_RUN_IDS", itertools.count(7))
     ns = f"/sil_{os.getpid()}_7"
     preset = tmp_path / "preset.yaml"     # the package preset, with queues for a 7x-real-time run
     preset.write_text((TOP / record.PRESET).read_text().replace("depth: 100", "depth: 20000"))
@@ -248,7 +249,7 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
     stop = threading.Event()
     spinner = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.02) for _ in iter(stop.is_set, True)])
     spinner.start()
-    matched = sil._Recorder.matched
+    matched = SilRecorder.matched
     sil_topics = ("odom", "ground_truth", "cmd_vel", "track_cmd", "joint_states",
                   "guidance/tracking_error", "controller/disturbance")
 
@@ -267,9 +268,9 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
 
     heard_at = {}
 
-    monkeypatch.setattr(sil._Recorder, "matched", both_matched)
+    monkeypatch.setattr(SilRecorder, "matched", both_matched)
     try:
-        result = sil.run_sil("u", timeout=60.0, sim_config=simulate.SimConfig(t_max=10.0))
+        result = sil_run.run_sil("u", timeout=60.0, sim_config=simulate.SimConfig(t_max=10.0))
         time.sleep(0.5)
     finally:
         stop.set()

@@ -1,4 +1,4 @@
-"""Full stack in the loop: sim_node + guidance_node + controller_node over DDS (tools/sil.py)."""
+"""Full stack in the loop: sim_node + guidance_node + controller_node over DDS (crawler_sm_adrc.sil)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ import pytest
 
 from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.resources import config_path
-from crawler_sm_adrc.tools import sil
+from crawler_sm_adrc.sil.reference import run_core
+from crawler_sm_adrc.sil.run import run_demo_trial, run_sil
 
 GAINS = config_path("gains", "u_psma.yaml")   # a gain set that finishes the U path in the core
 SHORT = simulate.SimConfig(t_max=3.0)
@@ -26,8 +27,8 @@ DIST_KEYS = ("max_lateral", "mean_lateral", "max_longitudinal", "mean_longitudin
 
 
 def test_a_u_run_through_the_nodes_reaches_the_end_and_matches_the_core():
-    r = sil.run_sil("u", gains_file=GAINS, seed=1, timeout=100.0)
-    c = sil.run_core("u", gains_file=GAINS, seed=1)
+    r = run_sil("u", gains_file=GAINS, seed=1, timeout=100.0)
+    c = run_core("u", gains_file=GAINS, seed=1)
     assert r.done and c.done and not r.diverged and not r.timed_out
     assert r.lockstep_timeouts == 0                     # the controller ran at every tick
     assert r.progress[-1] > r.path.length - 0.1         # the truth reached the path's end
@@ -44,7 +45,7 @@ def test_a_u_run_through_the_nodes_reaches_the_end_and_matches_the_core():
 
 
 def test_messages_flow_end_to_end_at_the_nodes_rates():
-    r = sil.run_sil("u", gains_file=GAINS, seed=2, timeout=60.0, sim_config=SHORT)
+    r = run_sil("u", gains_file=GAINS, seed=2, timeout=60.0, sim_config=SHORT)
     assert not r.done and r.sim_time == pytest.approx(3.0, abs=0.05)   # stopped at t_max
     per_s = {k: len(v["t"]) / r.sim_time for k, v in r.topics.items()}
     for topic, rate in (("ground_truth", 100), ("odom", 100), ("joint_states", 100),
@@ -64,8 +65,8 @@ def test_messages_flow_end_to_end_at_the_nodes_rates():
 
 
 def test_a_run_is_deterministic():
-    a = sil.run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT)
-    b = sil.run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT)
+    a = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT)
+    b = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT)
     n = min(len(a.t), len(b.t))
     assert n > 250
     for k in ("x", "y", "theta"):
@@ -74,7 +75,7 @@ def test_a_run_is_deterministic():
 
 
 def test_demo_trial_series_share_the_truth_time_base():
-    d = sil.run_demo_trial("u", gains_file=GAINS, seed=1, sim_config=SHORT, timeout=60.0)
+    d = run_demo_trial("u", gains_file=GAINS, seed=1, sim_config=SHORT, timeout=60.0)
     n = len(d["t"])
     for k in ("x", "y", "lateral", "longitudinal", "heading", "v_left", "v_right", "u_left",
               "u_right", "z3_v", "z3_w"):
@@ -91,4 +92,4 @@ def test_demo_trial_series_share_the_truth_time_base():
 ])
 def test_bad_arguments_are_refused_before_any_node_starts(kwargs, message):
     with pytest.raises(ValueError, match=message):
-        sil.run_sil(**kwargs)
+        run_sil(**kwargs)

@@ -1,0 +1,104 @@
+"""One parameter YAML for the SIL's nodes and for its core reference, with a run's choices."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from pathlib import Path as FilePath
+from typing import Any, Mapping
+
+from crawler_sm_adrc import interfaces as I
+from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import simulate
+from crawler_sm_adrc.core.guidance import GuidanceParams
+from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
+from crawler_sm_adrc.core.resources import config_path, resolve
+
+#: The nodes a run can start (can_bridge_node in CAN mode only).
+NODE_NAMES = ("sim_node", "guidance_node", "controller_node", "can_bridge_node")
+
+
+@dataclasses.dataclass(frozen=True)
+class SilConfig:
+    """What a run needs from the parameter file, after the caller's overrides."""
+
+    params_file: FilePath
+    path_file: FilePath
+    path: Path
+    guidance: GuidanceParams
+    gains_file: FilePath | None
+    sim: dict[str, Any]            # sim_node parameters (flat ROS names)
+    controller: dict[str, Any]     # controller_node parameters
+    rate_hz: float                 # controller rate: sim_node's dt is its period
+    #: each node's own section of the file (flat ROS names, without '/**'): the run's nodes live
+    #: in a namespace of their own, where rcl would not match the file's plain node names
+    sections: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
+
+
+def _section(doc, node: str, where: str) -> dict[str, Any]:
+    """``node``'s parameters as rcl would give them (its section over ``/**``), flat."""
+    try:
+        return P.ros_parameters(doc, node, where=where)
+    except P.ParameterError:
+        if isinstance(doc, Mapping) and "/**" not in doc and node not in doc:
+            return {}
+        raise
+
+
+def pick(cls, flat: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """The entries of ``flat`` (under ``prefix.``) that are fields of the dataclass ``cls``."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    p = prefix + "." if prefix else ""
+    return {k[len(p):]: v for k, v in flat.items() if k.startswith(p) and k[len(p):] in names}
+
+
+def _own_section(doc, node: str) -> dict[str, Any]:
+    """``node``'s own ``ros__parameters`` (flat), without ``/**`` (which rcl matches anyway)."""
+    if not isinstance(doc, Mapping):
+        return {}
+    out: dict[str, Any] = {}
+    for key in (node, "/" + node):
+        section = doc.get(key)
+        if isinstance(section, Mapping) and isinstance(section.get("ros__parameters"), Mapping):
+            out.update(P.flatten(section["ros__parameters"]))
+    return out
+
+
+def load_config(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
+                gains_file: str | os.PathLike | None = None, seed: int | None = None,
+                terrain: str | None = None) -> SilConfig:
+    """Read the parameter file and apply the run's choices (path, gains, seed, terrain)."""
+    pf = FilePath(params_file).expanduser().resolve() if params_file else config_path("params.yaml")
+    where = str(pf)
+    doc = P.load_yaml(pf)
+    g_flat = _section(doc, "guidance_node", where)
+    c_flat = _section(doc, "controller_node", where)
+    s_flat = _section(doc, "sim_node", where)
+    guidance = P.validate(GuidanceParams, pick(GuidanceParams, g_flat), where=f"{where}: guidance_node")
+    path_params = P.validate(PathParams, pick(PathParams, g_flat, "path"), where=f"{where}: guidance_node")
+    path_file = I.resolve_path_file(path)
+    track = Path(load_waypoints(path_file), spacing=path_params.spacing, smooth=path_params.smooth)
+    rate = float(c_flat.get("rate_hz", 100.0))
+    if not (math.isfinite(rate) and rate > 0):
+        raise P.ParameterError(f"{where}: controller_node rate_hz must be > 0, got {rate!r}")
+    controller = {k: v for k, v in c_flat.items() if not k.startswith(("/", "use_sim_time"))}
+    if gains_file is not None:
+        controller["gains_file"] = str(I.find_file(gains_file, "gains file"))
+    g = controller.get("gains_file") or None
+    sim = dict(s_flat)
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        sim["terrain_seed"] = sim["sensor_seed"] = seed
+    if terrain is not None:
+        sim["terrain"] = str(terrain)
+    return SilConfig(params_file=pf, path_file=path_file, path=track, guidance=guidance,
+                     gains_file=resolve(g) if g else None, sim=sim, controller=controller,
+                     rate_hz=rate, sections={n: _own_section(doc, n) for n in NODE_NAMES})
+
+
+def start_pose(track: Path, sim_config: simulate.SimConfig | None = None) -> tuple[float, float, float]:
+    """The paper's start as core/simulate.py places it: ``initial_offset`` left of the start."""
+    cfg = sim_config if sim_config is not None else simulate.SimConfig()
+    return simulate.start_pose(simulate.Scenario(path=track, sim=cfg))

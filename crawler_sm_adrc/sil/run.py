@@ -1,0 +1,315 @@
+"""One SIL run: the package's nodes and a recorder in one process, on lock-step sim time."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import os
+import time
+import uuid
+from typing import Any, Callable, Mapping
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+
+from crawler_sm_adrc import interfaces as I
+from crawler_sm_adrc.core import metrics, simulate
+from crawler_sm_adrc.core.paths import Path
+from crawler_sm_adrc.nodes.can_bridge_node import CanBridgeNode
+from crawler_sm_adrc.nodes.common import make_executor, shutdown_node
+from crawler_sm_adrc.nodes.controller_node import ControllerNode
+from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
+from crawler_sm_adrc.nodes.sim_node import SimNode
+from crawler_sm_adrc.sil.config import SilConfig, load_config, start_pose
+from crawler_sm_adrc.sil.recorder import SIM_WHEEL_ODOM, Recorder
+
+EXECUTORS = ("events", "single", "multi")
+#: sim_node's remaps in CAN mode: its input comes from the board, its encoders go to the board.
+CAN_SIM_REMAPS = {I.TRACK_CMD: I.BOARD_MOTOR_INPUT, I.JOINT_STATES: I.BOARD_ENCODERS,
+                  I.WHEEL_ODOM: SIM_WHEEL_ODOM}
+_RUN_IDS = itertools.count()
+
+
+@dataclasses.dataclass
+class SilResult:
+    """What the nodes published during one run, as arrays, and the metrics of the true pose.
+
+    ``topics[name]`` maps 't' (s since the first sim step: the header stamp, or for the
+    unstamped Float64MultiArray topics the recorder's sim clock at receipt, minus sim_node's
+    ``start_time``) and the :data:`~crawler_sm_adrc.sil.recorder.COLUMNS` of that topic to
+    arrays. ``t`` and ``lateral/longitudinal/heading/progress`` are the ground truth's samples
+    and their errors; ``metrics`` is :func:`metrics.tracking_metrics` of them.
+    """
+
+    path_name: str
+    path: Path
+    topics: dict[str, dict[str, np.ndarray]]
+    t: np.ndarray
+    lateral: np.ndarray
+    longitudinal: np.ndarray
+    heading: np.ndarray
+    progress: np.ndarray
+    metrics: dict
+    done: bool
+    diverged: bool
+    timed_out: bool
+    sim_time: float
+    wall_time: float
+    steps: int
+    lockstep_timeouts: int
+    zero_input_steps: int
+    can: dict | None = None        # CAN mode: bridge counters and the simulated board's
+
+    def __getitem__(self, key: str):
+        if key in self.topics:
+            return self.topics[key]
+        return getattr(self, key)
+
+    def on_truth_time(self, topic: str, column: str) -> np.ndarray:
+        """``topics[topic][column]`` held (zero-order) onto the ground truth's times ``t``
+        (before a topic's first sample: its first value)."""
+        series = self.topics[topic]
+        if len(series["t"]) == 0:
+            return np.full(len(self.t), np.nan)
+        k = np.searchsorted(series["t"], self.t + 1e-9, side="right") - 1
+        return np.asarray(series[column])[np.clip(k, 0, None)]
+
+
+# ---------------------------------------------------------------------------------------------
+# Each node's parameters for a run
+
+def node_parameters(cfg: SilConfig, sc: simulate.SimConfig, can: bool,
+                    node_overrides: Mapping[str, Mapping[str, Any]] | None = None
+                    ) -> dict[str, dict[str, Any]]:
+    """{node name: parameters}: each node's section of the file, then the run's settings, then
+    ``node_overrides``."""
+    x0, y0, th0 = start_pose(cfg.path, sc)
+    sim = {"publish_clock": True, "lockstep": True, "real_time_factor": 0.0,
+           "dt": 1.0 / cfg.rate_hz, "initial_x": x0, "initial_y": y0, "initial_theta": th0,
+           "initial_speed": float(sc.initial_speed),
+           "output_mode": str(cfg.controller.get("output_mode", "voltage"))}
+    for k in ("terrain_seed", "sensor_seed", "terrain"):
+        if k in cfg.sim:
+            sim[k] = cfg.sim[k]
+    per_node = {
+        "sim_node": {**cfg.sections["sim_node"], "use_sim_time": True, **sim},
+        "guidance_node": {**cfg.sections["guidance_node"], "use_sim_time": True,
+                          "path_file": str(cfg.path_file)},
+        # Steps on the tick, not on odom: stepping on odom races guidance's cmd_vel of the same
+        # tick, and a lock-step run must repeat exactly (node_overrides can turn it back on).
+        "controller_node": {**cfg.sections["controller_node"], "use_sim_time": True,
+                            "sync_to_odom": False,
+                            **({"gains_file": str(cfg.gains_file)} if cfg.gains_file else {})},
+    }
+    if can:
+        # A bus channel of its own per run; below half the control rate the bridge sends
+        # exactly one frame per track_cmd, which keeps a lock-step run deterministic.
+        per_node["can_bridge_node"] = {
+            **cfg.sections["can_bridge_node"], "use_sim_time": True, "interface": "virtual",
+            "channel": f"sil-{os.getpid()}-{uuid.uuid4().hex}", "bitrate": 0, "sim_board": True,
+            "send_on_track_cmd": True, "can_log_file": "", "output_mode": sim["output_mode"],
+            "tx_rate_hz": 0.5 * cfg.rate_hz}
+    for node, values in (node_overrides or {}).items():
+        if node not in per_node:
+            raise ValueError(f"node_overrides: unknown node '{node}' (use {sorted(per_node)})")
+        per_node[node].update(values)
+    return per_node
+
+
+def _overrides(values: Mapping[str, Any]) -> list[Parameter]:
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+# ---------------------------------------------------------------------------------------------
+# The nodes of one run, in a context and namespace of their own
+
+class SilStack:
+    """The run's nodes, recorder and executor; :meth:`close` shuts them down in reverse."""
+
+    def __init__(self, cfg: SilConfig, sc: simulate.SimConfig, per_node, *, can: bool,
+                 executor: str):
+        self.cfg, self.can = cfg, can
+        # A namespace of its own (/clock and /diagnostics remapped into it): runs in one
+        # process, or other ROS programs in the same domain, never see each other's topics.
+        self.ns = f"/sil_{os.getpid()}_{next(_RUN_IDS)}"
+        self.context = Context()
+        rclpy.init(context=self.context, args=[
+            "crawler_sil", "--ros-args", "--params-file", str(cfg.params_file),
+            "-r", f"__ns:={self.ns}", "-r", f"/clock:={self.ns}/clock",
+            "-r", f"/diagnostics:={self.ns}/diagnostics"])
+        self.nodes: list = []
+        self.bridge = self.recorder = self.executor = None
+        try:
+            self._start(cfg, sc, per_node, executor)
+        except BaseException:
+            self.close()
+            raise
+
+    def _start(self, cfg, sc, per_node, executor_kind) -> None:
+        ctx = self.context
+        remaps = [a for k, v in CAN_SIM_REMAPS.items() for a in ("-r", f"{k}:={v}")]
+        self.sim = SimNode(context=ctx, autostart=False,
+                           cli_args=["--ros-args", *remaps] if self.can else None,
+                           parameter_overrides=_overrides(per_node["sim_node"]))
+        self.nodes.append(self.sim)
+        self.guidance = GuidanceNode(context=ctx,
+                                     parameter_overrides=_overrides(per_node["guidance_node"]))
+        self.nodes.append(self.guidance)
+        self.controller = ControllerNode(
+            context=ctx, parameter_overrides=_overrides(per_node["controller_node"]))
+        self.nodes.append(self.controller)
+        if self.can:
+            params = {"track_gauge": float(self.sim.plant_params.b), **per_node["can_bridge_node"]}
+            self.bridge = CanBridgeNode(context=ctx, parameter_overrides=_overrides(params))
+            self.bridge.core.reset_odometry(*start_pose(cfg.path, sc))  # wheel_odom starts there
+            self.nodes.append(self.bridge)
+        self.recorder = Recorder(ctx, cfg, sc, cfg.guidance, can=self.can)
+        self.executor = make_executor(executor_kind, context=ctx)
+        for n in self.nodes:                  # sim, guidance, controller: guidance's timer first
+            self.executor.add_node(n)
+        self.executor.add_node(self.recorder.node)
+
+    def named_nodes(self) -> dict[str, Any]:
+        return {"sim": self.sim, "guidance": self.guidance, "controller": self.controller,
+                "recorder": self.recorder.node, **({"can_bridge": self.bridge} if self.can else {})}
+
+    def connected(self) -> bool:
+        """Every subscriber of the run has found its publisher, both ways (and the bus is open)."""
+        sim = self.sim
+        ok = (self.recorder.matched() and sim.count_subscribers(I.ODOM) >= 3
+              and sim.count_subscribers(f"{self.ns}/clock") >= (4 if self.can else 3)
+              and self.guidance.count_subscribers(I.CMD_VEL) >= 2
+              and sim.count_publishers(I.TRACK_CMD) >= 1)
+        if self.can:   # track_cmd reaches the bridge, the board reaches sim_node and back
+            ok = ok and (self.controller.count_subscribers(I.TRACK_CMD) >= 2
+                         and sim.count_publishers(I.BOARD_MOTOR_INPUT) >= 1
+                         and sim.count_subscribers(I.BOARD_MOTOR_INPUT) >= 2
+                         and sim.count_subscribers(I.BOARD_ENCODERS) >= 1
+                         and self.bridge.supervisor.state == "connected")
+        return ok
+
+    def spin_until(self, done: Callable[[], bool], deadline: float, period: float) -> bool:
+        """Spin until ``done()``; False if the wall-clock ``deadline`` came first."""
+        while not done():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=period)
+        return True
+
+    def drain(self) -> None:
+        """Let the last published samples arrive."""
+        for _ in range(20):
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def can_statistics(self) -> dict:
+        c, bridge = self.bridge.core.counters, self.bridge
+        return dict(tx=c.tx, tx_failed=c.tx_failed, rx=c.rx, dropped=c.dropped_total(),
+                    unknown=c.unknown, cmd_clamped=c.cmd_clamped,
+                    clamped_to_dbc=bridge.core.codec.clamped, bus_faults=c.bus_faults,
+                    board=bridge.board.summary(), channel=bridge.p.channel)
+
+    def close(self) -> None:
+        if self.executor is not None:
+            for n in reversed(self.nodes):
+                self.executor.remove_node(n)
+        for n in reversed(self.nodes):
+            shutdown_node(n)                  # controller first: its final zero command
+        if self.recorder is not None:
+            if self.executor is not None:
+                self.executor.remove_node(self.recorder.node)
+            self.recorder.close()
+        if self.executor is not None:
+            self.executor.shutdown()
+        self.context.try_shutdown()
+
+
+# ---------------------------------------------------------------------------------------------
+# The run
+
+def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
+            gains_file: str | os.PathLike | None = None, seed: int | None = None,
+            timeout: float = 120.0, *, terrain: str | None = None, sim_config=None,
+            node_overrides: Mapping[str, Mapping[str, Any]] | None = None,
+            executor: str = "events", instrument=None, can: bool = False) -> SilResult:
+    """One trial through the real nodes over DDS: path 'u', 'v' or a waypoint file.
+
+    ``params_file``: the nodes' YAML (default: the package's config/params.yaml);
+    ``gains_file``: the controller's gains (default: the file's ``gains_file``); ``seed``: the
+    terrain and sensor seeds (default: the file's); ``terrain``: a terrain preset;
+    ``sim_config``: a core ``simulate.SimConfig`` (start offset, end and divergence rules);
+    ``node_overrides``: {node name: {parameter: value}} applied last; ``timeout``: wall seconds;
+    ``executor``: one of :data:`EXECUTORS`; ``instrument``: called with {'sim', 'guidance',
+    'controller', 'recorder': node} once they exist, before the run starts (benchmarks wrap
+    their callbacks there; 'can_bridge' too in CAN mode); ``can``: commands go through
+    can_bridge_node, a virtual CAN bus and the simulated M8 board (the package docstring), with
+    can_bridge_node's section of the YAML under the run's settings (virtual bus, sim_board,
+    the plant's track gauge, ``tx_rate_hz`` half the control rate: below it, the bridge sends
+    exactly one frame per track_cmd in lock-step, which keeps a run deterministic).
+    """
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if not (isinstance(timeout, (int, float)) and timeout > 0):
+        raise ValueError(f"timeout must be a positive number of seconds, got {timeout!r}")
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
+    cfg = load_config(path, params_file, gains_file, seed, terrain)
+    sc = sim_config if sim_config is not None else simulate.SimConfig()
+    per_node = node_parameters(cfg, sc, can, node_overrides)
+    wall0 = time.monotonic()
+    deadline = wall0 + timeout
+    stack = SilStack(cfg, sc, per_node, can=can, executor=executor)
+    try:
+        if instrument is not None:
+            instrument(stack.named_nodes())
+        if not stack.spin_until(stack.connected, deadline, 0.01):
+            raise TimeoutError(f"SIL nodes did not discover each other within {timeout:g} s")
+        sim, recorder = stack.sim, stack.recorder
+        sim.start()
+        timed_out = not stack.spin_until(lambda: recorder.finished, deadline, 0.05)
+        sim.stop()
+        stack.drain()
+        wall = time.monotonic() - wall0
+        topics = recorder.arrays(origin=sim.p.start_time)
+        done = bool(recorder.done_at is not None and recorder.finished and not recorder.diverged)
+        counts = dict(steps=sim.steps, lockstep_timeouts=sim.lockstep_timeouts,
+                      zero_input_steps=sim.zero_input_steps)
+        can_stats = stack.can_statistics() if can else None
+        diverged = recorder.diverged
+    finally:
+        stack.close()
+    return _result(str(path), cfg, topics, done=done, diverged=diverged, timed_out=timed_out,
+                   wall_time=wall, can=can_stats, **counts)
+
+
+def _result(path_name: str, cfg: SilConfig, topics, **run) -> SilResult:
+    """The run's arrays with the paper's metrics of the true pose (the core's own functions)."""
+    gt = topics["ground_truth"]
+    if len(gt["t"]) < 2:
+        raise RuntimeError("SIL run recorded fewer than 2 ground_truth samples")
+    lat, lon, hdg, prog = metrics.errors_along_path(cfg.path, gt["t"], gt["x"], gt["y"], gt["theta"],
+                                                    params=cfg.guidance)
+    m = metrics.tracking_metrics(gt["t"], lat, lon, hdg)
+    return SilResult(path_name=path_name, path=cfg.path, topics=topics, t=gt["t"], lateral=lat,
+                     longitudinal=lon, heading=hdg, progress=prog, metrics=m,
+                     sim_time=float(gt["t"][-1]), **run)
+
+
+def run_demo_trial(path_name: str, *, gains_file=None, seed: int | None = None,
+                   terrain: str | None = None, params_file=None, timeout: float = 120.0,
+                   sim_config=None, can: bool = False) -> dict:
+    """One SIL trial in the form crawler_demo plots: series on the ground truth's time base
+    (the keys of :func:`~crawler_sm_adrc.sil.reference.core_trial`).
+
+    ``can``: the commands go through can_bridge_node, a python-can virtual bus and the
+    simulated M8 board (the whole chain), as :func:`run_sil`'s CAN mode."""
+    r = run_sil(path_name, params_file=params_file, gains_file=gains_file, seed=seed,
+                timeout=timeout, terrain=terrain, sim_config=sim_config, can=can)
+    gt = r.topics["ground_truth"]
+    hold = r.on_truth_time
+    return dict(t=r.t, x=gt["x"], y=gt["y"], lateral=r.lateral, longitudinal=r.longitudinal,
+                heading=r.heading, v_left=hold("joint_states", "v_left"),
+                v_right=hold("joint_states", "v_right"), u_left=hold("track_cmd", "left"),
+                u_right=hold("track_cmd", "right"), z3_v=hold("disturbance", "linear"),
+                z3_w=hold("disturbance", "angular"), metrics=r.metrics, done=r.done, path=r.path,
+                wall_time=r.wall_time, lockstep_timeouts=r.lockstep_timeouts)
