@@ -79,7 +79,7 @@ def _node(context, channel, executor_kind, **params):
     from rclpy.parameter import Parameter
 
     from crawler_sm_adrc.nodes.can_bridge_node import CanBridgeNode
-    from crawler_sm_adrc.nodes.common import make_executor
+    from crawler_sm_adrc.nodes.base import make_executor
 
     values = dict(interface="virtual", channel=channel, bitrate=0, tx_rate_hz=50.0, **params)
     node = CanBridgeNode(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
@@ -140,7 +140,8 @@ def bench_latency(samples: int, rate: float, executor_kind: str) -> None:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
-    from crawler_sm_adrc.nodes import common as C
+    from crawler_sm_adrc.nodes.base import labelled_array
+    from crawler_sm_adrc.nodes.qos import COMMAND_QOS
 
     channel = f"bench-{uuid.uuid4().hex}"
     context = Context()
@@ -181,7 +182,7 @@ def bench_latency(samples: int, rate: float, executor_kind: str) -> None:
     rx = threading.Thread(target=receive, daemon=True)
     rx.start()
     pub_node = Node("bench_publisher", context=context)
-    pub = pub_node.create_publisher(Float64MultiArray, "track_cmd", C.COMMAND_QOS)
+    pub = pub_node.create_publisher(Float64MultiArray, "track_cmd", COMMAND_QOS)
     try:
         while pub.get_subscription_count() == 0 or node.supervisor.state != "connected":
             time.sleep(0.01)
@@ -189,7 +190,7 @@ def bench_latency(samples: int, rate: float, executor_kind: str) -> None:
         period = 1.0 / rate
         for k in range(samples + 50):
             v = 0.002 * (k % 5000) + 1.0
-            msg = C.labelled_array(("left", "right"), (v, -v))
+            msg = labelled_array(("left", "right"), (v, -v))
             published[key(v)] = time.perf_counter()
             pub.publish(msg)
             time.sleep(period)

@@ -27,6 +27,7 @@ WHEEL_ODOM = "wheel_odom"
 TRACKING_ERROR = "guidance/tracking_error"
 DISTURBANCE = "controller/disturbance"
 DIAGNOSTICS = "/diagnostics"
+CLOCK = "/clock"
 PARAMETER_EVENTS = "/parameter_events"
 #: The simulated M8 board's side of the bridge (SIL with ``sim_board``): what it applied, and
 #: the encoder readings it turns into feedback frames.

@@ -1,6 +1,8 @@
 """Thin rclpy wrappers over the core, one node per module.
 
-``common`` holds what every node shares (parameter declaration and validate-then-apply, diagnostics,
-staleness watchdogs, QoS, message checks, ``run_node``). ``gains`` reads and writes gain files
-without importing rclpy, so the tuner can use it. Importing this package imports nothing heavy.
+What every node shares, one concern a module: ``parameters`` (ROS parameters declared from the
+core's dataclasses, validate-then-apply), ``base`` (``CrawlerNode``, ``run_node``, spin and
+shutdown), ``qos``, ``diagnostics`` (status, staleness watchdogs, reject counter). The names of
+the ROS interface are in ``crawler_sm_adrc.interfaces``. Importing this package imports nothing
+heavy.
 """

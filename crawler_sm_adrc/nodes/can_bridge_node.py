@@ -47,7 +47,9 @@ from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.params import spec
 from crawler_sm_adrc.interfaces import TRACK_LABELS
 from crawler_sm_adrc import interfaces as I
-from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.base import CrawlerNode, run_node
+from crawler_sm_adrc.nodes.diagnostics import Diagnostics
+from crawler_sm_adrc.nodes.qos import COMMAND_QOS, STATE_PUB_QOS
 from crawler_sm_adrc.sil.board import LockstepBoard
 
 
@@ -122,7 +124,7 @@ def fold_diagnostics(statuses) -> tuple[int, str, dict]:
     return int(level), message, values
 
 
-class CanBridgeNode(C.CrawlerNode):
+class CanBridgeNode(CrawlerNode):
     NAME = "can_bridge_node"
 
     def __init__(self, *, open_bus: Callable[[], can.BusABC] | None = None, **kwargs):
@@ -145,9 +147,9 @@ class CanBridgeNode(C.CrawlerNode):
             self.supervisor.open_fn = open_bus
         self.core.on_feedback = self._on_feedback
 
-        self.joint_pub = self.create_publisher(JointState, "joint_states", C.STATE_PUB_QOS)
-        self.odom_pub = self.create_publisher(Odometry, "wheel_odom", C.STATE_PUB_QOS)
-        self.create_subscription(Float64MultiArray, "track_cmd", self._on_track_cmd, C.COMMAND_QOS)
+        self.joint_pub = self.create_publisher(JointState, I.JOINT_STATES, STATE_PUB_QOS)
+        self.odom_pub = self.create_publisher(Odometry, I.WHEEL_ODOM, STATE_PUB_QOS)
+        self.create_subscription(Float64MultiArray, I.TRACK_CMD, self._on_track_cmd, COMMAND_QOS)
         self.create_service(SetBool, "~/estop", self._on_estop)
         self._joint_msg = JointState(name=list(JOINT_NAMES))
         self._odom_msg = Odometry()
@@ -375,7 +377,7 @@ class CanBridgeNode(C.CrawlerNode):
                        "send_on_track_cmd": self.node_p.send_on_track_cmd,
                        "ignored_track_cmd": self.rejects.counts.get("track_cmd", 0)})
         if not self._tx_thread.is_alive() and not self._stop.is_set():
-            level, message = C.Diagnostics.ERROR, "TX thread died: no frames are sent"
+            level, message = Diagnostics.ERROR, "TX thread died: no frames are sent"
         self.diagnostics.update(level, message, values)
 
     # ------------------------------------------------------------------ shutdown
@@ -395,7 +397,7 @@ class CanBridgeNode(C.CrawlerNode):
     def on_shutdown(self) -> None:
         sent = self.close()
         self.get_logger().info(f"bus closed after {sent or 0} zero command frames")
-        self.diagnostics.update(C.Diagnostics.STALE, "stopped")
+        self.diagnostics.update(Diagnostics.STALE, "stopped")
 
     def destroy_node(self):
         self.close()          # no thread may touch the node or the bus after this
@@ -403,7 +405,7 @@ class CanBridgeNode(C.CrawlerNode):
 
 
 def main(args=None) -> int:
-    return C.run_node(CanBridgeNode, sys.argv if args is None else args)
+    return run_node(CanBridgeNode, sys.argv if args is None else args)
 
 
 if __name__ == "__main__":

@@ -27,7 +27,9 @@ from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains, ControllerConf
 from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.interfaces import CHANNELS, DISTURBANCE_LABELS, TRACK_LABELS
-from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, run_node, wait_acked
+from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
+from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, ODOM_SUB_QOS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,7 +51,7 @@ class ControllerNodeParams:
                            "'' = use the linear.*/angular.* parameters")
 
 
-class ControllerNode(C.CrawlerNode):
+class ControllerNode(CrawlerNode):
     NAME = "controller_node"
 
     def __init__(self, **kwargs):
@@ -80,11 +82,11 @@ class ControllerNode(C.CrawlerNode):
         self._steps = 0
         self._last_step_ns = None     # when the last step was due: its tick, or its odom's stamp
 
-        self.track_pub = self.create_publisher(Float64MultiArray, "track_cmd", C.COMMAND_QOS)
-        self.disturbance_pub = self.create_publisher(Float64MultiArray, "controller/disturbance",
-                                                     C.MONITOR_QOS)
-        self.create_subscription(Odometry, "odom", self._on_odom, C.ODOM_SUB_QOS)
-        self.create_subscription(TwistStamped, "cmd_vel", self._on_cmd, C.COMMAND_QOS)
+        self.track_pub = self.create_publisher(Float64MultiArray, I.TRACK_CMD, COMMAND_QOS)
+        self.disturbance_pub = self.create_publisher(Float64MultiArray, I.DISTURBANCE,
+                                                     MONITOR_QOS)
+        self.create_subscription(Odometry, I.ODOM, self._on_odom, ODOM_SUB_QOS)
+        self.create_subscription(TwistStamped, I.CMD_VEL, self._on_cmd, COMMAND_QOS)
         self.create_service(Trigger, "~/reload_gains", self._on_reload_gains)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.diagnostics.values_fn = self._diagnostic_values
@@ -98,7 +100,7 @@ class ControllerNode(C.CrawlerNode):
     # -- inputs
     def _on_odom(self, msg: Odometry) -> None:
         v, omega = msg.twist.twist.linear.x, msg.twist.twist.angular.z
-        if not C.finite(v, omega):
+        if not finite(v, omega):
             self.rejects.reject("odom", f"non-finite twist v={v}, omega={omega}")
             return
         self._v, self._omega = v, omega
@@ -127,7 +129,7 @@ class ControllerNode(C.CrawlerNode):
 
     def _on_cmd(self, msg: TwistStamped) -> None:
         v_d, omega_d = msg.twist.linear.x, msg.twist.angular.z
-        if not C.finite(v_d, omega_d):
+        if not finite(v_d, omega_d):
             self.rejects.reject("cmd_vel", f"non-finite v_d={v_d}, omega_d={omega_d}")
             return
         self._v_d, self._omega_d = v_d, omega_d
@@ -144,7 +146,7 @@ class ControllerNode(C.CrawlerNode):
                 self.controller.reset()
                 self._stopped_for = reason
             self._publish(0.0, 0.0)
-            self.diagnostics.update(C.Diagnostics.WARN, reason)
+            self.diagnostics.update(Diagnostics.WARN, reason)
             return
         if self._stopped_for is not None:
             self.get_logger().info(f"odom and cmd_vel fresh after '{self._stopped_for}': running")
@@ -153,8 +155,8 @@ class ControllerNode(C.CrawlerNode):
         self._publish(u_l, u_r)
         self._steps += 1
         z3_v, z3_w = self.controller.disturbance
-        self.disturbance_pub.publish(C.labelled_array(DISTURBANCE_LABELS, (z3_v, z3_w)))
-        self.diagnostics.update(C.Diagnostics.OK, "running")
+        self.disturbance_pub.publish(labelled_array(DISTURBANCE_LABELS, (z3_v, z3_w)))
+        self.diagnostics.update(Diagnostics.OK, "running")
 
     def _stale_reason(self) -> str | None:
         odom, cmd = self.odom_watch.stale(), self.cmd_watch.stale()
@@ -168,7 +170,7 @@ class ControllerNode(C.CrawlerNode):
 
     def _publish(self, u_l: float, u_r: float) -> None:
         self._u = (u_l, u_r)
-        self.track_pub.publish(C.labelled_array(TRACK_LABELS, self._u))
+        self.track_pub.publish(labelled_array(TRACK_LABELS, self._u))
 
     def _apply_parameters(self) -> None:
         changes = self.parameter_gate.take_pending()
@@ -245,12 +247,12 @@ class ControllerNode(C.CrawlerNode):
 
     def on_shutdown(self) -> None:
         self._publish(0.0, 0.0)   # the last word on the tracks is zero
-        C.wait_acked(self.track_pub)
+        wait_acked(self.track_pub)
         self.get_logger().info("final zero track_cmd sent")
 
 
 def main(args=None) -> int:
-    return C.run_node(ControllerNode, sys.argv if args is None else args)
+    return run_node(ControllerNode, sys.argv if args is None else args)
 
 
 if __name__ == "__main__":

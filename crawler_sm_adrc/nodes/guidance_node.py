@@ -25,7 +25,9 @@ from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.interfaces import TRACKING_ERROR_LABELS as ERROR_LABELS
-from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, run_node, wait_acked
+from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
+from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, ODOM_SUB_QOS, PATH_QOS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,7 +43,7 @@ class GuidanceNodeParams:
                            "frame is refused (no tf2 here) (read-only)")
 
 
-class GuidanceNode(C.CrawlerNode):
+class GuidanceNode(CrawlerNode):
     NAME = "guidance_node"
 
     def __init__(self, **kwargs):
@@ -68,11 +70,11 @@ class GuidanceNode(C.CrawlerNode):
             self._set_path(Path(load_waypoints(path), spacing=self.path_params.spacing,
                                 smooth=self.path_params.smooth), f"file {path}")
 
-        self.cmd_pub = self.create_publisher(TwistStamped, "cmd_vel", C.COMMAND_QOS)
-        self.error_pub = self.create_publisher(Float64MultiArray, "guidance/tracking_error",
-                                               C.MONITOR_QOS)
-        self.create_subscription(PathMsg, "path", self._on_path, C.PATH_QOS)
-        self.create_subscription(Odometry, "odom", self._on_odom, C.ODOM_SUB_QOS)
+        self.cmd_pub = self.create_publisher(TwistStamped, I.CMD_VEL, COMMAND_QOS)
+        self.error_pub = self.create_publisher(Float64MultiArray, I.TRACKING_ERROR,
+                                               MONITOR_QOS)
+        self.create_subscription(PathMsg, I.PATH, self._on_path, PATH_QOS)
+        self.create_subscription(Odometry, I.ODOM, self._on_odom, ODOM_SUB_QOS)
         self.diagnostics.values_fn = self._diagnostic_values
         self.timer = self.create_timer(self.period, self._step)
         self.warn_unknown_overrides()
@@ -115,7 +117,7 @@ class GuidanceNode(C.CrawlerNode):
             return
         x, y, theta, v, _ = I.odom_state(msg)
         q = msg.pose.pose.orientation
-        if not C.finite(x, y, theta, v, (q.x, q.y, q.z, q.w)):  # theta: a huge q overflows to NaN
+        if not finite(x, y, theta, v, (q.x, q.y, q.z, q.w)):  # theta: a huge q overflows to NaN
             self.rejects.reject("odom", f"non-finite pose or twist x={x}, y={y}, theta={theta}, v={v}")
             return
         norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
@@ -132,7 +134,7 @@ class GuidanceNode(C.CrawlerNode):
         now = self.get_clock().now()
         if self.guidance is None:
             self._publish_zero()
-            self.diagnostics.update(C.Diagnostics.WARN, "no path")
+            self.diagnostics.update(Diagnostics.WARN, "no path")
             return
         if self.odom_watch.stale():
             if self._state != "odom stale":
@@ -140,7 +142,7 @@ class GuidanceNode(C.CrawlerNode):
             self._state = "odom stale"
             self._last_step = None     # the reference point waits while the robot is stopped
             self._publish_zero()
-            self.diagnostics.update(C.Diagnostics.WARN, "odom stale")
+            self.diagnostics.update(Diagnostics.WARN, "odom stale")
             return
         dt = self.period if self._last_step is None else (now - self._last_step).nanoseconds * 1e-9
         self._last_step = now
@@ -148,7 +150,7 @@ class GuidanceNode(C.CrawlerNode):
         out = self.guidance.step(x, y, theta, v, min(max(dt, 0.0), 2.0 * self.period))
         self._out = out
         self._publish_cmd(out.v_d, out.omega_d)
-        self.error_pub.publish(C.labelled_array(
+        self.error_pub.publish(labelled_array(
             ERROR_LABELS, (out.lateral, out.longitudinal, out.heading, out.progress)))
         if out.done:
             if self._state != "goal reached":
@@ -157,7 +159,7 @@ class GuidanceNode(C.CrawlerNode):
             self._state = "goal reached"
         else:
             self._state = "tracking"
-        self.diagnostics.update(C.Diagnostics.OK, self._state)
+        self.diagnostics.update(Diagnostics.OK, self._state)
 
     def _publish_cmd(self, v_d: float, omega_d: float) -> None:
         msg = TwistStamped()
@@ -206,11 +208,11 @@ class GuidanceNode(C.CrawlerNode):
 
     def on_shutdown(self) -> None:
         self._publish_zero()
-        C.wait_acked(self.cmd_pub)
+        wait_acked(self.cmd_pub)
 
 
 def main(args=None) -> int:
-    return C.run_node(GuidanceNode, sys.argv if args is None else args)
+    return run_node(GuidanceNode, sys.argv if args is None else args)
 
 
 if __name__ == "__main__":

@@ -37,7 +37,9 @@ from crawler_sm_adrc.core.sensors import SensorModel, load_sensor_params
 from crawler_sm_adrc.core.terrain import Terrain, load_terrain_params
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.interfaces import JOINTS, TRACK_LABELS
-from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.base import CrawlerNode, run_node
+from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
+from crawler_sm_adrc.nodes.qos import COMMAND_QOS, STATE_PUB_QOS
 _HOLD_PERIOD = 0.1        # s wall: state and /clock re-published while sim time is held
 _REPUBLISH_PERIOD = 0.02  # s wall: /clock re-published while waiting for a lock-step command
 
@@ -49,7 +51,7 @@ def _stamp(ns: int) -> TimeMsg:
     return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-class SimNode(C.CrawlerNode):
+class SimNode(CrawlerNode):
     NAME = "sim_node"
 
     def __init__(self, *, autostart: bool = True, **kwargs):
@@ -91,17 +93,17 @@ class SimNode(C.CrawlerNode):
         # No default QoS-event handlers: each would join every wait of the executor, for
         # messages (incompatible QoS/type) that the graph check at start already covers.
         quiet_pub = PublisherEventCallbacks(use_default_callbacks=False)
-        qos = C.STATE_PUB_QOS
+        qos = STATE_PUB_QOS
 
         def pub(msg_type, topic, q=qos):
             return self.create_publisher(msg_type, topic, q, event_callbacks=quiet_pub)
 
-        self.odom_pub = pub(Odometry, "odom")
-        self.truth_pub = pub(Odometry, "ground_truth")
-        self.wheel_pub = pub(Odometry, "wheel_odom")
-        self.joint_pub = pub(JointState, "joint_states")
-        self.clock_pub = pub(Clock, "/clock", 10) if p.publish_clock else None
-        self.create_subscription(Float64MultiArray, "track_cmd", self._on_track_cmd, C.COMMAND_QOS,
+        self.odom_pub = pub(Odometry, I.ODOM)
+        self.truth_pub = pub(Odometry, I.GROUND_TRUTH)
+        self.wheel_pub = pub(Odometry, I.WHEEL_ODOM)
+        self.joint_pub = pub(JointState, I.JOINT_STATES)
+        self.clock_pub = pub(Clock, I.CLOCK, 10) if p.publish_clock else None
+        self.create_subscription(Float64MultiArray, I.TRACK_CMD, self._on_track_cmd, COMMAND_QOS,
                                  event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.diagnostics.values_fn = self._diagnostic_values
         self.warn_unknown_overrides()
@@ -153,7 +155,7 @@ class SimNode(C.CrawlerNode):
         except ValueError as exc:
             self.rejects.reject("track_cmd", str(exc))
             return
-        if not C.finite(u_l, u_r):
+        if not finite(u_l, u_r):
             self.rejects.reject("track_cmd", f"non-finite command left={u_l}, right={u_r}")
             return
         with self._cv:
@@ -191,7 +193,7 @@ class SimNode(C.CrawlerNode):
             self._publish_clock()
             self._publish_state()
             if p.lockstep and not self._await_command(seq, p.lockstep_timeout):
-                if self.count_publishers("track_cmd") == 0 and not self._hold_for_controller():
+                if self.count_publishers(I.TRACK_CMD) == 0 and not self._hold_for_controller():
                     break
             self._step_plant()
             self._measure()
@@ -204,7 +206,7 @@ class SimNode(C.CrawlerNode):
                     wall0, sim0 = time.monotonic(), self.steps
 
     def _connected(self) -> bool:
-        return self.count_publishers("track_cmd") > 0 and self.count_subscribers("odom") > 0
+        return self.count_publishers(I.TRACK_CMD) > 0 and self.count_subscribers(I.ODOM) > 0
 
     def _hold_for_controller(self) -> bool:
         """Hold sim time until a controller is connected (a track_cmd publisher and an odom
@@ -218,7 +220,7 @@ class SimNode(C.CrawlerNode):
         self.get_logger().info("waiting for a controller (track_cmd publisher, odom subscriber): "
                                f"sim time held at {self.t:.3f} s")
         self._state = "waiting for controller"
-        self.diagnostics.update(C.Diagnostics.WARN, self._state)
+        self.diagnostics.update(Diagnostics.WARN, self._state)
         while not self._stop.is_set():
             self._publish_odom(again=True)
             if self._stop.wait(_HOLD_PERIOD):
@@ -275,12 +277,12 @@ class SimNode(C.CrawlerNode):
             if state != self._state:
                 self.get_logger().warning(f"{state} at t = {self.t:.3f} s")
             self._state = state
-            self.diagnostics.update(C.Diagnostics.WARN, state)
+            self.diagnostics.update(Diagnostics.WARN, state)
         else:
             if self._state != "running":
                 self.get_logger().info(f"track_cmd flowing at t = {self.t:.3f} s")
             self._state = "running"
-            self.diagnostics.update(C.Diagnostics.OK, "running")
+            self.diagnostics.update(Diagnostics.OK, "running")
         self.plant.step(u_l, u_r)
         self.steps += 1
 
@@ -399,7 +401,7 @@ class SimNode(C.CrawlerNode):
 
     def on_shutdown(self) -> None:
         self.stop()
-        self.diagnostics.update(C.Diagnostics.STALE, "stopped")
+        self.diagnostics.update(Diagnostics.STALE, "stopped")
 
     def destroy_node(self):
         self.stop()          # never publish from the stepping thread on a destroyed node
@@ -407,7 +409,7 @@ class SimNode(C.CrawlerNode):
 
 
 def main(args=None) -> int:
-    return C.run_node(SimNode, sys.argv if args is None else args)
+    return run_node(SimNode, sys.argv if args is None else args)
 
 
 if __name__ == "__main__":

@@ -25,7 +25,24 @@ sim_node (its ``track_cmd`` remapped there), and back: sim_node's encoder readin
 ``joint_states`` and ``wheel_odom``. sim_node's own dead reckoning goes to ``sim/wheel_odom``.
 
 Modules: ``config`` (the YAML and a run's choices), ``reference`` (the same trial in the core
-alone: :func:`~crawler_sm_adrc.sil.reference.run_core`), ``recorder``, ``board`` (the SIL's M8
-board), ``run`` (:func:`~crawler_sm_adrc.sil.run.run_sil`: the nodes of one run). Importing the
-package loads no ROS: ``config`` and ``reference`` are pure, the others import rclpy.
+alone), ``recorder``, ``board`` (the SIL's M8 board), ``run`` (the nodes of one run). Importing
+the package loads no ROS: the names that need rclpy (``run_sil``, ``run_demo_trial``, ...) load
+``run`` on first use.
 """
+
+from crawler_sm_adrc.sil.config import NODE_NAMES, SilConfig, load_config, start_pose
+from crawler_sm_adrc.sil.reference import core_scenario, core_trial, run_core
+
+#: Names of ``sil.run`` (rclpy), loaded when first asked for.
+_ROS_NAMES = ("CAN_SIM_REMAPS", "EXECUTORS", "SilResult", "SilStack", "node_parameters",
+              "run_demo_trial", "run_sil")
+
+__all__ = ["NODE_NAMES", "SilConfig", "core_scenario", "core_trial", "load_config", "run_core",
+           "start_pose", *_ROS_NAMES]
+
+
+def __getattr__(name: str):
+    if name in _ROS_NAMES:
+        from crawler_sm_adrc.sil import run
+        return getattr(run, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -12,7 +12,8 @@ from std_msgs.msg import Float64MultiArray
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.canbus.codec import CommandFrame, M8Codec, Rejection
 from crawler_sm_adrc.interfaces import TRACK_LABELS
-from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.base import labelled_array
+from crawler_sm_adrc.nodes.qos import COMMAND_QOS, STATE_PUB_QOS
 
 
 class LockstepBoard:
@@ -39,8 +40,8 @@ class LockstepBoard:
         self.u = (0.0, 0.0)
         self._counters = {"left": 0, "right": 0, "status": 0}
         self._lock = threading.Lock()
-        self.motor_pub = node.create_publisher(Float64MultiArray, I.BOARD_MOTOR_INPUT, C.COMMAND_QOS)
-        node.create_subscription(JointState, I.BOARD_ENCODERS, self._on_encoders, C.STATE_PUB_QOS)
+        self.motor_pub = node.create_publisher(Float64MultiArray, I.BOARD_MOTOR_INPUT, COMMAND_QOS)
+        node.create_subscription(JointState, I.BOARD_ENCODERS, self._on_encoders, STATE_PUB_QOS)
         self.bus = can.Bus(interface="virtual", channel=channel)
         self.notifier = can.Notifier(self.bus, [self._on_frame], timeout=0.05)
 
@@ -57,7 +58,7 @@ class LockstepBoard:
         else:
             self.u = (event.left, event.right) if event.enable else (0.0, 0.0)
             self.flags = 0
-        self.motor_pub.publish(C.labelled_array(TRACK_LABELS, self.u))
+        self.motor_pub.publish(labelled_array(TRACK_LABELS, self.u))
 
     def _on_encoders(self, msg: JointState) -> None:
         try:

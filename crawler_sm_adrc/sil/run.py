@@ -18,7 +18,7 @@ from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core import metrics, simulate
 from crawler_sm_adrc.core.paths import Path
 from crawler_sm_adrc.nodes.can_bridge_node import CanBridgeNode
-from crawler_sm_adrc.nodes.common import make_executor, shutdown_node
+from crawler_sm_adrc.nodes.base import make_executor, shutdown_node
 from crawler_sm_adrc.nodes.controller_node import ControllerNode
 from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
 from crawler_sm_adrc.nodes.sim_node import SimNode

@@ -140,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from crawler_sm_adrc.core.params import ParameterError
-    from crawler_sm_adrc.nodes.common import make_executor, spin_until_signal
+    from crawler_sm_adrc.nodes.base import make_executor, spin_until_signal
 
     rclpy.init(args=["crawler_bringup", *ros_arguments(params_file, sim_time, ros_args)],
                signal_handler_options=SignalHandlerOptions.NO)

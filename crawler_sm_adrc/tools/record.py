@@ -33,7 +33,8 @@ from std_srvs.srv import SetBool
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc import interfaces
-from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.base import CrawlerNode, run_node
+from crawler_sm_adrc.nodes.diagnostics import Diagnostics
 from crawler_sm_adrc.tools.bagwrite import STORAGES, BagWriter
 from crawler_sm_adrc.tools.bagwrite import qos as bag_qos
 
@@ -203,7 +204,7 @@ def subscription_qos(spec_: TopicSpec, publishers) -> tuple[QoSProfile, str]:
     return q, note
 
 
-class Recorder(C.CrawlerNode):
+class Recorder(CrawlerNode):
     """The recording node; see the module doc."""
 
     NAME = NAME
@@ -250,7 +251,7 @@ class Recorder(C.CrawlerNode):
         if self.p.autostart:
             self.start()
         else:
-            self.diagnostics.update(C.Diagnostics.WARN, "waiting for ~/record")
+            self.diagnostics.update(Diagnostics.WARN, "waiting for ~/record")
 
     # -- subscriptions
     def _refresh_graph(self) -> None:
@@ -348,7 +349,7 @@ class Recorder(C.CrawlerNode):
             w.close()
         except Exception:
             pass
-        self.diagnostics.update(C.Diagnostics.ERROR, self.failed)
+        self.diagnostics.update(Diagnostics.ERROR, self.failed)
 
     # -- recording sessions
     def _next_path(self) -> FilePath:
@@ -374,7 +375,7 @@ class Recorder(C.CrawlerNode):
         for name, (t, raw) in sorted(self._latched.items()):
             self._write(name, t, raw)
         self.get_logger().info(f"recording {len(self.specs)} topics to {self.writer.path}")
-        self.diagnostics.update(C.Diagnostics.OK, "recording")
+        self.diagnostics.update(Diagnostics.OK, "recording")
         return self.writer.path
 
     def stop(self) -> str:
@@ -387,7 +388,7 @@ class Recorder(C.CrawlerNode):
         counts = ", ".join(f"{t} {n}" for t, n in w.counts.items())
         text = f"closed {w.path}: {sum(w.counts.values())} messages ({counts or 'none'})"
         self.get_logger().info(text)
-        self.diagnostics.update(C.Diagnostics.WARN, "not recording")
+        self.diagnostics.update(Diagnostics.WARN, "not recording")
         return text
 
     def _on_record(self, request, response):
@@ -477,7 +478,7 @@ def main(args=None) -> int:
     params = [Parameter(k, value=float(v) if isinstance(v, int) and not isinstance(v, bool)
                         and k in ("split_duration", "split_size", "flush_period") else v)
               for k, v in overrides.items()]
-    return C.run_node(Recorder, argv, parameter_overrides=params)
+    return run_node(Recorder, argv, parameter_overrides=params)
 
 
 if __name__ == "__main__":

@@ -26,7 +26,8 @@ from conftest import undocumented_parameters
 from crawler_sm_adrc.canbus.codec import CommandFrame, M8Codec
 from crawler_sm_adrc.canbus.sim_board import SimBoard
 from crawler_sm_adrc.core.plant import CrawlerPlant, PlantParams
-from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.base import labelled_array
+from crawler_sm_adrc.nodes.qos import COMMAND_QOS, STATE_PUB_QOS
 from crawler_sm_adrc.nodes import can_bridge_node as M
 from crawler_sm_adrc.nodes.can_bridge_node import CanBridgeNode
 
@@ -106,17 +107,17 @@ class Rig:
         self.node = harness.add(CanBridgeNode(
             context=harness.context, open_bus=open_bus,
             parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
-        self.pub = harness.node.create_publisher(Float64MultiArray, "track_cmd", C.COMMAND_QOS)
+        self.pub = harness.node.create_publisher(Float64MultiArray, "track_cmd", COMMAND_QOS)
         self.diag = harness.collect(DiagnosticArray, "/diagnostics", 50)
-        self.joints = harness.collect(JointState, "joint_states", C.STATE_PUB_QOS)
-        self.odom = harness.collect(Odometry, "wheel_odom", C.STATE_PUB_QOS)
+        self.joints = harness.collect(JointState, "joint_states", STATE_PUB_QOS)
+        self.odom = harness.collect(Odometry, "wheel_odom", STATE_PUB_QOS)
         assert harness.spin_until(lambda: self.pub.get_subscription_count() > 0)
         if open_bus is None and values["interface"] == "virtual":
             # The bridge opens its bus in its TX thread: frames sent before that are never seen.
             assert harness.spin_until(lambda: self.node.core.bus_ok, 5.0)
 
     def send(self, left=3.0, right=4.0, labels=("left", "right")):
-        self.pub.publish(C.labelled_array(labels, (left, right)))
+        self.pub.publish(labelled_array(labels, (left, right)))
 
     def feed(self, seconds: float, value=(3.0, 4.0), rate=TX_HZ) -> float:
         """track_cmd at ``rate`` for ``seconds`` (spinning); the time of the last publish."""
@@ -165,7 +166,7 @@ def next_status(rig: Rig, since: int, level, text: str, timeout: float = 2.0) ->
 
 
 def values(status: DiagnosticStatus) -> dict[str, str]:
-    """Key values as text (nodes/common.py quotes strings: 'up')."""
+    """Key values as text (nodes/diagnostics.py quotes strings: 'up')."""
     return {kv.key: kv.value.strip("'") for kv in status.values}
 
 

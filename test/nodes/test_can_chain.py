@@ -24,7 +24,8 @@ import can_support
 from crawler_sm_adrc.canbus.codec import CommandFrame, FeedbackFrame, M8Codec, StatusFrame
 from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.resources import config_path
-from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.base import labelled_array
+from crawler_sm_adrc.nodes.qos import COMMAND_QOS, STATE_PUB_QOS
 from crawler_sm_adrc.sil.run import run_sil
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -147,9 +148,9 @@ def test_bridge_and_board_as_separate_processes_frames_both_ways(harness, can_re
                             env=env, cwd="/", stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     sniffer = Sniffer(url)
     try:
-        pub = harness.node.create_publisher(Float64MultiArray, "track_cmd", C.COMMAND_QOS)
-        joints = harness.collect(JointState, "joint_states", C.STATE_PUB_QOS)
-        harness.node.create_timer(0.02, lambda: pub.publish(C.labelled_array(("left", "right"), (8.0, 4.0))))
+        pub = harness.node.create_publisher(Float64MultiArray, "track_cmd", COMMAND_QOS)
+        joints = harness.collect(JointState, "joint_states", STATE_PUB_QOS)
+        harness.node.create_timer(0.02, lambda: pub.publish(labelled_array(("left", "right"), (8.0, 4.0))))
         # the board's plant turns (left faster), its feedback comes back as joint_states
         live = lambda: [f for f in sniffer.commands if f.enable]   # noqa: E731
         assert harness.spin_until(lambda: joints and joints[-1].velocity[0] > 0.3 and len(live()) > 20,
@@ -179,8 +180,8 @@ def test_crawler_bringup_runs_the_can_chain_with_remaps(harness):
     sim_node remapped onto the board (docs/can_bridge_node.md), the bridge's simulated board."""
     from nav_msgs.msg import Odometry
 
-    truth = harness.collect(Odometry, "ground_truth", C.STATE_PUB_QOS)
-    joints = harness.collect(JointState, "joint_states", C.STATE_PUB_QOS)
+    truth = harness.collect(Odometry, "ground_truth", STATE_PUB_QOS)
+    joints = harness.collect(JointState, "joint_states", STATE_PUB_QOS)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen(
         [sys.executable, "-m", "crawler_sm_adrc.tools.bringup", "--nodes", "sim,guidance,controller,can_bridge",

@@ -22,7 +22,7 @@ from std_srvs.srv import Trigger
 from conftest import TrackPlant, odometry, twist, undocumented_parameters
 from crawler_sm_adrc.core.smadrc import ChannelGains, ControllerConfig, VelocityController
 from crawler_sm_adrc import interfaces as I
-from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, STATE_PUB_QOS
 from crawler_sm_adrc.nodes.controller_node import ControllerNode
 from crawler_sm_adrc.core.gainfile import dump_gains, load_gains_file
 
@@ -38,10 +38,10 @@ class Loop:
         self.h, self.clock, self.node = harness, clock, node
         self.plant = plant or TrackPlant()
         self.inputs = []   # (v, omega, v_d, omega_d) the node saw at each step
-        self.track = harness.collect(Float64MultiArray, "track_cmd", C.MONITOR_QOS)
-        self.disturbance = harness.collect(Float64MultiArray, "controller/disturbance", C.MONITOR_QOS)
-        self.odom_pub = harness.node.create_publisher(Odometry, "odom", C.STATE_PUB_QOS)
-        self.cmd_pub = harness.node.create_publisher(TwistStamped, "cmd_vel", C.COMMAND_QOS)
+        self.track = harness.collect(Float64MultiArray, "track_cmd", MONITOR_QOS)
+        self.disturbance = harness.collect(Float64MultiArray, "controller/disturbance", MONITOR_QOS)
+        self.odom_pub = harness.node.create_publisher(Odometry, "odom", STATE_PUB_QOS)
+        self.cmd_pub = harness.node.create_publisher(TwistStamped, "cmd_vel", COMMAND_QOS)
         clock.wait_matched(node)
         assert harness.spin_until(lambda: self.odom_pub.get_subscription_count() > 0
                                   and self.cmd_pub.get_subscription_count() > 0
@@ -298,9 +298,9 @@ def test_the_default_params_file_starts_the_node_in_voltage_mode(harness):
 
 
 def test_sigint_sends_a_final_zero_command_and_exits_0(harness):
-    got = harness.collect(Float64MultiArray, "track_cmd", C.MONITOR_QOS)
-    odom_pub = harness.node.create_publisher(Odometry, "odom", C.STATE_PUB_QOS)
-    cmd_pub = harness.node.create_publisher(TwistStamped, "cmd_vel", C.COMMAND_QOS)
+    got = harness.collect(Float64MultiArray, "track_cmd", MONITOR_QOS)
+    odom_pub = harness.node.create_publisher(Odometry, "odom", STATE_PUB_QOS)
+    cmd_pub = harness.node.create_publisher(TwistStamped, "cmd_vel", COMMAND_QOS)
     plant = TrackPlant()
 
     def feed():

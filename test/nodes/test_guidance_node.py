@@ -18,7 +18,8 @@ from std_msgs.msg import Float64MultiArray
 from conftest import odometry, undocumented_parameters
 from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
 from crawler_sm_adrc.core.paths import Path, load_waypoints
-from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.diagnostics import Diagnostics
+from crawler_sm_adrc.nodes.qos import MONITOR_QOS, PATH_QOS, STATE_PUB_QOS
 from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
 
 ROOT = FsPath(__file__).resolve().parents[2]
@@ -57,10 +58,10 @@ class Loop:
     def __init__(self, harness, clock, node, robot=None):
         self.h, self.clock, self.node = harness, clock, node
         self.robot = robot or Unicycle(0.0, 0.2)
-        self.cmds = harness.collect(TwistStamped, "cmd_vel", C.MONITOR_QOS)
-        self.errors = harness.collect(Float64MultiArray, "guidance/tracking_error", C.MONITOR_QOS)
-        self.odom_pub = harness.node.create_publisher(Odometry, "odom", C.STATE_PUB_QOS)
-        self.path_pub = harness.node.create_publisher(PathMsg, "path", C.PATH_QOS)
+        self.cmds = harness.collect(TwistStamped, "cmd_vel", MONITOR_QOS)
+        self.errors = harness.collect(Float64MultiArray, "guidance/tracking_error", MONITOR_QOS)
+        self.odom_pub = harness.node.create_publisher(Odometry, "odom", STATE_PUB_QOS)
+        self.path_pub = harness.node.create_publisher(PathMsg, "path", PATH_QOS)
         self.inputs = []
         clock.wait_matched(node)
         assert harness.spin_until(lambda: self.odom_pub.get_subscription_count() > 0
@@ -167,7 +168,7 @@ def test_a_bad_first_path_leaves_the_node_waiting(harness, sim_clock):
 
 
 def test_a_latched_path_reaches_a_node_started_later(harness, sim_clock):
-    pub = harness.node.create_publisher(PathMsg, "path", C.PATH_QOS)
+    pub = harness.node.create_publisher(PathMsg, "path", PATH_QOS)
     pub.publish(path_msg(STRAIGHT))
     node = make(harness)
     assert harness.spin_until(lambda: node.guidance is not None, 5.0)
@@ -184,7 +185,7 @@ def test_stale_odom_gives_zero_cmd_vel_and_warn(harness, sim_clock):
     steps = [loop.step(odom=False) for _ in range(15)]
     zero_from = next(k for k, c in enumerate(steps) if c == (0.0, 0.0))
     assert (zero_from + 1) * DT <= 0.2 + DT + 1e-9 and zero_from >= 8
-    assert node.diagnostics.level == C.Diagnostics.WARN and node.diagnostics.message == "odom stale"
+    assert node.diagnostics.level == Diagnostics.WARN and node.diagnostics.message == "odom stale"
     held = node.guidance.s_ref
     assert loop.step() != (0.0, 0.0)                          # odom back: tracking again
     assert node.guidance.s_ref == pytest.approx(held + 0.5 * DT)   # the reference waited

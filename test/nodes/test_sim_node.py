@@ -19,7 +19,8 @@ from crawler_sm_adrc.core.params import ParameterError
 from crawler_sm_adrc.core.plant import CrawlerPlant, load_plant_params
 from crawler_sm_adrc.core.sensors import SensorModel, load_sensor_params
 from crawler_sm_adrc.core.terrain import Terrain, load_terrain_params
-from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.nodes.base import labelled_array
+from crawler_sm_adrc.nodes.qos import COMMAND_QOS
 from crawler_sm_adrc.nodes.sim_node import SimNode
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -37,7 +38,7 @@ def stamp(msg) -> float:
 
 
 def command(u_left, u_right) -> Float64MultiArray:
-    return C.labelled_array(("left", "right"), (u_left, u_right))
+    return labelled_array(("left", "right"), (u_left, u_right))
 
 
 class FakeController:
@@ -45,7 +46,7 @@ class FakeController:
 
     def __init__(self, harness, u=(6.0, 6.0)):
         self.u, self.ticks, self.active = u, [], True
-        self.pub = harness.node.create_publisher(Float64MultiArray, "track_cmd", C.COMMAND_QOS)
+        self.pub = harness.node.create_publisher(Float64MultiArray, "track_cmd", COMMAND_QOS)
         harness.node.create_subscription(Clock, "/clock", self._on_clock, QOS)
         self.odom = harness.collect(Odometry, "odom", QOS)   # a controller reads odom
 
@@ -147,7 +148,7 @@ def test_no_track_cmd_means_zero_input_and_lockstep_steps_on(harness):
 
 def test_nonfinite_or_malformed_track_cmd_is_ignored_and_counted(harness):
     sim = make(harness, lockstep=False, real_time_factor=5.0)
-    pub = harness.node.create_publisher(Float64MultiArray, "track_cmd", C.COMMAND_QOS)
+    pub = harness.node.create_publisher(Float64MultiArray, "track_cmd", COMMAND_QOS)
     assert harness.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
     pub.publish(command(3.0, 3.0))
     assert harness.spin_until(lambda: sim._cmd_seq == 1, 5.0)

@@ -191,3 +191,19 @@ def test_report_and_bag_reading_need_no_ros():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
                        env={**os.environ, "PYTHONPATH": str(Path(report.__file__).parents[2])})
     assert r.returncode == 0, r.stderr
+
+
+def test_arrays_without_the_labels_are_counted_not_dropped_silently(tmp_path):
+    from bagfixtures import labelled
+    with BagWriter(tmp_path / "b") as w:
+        o = w.add_topic("/odom", "nav_msgs/msg/Odometry")
+        c = w.add_topic("/track_cmd", "std_msgs/msg/Float64MultiArray")
+        for k in range(20):
+            t = 0.1 * k
+            w.write(o, int(t * 1e9), odometry(t, 0.1 * k, 0.2, 0.0))
+            w.write(c, int(t * 1e9), labelled(("left", "right"), (1.0, 2.0)) if k % 2
+                    else labelled(("a", "b"), (1.0, 2.0)))
+    run = report.analyse(tmp_path / "b", path_file="u")
+    assert any(n.startswith("/track_cmd: 10 of 20 message(s) skipped") and "lacks" in n
+               for n in run.notes), run.notes
+    assert list(run.tracks["u_left"]) == [1.0] * 10

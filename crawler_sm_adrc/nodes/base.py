@@ -1,0 +1,173 @@
+"""The package's node base and entry point: CrawlerNode, run_node, spin until a signal, shutdown.
+
+CrawlerNode gives every node the parameter gate (nodes/parameters.py), its diagnostics status and
+reject counter (nodes/diagnostics.py) and an ``on_shutdown`` hook that still may publish (a
+final zero command); :func:`run_node` is each executable's ``main``.
+"""
+
+from __future__ import annotations
+
+import io
+import signal
+import sys
+import threading
+from typing import Any, Callable, Iterable, Sequence
+
+import rclpy
+from rclpy.duration import Duration
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
+                             SingleThreadedExecutor)
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from crawler_sm_adrc import interfaces
+from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.nodes.diagnostics import Diagnostics, RejectCounter, Watchdog
+from crawler_sm_adrc.nodes.parameters import ParameterGate, WholeSetParameterServices
+
+
+def labelled_array(labels: Sequence[str], values: Sequence[float]) -> Float64MultiArray:
+    """A Float64MultiArray with one layout dimension per element, labelled (size 1, stride 1)."""
+    labels, data = interfaces.pack_labelled(labels, values)
+    msg = Float64MultiArray(data=data)
+    msg.layout.dim = [MultiArrayDimension(label=lab, size=1, stride=1) for lab in labels]
+    return msg
+
+
+#: Names config/params.yaml sets once in ``/**`` for several nodes; a node that does not use one
+#: of them is not warned about it.
+SHARED_PARAMETERS = ("odom_frame", "base_frame", "output_mode")
+
+
+class CrawlerNode(Node):
+    """A Node with the package's parameter gate, diagnostics, reject counter and shutdown hook."""
+
+    def __init__(self, node_name: str, **kwargs):
+        # Every given value is a parameter at first: the gate takes its groups' values from
+        # there (public API, no look into rclpy's overrides) and drops the rest.
+        kwargs["automatically_declare_parameters_from_overrides"] = True
+        super().__init__(node_name, **kwargs)
+        self.parameter_gate = ParameterGate(self)
+        self._parameter_services = WholeSetParameterServices(self, self.parameter_gate)
+        self.rejects = RejectCounter(self.get_logger())
+        self.diagnostics = Diagnostics(self)
+
+    def declare_group(self, cls: type, prefix: str = "", **kwargs) -> Any:
+        """See :meth:`ParameterGate.declare`."""
+        return self.parameter_gate.declare(cls, prefix, **kwargs)
+
+    def watchdog(self, timeout: float) -> Watchdog:
+        return Watchdog(self.get_clock(), timeout)
+
+    def warn_unknown_overrides(self, shared: Iterable[str] = SHARED_PARAMETERS) -> list[str]:
+        """Log (and return) given parameter names this node did not declare: likely typos.
+        Call it once every group is declared; the unused values are undeclared.
+
+        ``shared`` names (set once in ``/**`` of config/params.yaml for several nodes) are not
+        reported.
+        """
+        unknown = self.parameter_gate.drop_unused(shared)
+        if unknown:
+            self.get_logger().warning(f"parameters given but not used by this node: {unknown}")
+        return unknown
+
+    def on_shutdown(self) -> None:
+        """Called once before the node is destroyed, while it can still publish."""
+
+
+def shutdown_node(node: Node) -> None:
+    """Call ``on_shutdown()`` (errors logged, not raised) and destroy the node."""
+    hook = getattr(node, "on_shutdown", None)
+    if hook is not None:
+        try:
+            hook()
+        except Exception as exc:  # a failing hook must not keep the node alive
+            node.get_logger().error(f"on_shutdown failed: {exc!r}")
+    node.destroy_node()
+
+
+def spin_until_signal(nodes: Sequence[Node], executor=None) -> None:
+    """Spin ``nodes`` until SIGINT/SIGTERM (or the context shuts down), then shut them down.
+
+    rclpy's own signal handler would shut the context down first, after which no final zero
+    command could be sent; so this installs its own handlers (call from the main thread, with
+    ``rclpy.init(signal_handler_options=SignalHandlerOptions.NO)``).
+    """
+    stop = threading.Event()
+    previous = {}
+
+    def handler(signum, _frame):
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, handler)
+    executor = executor or SingleThreadedExecutor(context=nodes[0].context)
+    for n in nodes:
+        executor.add_node(n)
+    try:
+        while not stop.is_set() and executor.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
+        pass
+    finally:
+        for n in reversed(nodes):
+            executor.remove_node(n)
+            shutdown_node(n)
+        executor.shutdown()
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+
+
+def make_executor(kind: str, context=None, threads: int | None = None):
+    """'multi': MultiThreadedExecutor (crawler_bringup's default); 'single': SingleThreadedExecutor;
+    'events': rclpy's EventsExecutor (Jazzy, experimental: a C++ event queue, no wait set
+    rebuilt per wake-up; about a third of the CPU per control step, docs/sil.md), falling back
+    to 'single' where rclpy has none."""
+    if kind == "multi":
+        return MultiThreadedExecutor(num_threads=threads, context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    if kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            return SingleThreadedExecutor(context=context)
+        try:
+            return EventsExecutor(context=context)
+        except (io.UnsupportedOperation, AttributeError, ValueError):
+            # It calls faulthandler.enable(), which needs a real stderr file descriptor; where
+            # stderr is redirected in-process (pytest capture, notebooks) fall back.
+            return SingleThreadedExecutor(context=context)
+    raise ValueError(f"executor must be 'multi', 'single' or 'events', got {kind!r}")
+
+
+def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, **node_kwargs) -> int:
+    """Entry point body: init, build the node, spin until a signal, shut down. Exit code.
+
+    A node that cannot start (invalid parameter, unreadable file) logs why and returns 1;
+    arguments rcl cannot parse give 2.
+    """
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # rcl's argument parser (a malformed --ros-args): say it, briefly
+        print(f"{getattr(node_cls, 'NAME', node_cls.__name__)}: cannot start: {exc}", file=sys.stderr)
+        return 2
+    try:
+        try:
+            node = node_cls(**node_kwargs)
+        except (P.ParameterError, ValueError, OSError, InvalidParameterValueException) as exc:
+            rclpy.logging.get_logger(getattr(node_cls, "NAME", node_cls.__name__)).fatal(
+                f"cannot start: {exc}")
+            return 1
+        spin_until_signal([node])
+        return 0
+    finally:
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+def wait_acked(publisher, timeout: float = 0.3) -> bool:
+    """Wait until reliable subscribers acknowledged what ``publisher`` sent (final commands)."""
+    return publisher.wait_for_all_acked(Duration(seconds=timeout))
