@@ -1,12 +1,16 @@
 """What the controller measures of the simulated crawler (paper §5.1: LiDAR localisation, motor
 shaft encoders).
 
-- Pose (x, y, theta) comes from localisation at ``pose_rate`` (LiDAR: 10-20 Hz) with Gaussian
-  noise, and is held between two fixes.
+- Pose (x, y, theta) comes from localisation at ``pose_rate`` (LiDAR: 10-20 Hz, RTK GNSS: 5-20 Hz)
+  with Gaussian noise. A fix taken at t arrives ``pose_latency`` later. Between fixes the pose is
+  held (``pose_hold``, as many localisers publish it) or carried forward from the last fix by the
+  encoder twist (a localiser that fuses odometry).
 - Velocities come from the two track encoders at ``encoder_rate``: each track's surface speed
   with Gaussian noise, then ``v = (v_l + v_r) / 2``, ``omega = (v_r - v_l) / b`` (eq. 3 inverted).
   The encoders see the track, not the ground: track skid shows up as a too-high speed, as on
   the robot.
+- An odometry reading (one ``odom`` message) comes at ``odom_rate``: the newest fix that has
+  arrived and the encoder speeds then; between two readings the last one is held.
 
 Deterministic for a seed; one robot (floats) or a swarm (arrays shaped like the plant's state).
 """
@@ -15,11 +19,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
+from .kinematics import unicycle_step
 from .params import load_yaml, positive, spec, validate
 from .terrain import preset_path
 
@@ -34,6 +40,13 @@ class SensorParams:
                                     "speed per sample")
     pose_rate: float = positive(20.0, unit="Hz", hi=10000.0, doc="localisation fixes per second")
     encoder_rate: float = positive(100.0, unit="Hz", hi=100000.0, doc="encoder samples per second")
+    odom_rate: float = positive(100.0, unit="Hz", hi=100000.0, doc="odometry readings (odom "
+                                "messages) per second, each with the newest fix and encoder speeds")
+    pose_latency: float = spec(0.0, unit="s", lo=0.0, hi=1.0, doc="a fix taken at t arrives at "
+                               "t + pose_latency (stamped late, as RTK GNSS or a LiDAR localiser)")
+    pose_hold: bool = spec(True, doc="true: the reading's pose is the last fix, held until the next; "
+                           "false: the last fix carried forward by the encoder twist (a localiser "
+                           "fusing odometry)")
     seed: int = spec(0, lo=0, doc="noise seed (SensorModel's seed argument overrides it)")
 
 
@@ -47,12 +60,12 @@ class Odometry(NamedTuple):
     """One measured odometry sample. Floats for one robot, arrays for a swarm."""
 
     t: float          # time of this reading (s)
-    x: object         # held localisation fix (m)
+    x: object         # localisation fix (m), held or carried forward (pose_hold)
     y: object
     theta: object     # rad, unwrapped like the plant's
     v: object         # from the encoders (m/s)
     omega: object     # from the encoders (rad/s)
-    pose_time: float  # when the held pose was taken (s)
+    pose_time: float  # when the fix of this pose was taken (s)
     twist_time: float  # when the held velocities were taken (s)
 
 
@@ -84,8 +97,11 @@ class SensorModel:
         self._rng = np.random.default_rng(self.seed)
         self._normals_buf, self._normals_pos = np.empty(0), 0
         self._pose = self._twist = None
-        self._pose_k = self._twist_k = None
+        self._pose_k = self._twist_k = self._odom_k = None
         self._pose_time = self._twist_time = math.nan
+        self._in_flight: deque = deque()   # (time taken, pose) of fixes not yet arrived
+        self._reading = None
+        self._fix_arrived, self._carried_t = False, math.nan
         self._last_t = -math.inf
 
     def _normals(self, n: int) -> np.ndarray:
@@ -108,9 +124,12 @@ class SensorModel:
     def measure(self, t: float, plant) -> Odometry:
         """The odometry a controller would read at time ``t`` (s) from ``plant``'s true state.
 
-        A new localisation fix is taken when ``t`` enters a new period of ``pose_rate`` (the
-        first call always takes one), new encoder speeds likewise at ``encoder_rate``; otherwise
-        the last ones are held. ``t`` must not decrease (call :meth:`reset` to start over).
+        A localisation fix is taken when ``t`` enters a new period of ``pose_rate`` (the first
+        call always takes one, and it arrives at once: the localiser ran before the start) and
+        arrives ``pose_latency`` later. A new reading is made when ``t`` enters a new period of
+        ``odom_rate``: with new encoder speeds if ``t`` entered a new period of ``encoder_rate``
+        too, and the newest fix that has arrived; otherwise the last reading is held. ``t``
+        must not decrease (call :meth:`reset` to start over).
         """
         t = float(t)
         if not math.isfinite(t):
@@ -127,13 +146,37 @@ class SensorModel:
         k = math.floor(t * p.pose_rate + 1e-9)
         if k != self._pose_k:
             nx, ny, nt = self._noise(shape, 1.0, 3)
-            self._pose = (plant.x + p.pose_noise * nx, plant.y + p.pose_noise * ny,
-                          plant.theta + p.heading_noise * nt)
-            self._pose_k, self._pose_time = k, t
+            fix = (plant.x + p.pose_noise * nx, plant.y + p.pose_noise * ny,
+                   plant.theta + p.heading_noise * nt)
+            if self._pose_k is None:    # the first fix: at once
+                self._pose, self._pose_time, self._fix_arrived = fix, t, True
+            else:
+                self._in_flight.append((t, fix))
+            self._pose_k = k
+        k = math.floor(t * p.odom_rate + 1e-9)
+        if k == self._odom_k:
+            return self._reading
+        self._odom_k = k
         k = math.floor(t * p.encoder_rate + 1e-9)
         if k != self._twist_k:
             nl, nr = self._noise(shape, p.track_speed_noise, 2)
             v_l, v_r = plant.v_left + nl, plant.v_right + nr
             self._twist = (0.5 * (v_l + v_r), (v_r - v_l) / plant.params.b)   # eq. 3 inverted
             self._twist_k, self._twist_time = k, t
-        return Odometry(t, *self._pose, *self._twist, self._pose_time, self._twist_time)
+        while self._in_flight and self._in_flight[0][0] + p.pose_latency <= t + 1e-9:
+            self._pose_time, self._pose = self._in_flight.popleft()
+            self._fix_arrived = True
+        if not p.pose_hold:
+            self._carry_forward(t)
+        self._reading = Odometry(t, *self._pose, *self._twist, self._pose_time, self._twist_time)
+        return self._reading
+
+    def _carry_forward(self, t: float) -> None:
+        """The pose of a localiser fusing odometry: the fix moved by the encoder twist from when
+        it was taken (or from the last reading) to ``t`` (eq. 1, phi = 0)."""
+        if self._fix_arrived:
+            self._carried_t, self._fix_arrived = self._pose_time, False
+        h = t - self._carried_t
+        if h > 0.0:
+            self._pose = unicycle_step(*self._pose, *self._twist, h)
+        self._carried_t = t
