@@ -13,6 +13,12 @@ swarm (arrays (N,): each robot its own progress, reference point and done flag).
 
 ``k_s`` is not in the paper (0 reproduces it): it lets a robot that fell behind the reference
 point (slowed by eq. 23's cosine while correcting) catch up, and one ahead of it wait.
+
+Noise-aware gain (not in the paper): near the path eq. 18's approach angle is about
+``lambda1 lambda2 y_e``, so a position noise of std sigma becomes a heading command of std
+``lambda1 lambda2 sigma``. With ``approach_noise`` > 0 and the expected noise set on
+:attr:`Guidance.position_noise` (the localisation's, core/localisation.py), lambda1 is capped so
+that this std stays at most ``approach_noise`` (:func:`effective_lambda1`).
 """
 
 from __future__ import annotations
@@ -50,6 +56,10 @@ class GuidanceParams:
                                    "progress (must exceed the distance travelled in one step)")
     v_max: float = positive(1.2, unit="m/s", doc="saturation of v_d (the robot's top speed)")
     omega_max: float = positive(2.0, unit="rad/s", doc="saturation of |omega_d|")
+    approach_noise: float = spec(0.0, unit="rad", lo=0.0, doc="noise-aware eq. 18: the std of the "
+                                 "approach angle that position noise may cause near the path; lambda1 "
+                                 "is lowered to approach_noise / (lambda2 * position noise) where it "
+                                 "would cause more (0: lambda1 as set)")
 
 
 class GuidanceOutput(NamedTuple):
@@ -74,8 +84,24 @@ class Guidance:
     """
 
     def __init__(self, path: Path, params: GuidanceParams | None = None):
+        self._position_noise = 0.0
         self.params = params if params is not None else GuidanceParams()
         self.set_path(path)
+
+    @property
+    def position_noise(self) -> float:
+        """Expected std (m) of the position given to :meth:`step`, for the noise-aware lambda1
+        (``approach_noise``); 0 (the default): unknown, lambda1 as set."""
+        return self._position_noise
+
+    @position_noise.setter
+    def position_noise(self, sigma: float) -> None:
+        sigma = float(sigma)
+        if not (math.isfinite(sigma) and sigma >= 0.0):
+            raise ValueError(f"Guidance.position_noise must be a finite std >= 0 m, got {sigma!r}")
+        if sigma != self._position_noise:
+            self._position_noise = sigma
+            self._constants = {}
 
     @property
     def params(self) -> GuidanceParams:
@@ -102,7 +128,8 @@ class Guidance:
     def _k(self, batched: bool):
         k = self._constants.get(batched)
         if k is None:
-            k = self._constants[batched] = _constants(self._params, self.path, batched)
+            k = self._constants[batched] = _constants(self._params, self.path, batched,
+                                                      self._position_noise)
         return k
 
     def reset(self, s_hint=0.0) -> None:
@@ -193,11 +220,22 @@ class Guidance:
         return res
 
 
-def _constants(p: GuidanceParams, path: Path, batched: bool):
+def effective_lambda1(p: GuidanceParams, position_noise: float) -> float:
+    """Eq. 18's lambda1, noise-aware: ``min(lambda1, approach_noise / (lambda2 sigma))``.
+
+    ``lambda1 lambda2 sigma`` is the std of the approach angle near the path for a lateral error
+    of std sigma; lambda1 as set when ``approach_noise`` or ``position_noise`` is 0.
+    """
+    if p.approach_noise > 0.0 and position_noise > 0.0:
+        return min(p.lambda1, p.approach_noise / (p.lambda2 * position_noise))
+    return p.lambda1
+
+
+def _constants(p: GuidanceParams, path: Path, batched: bool, position_noise: float = 0.0):
     """The constants of :func:`_equations` (floats, or 0-d arrays: see xp.step_constants)."""
     return _xp.step_constants(
         batched, search_back=p.search_back, v0=p.v0, length=path.length,
-        lambda12=p.lambda1 * p.lambda2, lambda2=p.lambda2, one=1.0, zero=0.0,
+        lambda12=effective_lambda1(p, position_noise) * p.lambda2, lambda2=p.lambda2, one=1.0, zero=0.0,
         done_at=path.length - p.goal_tolerance, k_s=p.k_s, v_max=p.v_max, k_theta=p.k_theta,
         omega_max=p.omega_max, neg_omega_max=-p.omega_max)
 

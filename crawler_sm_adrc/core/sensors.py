@@ -68,6 +68,11 @@ class Odometry(NamedTuple):
     pose_time: float  # when the fix of this pose was taken (s)
     twist_time: float  # when the held velocities were taken (s)
 
+    @property
+    def stamp(self) -> float:
+        """The stamp of this reading's odom message: when its newest part was sampled (s)."""
+        return max(self.pose_time, self.twist_time)
+
 
 _BLOCK = 1024   # normals drawn at a time (SensorModel._normals)
 

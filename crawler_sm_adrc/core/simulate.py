@@ -1,8 +1,10 @@
 """Closed loop in simulation: guidance + SM-ADRC + plant + terrain + sensors, at a fixed step.
 
 The loop mirrors the nodes' timing: the controller runs every control period ``dt`` (100 Hz),
-guidance every ``guidance_every`` periods (50 Hz), localisation arrives at the sensor model's
-rate and is held in between, and the plant delays each command by its control delay. A run is
+guidance every ``guidance_every`` periods (50 Hz) on the pose of the localisation filter
+(core/localisation.py: each new odometry reading goes in, as the guidance node hands it each odom
+message), odometry arrives at the sensor model's rates, and the plant delays each command by its
+control delay. A run is
 deterministic for its seeds. :func:`run` drives one robot with Python floats (the same code path
 as the nodes); :func:`run_batch` drives N robots at once with arrays (the tuner's swarm); both
 evaluate the same equations of the core, so a batch of N equals N single runs to rounding.
@@ -18,6 +20,7 @@ import numpy as np
 
 from . import metrics
 from .guidance import Guidance, GuidanceOutput, GuidanceParams
+from .localisation import Localiser, LocalisationParams
 from .params import ParameterError, positive, spec, validate
 from .paths import Path, load_waypoints, u_path, v_path
 from .plant import CrawlerPlant, PlantParams, load_plant_params
@@ -49,6 +52,7 @@ class Scenario:
     plant: PlantParams = PlantParams()
     terrain: TerrainParams = TerrainParams()
     sensors: SensorParams = SensorParams()
+    localisation: LocalisationParams = LocalisationParams()
     guidance: GuidanceParams = GuidanceParams()
     controller: ControllerConfig = ControllerConfig()
     sim: SimConfig = SimConfig()
@@ -66,24 +70,43 @@ def make_path(spec_: str | Path) -> Path:
     return Path(load_waypoints(name))
 
 
+def matching_localisation(sensors: SensorParams) -> LocalisationParams:
+    """The localisation filter told the truth about the sensors: their noise and latency as
+    R and ``fix_latency``; 'direct' for a pose carried forward by the twist (``pose_hold``
+    false: that localiser already fuses odometry). The rest: LocalisationParams' defaults."""
+    floor = 1e-4    # a noiseless preset: R must stay > 0 (the fix is then trusted almost fully)
+    return validate(LocalisationParams, dict(
+        mode="filter" if sensors.pose_hold else "direct",
+        fix_noise=max(sensors.pose_noise, floor), fix_heading_noise=max(sensors.heading_noise, floor),
+        fix_latency=sensors.pose_latency), where="localisation matching the sensors")
+
+
 def make_scenario(path: str | Path = "u", *, plant: str | PlantParams = "default",
                   terrain: str | TerrainParams = "grass", sensors: str | SensorParams = "default",
+                  localisation: LocalisationParams | Mapping[str, Any] | None = None,
                   guidance: GuidanceParams | Mapping[str, Any] | None = None,
                   controller: ControllerConfig | Mapping[str, Any] | None = None,
                   sim: SimConfig | Mapping[str, Any] | None = None) -> Scenario:
-    """A scenario from preset names (under config/) or parameter objects / override mappings."""
-    def _params(value, cls, where):
+    """A scenario from preset names (under config/) or parameter objects / override mappings.
+
+    ``localisation``: by default :func:`matching_localisation` of the sensors; a mapping
+    overrides fields of that.
+    """
+    def _params(value, cls, where, base=None):
         if value is None:
-            return cls()
+            return base if base is not None else cls()
         if isinstance(value, cls):
             return value
-        return validate(cls, value, where=where)
+        return validate(cls, value, where=where, base=base)
 
+    sensors = sensors if isinstance(sensors, SensorParams) else load_sensor_params(sensors)
     return Scenario(
         path=make_path(path),
         plant=plant if isinstance(plant, PlantParams) else load_plant_params(plant),
         terrain=terrain if isinstance(terrain, TerrainParams) else load_terrain_params(terrain),
-        sensors=sensors if isinstance(sensors, SensorParams) else load_sensor_params(sensors),
+        sensors=sensors,
+        localisation=_params(localisation, LocalisationParams, "localisation",
+                             matching_localisation(sensors)),
         guidance=_params(guidance, GuidanceParams, "guidance"),
         controller=_params(controller, ControllerConfig, "controller"),
         sim=_params(sim, SimConfig, "sim"))
@@ -173,6 +196,7 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
     x0, y0, th0 = start_pose(sc)
     plant.reset(x0, y0, th0, v=cfg.initial_speed)
     sensors = (SensorModel if shape is None else _CommonNoiseSensors)(sc.sensors, seed=sensor_seed, shape=shape)
+    localiser = Localiser(sc.localisation)
     guidance = Guidance(sc.path, sc.guidance)
     controller = VelocityController(_gains_for(linear, shape), _gains_for(angular, shape),
                                     sc.controller, shape=shape)
@@ -188,7 +212,7 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
         guidance.reset(np.zeros(2 * n))
         both = [np.empty(2 * n) for _ in range(5)]       # x, y, theta, v, phi of the 2N robots
         lower, upper = slice(0, n), slice(n, 2 * n)
-    g = tr = u_l = u_r = None
+    g = tr = u_l = u_r = m = None
     sources = {   # series name -> its value now (read after the controller, before the plant step)
         "x": lambda: plant.x, "y": lambda: plant.y, "theta": lambda: plant.theta,
         "v": lambda: plant.v, "omega": lambda: plant.omega, "x_meas": lambda: m.x,
@@ -207,16 +231,21 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
     steps_done = 0
     for k in range(n_steps):
         t = k * dt
-        m = sensors.measure(t, plant)
+        reading = sensors.measure(t, plant)
+        if reading is not m:      # a new odom message
+            m = reading
+            localiser.odometry(m.stamp, m.x, m.y, m.theta, m.v, m.omega)
         guided = k % cfg.guidance_every == 0
         if guided:
             dt_g = 0.0 if k == 0 else dt * cfg.guidance_every
+            est_x, est_y, est_theta = localiser.pose(t)
+            guidance.position_noise = localiser.position_std
             if shape is None:
-                g = guidance.step(m.x, m.y, m.theta, m.v, dt_g)
+                g = guidance.step(est_x, est_y, est_theta, m.v, dt_g)
                 tr = truth.step(plant.x, plant.y, plant.theta, plant.v, dt_g, plant.phi)
             else:
                 x, y, theta, v, phi = (_stack(a, b, o) for a, b, o in zip(
-                    (m.x, m.y, m.theta, m.v, 0.0), (plant.x, plant.y, plant.theta, plant.v, plant.phi),
+                    (est_x, est_y, est_theta, m.v, 0.0), (plant.x, plant.y, plant.theta, plant.v, plant.phi),
                     both))
                 gt = guidance.step(x, y, theta, v, dt_g, phi)
                 g = GuidanceOutput(*(f[lower] for f in gt))
