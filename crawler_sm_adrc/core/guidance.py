@@ -56,7 +56,7 @@ class GuidanceParams:
                                    "progress (must exceed the distance travelled in one step)")
     v_max: float = positive(1.2, unit="m/s", doc="saturation of v_d (the robot's top speed)")
     omega_max: float = positive(2.0, unit="rad/s", doc="saturation of |omega_d|")
-    approach_noise: float = spec(0.0, unit="rad", lo=0.0, doc="noise-aware eq. 18: the std of the "
+    approach_noise: float = spec(0.03, unit="rad", lo=0.0, doc="noise-aware eq. 18: the std of the "
                                  "approach angle that position noise may cause near the path; lambda1 "
                                  "is lowered to approach_noise / (lambda2 * position noise) where it "
                                  "would cause more (0: lambda1 as set)")

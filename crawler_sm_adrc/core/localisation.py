@@ -43,9 +43,10 @@ class LocalisationParams:
                      "from the twist and weight each fix (Kalman); direct: odom's pose as it comes")
     fix_noise: float = positive(0.02, unit="m", doc="R: expected std of x and y of a fix")
     fix_heading_noise: float = positive(0.02, unit="rad", doc="R: expected std of theta of a fix")
-    drift: float = positive(0.03, unit="m/sqrt(s)", doc="Q: growth of the position std of the "
-                            "prediction, std after 1 s (track slip, slip angle, encoder noise)")
-    heading_drift: float = positive(0.02, unit="rad/sqrt(s)", doc="Q: growth of the heading std "
+    drift: float = positive(0.01, unit="m/sqrt(s)", doc="Q: growth of the position std of the "
+                            "prediction, std after 1 s (track slip, slip angle, encoder noise; "
+                            "chosen in closed loop, docs/localisation.md)")
+    heading_drift: float = positive(0.03, unit="rad/sqrt(s)", doc="Q: growth of the heading std "
                                     "of the prediction, std after 1 s")
     fix_latency: float = spec(0.0, unit="s", lo=0.0, hi=1.0, doc="a new fix was taken this long "
                               "before the stamp of the odom that first carries it (0: odom is "
