@@ -37,6 +37,22 @@ guidance_node:
     # search_ahead: 1.0        # [m] > 0: ... and ahead of it (> distance of one step)
     # v_max: 1.2               # [m/s] > 0: saturation of v_d
     # omega_max: 2.0           # [rad/s] > 0: saturation of |omega_d|
+    # approach_noise: 0.03     # [rad] >= 0: noise-aware lambda1: lowered so that the position
+                               # noise (localisation's std) moves the approach angle by at most
+                               # this std near the path (0 = lambda1 as set)
+    # Localisation between fixes (core/localisation.py LocalisationParams; docs/localisation.md):
+    # localisation.mode: filter         # 'filter': predict from the odom twist between fixes,
+                               # weight each new fix (Kalman); 'direct': odom's pose as it comes
+                               # (set 'direct' when odom's pose already fuses odometry)
+    # localisation.fix_noise: 0.02      # [m] > 0: R, expected std of x and y of a fix
+    # localisation.fix_heading_noise: 0.02  # [rad] > 0: R, expected std of theta of a fix
+    # localisation.drift: 0.01          # [m/sqrt(s)] > 0: Q, position std the prediction gains in 1 s
+    # localisation.heading_drift: 0.03  # [rad/sqrt(s)] > 0: Q, heading std it gains in 1 s
+    # localisation.fix_latency: 0.0     # [s] 0..1: a new fix was taken this long before the stamp
+                               # of the odom that first carries it (0: stamped when taken)
+    # localisation.history: 0.5         # [s] > 0, <= 10: predictions kept; older fixes refused
+    # localisation.max_prediction: 1.0  # [s] > 0: predict at most this long past the last odom
+    # localisation.fix_timeout: 2.0     # [s] > 0: no new fix this long -> zero cmd_vel, WARN
     # Path resampling (core/paths.py PathParams), used for the next path received or loaded:
     # path.spacing: 0.01       # [m] > 0: arc-length spacing of the resampled path
     # path.smooth: 0.1         # [m] > 0: curvature smoothing width

@@ -55,6 +55,8 @@ class LocalisationParams:
                               "older fix is refused (counted)")
     max_prediction: float = positive(1.0, unit="s", doc="predict at most this long past the last "
                                      "odom (then the pose is held)")
+    fix_timeout: float = positive(2.0, unit="s", doc="no new fix for this long: no pose (NaN; "
+                                  "guidance commands zero) until the next fix")
 
 
 def _sq(value):
@@ -89,8 +91,10 @@ class Localiser:
         self.twist = (0.0, 0.0)       # v, omega of the last odom
         self.twist_t = -math.inf      # stamp of the last odom
         self.P_xy = self.P_theta = math.inf
+        self.P_xy_fix = math.inf      # P_xy just after the last fix
         self._last_fix = None         # odom's pose of the last message (new fix = it changed)
         self._history: deque = deque()   # (t, x, y, theta) of past predictions, oldest first
+        self.fix_t = -math.inf        # when the last fix was taken
         self.fixes = 0
         self.old_fixes = 0            # refused: taken before the kept history
 
@@ -99,13 +103,18 @@ class Localiser:
     def position_std(self) -> float:
         """Expected std of the position guidance is given (m): the filter's after its last fix,
         or the fix's own in 'direct' mode."""
-        if self._params.mode == "direct" or not math.isfinite(self.P_xy):
+        if self._params.mode == "direct" or not math.isfinite(self.P_xy_fix):
             return self._params.fix_noise
-        return math.sqrt(self.P_xy)
+        return math.sqrt(self.P_xy_fix)
+
+    def fix_age(self, t: float) -> float:
+        """Seconds since the last fix was taken (inf before the first)."""
+        return float(t) - self.fix_t
 
     def pose(self, t: float):
-        """The estimate at time ``t`` (s, the clock of the odom stamps): (x, y, theta)."""
-        if self.x is None:
+        """The estimate at time ``t`` (s, the clock of the odom stamps): (x, y, theta); NaN
+        before the first fix and when the last is older than ``fix_timeout``."""
+        if self.x is None or self.fix_age(t) > self._params.fix_timeout:
             return math.nan, math.nan, math.nan
         if self._params.mode == "direct":
             return self.x
@@ -120,6 +129,7 @@ class Localiser:
         fix = (x, y, theta)
         if self._params.mode == "direct":
             self.x, self.t, self.twist, self.twist_t = fix, stamp, (v, omega), stamp
+            self.fix_t = stamp - self._params.fix_latency
             self.fixes += 1
             return True
         if self.x is not None:
@@ -136,11 +146,15 @@ class Localiser:
         return True
 
     # ---- the filter --------------------------------------------------------------------------
-    def _start(self, t, z) -> None:
+    def _start(self, stamp, z) -> None:
+        """The first fix: the estimate, taken ``fix_latency`` before ``stamp``, moved to it."""
         p = self._params
-        self.x, self.t = z, t
+        t = stamp - p.fix_latency
+        self.x, self.t, self.fix_t = z, t, t
         self.P_xy, self.P_theta = _sq(p.fix_noise), _sq(p.fix_heading_noise)   # P = R
+        self.P_xy_fix = self.P_xy
         self._history.append((t, *z))
+        self._predict(stamp)
         self.fixes += 1
 
     def _predict(self, t) -> None:
@@ -187,11 +201,17 @@ class Localiser:
             y = tuple(np.where(new, e, 0.0) for e in y)
         corrected = (x_f[0] + K_xy * y[0], x_f[1] + K_xy * y[1], x_f[2] + K_th * y[2])  # x = x + K y
         self.P_xy, self.P_theta = (1.0 - K_xy) * self.P_xy, (1.0 - K_th) * self.P_theta  # P = (I - K H) P
+        self.P_xy_fix = self.P_xy
         # Latency compensation: the motion predicted since t_fix, moved with the corrected pose.
         move = _rigid(x_f, corrected)
         self.x = move(self.x)
-        self._history = deque((t_i, *(move(pose) if t_i > t_fix else pose))
-                              for t_i, *pose in self._history)
+        h = self._history
+        for i in range(len(h) - 1, -1, -1):       # the predictions after t_fix, newest first
+            t_i, *pose = h[i]
+            if t_i <= t_fix:
+                break
+            h[i] = (t_i, *move(pose))
+        self.fix_t = max(self.fix_t, t_fix)
         self.fixes += 1
 
 

@@ -1,6 +1,10 @@
 """guidance_node: vector-field guidance (core/guidance.py) as a ROS 2 node.
 
 path (latched) + odom -> cmd_vel (v_d, omega_d) and guidance/tracking_error at ``rate_hz``.
+Guidance runs on the pose of the localisation filter (core/localisation.py): each odom message
+goes in with its stamp, and each period takes the pose predicted for that time (between fixes,
+from the odom twist; a late fix compensated). No fix for ``localisation.fix_timeout``: zero
+cmd_vel and WARN, like stale odom.
 A new path replaces the old one and guidance restarts at its beginning; a path that cannot be
 followed (empty, one point, non-finite, or in another frame than ``path_frame``) is refused with
 a logged reason and the current path is kept. At the path's end the node commands zero and says
@@ -21,6 +25,7 @@ from std_msgs.msg import Float64MultiArray
 
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
+from crawler_sm_adrc.core.localisation import Localiser, LocalisationParams
 from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
 from crawler_sm_adrc import interfaces as I
@@ -52,13 +57,14 @@ class GuidanceNode(CrawlerNode):
             GuidanceNodeParams, key="node", read_only=("rate_hz", "path_file", "path_frame"))
         self.path_params: PathParams = self.declare_group(PathParams, "path")
         params: GuidanceParams = self.declare_group(GuidanceParams, key="guidance")
+        self.localiser = Localiser(self.declare_group(LocalisationParams, "localisation"))
         self.parameter_gate.add_check(self._check_timeout)
         self._check_timeout({"node": self.p})
         self.guidance: Guidance | None = None
         self._params = params
         self.period = 1.0 / self.p.rate_hz
         self.odom_watch = self.watchdog(self.p.odom_timeout)
-        self._pose = None              # (x, y, theta, v) from the last good odom
+        self._v = 0.0                  # forward speed of the last good odom
         self._child_frame = ""
         self._last_step = None         # node-clock time of the last guidance step
         self._out = None
@@ -124,7 +130,12 @@ class GuidanceNode(CrawlerNode):
         if abs(norm - 1.0) > 0.1:  # all-zero (an unset orientation) or garbage: no heading at all
             self.rejects.reject("odom", f"orientation quaternion has norm {norm:.3g}, not 1")
             return
-        self._pose = (x, y, theta, v)
+        stamp = msg.header.stamp
+        t = stamp.sec + stamp.nanosec * 1e-9
+        if t == 0.0:    # unstamped: it was taken when it arrived
+            t = self.get_clock().now().nanoseconds * 1e-9
+        self.localiser.odometry(t, x, y, theta, v, msg.twist.twist.angular.z)
+        self._v = v
         self._child_frame = msg.child_frame_id
         self.odom_watch.feed()
 
@@ -141,13 +152,26 @@ class GuidanceNode(CrawlerNode):
                 self.get_logger().warning(f"odom stale ({self.odom_watch.age():.3g} s): zero cmd_vel")
             self._state = "odom stale"
             self._last_step = None     # the reference point waits while the robot is stopped
+            self.localiser.reset()     # and the next fix starts the estimate afresh
             self._publish_zero()
             self.diagnostics.update(Diagnostics.WARN, "odom stale")
             return
+        t = now.nanoseconds * 1e-9
+        x, y, theta = self.localiser.pose(t)
+        if not C.finite(x, y, theta):   # odom flows, but no fix for fix_timeout
+            if self._state != "no fix":
+                self.get_logger().warning(f"no localisation fix for {self.localiser.fix_age(t):.3g} s "
+                                          f"(fix_timeout {self.localiser.params.fix_timeout:g} s): "
+                                          "zero cmd_vel")
+            self._state = "no fix"
+            self._last_step = None
+            self._publish_zero()
+            self.diagnostics.update(C.Diagnostics.WARN, "no fix")
+            return
         dt = self.period if self._last_step is None else (now - self._last_step).nanoseconds * 1e-9
         self._last_step = now
-        x, y, theta, v = self._pose
-        out = self.guidance.step(x, y, theta, v, min(max(dt, 0.0), 2.0 * self.period))
+        self.guidance.position_noise = self.localiser.position_std
+        out = self.guidance.step(x, y, theta, self._v, min(max(dt, 0.0), 2.0 * self.period))
         self._out = out
         self._publish_cmd(out.v_d, out.omega_d)
         self.error_pub.publish(labelled_array(
@@ -179,6 +203,8 @@ class GuidanceNode(CrawlerNode):
             self._params = changes.groups["guidance"]
             if self.guidance is not None:
                 self.guidance.params = self._params
+        if "localisation" in changes.groups:
+            self.localiser.params = changes.groups["localisation"]
         if "path" in changes.groups:
             self.path_params = changes.groups["path"]   # for the next path
         if "node" in changes.groups:
@@ -195,7 +221,9 @@ class GuidanceNode(CrawlerNode):
     def _diagnostic_values(self):
         values = {"odom_age": self.odom_watch.age(), "paths_accepted": self.paths_accepted,
                   "ignored_odom": self.rejects.counts.get("odom", 0),
-                  "refused_paths": self.rejects.counts.get("path", 0)}
+                  "refused_paths": self.rejects.counts.get("path", 0),
+                  "fixes": self.localiser.fixes, "refused_old_fixes": self.localiser.old_fixes,
+                  "position_std": self.localiser.position_std}
         if self.last_refusal:
             values["last_refusal"] = self.last_refusal
         if self.guidance is not None:

@@ -70,7 +70,7 @@ class SimNode(CrawlerNode):
         self.steps = 0                        # plant steps taken; sim time = start_time + steps * dt
         self._wheel = [p.initial_x, p.initial_y, p.initial_theta]   # dead-reckoned pose
         self._travel = [0.0, 0.0]             # track travel (m) for joint positions
-        self._last_meas = self._last_key = None   # the sensor model's last reading
+        self._last_meas = None                    # the sensor model's last reading
         self._enc = None                          # (time, v_left, v_right) of the encoders
         self._odom_pending = False
         self._odom_msg, self._truth_msg, self._wheel_msg = (self._new_odometry() for _ in range(3))
@@ -300,10 +300,9 @@ class SimNode(CrawlerNode):
         """Read the core's sensor model once per step, at the core's t (time since the start),
         as core/simulate.py does: the same noise stream for the same seed."""
         m = self.sensors.measure(self.elapsed, self.plant)
-        key = (m.pose_time, m.twist_time)
-        if self._last_meas is None or key != self._last_key:   # a new fix or encoder sample
+        if m is not self._last_meas:    # a new reading (at the sensors' odom_rate)
             self._encoders(m)
-            self._last_meas, self._last_key, self._odom_pending = m, key, True
+            self._last_meas, self._odom_pending = m, True
 
     def _publish_odom(self, again: bool = False) -> None:
         """The last reading on odom, stamped when its newest part was sampled; once per new
@@ -313,7 +312,7 @@ class SimNode(CrawlerNode):
             return
         self._odom_pending = False
         if self.p.publish_clock:
-            stamp = _stamp(self._t0_ns + int(round(max(m.pose_time, m.twist_time) * 1e9)))
+            stamp = _stamp(self._t0_ns + int(round(m.stamp * 1e9)))
         else:
             stamp = _stamp(self._now_ns())
         self.odom_pub.publish(self._odometry(self._odom_msg, stamp, m.x, m.y, m.theta, m.v, m.omega))

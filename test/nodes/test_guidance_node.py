@@ -17,6 +17,7 @@ from std_msgs.msg import Float64MultiArray
 
 from conftest import odometry, undocumented_parameters
 from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
+from crawler_sm_adrc.core.localisation import Localiser, LocalisationParams
 from crawler_sm_adrc.core.paths import Path, load_waypoints
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics
 from crawler_sm_adrc.nodes.qos import MONITOR_QOS, PATH_QOS, STATE_PUB_QOS
@@ -77,12 +78,16 @@ class Loop:
         assert (node.paths_accepted > before[0]) == accepted
 
     def step(self, odom=True, odom_msg=None):
+        """One period: odom now (stamped with the sim time), then the clock moves on by DT."""
         if odom:
-            self.odom_pub.publish(odom_msg or self.robot.odometry())
+            msg = odom_msg or self.robot.odometry()
+            if odom_msg is None:
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self.clock.ns, 10**9)
+            self.odom_pub.publish(msg)
             assert self.h.spin_until(lambda: self.node.odom_watch.age() == 0.0 or odom_msg is not None, 2.0)
             if odom_msg is None:
                 r = self.robot
-                self.inputs.append((r.x, r.y, r.yaw, r.v))
+                self.inputs.append((self.clock.t, r.x, r.y, r.yaw, r.v, r.omega))
         n, m = len(self.cmds), len(self.errors)
         w = self.node.odom_watch
         tracking = self.node.guidance is not None and w.age() + DT <= w.timeout
@@ -116,11 +121,22 @@ def test_follows_a_path_like_the_core_and_stops_at_its_end(harness, sim_clock):
                                                              "progress"]
     assert harness.spin_until(lambda: any(s.message == "goal reached" and s.level == DiagnosticStatus.OK
                                           for a in diags for s in a.status), 3.0)
-    # a thin wrapper: the core fed the same poses gives the same commands
-    core = Guidance(Path(STRAIGHT), GuidanceParams())
-    expected = [core.step(*i, DT) for i in loop.inputs]
-    assert [c for pair in cmds for c in pair] == pytest.approx(
-        [c for o in expected for c in (o.v_d, o.omega_d)], abs=1e-12)
+    # a thin wrapper: the core (localisation, then guidance) fed the same odometry gives the
+    # same commands
+    assert [c for pair in cmds for c in pair] == pytest.approx(core_commands(loop.inputs), abs=1e-12)
+
+
+def core_commands(inputs, localisation=LocalisationParams(), guidance=GuidanceParams()):
+    """v_d, omega_d of the core fed odometry (stamp, x, y, yaw, v, omega) one period apart."""
+    loc, core = Localiser(localisation), Guidance(Path(STRAIGHT), guidance)
+    out = []
+    for stamp, x, y, yaw, v, omega in inputs:
+        loc.odometry(stamp, x, y, yaw, v, omega)
+        pose = loc.pose(stamp + DT)
+        core.position_noise = loc.position_std
+        o = core.step(*pose, v, DT)
+        out += [o.v_d, o.omega_d]
+    return out
 
 
 def test_a_new_path_replaces_the_old_one(harness, sim_clock):
