@@ -15,10 +15,14 @@ import numpy as np
 def unicycle_step(x, y, theta, v, omega, h):
     """The pose after ``h`` seconds at constant ``v`` (m/s) and ``omega`` (rad/s).
 
-    Eq. 1 (``x' = v cos theta``, ``y' = v sin theta``, ``theta' = omega``) by the midpoint rule:
-    the heading of the chord is the heading halfway through the step. ``theta`` stays unwrapped.
+    Eq. 1 (``x' = v cos theta``, ``y' = v sin theta``, ``theta' = omega``) integrated exactly:
+    the robot moves on an arc, its chord ``v h sinc(omega h / 2)`` long at the heading halfway
+    through. Exact, so two steps of h/2 give one step of h. ``theta`` stays unwrapped.
     """
-    course = theta + 0.5 * omega * h
-    if isinstance(course, np.ndarray):
-        return x + v * h * np.cos(course), y + v * h * np.sin(course), theta + omega * h
-    return x + v * h * math.cos(course), y + v * h * math.sin(course), theta + omega * h
+    half = 0.5 * omega * h
+    course = theta + half
+    if isinstance(course, np.ndarray) or isinstance(v, np.ndarray):
+        chord = v * h * np.sinc(half / np.pi)          # numpy's sinc(x) = sin(pi x) / (pi x)
+        return x + chord * np.cos(course), y + chord * np.sin(course), theta + 2.0 * half
+    chord = v * h * (math.sin(half) / half if abs(half) > 1e-4 else 1.0 - half * half / 6.0)
+    return x + chord * math.cos(course), y + chord * math.sin(course), theta + 2.0 * half

@@ -70,7 +70,9 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
                          "point leaves the path's last turn (default)")
     ap.add_argument("--plant", default="default", help="plant preset under config/plant (default: default)")
     ap.add_argument("--terrain", default="grass", help="terrain preset under config/terrain (default: grass)")
-    ap.add_argument("--sensors", default="default", help="sensor preset under config/sensors (default: default)")
+    ap.add_argument("--sensors", default="default",
+                    help="sensor preset under config/sensors, e.g. rtk (10 Hz fixes, late, pose held "
+                         "between fixes), or a YAML file (default: default)")
     ap.add_argument("--workers", type=_positive_int, default=None,
                     help="worker processes (default: all cores; 1 evaluates in this process)")
 

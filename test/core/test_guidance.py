@@ -231,3 +231,25 @@ def test_batched_swarm_size_is_fixed_until_reset():
         g.step(np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), 0.02)
     g.reset(np.zeros(4))
     assert g.step(np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), 0.02).v_d.shape == (4,)
+
+
+def test_noise_aware_lambda1_caps_the_approach_angle_noise():
+    from crawler_sm_adrc.core.guidance import effective_lambda1
+
+    p = validate(GuidanceParams, {"approach_noise": 0.03})
+    assert effective_lambda1(p, 0.0) == p.lambda1                       # noise unknown
+    assert effective_lambda1(p, 0.001) == p.lambda1                     # small noise: as set
+    assert effective_lambda1(p, 0.02) == pytest.approx(0.03 / (p.lambda2 * 0.02))
+    off = validate(GuidanceParams, {"approach_noise": 0.0})
+    assert effective_lambda1(off, 0.02) == off.lambda1
+    # the step uses it: near the path the approach angle is about lambda1 lambda2 y_e
+    g = Guidance(STRAIGHT, p)
+    g.position_noise = 0.02
+    o = g.step(2.0, 0.004, 0.0, 0.5, 0.02)
+    lam = 0.03 / (p.lambda2 * 0.02)
+    assert o.theta_d == pytest.approx(-math.atan(lam * p.lambda2 * 0.004 / (1 + p.lambda2 * 0.004)))
+    g.position_noise = 0.0
+    o = g.step(2.0, 0.004, 0.0, 0.5, 0.02)
+    assert o.theta_d == pytest.approx(-math.atan(p.lambda1 * p.lambda2 * 0.004 / (1 + p.lambda2 * 0.004)))
+    with pytest.raises(ValueError, match="position_noise"):
+        g.position_noise = -0.01

@@ -146,3 +146,37 @@ def test_presets_load_complete(tmp_path):
     with pytest.raises(ParameterError) as err:
         load_sensor_params(str(tmp_path / "s.yaml"))
     assert "missing parameter 'encoder_rate'" in str(err.value) and "'pose_rate'" in str(err.value)
+
+
+def test_odometry_readings_at_the_odom_rate_are_held_in_between():
+    sensor = SensorModel(dataclasses.replace(QUIET, pose_rate=10.0, encoder_rate=100.0, odom_rate=50.0))
+    out = readings(sensor, CrawlerPlant(PlantParams(), dt=DT), 1.0)
+    assert len({id(r) for r in out}) == 50                 # a new reading every other step
+    assert all(out[k] is out[k - 1] for k in range(1, 100, 2))
+    assert len({r.x for r in out}) == 10
+
+
+@pytest.mark.parametrize("hold", [True, False])
+def test_a_fix_arrives_pose_latency_after_it_was_taken(hold):
+    sensor = SensorModel(dataclasses.replace(QUIET, pose_rate=10.0, odom_rate=50.0, pose_latency=0.06,
+                                             pose_hold=hold))
+    plant = CrawlerPlant(PlantParams(), dt=DT)
+    plant.reset(0.0, 0.0, 0.0, v=0.5)
+    truth = {}
+    for k in range(100):
+        truth[round(k * DT, 9)] = plant.x
+        r = sensor.measure(k * DT, plant)
+        if k and r.t == k * DT:
+            # the newest fix taken at least 60 ms ago (the first one at once)
+            taken = max(0.0, math.floor((r.t - 0.06 + 1e-9) * 10.0) / 10.0)
+            assert r.pose_time == pytest.approx(taken)
+            if hold:
+                assert r.x == truth[round(taken, 9)]
+            else:   # carried forward by the measured twist from when it was taken
+                assert r.x == pytest.approx(plant.x, abs=0.01) and r.x > truth[round(taken, 9)]
+        plant.step(3.0, 3.0)
+
+
+def test_rtk_preset_loads_complete():
+    p = load_sensor_params("rtk")
+    assert (p.pose_rate, p.odom_rate, p.pose_hold) == (10.0, 50.0, True) and p.pose_latency > 0.0

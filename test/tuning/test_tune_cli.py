@@ -143,3 +143,14 @@ def test_ctrl_c_writes_the_best_gains_so_far(tmp_path, signum, shown):
     assert len(rows) == n >= 2
     assert float(text.split("best fitness: ")[1].split("\n")[0]) == float(rows[-1]["best_fitness"])
     assert np.isfinite([linear.k1, angular.k1]).all()
+
+
+def test_sensors_preset_is_tuned_for_and_named_in_the_header(tmp_path):
+    files = {s: tmp_path / f"{s}.yaml" for s in ("default", "rtk")}
+    for s, f in files.items():
+        assert tune.main(["u", "--sensors", s, "--output", str(f), *TINY]) == 0
+    text = files["rtk"].read_text()
+    assert "sensors 'rtk'" in text and "sensors 'default'" in files["default"].read_text()
+    best = {s: float(f.read_text().split("best fitness: ")[1].split("\n")[0]) for s, f in files.items()}
+    assert best["rtk"] != best["default"]     # the particles ran on the rtk sensors
+    load_gains_file(files["rtk"])

@@ -1,0 +1,48 @@
+"""Closed loop on real localisation (sensors preset 'rtk': 10 Hz fixes, 2 cm / 0.02 rad, 50 ms
+late, 50 Hz odometry, pose held between fixes) against the default preset and against guidance
+on odom's pose as it comes with lambda1 as set (the package before localisation)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from crawler_sm_adrc.core import simulate
+from crawler_sm_adrc.core.gainfile import load_gains_file
+from crawler_sm_adrc.core.resources import config_path
+
+GAINS = load_gains_file(config_path("gains", "v_spsma_sim.yaml"))   # config/params.yaml's
+SEEDS = (101, 102, 103, 104)   # held-out grounds (the tuner uses 1, 2)
+RAW = dict(localisation={"mode": "direct"}, guidance={"approach_noise": 0.0})
+
+
+def trial(path, sensors, seed, **over):
+    res = simulate.run(simulate.make_scenario(path, sensors=sensors, **over), *GAINS,
+                       terrain_seed=seed, sensor_seed=seed)
+    s, c = res.series, res.metrics["converged"]
+    tv = 0.5 * (np.abs(np.diff(s["u_left"])).sum() + np.abs(np.diff(s["u_right"])).sum()) / res.t[-1]
+    return dict(done=bool(res.done), mean=c["mean_lateral"], max=c["max_lateral"], tv=tv)
+
+
+@pytest.fixture(scope="module", params=["u", "v"])
+def runs(request):
+    p = request.param
+    return {name: [trial(p, sensors, s, **over) for s in SEEDS] for name, sensors, over in
+            (("default", "default", {}), ("rtk", "rtk", {}), ("rtk raw", "rtk", RAW))}
+
+
+def mean(rows, key):
+    return float(np.mean([r[key] for r in rows]))
+
+
+def test_on_rtk_localisation_tracking_is_close_to_the_default_sensors(runs):
+    rtk, default = runs["rtk"], runs["default"]
+    assert all(r["done"] for r in rtk)
+    assert mean(rtk, "mean") <= 1.3 * mean(default, "mean")
+    assert max(r["max"] for r in rtk) <= max(r["max"] for r in default) + 0.01
+
+
+def test_the_filter_and_the_noise_aware_gain_beat_odom_as_it_comes(runs):
+    rtk, raw = runs["rtk"], runs["rtk raw"]
+    assert mean(rtk, "mean") < 0.7 * mean(raw, "mean")
+    assert mean(rtk, "tv") < 0.3 * mean(raw, "tv")      # track commands: far less chatter
