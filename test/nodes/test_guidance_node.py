@@ -6,6 +6,7 @@ import math
 import textwrap
 from pathlib import Path as FsPath
 
+import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TwistStamped
@@ -77,17 +78,19 @@ class Loop:
                                  != before, 3.0)
         assert (node.paths_accepted > before[0]) == accepted
 
-    def step(self, odom=True, odom_msg=None):
-        """One period: odom now (stamped with the sim time), then the clock moves on by DT."""
+    def step(self, odom=True, odom_msg=None, pose=None):
+        """One period: odom now (stamped with the sim time; its pose the robot's or ``pose``, its
+        twist the robot's), then the clock moves on by DT."""
         if odom:
-            msg = odom_msg or self.robot.odometry()
+            r = self.robot
+            x, y, yaw = pose if pose is not None else (r.x, r.y, r.yaw)
+            msg = odom_msg or odometry(x, y, yaw, r.v, r.omega)
             if odom_msg is None:
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self.clock.ns, 10**9)
             self.odom_pub.publish(msg)
             assert self.h.spin_until(lambda: self.node.odom_watch.age() == 0.0 or odom_msg is not None, 2.0)
             if odom_msg is None:
-                r = self.robot
-                self.inputs.append((self.clock.t, r.x, r.y, r.yaw, r.v, r.omega))
+                self.inputs.append((self.clock.t, x, y, yaw, r.v, r.omega))
         n, m = len(self.cmds), len(self.errors)
         w = self.node.odom_watch
         tracking = self.node.guidance is not None and w.age() + DT <= w.timeout
@@ -124,6 +127,34 @@ def test_follows_a_path_like_the_core_and_stops_at_its_end(harness, sim_clock):
     # a thin wrapper: the core (localisation, then guidance) fed the same odometry gives the
     # same commands
     assert [c for pair in cmds for c in pair] == pytest.approx(core_commands(loop.inputs), abs=1e-12)
+
+
+def test_held_late_noisy_fixes_are_filtered_as_the_core_does(harness, sim_clock):
+    """odom as an RTK localiser gives it: a 2 cm fix at 10 Hz, 60 ms late, held in between."""
+    latency = 0.06
+    node = make(harness, localisation__fix_latency=latency)
+    loop = Loop(harness, sim_clock, node)
+    loop.send_path(path_msg(STRAIGHT))
+    rng = np.random.default_rng(5)
+    r = loop.robot
+    taken, held, lateral, cmds = [], (r.x, r.y, r.yaw), [], []
+    for k in range(250):
+        t = sim_clock.t
+        if k % 5 == 0:
+            taken.append((t, (r.x + 0.02 * rng.standard_normal(), r.y + 0.02 * rng.standard_normal(),
+                              r.yaw + 0.02 * rng.standard_normal())))
+        while taken and taken[0][0] + latency <= t + 1e-9:
+            held = taken.pop(0)[1]
+        cmds.append(loop.step(pose=held))
+        lateral.append(r.y)
+    assert node.guidance.done and node.localiser.fixes == 1 + 50   # the pose at the start, 50 fixes
+    got = np.array([w for _, w in cmds])
+    filtered = core_commands(loop.inputs, LocalisationParams(fix_latency=latency))
+    assert [c for pair in cmds for c in pair] == pytest.approx(filtered, abs=1e-12)
+    assert np.mean(np.abs(lateral[100:])) < 0.01
+    # the same odometry taken as it comes (lambda1 as set): a heading command jumps at each fix
+    raw = core_commands(loop.inputs, LocalisationParams(mode="direct"), GuidanceParams(approach_noise=0.0))
+    assert np.abs(np.diff(got)).sum() < 0.3 * np.abs(np.diff(raw[1::2])).sum()
 
 
 def core_commands(inputs, localisation=LocalisationParams(), guidance=GuidanceParams()):
