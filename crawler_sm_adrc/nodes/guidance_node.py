@@ -158,7 +158,7 @@ class GuidanceNode(CrawlerNode):
             return
         t = now.nanoseconds * 1e-9
         x, y, theta = self.localiser.pose(t)
-        if not C.finite(x, y, theta):   # odom flows, but no fix for fix_timeout
+        if not finite(x, y, theta):   # odom flows, but no fix for fix_timeout
             if self._state != "no fix":
                 self.get_logger().warning(f"no localisation fix for {self.localiser.fix_age(t):.3g} s "
                                           f"(fix_timeout {self.localiser.params.fix_timeout:g} s): "
@@ -166,7 +166,7 @@ class GuidanceNode(CrawlerNode):
             self._state = "no fix"
             self._last_step = None
             self._publish_zero()
-            self.diagnostics.update(C.Diagnostics.WARN, "no fix")
+            self.diagnostics.update(Diagnostics.WARN, "no fix")
             return
         dt = self.period if self._last_step is None else (now - self._last_step).nanoseconds * 1e-9
         self._last_step = now

@@ -12,8 +12,10 @@ from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.guidance import GuidanceParams
+from crawler_sm_adrc.core.localisation import LocalisationParams
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
 from crawler_sm_adrc.core.resources import config_path, resolve
+from crawler_sm_adrc.core.sensors import load_sensor_params
 
 #: The nodes a run can start (can_bridge_node in CAN mode only).
 NODE_NAMES = ("sim_node", "guidance_node", "controller_node", "can_bridge_node")
@@ -27,6 +29,7 @@ class SilConfig:
     path_file: FilePath
     path: Path
     guidance: GuidanceParams
+    localisation: LocalisationParams   # guidance_node's: the file's over the sensors' truth
     gains_file: FilePath | None
     sim: dict[str, Any]            # sim_node parameters (flat ROS names)
     controller: dict[str, Any]     # controller_node parameters
@@ -67,8 +70,12 @@ def _own_section(doc, node: str) -> dict[str, Any]:
 
 def load_config(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
                 gains_file: str | os.PathLike | None = None, seed: int | None = None,
-                terrain: str | None = None) -> SilConfig:
-    """Read the parameter file and apply the run's choices (path, gains, seed, terrain)."""
+                terrain: str | None = None, sensors: str | None = None) -> SilConfig:
+    """Read the parameter file and apply the run's choices (path, gains, seed, terrain, sensors).
+
+    guidance_node's localisation: the file's ``localisation.*`` over what the simulated sensors
+    are (:func:`simulate.matching_localisation`: their noise and latency), as the core simulator
+    takes it."""
     pf = FilePath(params_file).expanduser().resolve() if params_file else config_path("params.yaml")
     where = str(pf)
     doc = P.load_yaml(pf)
@@ -93,7 +100,13 @@ def load_config(path: str | os.PathLike = "u", params_file: str | os.PathLike | 
         sim["terrain_seed"] = sim["sensor_seed"] = seed
     if terrain is not None:
         sim["terrain"] = str(terrain)
+    if sensors is not None:
+        sim["sensors"] = str(sensors)
+    truth = simulate.matching_localisation(load_sensor_params(sim.get("sensors", "default")))
+    localisation = P.validate(LocalisationParams, pick(LocalisationParams, g_flat, "localisation"),
+                              base=truth, where=f"{where}: guidance_node")
     return SilConfig(params_file=pf, path_file=path_file, path=track, guidance=guidance,
+                     localisation=localisation,
                      gains_file=resolve(g) if g else None, sim=sim, controller=controller,
                      rate_hz=rate, sections={n: _own_section(doc, n) for n in NODE_NAMES})
 

@@ -14,29 +14,32 @@ from crawler_sm_adrc.sil.config import load_config, pick
 
 def core_scenario(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
                   gains_file: str | os.PathLike | None = None, seed: int | None = None, *,
-                  terrain: str | None = None, sim_config: simulate.SimConfig | None = None):
+                  terrain: str | None = None, sensors: str | None = None,
+                  sim_config: simulate.SimConfig | None = None):
     """(scenario, linear, angular, terrain_seed, sensor_seed) of a trial, from the YAML the
-    nodes read: the same path file, presets, seeds, gains, guidance parameters and control
-    period as :func:`~crawler_sm_adrc.sil.run.run_sil`."""
-    cfg = load_config(path, params_file, gains_file, seed, terrain)
+    nodes read: the same path file, presets, seeds, gains, guidance and localisation
+    parameters and control period as :func:`~crawler_sm_adrc.sil.run.run_sil`."""
+    cfg = load_config(path, params_file, gains_file, seed, terrain, sensors)
     s = P.validate(SimNodeParams, pick(SimNodeParams, cfg.sim), where=f"{cfg.params_file}: sim_node")
     controller = P.validate(ControllerConfig, {**pick(ControllerConfig, cfg.controller),
                                                "dt": 1.0 / cfg.rate_hz},
                             where=f"{cfg.params_file}: controller_node")
     linear, angular = load_gains_file(cfg.gains_file) if cfg.gains_file else (None, None)
     scenario = simulate.make_scenario(cfg.path, plant=s.plant, terrain=s.terrain, sensors=s.sensors,
-                                      guidance=cfg.guidance, controller=controller,
+                                      localisation=cfg.localisation, guidance=cfg.guidance,
+                                      controller=controller,
                                       sim=sim_config)
     return scenario, linear, angular, s.terrain_seed, s.sensor_seed
 
 
 def run_core(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
              gains_file: str | os.PathLike | None = None, seed: int | None = None, *,
-             terrain: str | None = None, sim_config: simulate.SimConfig | None = None):
+             terrain: str | None = None, sensors: str | None = None,
+             sim_config: simulate.SimConfig | None = None):
     """One trial through the core's closed loop alone (:func:`core_scenario`): the SIL run's
     reference, and crawler_demo's core backend. Returns :func:`simulate.run`'s result."""
     scenario, linear, angular, terrain_seed, sensor_seed = core_scenario(
-        path, params_file, gains_file, seed, terrain=terrain, sim_config=sim_config)
+        path, params_file, gains_file, seed, terrain=terrain, sensors=sensors, sim_config=sim_config)
     return simulate.run(scenario, linear, angular, terrain_seed=terrain_seed,
                         sensor_seed=sensor_seed)
 

@@ -16,6 +16,7 @@ from rclpy.parameter import Parameter
 
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core import metrics, simulate
+from crawler_sm_adrc.core.params import as_dict
 from crawler_sm_adrc.core.paths import Path
 from crawler_sm_adrc.nodes.can_bridge_node import CanBridgeNode
 from crawler_sm_adrc.nodes.base import make_executor, shutdown_node
@@ -90,13 +91,14 @@ def node_parameters(cfg: SilConfig, sc: simulate.SimConfig, can: bool,
            "dt": 1.0 / cfg.rate_hz, "initial_x": x0, "initial_y": y0, "initial_theta": th0,
            "initial_speed": float(sc.initial_speed),
            "output_mode": str(cfg.controller.get("output_mode", "voltage"))}
-    for k in ("terrain_seed", "sensor_seed", "terrain"):
+    for k in ("terrain_seed", "sensor_seed", "terrain", "sensors"):
         if k in cfg.sim:
             sim[k] = cfg.sim[k]
     per_node = {
         "sim_node": {**cfg.sections["sim_node"], "use_sim_time": True, **sim},
         "guidance_node": {**cfg.sections["guidance_node"], "use_sim_time": True,
-                          "path_file": str(cfg.path_file)},
+                          "path_file": str(cfg.path_file),
+                          **{f"localisation.{k}": v for k, v in as_dict(cfg.localisation).items()}},
         # Steps on the tick, not on odom: stepping on odom races guidance's cmd_vel of the same
         # tick, and a lock-step run must repeat exactly (node_overrides can turn it back on).
         "controller_node": {**cfg.sections["controller_node"], "use_sim_time": True,
@@ -230,14 +232,15 @@ class SilStack:
 
 def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
             gains_file: str | os.PathLike | None = None, seed: int | None = None,
-            timeout: float = 120.0, *, terrain: str | None = None, sim_config=None,
-            node_overrides: Mapping[str, Mapping[str, Any]] | None = None,
+            timeout: float = 120.0, *, terrain: str | None = None, sensors: str | None = None,
+            sim_config=None, node_overrides: Mapping[str, Mapping[str, Any]] | None = None,
             executor: str = "events", instrument=None, can: bool = False) -> SilResult:
     """One trial through the real nodes over DDS: path 'u', 'v' or a waypoint file.
 
     ``params_file``: the nodes' YAML (default: the package's config/params.yaml);
     ``gains_file``: the controller's gains (default: the file's ``gains_file``); ``seed``: the
-    terrain and sensor seeds (default: the file's); ``terrain``: a terrain preset;
+    terrain and sensor seeds (default: the file's); ``terrain``, ``sensors``: sim_node's presets
+    (guidance_node's localisation follows the sensors: :func:`~crawler_sm_adrc.sil.config.load_config`);
     ``sim_config``: a core ``simulate.SimConfig`` (start offset, end and divergence rules);
     ``node_overrides``: {node name: {parameter: value}} applied last; ``timeout``: wall seconds;
     ``executor``: one of :data:`EXECUTORS`; ``instrument``: called with {'sim', 'guidance',
@@ -253,7 +256,7 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
         raise ValueError(f"timeout must be a positive number of seconds, got {timeout!r}")
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
-    cfg = load_config(path, params_file, gains_file, seed, terrain)
+    cfg = load_config(path, params_file, gains_file, seed, terrain, sensors)
     sc = sim_config if sim_config is not None else simulate.SimConfig()
     per_node = node_parameters(cfg, sc, can, node_overrides)
     wall0 = time.monotonic()

@@ -7,6 +7,7 @@ import pytest
 
 from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.resources import config_path
+from crawler_sm_adrc.sil.config import load_config
 from crawler_sm_adrc.sil.reference import run_core
 from crawler_sm_adrc.sil.run import run_demo_trial, run_sil
 
@@ -42,6 +43,20 @@ def test_a_u_run_through_the_nodes_reaches_the_end_and_matches_the_core():
                    np.interp(c.t[:n], r.t, gt["y"]) - c.series["y"][:n])
     assert gap.max() <= PATH_TOL, gap.max()
     assert abs(r.sim_time - c.t[-1]) < 0.5
+
+
+def test_on_the_rtk_sensors_the_nodes_localise_and_track_as_the_core():
+    """10 Hz fixes, 50 ms late, odom at 50 Hz with the pose held between fixes."""
+    cfg = load_config("v", sensors="rtk")
+    assert cfg.localisation.fix_latency == 0.05 and cfg.localisation.mode == "filter"
+    r = run_sil("v", gains_file=GAINS, seed=1, timeout=100.0, sensors="rtk")
+    c = run_core("v", gains_file=GAINS, seed=1, sensors="rtk")
+    assert r.done and c.done and not r.diverged and r.lockstep_timeouts == 0
+    assert len(r.topics["odom"]["t"]) / r.sim_time == pytest.approx(50.0, rel=0.05)
+    rm, cm = r.metrics["whole"], c.metrics["whole"]
+    for k in DIST_KEYS:
+        assert abs(rm[k] - cm[k]) <= DIST_TOL, (k, rm[k], cm[k])
+    assert r.metrics["converged"]["mean_lateral"] < 0.012
 
 
 def test_messages_flow_end_to_end_at_the_nodes_rates():
