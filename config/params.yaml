@@ -31,13 +31,13 @@ guidance_node:
     # lambda2: 0.3             # [1/m] > 0: lateral-error scale
     # v0: 0.5                  # [m/s] > 0: cruise speed; the reference point moves at v0
     # k_theta: 6.0             # [1/s] > 0: heading gain of omega_d (not in the paper)
-    # k_s: 0.6                 # [1/s] >= 0: along-track gain, v_d += k_s e_lon (0 = the paper)
+    # k_s: 1.2                 # [1/s] >= 0: along-track gain, v_d += k_s e_lon (0 = the paper)
     # goal_tolerance: 0.05     # [m] > 0: done this close to the path's end -> zero cmd_vel
     # search_back: 0.5         # [m] >= 0: nearest-point search window behind the progress
     # search_ahead: 1.0        # [m] > 0: ... and ahead of it (> distance of one step)
     # v_max: 1.2               # [m/s] > 0: saturation of v_d
     # omega_max: 2.0           # [rad/s] > 0: saturation of |omega_d|
-    # approach_noise: 0.03     # [rad] >= 0: noise-aware lambda1: lowered so that the position
+    # approach_noise: 0.05     # [rad] >= 0: noise-aware lambda1: lowered so that the position
                                # noise (localisation's std) moves the approach angle by at most
                                # this std near the path (0 = lambda1 as set)
     # Localisation between fixes (core/localisation.py LocalisationParams; docs/localisation.md):
@@ -46,7 +46,9 @@ guidance_node:
                                # (set 'direct' when odom's pose already fuses odometry)
     # localisation.fix_noise: 0.02      # [m] > 0: R, expected std of x and y of a fix
     # localisation.fix_heading_noise: 0.02  # [rad] > 0: R, expected std of theta of a fix
-    # localisation.drift: 0.01          # [m/sqrt(s)] > 0: Q, position std the prediction gains in 1 s
+    # localisation.drift_along: 0.01    # [m/sqrt(s)] > 0: Q, std the prediction gains in 1 s along
+                               # the heading (track skid; raise it on a robot that skids more)
+    # localisation.drift_cross: 0.01    # [m/sqrt(s)] > 0: ... across the heading (slip angle)
     # localisation.heading_drift: 0.03  # [rad/sqrt(s)] > 0: Q, heading std it gains in 1 s
     # localisation.fix_latency: 0.0     # [s] 0..1: a new fix was taken this long before the stamp
                                # of the odom that first carries it (0: stamped when taken)

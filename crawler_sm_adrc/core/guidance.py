@@ -46,7 +46,7 @@ class GuidanceParams:
                          "of the reference point for the longitudinal error")
     k_theta: float = positive(6.0, unit="1/s", doc="eq. 23: heading gain of omega_d (not in the paper; "
                               "chosen by closed-loop tests, see docs/guidance.md)")
-    k_s: float = spec(0.6, unit="1/s", lo=0.0, doc="along-track gain: v_d += k_s * e_lon (not in the "
+    k_s: float = spec(1.2, unit="1/s", lo=0.0, doc="along-track gain: v_d += k_s * e_lon (not in the "
                       "paper; 0 = the paper's eq. 23)")
     goal_tolerance: float = positive(0.05, unit="m", doc="done when the projection is this close to "
                                      "the path's end (or past it)")
@@ -56,7 +56,7 @@ class GuidanceParams:
                                    "progress (must exceed the distance travelled in one step)")
     v_max: float = positive(1.2, unit="m/s", doc="saturation of v_d (the robot's top speed)")
     omega_max: float = positive(2.0, unit="rad/s", doc="saturation of |omega_d|")
-    approach_noise: float = spec(0.03, unit="rad", lo=0.0, doc="noise-aware eq. 18: the std of the "
+    approach_noise: float = spec(0.05, unit="rad", lo=0.0, doc="noise-aware eq. 18: the std of the "
                                  "approach angle that position noise may cause near the path; lambda1 "
                                  "is lowered to approach_noise / (lambda2 * position noise) where it "
                                  "would cause more (0: lambda1 as set)")

@@ -13,10 +13,14 @@ time of each guidance step instead:
   (latency compensation: the motion since then is kept, moved as a rigid body).
 
 The filter follows filterpy's names (x, P, Q, R, K, y, S; Labbe, "Kalman and Bayesian Filters in
-Python", ch. 6 and 11). The measurement is the pose itself (H = I) and the covariance is kept
-diagonal: a heading error turns into a position error only through the distance travelled
-between two fixes (a few cm at 0.5 m/s and 10 Hz), and dropping that coupling makes P the same
-for every robot of a swarm (fixes arrive at once for all), so one P serves the whole batch.
+Python", ch. 6 and 11). The measurement is the pose itself (H = I); the covariance is kept
+diagonal in the robot's frame (along and across its heading, and theta). The prediction errs
+mostly along the heading (track skid reads as speed), much less across it (slip angle), so the
+two get their own process noise; a round fix noise (R the same in x and y) stays round in any
+frame. A heading error turns into a position error only through the distance travelled between
+two fixes (a few cm at 0.5 m/s and 10 Hz); dropping that coupling, and the few hundredths of a
+radian the robot turns between two fixes, makes P the same for every robot of a swarm (fixes
+arrive at once for all), so one P serves the whole batch.
 
 ``mode`` 'direct' passes odom's pose through unchanged (for a localiser that already fuses
 odometry: ``pose_hold`` false in the sensor presets). Floats for one robot, arrays for a swarm.
@@ -43,9 +47,12 @@ class LocalisationParams:
                      "from the twist and weight each fix (Kalman); direct: odom's pose as it comes")
     fix_noise: float = positive(0.02, unit="m", doc="R: expected std of x and y of a fix")
     fix_heading_noise: float = positive(0.02, unit="rad", doc="R: expected std of theta of a fix")
-    drift: float = positive(0.01, unit="m/sqrt(s)", doc="Q: growth of the position std of the "
-                            "prediction, std after 1 s (track slip, slip angle, encoder noise; "
-                            "chosen in closed loop, docs/localisation.md)")
+    drift_along: float = positive(0.01, unit="m/sqrt(s)", doc="Q: growth of the std of the "
+                                  "prediction along the robot's heading, std after 1 s (track "
+                                  "skid reads as speed, encoder noise)")
+    drift_cross: float = positive(0.01, unit="m/sqrt(s)", doc="Q: growth of its std across the "
+                                  "heading, std after 1 s (slip angle; chosen in closed loop, "
+                                  "docs/localisation.md)")
     heading_drift: float = positive(0.03, unit="rad/sqrt(s)", doc="Q: growth of the heading std "
                                     "of the prediction, std after 1 s")
     fix_latency: float = spec(0.0, unit="s", lo=0.0, hi=1.0, doc="a new fix was taken this long "
@@ -66,7 +73,8 @@ def _sq(value):
 class Localiser:
     """``odometry(stamp, x, y, theta, v, omega)`` for each odom message; ``pose(t)`` for guidance.
 
-    State: the estimate (x, y, theta) at ``self.t``, its diagonal covariance (``P_xy``, ``P_theta``),
+    State: the estimate (x, y, theta) at ``self.t``, its covariance, diagonal in the robot's
+    frame (``P_along``, ``P_cross``, ``P_theta``),
     the last twist, and the predictions of the last ``history`` seconds. Before the first fix
     :meth:`pose` returns NaN (guidance then commands zero).
     """
@@ -90,8 +98,8 @@ class Localiser:
         self.t = -math.inf
         self.twist = (0.0, 0.0)       # v, omega of the last odom
         self.twist_t = -math.inf      # stamp of the last odom
-        self.P_xy = self.P_theta = math.inf
-        self.P_xy_fix = math.inf      # P_xy just after the last fix
+        self.P_along = self.P_cross = self.P_theta = math.inf
+        self.P_cross_fix = math.inf   # P_cross just after the last fix
         self._last_fix = None         # odom's pose of the last message (new fix = it changed)
         self._history: deque = deque()   # (t, x, y, theta) of past predictions, oldest first
         self.fix_t = -math.inf        # when the last fix was taken
@@ -101,11 +109,11 @@ class Localiser:
     # ---- outputs -------------------------------------------------------------------------
     @property
     def position_std(self) -> float:
-        """Expected std of the position guidance is given (m): the filter's after its last fix,
-        or the fix's own in 'direct' mode."""
-        if self._params.mode == "direct" or not math.isfinite(self.P_xy_fix):
+        """Expected std of the lateral position guidance is given (m): the filter's across the
+        heading after its last fix, or the fix's own in 'direct' mode."""
+        if self._params.mode == "direct" or not math.isfinite(self.P_cross_fix):
             return self._params.fix_noise
-        return math.sqrt(self.P_xy_fix)
+        return math.sqrt(self.P_cross_fix)
 
     def fix_age(self, t: float) -> float:
         """Seconds since the last fix was taken (inf before the first)."""
@@ -151,8 +159,9 @@ class Localiser:
         p = self._params
         t = stamp - p.fix_latency
         self.x, self.t, self.fix_t = z, t, t
-        self.P_xy, self.P_theta = _sq(p.fix_noise), _sq(p.fix_heading_noise)   # P = R
-        self.P_xy_fix = self.P_xy
+        self.P_along = self.P_cross = _sq(p.fix_noise)                        # P = R
+        self.P_theta = _sq(p.fix_heading_noise)
+        self.P_cross_fix = self.P_cross
         self._history.append((t, *z))
         self._predict(stamp)
         self.fixes += 1
@@ -164,7 +173,8 @@ class Localiser:
             return
         p = self._params
         self.x = unicycle_step(*self.x, *self.twist, dt)        # x = f(x, u)
-        self.P_xy += _sq(p.drift) * dt                          # P = F P F' + Q, F = I
+        self.P_along += _sq(p.drift_along) * dt                 # P = F P F' + Q, F = I
+        self.P_cross += _sq(p.drift_cross) * dt
         self.P_theta += _sq(p.heading_drift) * dt
         self.t = t
         h = self._history
@@ -193,15 +203,21 @@ class Localiser:
         if x_f is None:
             self.old_fixes += 1
             return
-        S_xy = self.P_xy + _sq(p.fix_noise)                 # S = H P H' + R
-        S_th = self.P_theta + _sq(p.fix_heading_noise)
-        K_xy, K_th = self.P_xy / S_xy, self.P_theta / S_th  # K = P H' S^-1
-        y = (z[0] - x_f[0], z[1] - x_f[1], wrap_angle(namespace(z[2]), z[2] - x_f[2]))   # y = z - H x
+        R, R_th = _sq(p.fix_noise), _sq(p.fix_heading_noise)
+        S_a, S_c, S_th = self.P_along + R, self.P_cross + R, self.P_theta + R_th   # S = H P H' + R
+        K_a, K_c, K_th = self.P_along / S_a, self.P_cross / S_c, self.P_theta / S_th  # K = P H' S^-1
+        xp = namespace(z[0], z[1], z[2], x_f[2])
+        y_x, y_y = z[0] - x_f[0], z[1] - x_f[1]                              # y = z - H x
+        y_th = wrap_angle(xp, z[2] - x_f[2])
+        c, s = xp.cos(x_f[2]), xp.sin(x_f[2])
+        y_a, y_c = c * y_x + s * y_y, c * y_y - s * y_x     # y in the robot's frame (R is round)
         if new is not True:                                 # a swarm: only robots with a new fix
-            y = tuple(np.where(new, e, 0.0) for e in y)
-        corrected = (x_f[0] + K_xy * y[0], x_f[1] + K_xy * y[1], x_f[2] + K_th * y[2])  # x = x + K y
-        self.P_xy, self.P_theta = (1.0 - K_xy) * self.P_xy, (1.0 - K_th) * self.P_theta  # P = (I - K H) P
-        self.P_xy_fix = self.P_xy
+            y_a, y_c, y_th = (np.where(new, e, 0.0) for e in (y_a, y_c, y_th))
+        d_a, d_c = K_a * y_a, K_c * y_c                     # x = x + K y
+        corrected = (x_f[0] + c * d_a - s * d_c, x_f[1] + s * d_a + c * d_c, x_f[2] + K_th * y_th)
+        self.P_along, self.P_cross, self.P_theta = ((1.0 - K_a) * self.P_along, (1.0 - K_c) * self.P_cross,
+                                                    (1.0 - K_th) * self.P_theta)  # P = (I - K H) P
+        self.P_cross_fix = self.P_cross
         # Latency compensation: the motion predicted since t_fix, moved with the corrected pose.
         move = _rigid(x_f, corrected)
         self.x = move(self.x)

@@ -59,15 +59,20 @@ def test_between_fixes_the_pose_is_predicted_from_the_twist():
 
 
 def test_a_fix_is_weighted_against_the_prediction_by_the_kalman_gain():
-    p = params(fix_noise=0.02, drift=0.01)
-    loc = Localiser(p)
-    loc.odometry(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    assert loc.position_std == pytest.approx(0.02)          # P = R after the first fix
-    assert loc.odometry(0.1, 0.01, 0.0, 0.0, 0.0, 0.0)      # 1 cm off the prediction (0, 0)
-    P = 0.02 ** 2 + 0.01 ** 2 * 0.1                         # predicted
-    K = P / (P + 0.02 ** 2)
-    assert loc.pose(0.1)[0] == pytest.approx(K * 0.01, rel=1e-12)
-    assert loc.position_std == pytest.approx(math.sqrt((1 - K) * P), rel=1e-12)
+    p = params(fix_noise=0.02, drift_along=0.05, drift_cross=0.01)
+    R = 0.02 ** 2
+    for heading in (0.0, 1.0):     # along and across the robot's heading, whichever it is
+        c, s = math.cos(heading), math.sin(heading)
+        loc = Localiser(p)
+        loc.odometry(0.0, 0.0, 0.0, heading, 0.0, 0.0)
+        assert loc.position_std == pytest.approx(0.02)           # P = R after the first fix
+        # 1 cm ahead of the prediction (0, 0) and 1 cm to its left
+        assert loc.odometry(0.1, 0.01 * (c - s), 0.01 * (s + c), heading, 0.0, 0.0)
+        P_a, P_c = R + 0.05 ** 2 * 0.1, R + 0.01 ** 2 * 0.1       # predicted
+        K_a, K_c = P_a / (P_a + R), P_c / (P_c + R)
+        x, y, _ = loc.pose(0.1)
+        assert (c * x + s * y, c * y - s * x) == pytest.approx((K_a * 0.01, K_c * 0.01), rel=1e-12)
+        assert loc.position_std == pytest.approx(math.sqrt((1 - K_c) * P_c), rel=1e-12)
 
 
 def test_noisy_fixes_are_smoothed_and_the_filter_follows_a_turning_robot():

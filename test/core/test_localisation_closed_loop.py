@@ -13,7 +13,7 @@ from crawler_sm_adrc.core.resources import config_path
 
 GAINS = load_gains_file(config_path("gains", "v_spsma_sim.yaml"))   # config/params.yaml's
 SEEDS = (101, 102, 103, 104)   # held-out grounds (the tuner uses 1, 2)
-RAW = dict(localisation={"mode": "direct"}, guidance={"approach_noise": 0.0})
+RAW = dict(localisation={"mode": "direct"}, guidance={"approach_noise": 0.0, "k_s": 0.6})
 
 
 def trial(path, sensors, seed, **over):
