@@ -65,6 +65,11 @@ class LocalisationParams:
     fix_timeout: float = positive(2.0, unit="s", doc="no new fix for this long: no pose (NaN; "
                                   "guidance commands zero) until the next fix")
 
+    def __post_init__(self):
+        if self.history <= self.fix_latency:
+            raise ValueError(f"'history' ({self.history} s) must exceed 'fix_latency' "
+                             f"({self.fix_latency} s): every fix would be older than the history")
+
 
 def _sq(value):
     return value * value
@@ -73,10 +78,11 @@ def _sq(value):
 class Localiser:
     """``odometry(stamp, x, y, theta, v, omega)`` for each odom message; ``pose(t)`` for guidance.
 
-    State: the estimate (x, y, theta) at ``self.t``, its covariance, diagonal in the robot's
-    frame (``P_along``, ``P_cross``, ``P_theta``),
-    the last twist, and the predictions of the last ``history`` seconds. Before the first fix
-    :meth:`pose` returns NaN (guidance then commands zero).
+    State: the estimate (x, y, theta) at ``self.t``, its covariance (diagonal in the robot's
+    frame: ``P_along``, ``P_cross``, ``P_theta``), the last twist, and the predictions of the
+    last ``history`` seconds. Before the first fix :meth:`pose` returns NaN (guidance then
+    commands zero). One robot's input must be finite (a ValueError names it); the caller
+    screens a swarm's.
     """
 
     def __init__(self, params: LocalisationParams | None = None):
@@ -135,6 +141,9 @@ class Localiser:
         its pose, if it differs from the last message's, is a new fix. True for a new fix."""
         stamp = float(stamp)
         fix = (x, y, theta)
+        if not isinstance(x, np.ndarray) and not all(math.isfinite(a) for a in (stamp, x, y, theta, v, omega)):
+            raise ValueError(f"Localiser.odometry: non-finite input stamp={stamp}, x={x}, y={y}, "
+                             f"theta={theta}, v={v}, omega={omega}")
         if self._params.mode == "direct":
             self.x, self.t, self.twist, self.twist_t = fix, stamp, (v, omega), stamp
             self.fix_t = stamp - self._params.fix_latency

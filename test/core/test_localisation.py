@@ -95,14 +95,14 @@ def test_a_late_fix_is_weighted_at_the_time_it_was_taken(latency):
 
 
 def test_a_fix_older_than_the_history_is_refused_and_counted():
-    loc = Localiser(params(history=0.2, fix_latency=0.5))
+    loc = Localiser(params(history=0.3, fix_latency=0.1))
     loc.odometry(0.0, 0.0, 0.0, 0.0, 0.5, 0.0)
-    for k in range(1, 30):
-        loc.odometry(0.02 * k, 0.0, 0.0, 0.0, 0.5, 0.0)   # held first fix
+    for k in range(1, 51):
+        loc.odometry(0.02 * k, 0.0, 0.0, 0.0, 0.5, 0.0)   # the first fix, held
         loc.pose(0.02 * k)
-    before = loc.pose(0.6)
-    loc.odometry(0.6, 5.0, 5.0, 0.0, 0.5, 0.0)            # taken at 0.1: older than 0.4
-    assert loc.old_fixes == 1 and loc.pose(0.6) == before
+    before = loc.pose(1.0)
+    loc.odometry(0.4, 5.0, 5.0, 0.0, 0.5, 0.0)            # a message delayed: taken at 0.3 < 1.0 - 0.3
+    assert loc.old_fixes == 1 and loc.pose(1.0) == before
 
 
 def test_no_pose_before_the_first_fix_nor_after_fix_timeout():
@@ -157,3 +157,10 @@ def test_bad_parameters_are_named():
         params(fix_noise=0.0)
     with pytest.raises(ParameterError, match="'fix_latency'"):
         params(fix_latency=-0.1)
+
+
+def test_bad_input_and_inconsistent_parameters_are_named():
+    with pytest.raises(ValueError, match="non-finite"):
+        Localiser().odometry(0.0, math.nan, 0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(ParameterError, match="'history'.*'fix_latency'"):
+        params(history=0.1, fix_latency=0.2)
