@@ -64,9 +64,11 @@ def test_same_seed_same_run_other_seed_other_ground():
     assert not np.array_equal(a.series["x"], c.series["x"])
 
 
-def test_batch_equals_single_runs():
-    """One set of equations: N robots in arrays = N runs in floats, to rounding."""
-    sc = simulate.make_scenario("v", sim={"t_max": 8.0})
+@pytest.mark.parametrize("sensors", ["default", "rtk"])
+def test_batch_equals_single_runs(sensors):
+    """One set of equations: N robots in arrays = N runs in floats, to rounding (the
+    localisation filter's too, with held and late fixes)."""
+    sc = simulate.make_scenario("v", sensors=sensors, sim={"t_max": 8.0})
     from crawler_sm_adrc.core.smadrc import ChannelGains
     lin0, ang0 = SMA["v"]
     lins = [lin0, dataclasses.replace(lin0, k1=150.0, b0=25.0), dataclasses.replace(lin0, k2=60.0)]
