@@ -47,11 +47,15 @@ def test_zero_tau_is_the_paper_law():
 
 
 def test_prefilter_cuts_track_command_chatter_in_the_closed_loop():
-    """Measured: mean |du| per period 3.1 V without, 0.5 V with ref_tau = 0.03 (U, SMA, seed 1)."""
+    """Measured: mean |du| per period 3.1 V without, 0.5 V with ref_tau = 0.03 (U, SMA, seed 1),
+    with guidance on odom's pose as it comes and lambda1 as set: the noisy cmd_vel the prefilter
+    is for. (On the localisation filter's pose: 0.31 V without, 0.10 V with.)"""
     g = load_gains_file(config_path("gains", "u_sma.yaml"))
     tv = {}
     for tau in (0.0, 0.03):
-        r = simulate.run(simulate.make_scenario("u", controller={"ref_tau": tau}), *g,
+        r = simulate.run(simulate.make_scenario("u", controller={"ref_tau": tau},
+                                                localisation={"mode": "direct"},
+                                                guidance={"approach_noise": 0.0, "k_s": 0.6}), *g,
                          terrain_seed=1, sensor_seed=1)
         assert r.done
         tv[tau] = np.mean(np.abs(np.diff(r.series["u_left"][300:])))

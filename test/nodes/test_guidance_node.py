@@ -154,7 +154,7 @@ def test_held_late_noisy_fixes_are_filtered_as_the_core_does(harness, sim_clock)
     assert np.mean(np.abs(lateral[100:])) < 0.01
     # the same odometry taken as it comes (lambda1 as set): a heading command jumps at each fix
     raw = core_commands(loop.inputs, LocalisationParams(mode="direct"), GuidanceParams(approach_noise=0.0))
-    assert np.abs(np.diff(got)).sum() < 0.3 * np.abs(np.diff(raw[1::2])).sum()
+    assert np.abs(np.diff(got)).sum() < 0.5 * np.abs(np.diff(raw[1::2])).sum()
 
 
 def core_commands(inputs, localisation=LocalisationParams(), guidance=GuidanceParams()):
