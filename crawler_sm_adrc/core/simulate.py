@@ -2,10 +2,9 @@
 
 The loop mirrors the nodes' timing: the controller runs every control period ``dt`` (100 Hz),
 guidance every ``guidance_every`` periods (50 Hz) on the pose of the localisation filter
-(core/localisation.py: each new odometry reading goes in, as the guidance node hands it each odom
+(core/localisation.py: each new odometry reading goes in, as guidance_node hands it each odom
 message), odometry arrives at the sensor model's rates, and the plant delays each command by its
-control delay. A run is
-deterministic for its seeds. :func:`run` drives one robot with Python floats (the same code path
+control delay. A run is deterministic for its seeds. :func:`run` drives one robot with Python floats (the same code path
 as the nodes); :func:`run_batch` drives N robots at once with arrays (the tuner's swarm); both
 evaluate the same equations of the core, so a batch of N equals N single runs to rounding.
 """
