@@ -12,6 +12,7 @@ import csv
 import io
 import math
 from collections.abc import Iterable, Mapping
+from typing import NamedTuple
 
 import numpy as np
 
@@ -79,11 +80,17 @@ def _stats(t, lat, lon, hdg) -> dict:
         "duration": float(t[-1] - t[0]), "samples": len(t)}
 
 
-def tracking_metrics(t, lateral, longitudinal, heading, converge_threshold: float = 0.05) -> dict:
+def tracking_metrics(t, lateral, longitudinal, heading, converge_threshold: float = 0.05,
+                     goal: int | None = None) -> dict:
     """Tables 4/6 statistics over the whole run and after first convergence.
 
+    ``goal``: the index of the sample at which the run reached the goal (:attr:`PathErrors.goal`,
+    the guidance's ``goal_tolerance`` rule); the statistics end there, so time parked at the
+    goal is not counted (ITAE grows with time at any residual error). None: every sample.
+
     Returns ``{'whole': stats, 'converged': stats or None, 'converge_time': s or None,
-    'dropped': n}``; ``stats`` has the keys of :data:`STAT_KEYS` (SI: m, rad, s; ``itae`` is
+    'dropped': n, 'goal_time': s or None, 'after_goal': s}`` (``goal_time`` from the first
+    sample, ``after_goal`` the time left out after it); ``stats`` has the keys of :data:`STAT_KEYS` (SI: m, rad, s; ``itae`` is
     of the position error). ``converged`` covers the samples from the first with
     ``|lateral| < converge_threshold``; None (and ``converge_time`` None) if that never happens.
     Samples with a non-finite error (a guidance step without a usable pose) are dropped and
@@ -101,6 +108,13 @@ def tracking_metrics(t, lateral, longitudinal, heading, converge_threshold: floa
         raise ValueError("tracking_metrics: 't' must be finite")
     if np.any(np.diff(t) < 0.0):
         raise ValueError("tracking_metrics: 't' must be non-decreasing")
+    goal_time, after_goal = None, 0.0
+    if goal is not None:
+        if not 0 <= goal < n:
+            raise ValueError(f"tracking_metrics: goal index {goal} outside the {n} samples")
+        goal_time, after_goal = float(t[goal] - t[0]), float(t[-1] - t[goal])
+        n = goal + 1
+        t, lat, lon, hdg = t[:n], lat[:n], lon[:n], hdg[:n]
     keep = np.isfinite(lat) & np.isfinite(lon) & np.isfinite(hdg)
     if not keep.any():
         raise ValueError(f"tracking_metrics: none of the {n} samples has finite errors")
@@ -111,18 +125,35 @@ def tracking_metrics(t, lateral, longitudinal, heading, converge_threshold: floa
         "whole": _stats(t, lat, lon, hdg),
         "converged": None if k is None else _stats(t[k:], lat[k:], lon[k:], hdg[k:]),
         "converge_time": None if k is None else float(t[k] - t[0]),
-        "dropped": int(n - keep.sum())}
+        "dropped": int(n - keep.sum()), "goal_time": goal_time, "after_goal": after_goal}
 
 
-def errors_along_path(path: Path, t, x, y, theta, v0: float | None = None, *,
-                      params: GuidanceParams | None = None, phi=None):
-    """(lateral, longitudinal, heading, progress) of a recorded trajectory, offline.
+class PathErrors(NamedTuple):
+    """A recorded trajectory's errors against a path, per sample (see :func:`path_errors`)."""
 
-    Runs the guidance's own projection and reference-point rule over the samples (the window
-    search from the path's start, the reference point starting at the first sample's projection
-    and moving at ``v0``), so a bag report and the guidance node give the same numbers for the
-    same poses. ``params`` supplies the search window (default: the guidance defaults);
-    ``v0`` overrides its speed.
+    lateral: np.ndarray
+    longitudinal: np.ndarray
+    heading: np.ndarray
+    progress: np.ndarray
+    done: np.ndarray     # bool: the guidance's goal latch (GuidanceParams.goal_tolerance)
+
+    @property
+    def goal(self) -> int | None:
+        """Index of the first sample at the goal (the guidance's own rule), None if never."""
+        k = np.flatnonzero(self.done)
+        return int(k[0]) if k.size else None
+
+
+def path_errors(path: Path, t, x, y, theta, v0: float | None = None, *,
+                params: GuidanceParams | None = None, phi=None, s_hint: float = 0.0) -> PathErrors:
+    """The errors of a recorded trajectory, offline, and where it reached the goal.
+
+    Runs the guidance's own projection, reference-point rule and goal latch over the samples
+    (the window search from ``s_hint``, 0: the path's start; the reference point starting at
+    the first sample's projection and moving at ``v0``), so a bag report and the guidance node
+    give the same numbers, and the same goal, for the same poses. ``params`` supplies the
+    search window and ``goal_tolerance`` (default: the guidance defaults); ``v0`` overrides
+    its speed.
     """
     t = _series("t", t)
     n = len(t)
@@ -136,19 +167,38 @@ def errors_along_path(path: Path, t, x, y, theta, v0: float | None = None, *,
     if v0 is not None:
         p = validate(GuidanceParams, {"v0": v0}, base=p, where="errors_along_path")
     g = Guidance(path, p)
+    g.reset(s_hint)
     out = np.full((4, n), np.nan)
+    done = np.zeros(n, dtype=bool)
     prev = t[0] if n else 0.0
     for k in range(n):
         o = g.step(x[k], y[k], theta[k], 0.0, t[k] - prev, phi[k])
         prev = t[k]
         out[:, k] = o.lateral, o.longitudinal, o.heading, o.progress
-    return out[0], out[1], out[2], out[3]
+        done[k] = bool(o.done)
+    return PathErrors(out[0], out[1], out[2], out[3], done)
+
+
+def errors_along_path(path: Path, t, x, y, theta, v0: float | None = None, *,
+                      params: GuidanceParams | None = None, phi=None):
+    """(lateral, longitudinal, heading, progress) of a recorded trajectory, offline: the first
+    four fields of :func:`path_errors`."""
+    e = path_errors(path, t, x, y, theta, v0, params=params, phi=phi)
+    return e.lateral, e.longitudinal, e.heading, e.progress
+
+
+#: Units of the statistics, for CSV headers (``max_lateral_m``, ``itae_m_s2``, ...).
+STAT_UNITS = {"max_yaw": "rad", "itae": "m_s2", "itae_lateral": "m_s2", "itae_heading": "rad_s2",
+              "duration": "s", "samples": ""}
+CSV_DIGITS = 6   # significant digits in CSV: a micrometre on metres, far below any sensor
 
 
 def _rows(rows, section: str):
     items = rows.items() if isinstance(rows, Mapping) else rows
     for name, m in items:
-        if isinstance(m, Mapping) and "whole" in m:
+        if isinstance(m, str):           # a marked run ("did not finish", ...): no numbers
+            yield str(name), m
+        elif isinstance(m, Mapping) and "whole" in m:
             if section not in ("whole", "converged"):
                 raise ValueError(f"section must be 'whole' or 'converged', got {section!r}")
             yield str(name), m[section]
@@ -160,38 +210,67 @@ def format_table(rows, section: str = "whole", digits: int = 2) -> str:
     """Markdown table in the paper's form (cm for distances, rad for yaw, Tables 4/6 order).
 
     ``rows``: a mapping or a sequence of (name, metrics), metrics either a
-    :func:`tracking_metrics` result (``section`` picks 'whole' or 'converged') or one stats dict.
-    A run that never converged prints "not converged".
+    :func:`tracking_metrics` result (``section`` picks 'whole' or 'converged'), one stats dict,
+    or a string (a run marked instead of measured, e.g. "did not finish": printed in place of
+    the numbers). A run that never converged prints "not converged".
     """
     head = ["Controller"] + [h for _, h, _ in TABLE_COLUMNS]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for name, stats in _rows(rows, section):
-        if stats is None:
-            cells = ["not converged"] + [""] * (len(TABLE_COLUMNS) - 1)
+        if stats is None or isinstance(stats, str):
+            cells = [stats or "not converged"] + [""] * (len(TABLE_COLUMNS) - 1)
         else:
             cells = [f"{stats[k] * scale:.{digits}f}" for k, _, scale in TABLE_COLUMNS]
         lines.append("| " + " | ".join([name] + cells) + " |")
     return "\n".join(lines) + "\n"
 
 
-def metrics_to_csv(rows, file=None) -> str:
-    """CSV (SI units) of every statistic of both sections, one line per run and section.
+def csv_number(value) -> str:
+    """A float for CSV: CSV_DIGITS significant digits (no float noise); '' for None."""
+    if value is None:
+        return ""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return str(int(value))
+    return f"{float(value):.{CSV_DIGITS}g}"
 
-    ``rows`` as for :func:`format_table` but each a :func:`tracking_metrics` result. Writes
-    ``file`` when given; returns the text.
+
+def _unit_key(key: str) -> str:
+    unit = STAT_UNITS.get(key, "m")
+    return f"{key}_{unit}" if unit else key
+
+
+def metrics_to_csv(rows, file=None, status: Mapping[str, str] | None = None) -> str:
+    """CSV of every statistic of both sections, one line per run and section.
+
+    Headers carry the SI unit (``max_lateral_m``, ``max_yaw_rad``, ``itae_m_s2``, ``duration_s``);
+    floats are rounded to :data:`CSV_DIGITS` significant digits. ``rows`` as for
+    :func:`format_table` but each a :func:`tracking_metrics` result, or a string (a marked
+    run: its status, no numbers); ``status`` marks one section only: ``{name: text}`` for a run
+    whose 'whole' section is not reported (e.g. a bag that starts mid-run), its 'converged'
+    section kept. Writes ``file`` when given; returns the text.
     """
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["run", "section", "converge_time", "dropped"] + list(STAT_KEYS))
+    w.writerow(["run", "status", "section", "converge_time_s", "goal_time_s", "after_goal_s",
+                "dropped"] + [_unit_key(k) for k in STAT_KEYS])
+    status = dict(status or {})
     items: Iterable = rows.items() if isinstance(rows, Mapping) else rows
     for name, m in items:
+        if isinstance(m, str):
+            for section in ("whole", "converged"):
+                w.writerow([name, m, section, "", "", "", ""] + ["" for _ in STAT_KEYS])
+            continue
         if not (isinstance(m, Mapping) and "whole" in m):
             raise ValueError(f"metrics_to_csv: run '{name}' is not a tracking_metrics() result")
-        ct = "" if m.get("converge_time") is None else repr(m["converge_time"])
+        head = [csv_number(m.get("converge_time")), csv_number(m.get("goal_time")),
+                csv_number(m.get("after_goal", 0.0)), m.get("dropped", 0)]
         for section in ("whole", "converged"):
             stats = m[section]
-            values = ["" for _ in STAT_KEYS] if stats is None else [repr(stats[k]) for k in STAT_KEYS]
-            w.writerow([name, section, ct, m.get("dropped", 0)] + values)
+            mark = status.get(str(name)) if section == "whole" else None
+            if stats is None:
+                mark = mark or "not converged"
+            values = ["" for _ in STAT_KEYS] if stats is None or mark else [csv_number(stats[k]) for k in STAT_KEYS]
+            w.writerow([name, mark or "ok", section] + head + values)
     text = buf.getvalue()
     if file is not None:
         with open(file, "w", newline="") as f:

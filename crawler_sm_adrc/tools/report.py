@@ -24,7 +24,7 @@ from typing import Sequence
 import numpy as np
 
 from crawler_sm_adrc import interfaces as I
-from crawler_sm_adrc.core import metrics
+from crawler_sm_adrc.core import metrics, paths
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.guidance import GuidanceParams
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
@@ -79,6 +79,16 @@ class Run:
     command_unit: str
     notes: list[str]
     missing: dict[str, str]
+    goal_tolerance: float = GuidanceParams().goal_tolerance   # m, the rule that ended the metrics
+    start_seen: bool = True               # False: the bag starts mid-path or already moving
+
+
+#: A bag whose first pose projects farther along the path than this did not see the run's start
+#: (the paper's start is at the path's start, 20 cm off it; 0.3 m is 0.6 s at 0.5 m/s).
+START_PROGRESS = 0.3   # m
+#: ... nor one whose robot already moves faster than this at the first pose (at rest: 0).
+START_SPEED = 0.05     # m/s
+NOT_SEEN = "start not in the bag"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -231,6 +241,7 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
     th = np.array([I.yaw_from_quaternion(m.pose.pose.orientation) for _, m in rows])
     keep = _monotonic(ts, src, notes)
     tb, ts, x, y, th = tb[keep], ts[keep], x[keep], y[keep], th[keep]
+    rows = rows[keep]
     clock = _Clock(tb, ts)
     notes.insert(0, f"trajectory from {src} ({len(ts)} poses, {ts[-1] - ts[0]:.2f} s)")
     # The reference path.
@@ -251,6 +262,7 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
             if len(ts) - k0 < 2:
                 raise ReportError(f"{bag_path}: fewer than 2 poses after the last path arrived")
             tb, ts, x, y, th = tb[k0:], ts[k0:], x[k0:], y[k0:], th[k0:]
+            rows = rows[k0:]
         points = [(p.pose.position.x, p.pose.position.y) for p in last.poses]
         try:
             path = Path(points, spacing=pp.spacing, smooth=pp.smooth)
@@ -258,23 +270,66 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
         except ValueError as exc:
             notes.append(f"the path on {topic['path']} is unusable ({exc})")
     errors = m = None
+    start_seen = True
     if path is not None:
-        lat, lon, hdg, prog = metrics.errors_along_path(path, ts, x, y, th, params=g)
-        errors = {"lateral": lat, "longitudinal": lon, "heading": hdg, "progress": prog}
-        m = metrics.tracking_metrics(ts, lat, lon, hdg, converge_threshold=converge_threshold)
+        s0, start_notes = _start_check(path, ts, x, y, rows, g)
+        notes += start_notes
+        start_seen = not start_notes
+        e = metrics.path_errors(path, ts, x, y, th, params=g, s_hint=s0)
+        errors = {"lateral": e.lateral, "longitudinal": e.longitudinal, "heading": e.heading,
+                  "progress": e.progress}
+        m = metrics.tracking_metrics(ts, e.lateral, e.longitudinal, e.heading,
+                                     converge_threshold=converge_threshold, goal=e.goal)
+        prog = e.progress
         end = float(np.nanmax(prog)) if np.isfinite(prog).any() else 0.0
-        if end < path.length - g.goal_tolerance:
+        if e.goal is None:
             notes.append(f"the run ends {path.length - end:.2f} m before the path's end "
                          f"({end:.2f} of {path.length:.2f} m): cut short?")
+        elif m["after_goal"] > 0.0:
+            notes.append(f"goal reached at t={m['goal_time']:.2f} s (within goal_tolerance "
+                         f"{g.goal_tolerance:g} m of the path's end); the {m['after_goal']:.2f} s "
+                         f"after it are not in the metrics")
         if m["converged"] is None:
             notes.append(f"never converged (|lateral| < {100 * converge_threshold:g} cm)")
     else:
         notes.append("no reference path: no metrics (give --path-file); figures without it")
     run = Run(name=label, bag=bag, source=src, t=ts, x=x, y=y, theta=th, path=path,
               path_source=path_source, errors=errors, metrics=m, tracks={}, disturbance={},
-              diagnostics=[], command_unit="V", notes=notes, missing=missing)
+              diagnostics=[], command_unit="V", notes=notes, missing=missing, start_seen=start_seen,
+              goal_tolerance=g.goal_tolerance)
     _side_series(run, topic, clock)
     return run
+
+
+def _start_check(path: Path, t, x, y, rows, g: GuidanceParams) -> tuple[float, list[str]]:
+    """(where to start the path search, warnings): a bag that starts mid-path, or with the robot
+    moving, did not see the start of the run, so its whole-run maxima are unknown."""
+    s0 = paths.locate(path, x[0], y[0])
+    out = []
+    if s0 > START_PROGRESS:
+        out.append(f"WARNING: the bag starts mid-path ({s0:.2f} m along the {path.length:.2f} m "
+                   f"path): the start of the run is not in the bag, so its whole-run statistics "
+                   f"(max lateral ...) are not reported")
+    speed = _first_speed(t, x, y, rows)
+    if speed is not None and speed > START_SPEED:
+        out.append(f"WARNING: the robot is already moving at the bag's first pose ({speed:.2f} m/s): "
+                   f"the start of the run is not in the bag, so its whole-run statistics "
+                   f"(max lateral ...) are not reported")
+    return (s0 if s0 > START_PROGRESS else 0.0), out
+
+
+def _first_speed(t, x, y, rows) -> float | None:
+    """Speed at the first pose: the message's twist if it carries one, else the displacement
+    over the first 0.5 s (None: too few poses to tell)."""
+    twist = getattr(rows[0][1], "twist", None)
+    if twist is not None:
+        speeds = [math.hypot(m.twist.twist.linear.x, m.twist.twist.linear.y) for _, m in rows[:50]]
+        if any(speeds):
+            return speeds[0]
+    k = int(np.searchsorted(t, t[0] + 0.5))
+    if k >= len(t) or t[k] <= t[0]:
+        return None
+    return float(math.hypot(x[k] - x[0], y[k] - y[0]) / (t[k] - t[0]))
 
 
 def _side_series(run: Run, topic: dict, clock: _Clock) -> None:
@@ -338,10 +393,13 @@ IMPROVED = tuple((k, h) for k, h, _ in metrics.TABLE_COLUMNS) + (("itae", "ITAE"
 
 def improvements(runs: Sequence[Run], section: str = "whole") -> list[tuple[str, dict[str, float | None]]]:
     """Eq. 47 of every later run against the first, per column (None: undefined)."""
-    base = runs[0].metrics[section] if runs and runs[0].metrics else None
+    def stats(r):   # a run without its start has no whole-run statistics
+        return r.metrics[section] if r.metrics and (r.start_seen or section != "whole") else None
+
+    base = stats(runs[0]) if runs else None
     out = []
     for r in runs[1:]:
-        s = r.metrics[section] if r.metrics else None
+        s = stats(r)
         row = {}
         for k, _ in IMPROVED:
             try:
@@ -456,17 +514,26 @@ def markdown(runs: Sequence[Run], failed: Sequence[tuple[str, str]] = (),
         out += [f"## {name}: not reported", f"- {why}", ""]
     ok = [r for r in runs if r.metrics]
     if ok:
-        out += ["## Whole run (Tables 4/6)", "", metrics.format_table([(r.name, r.metrics) for r in ok],
-                                                                      "whole").rstrip(), ""]
+        tol = {f"{r.goal_tolerance:g}" for r in ok}
+        whole = [(r.name, r.metrics if r.start_seen else NOT_SEEN) for r in ok]
+        out += ["## Whole run, start to goal (Tables 4/6)", "",
+                f"The metrics end at the goal: the first pose whose projection is within "
+                f"goal_tolerance ({' / '.join(sorted(tol))} m) of the path's end, guidance's own "
+                f"rule; time parked after it is not counted. A bag that starts mid-path or with "
+                f"the robot moving shows '{NOT_SEEN}'.", "",
+                metrics.format_table(whole, "whole").rstrip(), ""]
         out += [f"## After first convergence (|lateral| < {100 * converge_threshold:g} cm)", "",
                 metrics.format_table([(r.name, r.metrics) for r in ok], "converged").rstrip(), ""]
-        out.append("| Run | converged after (s) | ITAE position (m·s²) | duration (s) | samples |")
-        out.append("|---|---|---|---|---|")
+        out.append("| Run | converged after (s) | ITAE position (m·s²) | duration to goal (s) | "
+                   "after the goal, not counted (s) | samples |")
+        out.append("|---|---|---|---|---|---|")
         for r in ok:
             ct = r.metrics["converge_time"]
             w = r.metrics["whole"]
-            out.append(f"| {r.name} | {'never' if ct is None else f'{ct:.2f}'} | {w['itae']:.4g} | "
-                       f"{w['duration']:.2f} | {w['samples']} |")
+            goal = "goal not reached" if r.metrics["goal_time"] is None else f"{r.metrics['after_goal']:.2f}"
+            itae = f"{w['itae']:.4g}" if r.start_seen else NOT_SEEN
+            out.append(f"| {r.name} | {'never' if ct is None else f'{ct:.2f}'} | {itae} | "
+                       f"{w['duration']:.2f} | {goal} | {w['samples']} |")
         out.append("")
         if len(ok) > 1:
             out += [f"## Improvement over {ok[0].name} (eq. 47, > 0: better)", "",
@@ -480,17 +547,18 @@ def write_csv(runs: Sequence[Run], out: FilePath) -> list[FilePath]:
     files = []
     if ok:
         f = out / "metrics.csv"
-        metrics.metrics_to_csv([(r.name, r.metrics) for r in ok], f)
+        metrics.metrics_to_csv([(r.name, r.metrics) for r in ok], f,
+                               status={r.name: NOT_SEEN for r in ok if not r.start_seen})
         files.append(f)
     if len(ok) > 1:
         f = out / "improvement.csv"
         with open(f, "w", newline="") as fh:
             w = csv.writer(fh, lineterminator="\n")
-            w.writerow(["run", "baseline", "section"] + [k for k, _ in IMPROVED])
+            w.writerow(["run", "baseline", "section"] + [f"{k}_percent" for k, _ in IMPROVED])
             for section in ("whole", "converged"):
                 for name, row in improvements(ok, section):
                     w.writerow([name, ok[0].name, section] +
-                               ["" if row[k] is None else repr(row[k]) for k, _ in IMPROVED])
+                               [metrics.csv_number(row[k]) for k, _ in IMPROVED])
         files.append(f)
     return files
 

@@ -16,6 +16,7 @@ from crawler_sm_adrc.core.metrics import (
     improvement,
     itae,
     metrics_to_csv,
+    path_errors,
     tracking_metrics,
 )
 from crawler_sm_adrc.core.paths import u_path
@@ -135,8 +136,53 @@ def test_metrics_csv_round_trip(tmp_path):
     rows = list(csv.DictReader(io.StringIO(text)))
     assert [(r["run"], r["section"]) for r in rows] == [("SMA", "whole"), ("SMA", "converged"),
                                                          ("SPSMA", "whole"), ("SPSMA", "converged")]
-    assert rows[1]["max_lateral"] == "" and rows[1]["converge_time"] == ""
-    assert float(rows[3]["mean_position"]) == runs["SPSMA"]["converged"]["mean_position"]
-    assert float(rows[2]["converge_time"]) == 1.0
+    assert rows[1]["max_lateral_m"] == "" and rows[1]["converge_time_s"] == ""
+    assert rows[1]["status"] == "not converged" and rows[2]["status"] == "ok"
+    assert float(rows[3]["mean_position_m"]) == pytest.approx(runs["SPSMA"]["converged"]["mean_position"], rel=1e-6)
+    assert float(rows[2]["converge_time_s"]) == 1.0
+    assert {"max_yaw_rad", "itae_m_s2", "itae_heading_rad_s2", "duration_s", "samples"} <= set(rows[0])
     with pytest.raises(ValueError, match="not a tracking_metrics"):
         metrics_to_csv({"x": runs["SMA"]["whole"]})
+
+
+def test_csv_floats_rounded_and_marked_runs_without_numbers():
+    m = tracking_metrics([0.0, 0.1, 0.3], [0.1 + 0.2, 0.1, 0.0], [0, 0, 0], [0, 0, 0])
+    text = metrics_to_csv([("A", m), ("B", "did not finish"), ("C", m)], status={"C": "start not in the bag"})
+    assert "0.30000000000000004" not in text and ",0.3," in text
+    rows = list(csv.DictReader(io.StringIO(text)))
+    assert [(r["run"], r["status"]) for r in rows] == [
+        ("A", "ok"), ("A", "ok"), ("B", "did not finish"), ("B", "did not finish"),
+        ("C", "start not in the bag"), ("C", "ok")]
+    assert rows[2]["max_lateral_m"] == "" and rows[4]["max_lateral_m"] == "" and rows[5]["max_lateral_m"]
+    table = format_table([("A", m), ("B", "did not finish")])
+    assert "| B | did not finish |" in table and "| A | 30.00 |" in table
+
+
+def test_metrics_end_at_the_goal():
+    t = np.arange(6.0)
+    lat = np.array([0.1, 0.05, 0.02, 0.01, 0.01, 0.01])    # parked at the goal from t = 3
+    m = tracking_metrics(t, lat, np.zeros(6), np.zeros(6), goal=3)
+    assert m["whole"]["duration"] == 3.0 and m["whole"]["samples"] == 4
+    assert m["goal_time"] == 3.0 and m["after_goal"] == 2.0
+    full = tracking_metrics(t, lat, np.zeros(6), np.zeros(6))
+    assert full["goal_time"] is None and full["whole"]["itae"] > m["whole"]["itae"]
+    with pytest.raises(ValueError, match="goal index"):
+        tracking_metrics(t, lat, np.zeros(6), np.zeros(6), goal=6)
+
+
+def test_path_errors_goal_is_the_guidance_latch():
+    """The goal sample is where guidance's own done latch (goal_tolerance) sets, not a copy."""
+    path = u_path()
+    params = GuidanceParams(goal_tolerance=0.2)
+    g = Guidance(path, params)
+    s = np.linspace(0.0, path.length, 400)
+    x, y = np.interp(s, path.s, path.x), np.interp(s, path.s, path.y)
+    th = np.interp(s, path.s, path.alpha)
+    t = s / params.v0
+    e = path_errors(path, t, x, y, th, params=params)
+    online = [bool(g.step(a, b, c, 0.0, dt).done) for a, b, c, dt in zip(x, y, th, np.diff(t, prepend=0.0))]
+    assert e.done.tolist() == online
+    assert e.goal == online.index(True) and e.progress[e.goal] >= path.length - 0.2
+    assert e.progress[e.goal - 1] < path.length - 0.2
+    mid = path_errors(path, t[200:], x[200:], y[200:], th[200:], params=params, s_hint=float(s[200]))
+    assert np.nanmax(np.abs(mid.lateral)) < 0.01       # searched from where the robot is

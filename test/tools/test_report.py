@@ -48,9 +48,9 @@ def _core(result, true_pose=True):
     s = result.series
     k = "" if true_pose else "_meas"
     t = T0 + result.t
-    lat, lon, hdg, _ = metrics.errors_along_path(RefPath(load_waypoints(U_FILE)), t, s["x" + k],
-                                                 s["y" + k], s["theta" + k], params=GuidanceParams())
-    return metrics.tracking_metrics(t, lat, lon, hdg)
+    e = metrics.path_errors(RefPath(load_waypoints(U_FILE)), t, s["x" + k], s["y" + k], s["theta" + k],
+                            params=GuidanceParams())
+    return metrics.tracking_metrics(t, e.lateral, e.longitudinal, e.heading, goal=e.goal)
 
 
 def _close(a: dict, b: dict):
@@ -84,7 +84,8 @@ def test_cli_tables_csv_improvement_and_figures(sim, bags, tmp_path, capsys):
     rc = report.main([str(d / "mcap"), str(d / "other"), "-o", str(out)])
     text = capsys.readouterr().out
     assert rc == 0
-    assert "## Whole run (Tables 4/6)" in text and "## After first convergence" in text
+    assert "## Whole run, start to goal (Tables 4/6)" in text and "## After first convergence" in text
+    assert "The metrics end at the goal" in text
     base, other = _core(sim), _core(slower)
     expected_row = "| mcap | " + " | ".join(f"{base['whole'][k] * s:.2f}" for k, _, s in metrics.TABLE_COLUMNS)
     assert expected_row in text
@@ -92,12 +93,12 @@ def test_cli_tables_csv_improvement_and_figures(sim, bags, tmp_path, capsys):
     rows = list(csv.DictReader(open(out / "metrics.csv")))
     assert [(r["run"], r["section"]) for r in rows] == [("mcap", "whole"), ("mcap", "converged"),
                                                         ("other", "whole"), ("other", "converged")]
-    assert float(rows[2]["mean_lateral"]) == pytest.approx(other["whole"]["mean_lateral"], rel=1e-12)
+    assert float(rows[2]["mean_lateral_m"]) == pytest.approx(other["whole"]["mean_lateral"], rel=1e-5)
     imp = list(csv.DictReader(open(out / "improvement.csv")))
     assert imp[0]["run"] == "other" and imp[0]["baseline"] == "mcap"
     for k, _ in report.IMPROVED:
         want = metrics.improvement(base["whole"][k], other["whole"][k])   # eq. 47
-        assert float(imp[0][k]) == pytest.approx(want, rel=1e-9)
+        assert float(imp[0][f"{k}_percent"]) == pytest.approx(want, rel=1e-5)
     # figures: non-empty PNGs of the size the plotting functions ask for (inches x 110 dpi)
     sizes = {"trajectory.png": (770, 660), "errors.png": (880, 880), "tracks.png": (880, 660),
              "disturbance.png": (880, 660), "disturbance_map_mcap.png": (770, 660)}
@@ -106,6 +107,65 @@ def test_cli_tables_csv_improvement_and_figures(sim, bags, tmp_path, capsys):
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
         assert struct.unpack(">II", data[16:24]) == size, name
     assert (out / "diagnostics.png").stat().st_size > 5_000
+
+
+def _parked(sim, seconds):
+    """The run, then the robot standing at its final pose for ``seconds`` (0.01 s periods)."""
+    n = int(seconds / 0.01)
+    series = {k: np.concatenate([v, np.full(n, v[-1])]) for k, v in sim.series.items()}
+    for k in ("v", "omega", "v_meas", "v_left", "v_right"):
+        series[k][-n:] = 0.0
+    t = np.concatenate([sim.t, sim.t[-1] + 0.01 * np.arange(1, n + 1)])
+    return simulate.SimResult(t=t, series=series, done=True, diverged=False)
+
+
+def test_time_parked_at_the_goal_is_not_counted(sim, tmp_path, capsys):
+    """Issue: 23 s parked after the goal gave ITAE 60 against 1.8; the metrics end at the goal."""
+    write_sim_bag(tmp_path / "parked", _parked(sim, 20.0), load_waypoints(U_FILE), extras=False)
+    run = report.analyse(tmp_path / "parked")
+    plain = report.analyse(tmp_path / "parked", path_file="u")
+    _close(run.metrics, _core(sim))                     # the same numbers as without the parking
+    assert run.metrics["after_goal"] > 20.0 and plain.metrics["goal_time"] == run.metrics["goal_time"]
+    assert any("not in the metrics" in n for n in run.notes)
+    full = metrics.tracking_metrics(run.t, run.errors["lateral"], run.errors["longitudinal"],
+                                    run.errors["heading"])
+    assert full["whole"]["itae"] > 2 * run.metrics["whole"]["itae"]   # what it used to count
+    report.main([str(tmp_path / "parked"), "-o", str(tmp_path / "o"), "--no-plots"])
+    assert "| after the goal, not counted (s) |" in capsys.readouterr().out
+
+
+def _late_bag(sim, path, k0):
+    """A bag of the run from control period ``k0`` on (the recorder started late)."""
+    cut = simulate.SimResult(t=sim.t[k0:], series={k: v[k0:] for k, v in sim.series.items()},
+                             done=True, diverged=False)
+    write_sim_bag(path, cut, load_waypoints(U_FILE), extras=False)
+
+
+@pytest.mark.parametrize("k0,why", [(400, "mid-path"), (60, "already moving")])
+def test_a_bag_without_the_runs_start_is_warned_and_its_maxima_not_reported(sim, tmp_path, capsys, k0, why):
+    _late_bag(sim, tmp_path / "late", k0)
+    write_sim_bag(tmp_path / "full", sim, load_waypoints(U_FILE), extras=False)
+    run = report.analyse(tmp_path / "late")
+    assert not run.start_seen and any(why in n and "WARNING" in n for n in run.notes), run.notes
+    assert run.metrics["converged"] is not None         # from convergence on: still measured
+    assert np.nanmax(np.abs(run.errors["lateral"])) < 0.2   # searched from where the robot is
+    rc = report.main([str(tmp_path / "full"), str(tmp_path / "late"), "-o", str(tmp_path / "o"), "--no-plots"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    whole = out[out.index("## Whole run"):out.index("## After first convergence")]
+    assert f"| late | {report.NOT_SEEN} |" in whole
+    assert f"{run.metrics['whole']['max_lateral'] * 100:.2f}" not in whole.split("| late |")[1].split("\n")[0]
+    rows = list(csv.DictReader(open(tmp_path / "o" / "metrics.csv")))
+    late = [r for r in rows if r["run"] == "late"]
+    assert late[0]["status"] == report.NOT_SEEN and late[0]["max_lateral_m"] == ""
+    assert late[1]["status"] == "ok" and late[1]["max_lateral_m"] != ""
+    imp = [r for r in csv.DictReader(open(tmp_path / "o" / "improvement.csv")) if r["section"] == "whole"]
+    assert imp[0]["max_lateral_percent"] == ""
+
+
+def test_a_bag_from_the_start_is_not_warned(bags):
+    run = report.analyse(bags[0] / "mcap")
+    assert run.start_seen and not any("WARNING" in n for n in run.notes)
 
 
 def test_missing_topics_are_named_and_the_rest_reported(bags, capsys, tmp_path):
