@@ -11,6 +11,10 @@ optional packages, files it must not overwrite, and Ctrl-C.
 * :func:`check_new_file`: an existing output file is kept unless ``--force``.
 * :func:`run`: the console-script wrapper: Ctrl-C at any point (start-up included) exits 130
   with one line, a missing package exits 1 with one line; no traceback for either.
+
+Importing this module also installs a ``sys.excepthook`` that prints those two cases as one line
+when they happen outside :func:`run` (a tool's module-level imports, before its ``main``); any
+other exception goes to the previous hook unchanged. Each tool imports this module first.
 """
 
 from __future__ import annotations
@@ -33,6 +37,24 @@ OPTIONAL = {
 
 class MissingDependency(ImportError):
     """An optional package a tool needs is not installed (the message names it)."""
+
+
+def _prog() -> str:
+    return Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "crawler_sm_adrc"
+
+
+def _excepthook(kind, exc, tb, _previous=sys.excepthook):
+    if issubclass(kind, MissingDependency):
+        print(f"{_prog()}: error: {exc}", file=sys.stderr)
+    elif issubclass(kind, KeyboardInterrupt):
+        print(f"\n{_prog()}: interrupted", file=sys.stderr)
+    else:
+        _previous(kind, exc, tb)
+
+
+if not getattr(sys.excepthook, "_crawler_cli", False):
+    _excepthook._crawler_cli = True
+    sys.excepthook = _excepthook
 
 
 class CommandLineError(ValueError):

@@ -100,8 +100,8 @@ def test_cli_tables_csv_improvement_and_figures(sim, bags, tmp_path, capsys):
         want = metrics.improvement(base["whole"][k], other["whole"][k])   # eq. 47
         assert float(imp[0][f"{k}_percent"]) == pytest.approx(want, rel=1e-5)
     # figures: non-empty PNGs of the size the plotting functions ask for (inches x 110 dpi)
-    sizes = {"trajectory.png": (770, 660), "errors.png": (880, 880), "tracks.png": (880, 660),
-             "disturbance.png": (880, 660), "disturbance_map_mcap.png": (770, 660)}
+    sizes = {"trajectory.png": (1210, 660), "errors.png": (1100, 880), "tracks.png": (1210, 319),
+             "disturbance.png": (1100, 715), "disturbance_map_mcap.png": (880, 715)}
     for name, size in sizes.items():
         data = (out / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name

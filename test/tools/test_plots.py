@@ -1,0 +1,63 @@
+"""The figures' layout rules: one tracks panel per run, a did-not-finish run cut from the time
+axis, the turn found for the zoom inset, disturbances as the deviation from the run's mean."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+
+from crawler_sm_adrc.core.paths import u_path, v_path
+from crawler_sm_adrc.tools import plots
+
+
+def _size(file):
+    data = open(file, "rb").read()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", data[16:24])
+
+
+def _run(t_end, n=200):
+    t = np.linspace(0.0, t_end, n)
+    return dict(t=t, v_left=np.sin(t), v_right=np.cos(t), u_left=t, u_right=-t, lateral=0.01 * t,
+                longitudinal=0.0 * t, heading=0.0 * t, z3_v=5.0 + np.sin(t), z3_w=np.cos(t))
+
+
+def test_tracks_has_one_row_of_panels_per_run(tmp_path):
+    one = _size(plots.tracks({"A": _run(20)}, tmp_path / "1.png"))
+    three = _size(plots.tracks({k: _run(20) for k in "ABC"}, tmp_path / "3.png"))
+    assert three[0] == one[0] and three[1] > 2 * one[1]
+
+
+def test_a_run_that_did_not_finish_does_not_stretch_the_time_axis():
+    runs = {"A": _run(20.0), "B": _run(120.0)}
+    assert plots._time_limit(runs, {"A": True, "B": False}) == pytest.approx(20.0)
+    assert plots._time_limit(runs, {"A": True, "B": True}) is None      # all finished: as drawn
+    assert plots._time_limit(runs, None) is None
+    assert plots._label("B", {"B": False}) == "B (did not finish)"
+
+
+@pytest.mark.parametrize("make,where", [(u_path, (6.0, 1.0)), (v_path, None)])
+def test_turn_point_is_the_middle_of_the_turn(make, where):
+    p = make()
+    x, y, half = plots.turn_point(p.x, p.y)
+    i = int(np.argmax(np.abs(p.kappa)))
+    if where is not None:
+        assert (x, y) == pytest.approx(where, abs=0.05)
+        assert half >= 1.0                       # the whole half circle in the window
+    else:
+        assert np.hypot(x - p.x[i], y - p.y[i]) < 0.3   # the V's apex
+        assert half < 1.0
+
+
+def test_disturbance_figures_show_the_deviation_from_the_mean(tmp_path):
+    d = plots.deviation([1.0, 2.0, np.nan, 3.0])
+    assert np.nanmean(d) == pytest.approx(0.0) and np.isnan(d[2])
+    for f in (plots.disturbance({"A": _run(20)}, tmp_path / "d.png", finished={"A": True}),
+              plots.disturbance_map((np.arange(5.0), np.zeros(5)), np.arange(5.0), np.zeros(5),
+                                    np.full(5, 7.0), tmp_path / "m.png"),
+              plots.trajectories((np.arange(5.0), np.zeros(5)), {"A": (np.arange(5.0), np.zeros(5))},
+                                 tmp_path / "t.png", finished={"A": False})):
+        assert f.stat().st_size > 10_000
+    assert "z3" in plots.Z3_CAPTION and "mean" in plots.Z3_CAPTION
