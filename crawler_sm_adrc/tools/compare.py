@@ -6,14 +6,18 @@ lockstep so their swarms share one batched simulation per iteration); then evalu
 untuned gains), PSMA (PSO-tuned) and SPSMA (SPSO-tuned), and for reference the paper's own PSMA
 and SPSMA gains, on held-out terrain seeds never used in tuning, over the whole path. Prints the
 paper's table (mean ± standard deviation over the held-out seeds) and the improvements of
-eq. 47, writes the tuned gains to ``config/gains/<path>_{psma,spsma}_sim.yaml`` and the figures
-(fitness band over the repeated runs, trajectories, errors) to ``--out``.
+eq. 47, writes the tuned gains to ``<out>/gains/<path>_{psma,spsma}_sim.yaml`` (never over the
+package's shipped ``config/gains``: copy them there to make them the demo's and the node's) and
+the figures (fitness band over the repeated runs, trajectories, errors) to ``--out``. Existing
+gain files and an earlier comparison's summary are kept unless ``--force``.
 
-    crawler_compare                    # the real comparison (~10 min on 2 cores)
-    crawler_compare --quick --out /tmp/cmp   # a tiny budget, for tests (gains go under --out)
+    crawler_compare                    # the real comparison (~10 min on 2 cores), into out/compare
+    crawler_compare --quick --out /tmp/cmp   # a tiny budget, for tests
 """
 
 from __future__ import annotations
+
+from crawler_sm_adrc.tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
 
 import argparse
 import datetime
@@ -44,8 +48,7 @@ COLUMNS = metrics.TABLE_COLUMNS
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.parser(PROG, __doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--paths", nargs="+", default=["u", "v"], help="paths to compare (default: u v)")
     ap.add_argument("--quick", action="store_true", help="tiny budget for tests: "
                     + ", ".join(f"{k} {v}" for k, v in QUICK.items()))
@@ -62,7 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="first held-out seed (default 101); must not overlap --terrain-seeds")
     ap.add_argument("--out", default="out/compare", help="figures, tables, CSV (default out/compare)")
     ap.add_argument("--gains-dir", default=None,
-                    help="where the tuned gain files go (default: config/gains; with --quick: <out>/gains)")
+                    help="where the tuned gain files go (default: <out>/gains)")
+    ap.add_argument("--force", action="store_true",
+                    help="overwrite existing gain files and an earlier comparison in --out")
     tune_tool.add_problem_arguments(ap, default_seeds=(1, 2))   # compare: tune on two grounds
     ap.set_defaults(horizon=None)   # None: the budget's (auto; 2 s with --quick)
     return ap
@@ -102,10 +107,12 @@ def summarise(trials: list, section: str = "whole") -> dict:
     """Mean and std (over seeds) of every table column, the trials reaching the end, TV.
 
     section 'converged': the samples after the first |lateral| < 5 cm (metrics.tracking_metrics);
-    trials that never converge are left out of the means and counted in 'converged'.
+    trials that never converge are left out of the means and counted in 'converged'. Trials
+    that did not finish the path are left out of the means too (a time-out's 9 m error is not
+    a tracking error) and counted in 'done'.
     """
     out = {}
-    stats = [tr["metrics"][section] for tr in trials if tr["metrics"][section] is not None]
+    stats = [tr["metrics"][section] for tr in trials if tr["done"] and tr["metrics"][section] is not None]
     for key, _, _ in COLUMNS:
         vals = np.array([st[key] for st in stats]) if stats else np.array([np.nan])
         out[key] = (float(np.mean(vals)), float(np.std(vals)))
@@ -120,7 +127,11 @@ def table(summaries: dict, n: int) -> str:
     head = ["Controller"] + [h for _, h, _ in COLUMNS] + [f"converged / reached end (of {n})", "TV u_w (V/s)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for label, sm in summaries.items():
-        cells = [f"{sm[k][0] * sc:.2f} ± {sm[k][1] * sc:.2f}" for k, _, sc in COLUMNS]
+        if sm["converged"] == 0:    # no trial to average: say why instead of NaN
+            why = "did not finish" if sm["done"] == 0 else "not converged"
+            cells = [why] + [""] * (len(COLUMNS) - 1)
+        else:
+            cells = [f"{sm[k][0] * sc:.2f} ± {sm[k][1] * sc:.2f}" for k, _, sc in COLUMNS]
         cells += [f"{sm['converged']} / {sm['done']}", f"{sm['tv_w'][0]:.0f}"]
         lines.append("| " + " | ".join([label] + cells) + " |")
     return "\n".join(lines) + "\n"
@@ -187,7 +198,11 @@ def tune_path(problem, budget: dict, seed: int, quiet: bool):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    return cli.run(PROG, lambda: _main(argv))
+
+
+def _main(argv) -> int:
+    argv = cli.ignore_ros_args(PROG, sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     budget = dict(QUICK if args.quick else FULL)
     for key in ("particles", "iterations", "repeats", "held_out"):
@@ -196,7 +211,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.horizon is not None:
         budget["horizon"] = args.horizon
     out = FilePath(args.out)
-    gains_dir = FilePath(args.gains_dir) if args.gains_dir else (out / "gains" if args.quick else config_path("gains"))
+    gains_dir = FilePath(args.gains_dir) if args.gains_dir else out / "gains"
     held_out = list(range(args.held_out_start, args.held_out_start + budget["held_out"]))
     presets = dict(plant=args.plant, terrain=args.terrain, sensors=args.sensors)
     command = shlex.join([PROG, *argv])
@@ -212,6 +227,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         for p in problems.values():
             if p.path_label not in ("u", "v"):
                 raise ParameterError(f"crawler_compare compares the paper's paths 'u' and 'v', got '{p.path_arg}'")
+        cli.check_new_file(out / "summary.md", args.force, "an earlier comparison")
+        for p in problems.values():
+            for _, method in ALGORITHMS:
+                cli.check_new_file(gains_dir / f"{p.path_label}_{method.lower()}_sim.yaml", args.force, "gain file")
+        cli.require(PROG, "tqdm", "matplotlib")   # before the tuning, not after it
         out.mkdir(parents=True, exist_ok=True)
         gains_dir.mkdir(parents=True, exist_ok=True)
     except (ParameterError, ValueError, OSError) as exc:
@@ -273,8 +293,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(section, flush=True)
         report.append(section)
         (out / f"{label}_table.md").write_text(section)
-        csv_rows = [(f"{lab} seed {seed}", tr["metrics"]) for lab, trs in trials.items()
-                    for seed, tr in zip(held_out, trs)]
+        csv_rows = [(f"{lab} seed {seed}", tr["metrics"] if tr["done"] else "did not finish")
+                    for lab, trs in trials.items() for seed, tr in zip(held_out, trs)]
         metrics.metrics_to_csv(csv_rows, out / f"{label}_metrics.csv")
         # figures
         n_it = min(len(r.history) for runs in grouped.values() for r in runs)
@@ -282,11 +302,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         plots.fitness_curves(curves, out / f"{label}_fitness.png",
                              title=f"{label.upper()} path: best fitness, median and range of {budget['repeats']} runs")
         shown = {k: trials[k][0]["series"] for k in ("SMA", "PSMA", "SPSMA")}
+        finished = {k: trials[k][0]["done"] for k in shown}
         path = problems[name].fitness.scenario.path
         plots.trajectories((path.x, path.y), {k: (v["x"], v["y"]) for k, v in shown.items()},
                            out / f"{label}_trajectory.png",
-                           title=f"{label.upper()} path, held-out terrain seed {held_out[0]}")
-        plots.errors(shown, out / f"{label}_errors.png", title=f"{label.upper()} path, held-out seed {held_out[0]}")
+                           title=f"{label.upper()} path, held-out terrain seed {held_out[0]}", finished=finished)
+        plots.errors(shown, out / f"{label}_errors.png", title=f"{label.upper()} path, held-out seed {held_out[0]}",
+                     finished=finished)
         if interrupted:
             break
     report.append(f"\ntotal {time.monotonic() - t_all:.0f} s; gains in {gains_dir}; figures in {out}\n")

@@ -269,7 +269,8 @@ def fitness_curves(curves: Mapping[str, Sequence[np.ndarray]], file,
     for name, runs in curves.items():
         arr = np.vstack([np.asarray(r, dtype=float) for r in runs])
         k = np.arange(1, arr.shape[1] + 1)
-        ax.plot(k, np.median(arr, axis=0), lw=1.5, label=f"{name} (median of {arr.shape[0]})")
+        ax.plot(k, np.median(arr, axis=0), lw=1.5, marker="." if len(k) < 30 else None,
+                label=f"{name} (median of {arr.shape[0]})" if arr.shape[0] > 1 else name)
         if arr.shape[0] > 1:
             ax.fill_between(k, arr.min(axis=0), arr.max(axis=0), alpha=0.25)
     ax.set_xlabel("iteration")

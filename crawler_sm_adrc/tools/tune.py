@@ -4,12 +4,16 @@ Every particle is a closed-loop simulated trial (guidance + SM-ADRC + plant + se
 sensors) from the paper's start; its fitness is ITAE-based (``tuning.fitness``). The best gains
 are written as a ROS parameter file for controller_node (``--params-file`` or ``gains_file``),
 with a header recording how they were found, and a CSV of the best fitness per iteration beside
-it. Ctrl-C stops after the current iteration and still writes both (exit code 130).
+it, and a figure of the best fitness per iteration (``<output>_fitness.png``). Existing files are
+kept unless ``--force``. Ctrl-C stops after the current iteration and still writes them all
+(exit code 130).
 
     crawler_tune u --algorithm spso --particles 100 --iterations 200 --seed 1 --output u_spsma.yaml
 """
 
 from __future__ import annotations
+
+from crawler_sm_adrc.tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
 
 import argparse
 import csv
@@ -26,6 +30,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from crawler_sm_adrc.core.metrics import csv_number
 from crawler_sm_adrc.core.params import ParameterError
 from crawler_sm_adrc.core.resources import config_path
 
@@ -78,8 +83,7 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.parser(PROG, __doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("path", help="'u', 'v' (the paper's trial paths) or a waypoint file (CSV/YAML)")
     ap.add_argument("--algorithm", choices=("spso", "pso"), default="spso",
                     help="spso: the paper's improved PSO; pso: classic PSO, Clerc's constants (default: spso)")
@@ -91,7 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "path's pre-optimisation gains, config/gains/<u|v>_sma.yaml; u_sma for a file)")
     ap.add_argument("--output", default=None,
                     help="gains YAML to write (default: out/tune/<path>_<algorithm>.yaml); the CSV of "
-                         "best fitness per iteration goes beside it")
+                         "best fitness per iteration and its figure go beside it")
+    ap.add_argument("--force", action="store_true", help="overwrite existing output files")
+    ap.add_argument("--no-plot", action="store_true", help="no fitness figure (no matplotlib needed)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     add_problem_arguments(ap)
     return ap
@@ -208,7 +214,7 @@ def header(problem: Problem, *, algorithm: str, seed: int, particles: int, resul
 class ProgressLog:
     """Callback: a CSV row per iteration (flushed: nothing is lost) and the tqdm bar."""
 
-    FIELDS = ("iteration", "best_fitness", "swarm_median", "penalised", "elapsed_s")
+    FIELDS = ("iteration", "best_fitness", "swarm_median_fitness", "penalised_particles", "elapsed_s")
 
     def __init__(self, csv_file: FilePath, total: int, desc: str, quiet: bool = False):
         self.file = open(csv_file, "w", newline="")
@@ -223,8 +229,9 @@ class ProgressLog:
             self.bar = tqdm(total=total, desc=desc, unit="it", dynamic_ncols=True)
 
     def __call__(self, state) -> bool:
-        self.writer.writerow([state.iteration, repr(state.best_fitness), repr(float(np.median(state.fitness))),
-                              state.penalised, f"{time.monotonic() - self.t0:.3f}"])
+        self.writer.writerow([state.iteration, csv_number(state.best_fitness),
+                              csv_number(float(np.median(state.fitness))), state.penalised,
+                              f"{time.monotonic() - self.t0:.3f}"])
         self.file.flush()
         if self.bar is not None:
             self.bar.set_postfix(best=f"{state.best_fitness:.4g}", refresh=False)
@@ -264,13 +271,25 @@ def write_gains(problem: Problem, file: FilePath, position, head: str) -> FilePa
     return write_gains_file(file, linear, angular, header=head)
 
 
+def output_files(output: FilePath) -> tuple[FilePath, FilePath, FilePath]:
+    """(gains YAML, fitness CSV, fitness figure) of a tuning run."""
+    return output, output.with_suffix(".csv"), output.with_name(output.stem + "_fitness.png")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    return cli.run(PROG, lambda: _main(argv))
+
+
+def _main(argv) -> int:
+    argv = cli.ignore_ros_args(PROG, sys.argv[1:] if argv is None else argv)
     ap = build_parser()
     args = ap.parse_args(argv)
     from crawler_sm_adrc.tuning import StopOnInterrupt, optimise
 
     try:
+        if not args.quiet:
+            cli.require(PROG, "tqdm")
+        plots = None if args.no_plot else cli.require(PROG, "crawler_sm_adrc.tools.plots", "matplotlib")
         problem = make_problem(args.path, bounds=args.bounds, start=args.start,
                                terrain_seeds=args.terrain_seeds, horizon=args.horizon, plant=args.plant,
                                terrain=args.terrain, sensors=args.sensors, workers=args.workers)
@@ -278,12 +297,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                                       f"{problem.path_label}_{args.algorithm}.yaml")
         if output.suffix.lower() not in (".yaml", ".yml"):
             raise ParameterError(f"--output must be a .yaml file, got '{output}'")
+        files = output_files(output)
+        for f in files[:2] if args.no_plot else files:
+            cli.check_new_file(f, args.force)
         output.parent.mkdir(parents=True, exist_ok=True)
         if not args.quiet:
             print(f"{PROG}: {problem.fitness.describe()}; {problem.space.dim} gains; {args.particles} "
                   f"particles x {args.iterations} iterations", file=sys.stderr)
-        log = ProgressLog(output.with_suffix(".csv"), args.iterations,
-                          f"{args.algorithm} {problem.path_label}", quiet=args.quiet)
+        log = ProgressLog(files[1], args.iterations, f"{args.algorithm} {problem.path_label}", quiet=args.quiet)
     except (ParameterError, ValueError, OSError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
@@ -308,9 +329,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                          + (f"pool of {problem.workers} workers" if pool is not None else "in one process")
                          + (f"; INTERRUPTED ({_signal_name(stop.signal)}): best so far" if interrupted else "")])
     write_gains(problem, output, result.best_position, head)
+    written = [output, files[1]]
+    if plots is not None and len(result.history):
+        written.append(plots.fitness_curves(
+            {args.algorithm.upper(): [np.asarray(result.history)]}, files[2],
+            title=f"{PROG} {problem.path_label}: best fitness per iteration (seed {args.seed}, "
+                  f"{args.particles} particles)"))
     print(f"{PROG}: best fitness {result.best_fitness:.6g} after {result.iterations} iterations "
-          f"({elapsed:.1f} s){' - interrupted' if interrupted else ''}; wrote {output} and "
-          f"{output.with_suffix('.csv')}", file=sys.stderr)
+          f"({elapsed:.1f} s){' - interrupted' if interrupted else ''}; wrote "
+          f"{', '.join(map(str, written))}", file=sys.stderr)
     return 130 if interrupted else 0
 
 

@@ -51,6 +51,27 @@ def test_held_out_seeds_must_not_be_tuning_seeds(tmp_path, capsys):
     assert not (tmp_path / "gains").exists()
 
 
+def test_default_gains_dir_is_under_out_never_the_shipped_config(tmp_path, capsys, monkeypatch):
+    from crawler_sm_adrc.core.resources import config_path
+
+    shipped = {f: f.read_bytes() for f in config_path("gains").glob("*.yaml")}
+    args = compare.build_parser().parse_args(["--out", str(tmp_path)])
+    assert args.gains_dir is None and "<out>/gains" in compare.build_parser().format_help()
+    # a second run into the same --out keeps the first one's files without --force
+    (tmp_path / "summary.md").write_text("earlier\n")
+    assert compare.main(["--quick", "--paths", "u", "--workers", "1", "--out", str(tmp_path)]) == 2
+    assert "exists: not overwritten (give --force" in capsys.readouterr().err
+    assert (tmp_path / "summary.md").read_text() == "earlier\n"
+    assert {f: f.read_bytes() for f in config_path("gains").glob("*.yaml")} == shipped
+
+
+def test_existing_gain_file_is_kept_without_force(tmp_path, capsys):
+    (tmp_path / "g").mkdir()
+    (tmp_path / "g" / "u_spsma_sim.yaml").write_text("mine\n")
+    assert compare.main(["--quick", "--paths", "u", "--gains-dir", str(tmp_path / "g"), "--out", str(tmp_path)]) == 2
+    assert "gain file" in capsys.readouterr().err and (tmp_path / "g" / "u_spsma_sim.yaml").read_text() == "mine\n"
+
+
 def test_compare_refuses_other_paths(tmp_path, capsys):
     wp = tmp_path / "p.csv"
     wp.write_text("x,y\n0,0\n5,0\n")
@@ -77,4 +98,15 @@ def test_summary_improvement_and_levels_off():
     assert "| SMA | 3.00 ± 1.00 |" in tab
     never = [_trial(np.full(101, 0.2))]
     assert compare.summarise(never, "converged")["converged"] == 0
+    assert "| C | not converged |" in compare.table({"C": compare.summarise(never, "converged")}, 1)
+
+
+def test_trials_that_did_not_finish_are_left_out_and_marked():
+    dnf = _trial(np.full(101, 9.18), done=False)             # a time-out: 918 cm
+    mixed = compare.summarise([_trial(np.full(101, 0.01)), dnf])
+    assert mixed["max_lateral"] == pytest.approx((0.01, 0.0)) and mixed["done"] == 1
+    none = compare.summarise([dnf, dnf])
+    tab = compare.table({"V SPSMA": none}, 2)
+    assert "| V SPSMA | did not finish |" in tab and "918" not in tab
+    assert "n/a" in compare.improvements({"SMA": mixed, "X": none}, [("SMA", "X")])
     assert compare.levels_off(np.array([5.0, 3.0, 2.0, 2.01, 2.0])) == 3

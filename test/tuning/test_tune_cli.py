@@ -72,10 +72,31 @@ def test_output_loads_unchanged_with_header_and_csv(tmp_path):
     best = [float(r["best_fitness"]) for r in rows]
     assert best[1] <= best[0]
     recorded = float(text.split("best fitness: ")[1].split("\n")[0])
-    assert recorded == best[-1]
+    assert recorded == pytest.approx(best[-1], rel=1e-5)     # the CSV rounds to 6 digits
+    assert set(rows[0]) == {"iteration", "best_fitness", "swarm_median_fitness", "penalised_particles", "elapsed_s"}
+    assert all(len(r["best_fitness"].replace(".", "").lstrip("0")) <= 8 for r in rows)
+    assert (out.parent / "u_tuned_fitness.png").stat().st_size > 10_000   # beside the CSV
     # the untuned fields keep the start file's values
     start = load_gains_file(config_path("gains", "u_sma.yaml"))
     assert linear.c_s == start[0].c_s and angular.eps0 == start[1].eps0
+
+
+def test_existing_output_is_kept_without_force(tmp_path, capsys):
+    out = tmp_path / "g.yaml"
+    out.write_text("keep me\n")
+    assert tune.main(["u", "--output", str(out), *TINY]) == 2
+    assert "exists: not overwritten (give --force" in capsys.readouterr().err
+    assert out.read_text() == "keep me\n" and not out.with_suffix(".csv").exists()
+    assert tune.main(["u", "--output", str(out), "--force", *TINY]) == 0
+    load_gains_file(out)
+
+
+def test_abbreviations_are_refused_and_ros_args_ignored(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        tune.main(["u", "--particle", "3", "--output", str(tmp_path / "g.yaml")])
+    assert exc.value.code == 2 and "unrecognized arguments: --particle" in capsys.readouterr().err
+    assert tune.main(["u", "--output", str(tmp_path / "g.yaml"), *TINY, "--ros-args", "-r", "__ns:=/a"]) == 0
+    assert "ignoring ROS arguments" in capsys.readouterr().err
 
 
 def test_same_seed_same_gains_and_start_file_option(tmp_path):
@@ -91,7 +112,10 @@ def test_same_seed_same_gains_and_start_file_option(tmp_path):
 def test_waypoint_file_path(tmp_path):
     wp = tmp_path / "line.csv"
     wp.write_text("x,y\n0,0\n4,0\n4,3\n")
-    out = tmp_path / "line.yaml"
+    out = tmp_path / "line.yaml"      # its CSV would be line.csv, the waypoint file: refused
+    assert tune.main([str(wp), "--output", str(out), *TINY]) == 2
+    assert wp.read_text() == "x,y\n0,0\n4,0\n4,3\n"
+    out = tmp_path / "line_gains.yaml"
     assert tune.main([str(wp), "--output", str(out), *TINY]) == 0
     load_gains_file(out)
 
@@ -141,7 +165,8 @@ def test_ctrl_c_writes_the_best_gains_so_far(tmp_path, signum, shown):
     rows = read_csv(csv_file)
     n = int(text.split("iterations: ")[1].split(" ")[0])
     assert len(rows) == n >= 2
-    assert float(text.split("best fitness: ")[1].split("\n")[0]) == float(rows[-1]["best_fitness"])
+    assert float(text.split("best fitness: ")[1].split("\n")[0]) == pytest.approx(float(rows[-1]["best_fitness"]), rel=1e-5)
+    assert out.with_name("interrupted_fitness.png").is_file()
     assert np.isfinite([linear.k1, angular.k1]).all()
 
 
