@@ -95,7 +95,10 @@ def _listed(path: FilePath, notes: list[str]) -> tuple[list[str], dict[str, int]
     except BagError:
         raise
     except Exception as exc:  # unreadable YAML: the storage files still hold the messages
-        notes.append(f"metadata.yaml is unreadable ({exc}); read the storage files directly")
+        why = " ".join(str(exc).split())   # YAML errors span lines: one line here
+        why = why if len(why) <= 160 else why[:157] + "..."
+        notes.append(f"metadata.yaml is unreadable ({type(exc).__name__}: {why}); read the storage "
+                     f"files directly")
         return [], None
 
 
@@ -186,8 +189,10 @@ def read_bag(path, topics: Iterable[str] | None = None) -> Bag:
         listed, counts = _listed(path, notes)
         files = _storage_files(path)
         if not files:
-            what = "metadata.yaml but no .mcap/.db3 file" if counts is not None else \
-                "no metadata.yaml and no .mcap/.db3 file"
+            unreadable = next((n for n in notes if n.startswith("metadata.yaml is unreadable")), None)
+            what = ("metadata.yaml but no .mcap/.db3 file" if counts is not None else
+                    unreadable.split("; ")[0] + " and there is no .mcap/.db3 file" if unreadable
+                    else "no metadata.yaml and no .mcap/.db3 file")
             raise BagError(f"{path}: not a rosbag2 bag ({what})")
         if counts is None and not any(n.startswith("metadata.yaml is unreadable") for n in notes):
             notes.append("no metadata.yaml (recorder killed before writing it?); read the "

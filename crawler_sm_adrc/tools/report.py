@@ -14,7 +14,8 @@ metrics (not a bag, empty, no trajectory, no path), 2 for bad arguments.
 
 from __future__ import annotations
 
-import argparse
+from crawler_sm_adrc.tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+
 import csv
 import dataclasses
 import sys
@@ -28,8 +29,9 @@ from crawler_sm_adrc.core import metrics, paths
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.guidance import GuidanceParams
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
-from crawler_sm_adrc.core.resources import config_path
-from crawler_sm_adrc.tools.bagio import Bag, BagError, read_bag
+from crawler_sm_adrc.core.resources import config_path, resolve
+cli.require("crawler_report", "rosbags")   # the `tools` extra: one line, not a traceback
+from crawler_sm_adrc.tools.bagio import Bag, BagError, read_bag  # noqa: E402
 
 #: The topics the report looks for (relative names: found in any namespace, or --namespace).
 TOPICS = {"path": I.PATH, "odom": I.ODOM, "ground_truth": I.GROUND_TRUTH, "cmd_vel": I.CMD_VEL,
@@ -158,12 +160,7 @@ def _monotonic(t: np.ndarray, what: str, notes: list[str]) -> slice:
 
 def _guidance_parameters(params_file, bag: Bag, events: str | None, v0: float | None,
                          notes: list[str]) -> tuple[GuidanceParams, PathParams]:
-    pf = FilePath(params_file) if params_file else config_path("params.yaml")
-    doc = P.load_yaml(pf)
-    try:
-        flat = P.ros_parameters(doc, "guidance_node", where=str(pf))
-    except P.ParameterError:
-        flat = {}
+    flat = _parameter_file(params_file)
     from_bag = {}
     for _, ev in bag.messages.get(events, []) if events else []:
         if ev.node.rstrip("/").rsplit("/", 1)[-1] != "guidance_node":
@@ -249,7 +246,10 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
     path, path_source = None, "none"
     if path_file is not None:
         f = resolve_path_file(path_file)
-        path, path_source = Path(load_waypoints(f), spacing=pp.spacing, smooth=pp.smooth), f"file {f}"
+        try:
+            path, path_source = Path(load_waypoints(f), spacing=pp.spacing, smooth=pp.smooth), f"file {f}"
+        except ValueError as exc:
+            raise ReportError(f"--path-file '{path_file}': {exc}") from None
     elif topic["path"]:
         msgs = bag.messages[topic["path"]]
         distinct = {tuple((p.pose.position.x, p.pose.position.y) for p in m.poses) for _, m in msgs}
@@ -566,10 +566,10 @@ def write_csv(runs: Sequence[Run], out: FilePath) -> list[FilePath]:
 # ---------------------------------------------------------------------------------------------
 # Command line
 
-def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="crawler_report",
-        description="Turn rosbag2 bags (MCAP or sqlite3) of crawler runs into the paper's metrics "
+def _parser():
+    ap = cli.parser(
+        "crawler_report",
+        "Turn rosbag2 bags (MCAP or sqlite3) of crawler runs into the paper's metrics "
                     "tables (Markdown on stdout, CSV), eq. 47 improvements (first bag = baseline) "
                     "and PNG figures. No ROS needed.")
     ap.add_argument("bags", nargs="+", help="bag directories (or single .mcap/.db3 files)")
@@ -587,11 +587,42 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def reference_path(path_file, params_file=None) -> Path:
+    """The --path-file as a Path (the nodes' path.spacing/smooth); ReportError naming the file
+    when it cannot be one (missing, empty, a single point, ...)."""
+    f = resolve_path_file(path_file)
+    try:
+        pp = P.validate(PathParams, {k[5:]: v for k, v in _parameter_file(params_file).items()
+                                     if k.startswith("path.")}, where="path parameters")
+        return Path(load_waypoints(f), spacing=pp.spacing, smooth=pp.smooth)
+    except ValueError as exc:
+        raise ReportError(f"--path-file '{path_file}': {exc}") from None
+
+
+def _parameter_file(params_file) -> dict:
+    pf = FilePath(params_file) if params_file else config_path("params.yaml")
+    doc = P.load_yaml(pf)          # an unreadable file is an error (ParameterError) ...
+    try:
+        return P.ros_parameters(doc, "guidance_node", where=str(pf))
+    except P.ParameterError:       # ... a file without a guidance_node section is not
+        return {}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    opts = _parser().parse_args(sys.argv[1:] if argv is None else list(argv))
+    return cli.run("crawler_report", lambda: _main(argv))
+
+
+def _main(argv) -> int:
+    opts = _parser().parse_args(cli.ignore_ros_args("crawler_report", sys.argv[1:] if argv is None else argv))
     if opts.names and len(opts.names) != len(opts.bags):
         print(f"crawler_report: error: {len(opts.names)} --names for {len(opts.bags)} bags", file=sys.stderr)
         return 2
+    if opts.path_file is not None:
+        try:
+            reference_path(opts.path_file, opts.params_file)   # a bad file: said once, up front
+        except (ReportError, P.ParameterError) as exc:
+            print(f"crawler_report: error: {exc}", file=sys.stderr)
+            return 2
     names = opts.names or _unique([FilePath(b).name or str(b) for b in opts.bags])
     runs, failed = [], []
     for bag, name in zip(opts.bags, names):

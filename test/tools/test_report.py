@@ -267,3 +267,37 @@ def test_arrays_without_the_labels_are_counted_not_dropped_silently(tmp_path):
     assert any(n.startswith("/track_cmd: 10 of 20 message(s) skipped") and "lacks" in n
                for n in run.notes), run.notes
     assert list(run.tracks["u_left"]) == [1.0] * 10
+
+
+@pytest.mark.parametrize("text,why", [("", "no waypoints"), ("x,y\n", "at least two distinct points"),
+                                      ("x,y\n1,2\n", "got 1 waypoint")])
+def test_a_bad_path_file_is_one_clear_line(bags, tmp_path, text, why):
+    f = tmp_path / "p.csv"
+    f.write_text(text)
+    r = _cli(str(bags[0] / "mcap"), "--path-file", str(f), "-o", str(tmp_path / "o"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert f"--path-file '{f}'" in r.stderr and why in r.stderr
+    with pytest.raises(report.ReportError, match=why):
+        report.analyse(bags[0] / "mcap", path_file=str(f))
+
+
+def test_a_corrupt_metadata_yaml_is_not_called_missing(bags, tmp_path):
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "metadata.yaml").write_text("rosbag2_bagfile_information: [\n  : :\n")
+    r = _cli(str(tmp_path / "bad"), "-o", str(tmp_path / "o"))
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    line = [x for x in r.stderr.splitlines() if "bad" in x][0]
+    assert "metadata.yaml is unreadable (ParserError" in line and "no metadata.yaml" not in line
+    shutil.copytree(bags[0] / "mcap", tmp_path / "readable")
+    (tmp_path / "readable" / "metadata.yaml").write_text("x: [\n")
+    run = report.analyse(tmp_path / "readable")
+    assert run.metrics is not None and any("unreadable (ParserError" in n for n in run.notes)
+
+
+def test_report_cli_refuses_abbreviations_answers_help_and_ignores_ros_args(bags, tmp_path):
+    r = _cli(str(bags[0] / "mcap"), "--no-plot")                  # --no-plots abbreviated
+    assert r.returncode == 2 and "unrecognized arguments: --no-plot" in r.stderr
+    r = _cli("--help")
+    assert r.returncode == 0 and "usage: crawler_report" in r.stdout
+    r = _cli(str(bags[0] / "mcap"), "--no-plots", "-o", str(tmp_path / "o"), "--ros-args", "-p", "a:=1")
+    assert r.returncode == 0 and "ignoring ROS arguments" in r.stderr
