@@ -18,6 +18,8 @@ here, ``socketcan``/``vcan0`` on Linux) and prints its counters as JSON when it 
 
 from __future__ import annotations
 
+from ..tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+
 import argparse
 import json
 import math
@@ -206,7 +208,7 @@ class SimBoard:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="m8_sim_board", description=__doc__.split("\n\n")[0])
+    p = cli.parser("m8_sim_board", __doc__.split("\n\n")[0])
     p.add_argument("--interface", default="virtual", help="python-can interface (default: virtual)")
     p.add_argument("--channel", default="m8", help="python-can channel (default: m8)")
     p.add_argument("--bitrate", type=int, default=0, help="bit/s (0: adapter default)")
@@ -231,7 +233,11 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    return cli.run("m8_sim_board", lambda: _main(argv))
+
+
+def _main(argv) -> int:
+    args = _parser().parse_args(cli.ignore_ros_args("m8_sim_board", sys.argv[1:] if argv is None else argv))
     from ..core.plant import CrawlerPlant, PlantParams, load_plant_params
     from .bus import BusUnavailable, open_bus
 

@@ -16,7 +16,10 @@ command), then the nodes are destroyed. Exit code 0 after a signal, 1 if a node 
 
 from __future__ import annotations
 
+from crawler_sm_adrc.tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+
 import argparse
+import io
 import importlib
 import os
 import sys
@@ -68,8 +71,8 @@ def resolve_params_file(value: str | None) -> Path | None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="crawler_bringup", description=__doc__.split("\n\n")[0].replace("\n", " "),
+    ap = cli.parser(
+        "crawler_bringup", __doc__.split("\n\n")[0].replace("\n", " "),
         epilog="Arguments after --ros-args are passed to ROS (e.g. -p node:name:=value, -r a:=b).")
     ap.add_argument("--nodes", default="sim,guidance,controller",
                     help=f"comma-separated subset of {','.join(NODES)} (default: sim,guidance,controller)")
@@ -86,13 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
-    """(our arguments, ROS arguments from the first --ros-args on, that flag included)."""
-    argv = list(argv)
-    if "--ros-args" in argv:
-        k = argv.index("--ros-args")
-        return argv[:k], argv[k:]
-    return argv, []
+#: (our arguments, the ROS arguments): each ``--ros-args`` block to a lone ``--`` or the end.
+split_ros_args = cli.split_ros_args
 
 
 def ros_arguments(params_file: Path | None, sim_time: bool | None, ros_args: Sequence[str]) -> list[str]:
@@ -120,6 +118,10 @@ def create_nodes(keys: Sequence[str], **node_kwargs) -> list:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    return cli.run("crawler_bringup", lambda: _main(argv))
+
+
+def _main(argv) -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     argv = sys.argv[1:] if argv is None else list(argv)
     ours, ros_args = split_ros_args(argv)

@@ -14,6 +14,8 @@ the command line, flags that set the same parameters (``crawler_record -o run1 -
 
 from __future__ import annotations
 
+from crawler_sm_adrc.tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+
 import argparse
 import collections
 import dataclasses
@@ -24,7 +26,8 @@ import sys
 from pathlib import Path as FilePath
 from typing import Any
 
-from rclpy.clock import Clock, ClockType
+cli.require("crawler_record", "rclpy", "rosbags")   # one line naming what is missing
+from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
@@ -427,8 +430,8 @@ class Recorder(CrawlerNode):
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog=NAME, description="Record the crawler's topics into a crash-safe rosbag2 bag. Every "
+    ap = cli.parser(
+        NAME, "Record the crawler's topics into a crash-safe rosbag2 bag. Every "
         "flag sets the ROS parameter of the same name (--ros-args -p ... works too).")
     ap.add_argument("-o", "--output", help="bag directory (must not exist)")
     ap.add_argument("-s", "--storage", choices=STORAGES)
@@ -447,6 +450,10 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(args=None) -> int:
+    return cli.run(NAME, lambda: _main(args))
+
+
+def _main(args) -> int:
     argv = list(sys.argv if args is None else args)
     opts = _parser().parse_args(remove_ros_args(argv)[1:])
     overrides = {}
