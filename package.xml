@@ -20,6 +20,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
@@ -30,6 +31,15 @@
   <!-- rosdistro has no apt key for cantools, only the pip key python3-cantools-pip
        (rosdep/python.yaml): `rosdep install` then runs `pip install cantools`. -->
   <exec_depend>python3-cantools-pip</exec_depend>
+  <!-- The offline tools (setup.py's `tools` extra): figures, progress bars, bags. A colcon
+       install gets them through rosdep; where one is missing the tool says so in one line. -->
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- rosbags and mcap have no apt key, only pip keys (rosdep/python.yaml); mcap alone has
+       none: mcap-ros2-support's pip install brings it. ruamel.yaml: bagio reads metadata.yaml. -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <exec_depend>python3-ruamel.yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

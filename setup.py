@@ -51,7 +51,7 @@ console_scripts = [
 # pip requirement: on the robot it comes from apt, in the venv from requirements-dev.txt.
 extras_require = {
     # offline tools: plots, progress bars, bag reading and writing
-    "tools": ["matplotlib", "tqdm", "rosbags", "mcap", "mcap-ros2-support"],
+    "tools": ["matplotlib", "tqdm", "rosbags", "ruamel.yaml", "mcap", "mcap-ros2-support"],
     # the test suite on a machine whose ROS comes from apt (requirements-dev.txt adds the wheels)
     "test": ["pytest", "pytest-timeout", "hypothesis", "pyswarms", "python-can-remote",
              "colcon-core", "colcon-ros"],
