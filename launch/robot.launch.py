@@ -1,10 +1,15 @@
 """On the robot: guidance_node + controller_node + can_bridge_node, on the wall clock.
 
-    ros2 launch crawler_sm_adrc robot.launch.py [params_file:=/path/params.yaml] [use_sim_time:=false]
+    ros2 launch crawler_sm_adrc robot.launch.py [path_file:=config/paths/u_path.csv]
+        [namespace:=robot1] [params_file:=/path/params.yaml] [use_sim_time:=false]
 
 Localisation (odom) comes from the robot's own stack; the bridge turns track_cmd into CAN frames
-for the M8 board. Every node reads ``params_file`` (its own section and ``/**``). The same
-programs and YAML as ``crawler_bringup --nodes guidance,controller,can_bridge``.
+for the M8 board. Every node reads ``params_file`` (its own section and ``/**``). ``path_file``
+(default: none, the path comes on the ``path`` topic) is the waypoint file guidance_node loads
+at start. ``namespace`` puts the robot's topics and nodes under it. On the wall clock there is
+no /clock; ``use_sim_time:=true`` (replaying a bag that publishes /clock) follows the global
+/clock, the one ``ros2 bag play --clock`` publishes. The same programs and YAML as
+``crawler_bringup --nodes guidance,controller,can_bridge``.
 """
 
 from launch import LaunchDescription
@@ -19,6 +24,7 @@ PACKAGE = "crawler_sm_adrc"
 
 def generate_launch_description():
     params_file = LaunchConfiguration("params_file")
+    namespace = LaunchConfiguration("namespace")
     parameters = [params_file,
                   {"use_sim_time": ParameterValue(LaunchConfiguration("use_sim_time"), value_type=bool)}]
     return LaunchDescription([
@@ -28,10 +34,15 @@ def generate_launch_description():
             description="ROS parameter YAML read by every node"),
         DeclareLaunchArgument("use_sim_time", default_value="false",
                               description="true only when replaying a bag that publishes /clock"),
-        Node(package=PACKAGE, executable="guidance_node", name="guidance_node",
+        DeclareLaunchArgument("namespace", default_value="",
+                              description="the robot's namespace (topics and node names)"),
+        DeclareLaunchArgument("path_file", default_value="",
+                              description="waypoints guidance_node loads at start (CSV/YAML; relative: "
+                                          "the package share); empty: wait for the path topic"),
+        Node(package=PACKAGE, executable="guidance_node", name="guidance_node", namespace=namespace,
+             parameters=parameters + [{"path_file": LaunchConfiguration("path_file")}], output="screen"),
+        Node(package=PACKAGE, executable="controller_node", name="controller_node", namespace=namespace,
              parameters=parameters, output="screen"),
-        Node(package=PACKAGE, executable="controller_node", name="controller_node",
-             parameters=parameters, output="screen"),
-        Node(package=PACKAGE, executable="can_bridge_node", name="can_bridge_node",
+        Node(package=PACKAGE, executable="can_bridge_node", name="can_bridge_node", namespace=namespace,
              parameters=parameters, output="screen"),
     ])

@@ -149,7 +149,44 @@ def test_launch_file_compiles_and_names_existing_executables(path, tmp_path):
     nodes = _launch_nodes(path)
     assert nodes and all(n["package"] == "crawler_sm_adrc" for n in nodes)
     assert {n["executable"] for n in nodes} <= _console_scripts()
-    assert _launch_arguments(path) == {"params_file", "use_sim_time"}
+    assert _launch_arguments(path) == {"params_file", "use_sim_time", "namespace", "path_file"}
+
+
+def _node_keywords(path: Path) -> list[dict[str, str]]:
+    """Each Node(...) call's keywords, unparsed (CI has no launch_ros to evaluate them)."""
+    return [{k.arg: ast.unparse(k.value) for k in n.keywords} for n in ast.walk(ast.parse(path.read_text()))
+            if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "Node"]
+
+
+def _argument_default(path: Path, name: str):
+    for n in ast.walk(ast.parse(path.read_text())):
+        if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "DeclareLaunchArgument" \
+                and ast.literal_eval(n.args[0]) == name:
+            return next(k.value for k in n.keywords if k.arg == "default_value")
+
+
+@pytest.mark.parametrize("path", LAUNCH, ids=lambda p: p.name)
+def test_launch_files_take_a_namespace_and_a_path_file(path):
+    for kw in _node_keywords(path):
+        assert kw["namespace"] == "namespace", kw
+    guidance = [kw for kw in _node_keywords(path) if kw["executable"] == "'guidance_node'"]
+    assert len(guidance) == 1 and "{'path_file': LaunchConfiguration('path_file')}" in guidance[0]["parameters"]
+
+
+def test_sil_launch_drives_the_u_path_by_default_on_its_own_clock():
+    path = ROOT / "launch" / "sil.launch.py"
+    tree = ast.parse(path.read_text())
+    consts = {t.id: ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
+              for t in n.targets if isinstance(t, ast.Name)
+              and isinstance(n.value, (ast.Constant, ast.List))}
+    default = _argument_default(path, "path_file")
+    value = consts[default.id] if isinstance(default, ast.Name) else ast.literal_eval(default)
+    from crawler_sm_adrc.core.resources import resolve
+    assert resolve(value).is_file() and resolve(value).name == "u_path.csv"   # what the README says
+    # every node of the robot: /clock -> <namespace>/clock (two SIL robots, two clocks)
+    assert consts["CLOCK_REMAP"] == [("/clock", "clock")]
+    for kw in _node_keywords(path):
+        assert kw.get("remappings") == "CLOCK_REMAP", kw
 
 
 def test_launch_files_start_the_issue_s_node_sets():
@@ -166,4 +203,4 @@ def test_launch_file_generates_a_description_where_launch_ros_exists(path):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     ld = module.generate_launch_description()
-    assert len(ld.entities) == 5
+    assert len(ld.entities) == 7
