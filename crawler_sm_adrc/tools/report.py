@@ -440,7 +440,7 @@ def diagnostics_timeline(runs: Sequence[Run], file, title: str = "Diagnostics le
     ax.set_title(title)
     ax.grid(True, axis="x", alpha=0.3)
     if rows:
-        ax.legend(fontsize=8, loc="upper right")
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))   # outside the data
     fig.tight_layout()
     return plots._save(fig, file)
 
@@ -452,10 +452,14 @@ def figures(runs: Sequence[Run], out: FilePath) -> list[FilePath]:
     files = []
     ref = next((r.path for r in runs if r.path is not None), None)
     ref_xy = (ref.x, ref.y) if ref is not None else (np.zeros(0), np.zeros(0))
-    files.append(plots.trajectories(ref_xy, {r.name: (r.x, r.y) for r in runs}, out / "trajectory.png"))
+    # a run whose bag never reaches the goal is marked (and does not stretch the time axes)
+    finished = {r.name: bool(r.metrics and r.metrics["goal_time"] is not None) for r in runs} \
+        if any(r.metrics for r in runs) else None
+    files.append(plots.trajectories(ref_xy, {r.name: (r.x, r.y) for r in runs}, out / "trajectory.png",
+                                    finished=finished))
     with_err = {r.name: {"t": r.t - r.t[0], **r.errors} for r in runs if r.errors}
     if with_err:
-        files.append(plots.errors(with_err, out / "errors.png"))
+        files.append(plots.errors(with_err, out / "errors.png", finished=finished))
     with_tracks = {}
     for r in runs:
         if not r.tracks:
@@ -470,10 +474,10 @@ def figures(runs: Sequence[Run], out: FilePath) -> list[FilePath]:
         with_tracks[r.name] = tr
     if with_tracks:
         unit = runs[0].command_unit if len({r.command_unit for r in runs}) == 1 else "V or m/s"
-        files.append(plots.tracks(with_tracks, out / "tracks.png", command_unit=unit))
+        files.append(plots.tracks(with_tracks, out / "tracks.png", command_unit=unit, finished=finished))
     with_d = {r.name: {**r.disturbance, "t": r.disturbance["t"] - r.t[0]} for r in runs if r.disturbance}
     if with_d:
-        files.append(plots.disturbance(with_d, out / "disturbance.png"))
+        files.append(plots.disturbance(with_d, out / "disturbance.png", finished=finished))
     for r in runs:
         if r.disturbance:
             xy = (r.path.x, r.path.y) if r.path is not None else ref_xy
