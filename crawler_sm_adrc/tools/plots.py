@@ -62,8 +62,9 @@ def _legend_outside(fig, ax, **kw):
 
 
 def turn_point(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
-    """(x, y, half-size) of the path's turn: the middle of its most curved stretch (the U's
-    half circle, the V's apex), and a window that holds it."""
+    """(x, y, half-size) of a zoom window on the path's turn, where the runs differ: a short turn
+    (the V's apex) whole; a long one (the U's half circle, whose cm-level differences vanish at
+    its 2 m scale) at its exit, where the robot settles onto the next leg."""
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     if len(x) < 3:
         return (float(x[0]), float(y[0]), 0.5) if len(x) else (0.0, 0.0, 0.5)
@@ -74,8 +75,11 @@ def turn_point(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
     k = max(1, len(turn) // 100)
     turn = np.convolve(turn, np.ones(k) / k, mode="same")
     bent = np.flatnonzero(turn >= 0.5 * turn.max())
-    i = int(bent[len(bent) // 2])
-    half = 0.5 * max(np.ptp(x[bent]), np.ptp(y[bent])) + 0.4
+    extent = max(np.ptp(x[bent]), np.ptp(y[bent]))
+    if extent <= 0.8:
+        i, half = int(bent[len(bent) // 2]), 0.5 * extent + 0.3
+    else:
+        i, half = int(bent[-1]), 0.5
     return float(x[i]), float(y[i]), float(half)
 
 

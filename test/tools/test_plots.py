@@ -38,17 +38,14 @@ def test_a_run_that_did_not_finish_does_not_stretch_the_time_axis():
     assert plots._label("B", {"B": False}) == "B (did not finish)"
 
 
-@pytest.mark.parametrize("make,where", [(u_path, (6.0, 1.0)), (v_path, None)])
-def test_turn_point_is_the_middle_of_the_turn(make, where):
-    p = make()
-    x, y, half = plots.turn_point(p.x, p.y)
-    i = int(np.argmax(np.abs(p.kappa)))
-    if where is not None:
-        assert (x, y) == pytest.approx(where, abs=0.05)
-        assert half >= 1.0                       # the whole half circle in the window
-    else:
-        assert np.hypot(x - p.x[i], y - p.y[i]) < 0.3   # the V's apex
-        assert half < 1.0
+def test_turn_zoom_is_the_vs_apex_and_the_us_turn_exit():
+    v = v_path()
+    x, y, half = plots.turn_point(v.x, v.y)
+    i = int(np.argmax(np.abs(v.kappa)))
+    assert np.hypot(x - v.x[i], y - v.y[i]) < 0.3 and half < 1.0
+    u = u_path()                                   # legs along y = 0 and y = 2, turn at x = 5..6
+    x, y, half = plots.turn_point(u.x, u.y)
+    assert (x, y) == pytest.approx((5.0, 2.0), abs=0.1) and half == 0.5
 
 
 def test_disturbance_figures_show_the_deviation_from_the_mean(tmp_path):
