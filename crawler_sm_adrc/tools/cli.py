@@ -31,7 +31,7 @@ OPTIONAL = {
     "tqdm": ("tqdm", "python3-tqdm"),
     "rosbags": ("rosbags", "python3-rosbags-pip"),
     "mcap": ("mcap", "mcap-ros2-support"),   # rosdep has no key for mcap alone: this pulls it in
-    "rclpy": (None, "rclpy"),
+    "rclpy": (None, "rclpy: source a ROS 2 Jazzy install, or the venv's ros-jazzy-rclpy wheels"),
 }
 
 

@@ -106,6 +106,8 @@ def _main(argv) -> int:
     runner = nodes_backend if args.backend == "nodes" else core_backend
     if args.can:
         runner = functools.partial(nodes_backend, can=True)
+    if args.backend == "nodes":
+        cli.require("crawler_demo", "rclpy")   # ROS from apt or the venv's wheels; else --backend core
     if args.backend == "nodes" and not args.verbose:
         import rclpy.logging
 
