@@ -18,7 +18,7 @@ here, ``socketcan``/``vcan0`` on Linux) and prints its counters as JSON when it 
 
 from __future__ import annotations
 
-from ..tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+from .. import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
 
 import argparse
 import json

@@ -16,7 +16,7 @@ command), then the nodes are destroyed. Exit code 0 after a signal, 1 if a node 
 
 from __future__ import annotations
 
-from crawler_sm_adrc.tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+from crawler_sm_adrc import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
 
 import argparse
 import io

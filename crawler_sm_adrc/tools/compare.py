@@ -17,7 +17,7 @@ gain files and an earlier comparison's summary are kept unless ``--force``.
 
 from __future__ import annotations
 
-from crawler_sm_adrc.tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+from crawler_sm_adrc import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
 
 import argparse
 import datetime

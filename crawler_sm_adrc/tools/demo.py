@@ -12,7 +12,7 @@ from what they published; ``--backend core`` runs the same loop in the pure core
 
 from __future__ import annotations
 
-from crawler_sm_adrc.tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+from crawler_sm_adrc import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
 
 import functools
 import os

@@ -14,7 +14,7 @@ the command line, flags that set the same parameters (``crawler_record -o run1 -
 
 from __future__ import annotations
 
-from crawler_sm_adrc.tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+from crawler_sm_adrc import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
 
 import argparse
 import collections

@@ -14,7 +14,7 @@ metrics (not a bag, empty, no trajectory, no path), 2 for bad arguments.
 
 from __future__ import annotations
 
-from crawler_sm_adrc.tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+from crawler_sm_adrc import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
 
 import csv
 import dataclasses

@@ -13,7 +13,7 @@ kept unless ``--force``. Ctrl-C stops after the current iteration and still writ
 
 from __future__ import annotations
 
-from crawler_sm_adrc.tools import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+from crawler_sm_adrc import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
 
 import argparse
 import csv

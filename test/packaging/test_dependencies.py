@@ -10,7 +10,7 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from crawler_sm_adrc.tools import cli
+from crawler_sm_adrc import cli
 
 REPO = Path(__file__).resolve().parents[2]
 #: imported module -> (pip distribution, rosdep key); ROS packages are their own rosdep key.

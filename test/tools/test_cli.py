@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from crawler_sm_adrc.tools import cli
+from crawler_sm_adrc import cli
 
 REPO = Path(__file__).resolve().parents[2]
 #: tool -> (module, a prefix of one of its long options)
@@ -101,5 +101,5 @@ def test_ctrl_c_and_a_missing_package_are_one_line_anywhere(capsys):
     # outside run(): a tool's module-level imports
     for raise_it, text in (("raise KeyboardInterrupt", "interrupted"),
                            ("raise cli.MissingDependency(\"t needs the Python package 'q'\")", "needs the Python package 'q'")):
-        r = _run(None, code=f"import sys; sys.argv = ['tool']\nfrom crawler_sm_adrc.tools import cli\n{raise_it}")
+        r = _run(None, code=f"import sys; sys.argv = ['tool']\nfrom crawler_sm_adrc import cli\n{raise_it}")
         assert r.returncode != 0 and text in r.stderr and "Traceback" not in r.stderr, r.stderr
