@@ -272,7 +272,7 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
     errors = m = None
     start_seen = True
     if path is not None:
-        s0, start_notes = _start_check(path, ts, x, y, rows, g)
+        s0, start_notes = _start_check(path, ts, x, y, rows)
         notes += start_notes
         start_seen = not start_notes
         e = metrics.path_errors(path, ts, x, y, th, params=g, s_hint=s0)
@@ -301,7 +301,7 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
     return run
 
 
-def _start_check(path: Path, t, x, y, rows, g: GuidanceParams) -> tuple[float, list[str]]:
+def _start_check(path: Path, t, x, y, rows) -> tuple[float, list[str]]:
     """(where to start the path search, warnings): a bag that starts mid-path, or with the robot
     moving, did not see the start of the run, so its whole-run maxima are unknown."""
     s0 = paths.locate(path, x[0], y[0])
@@ -637,6 +637,10 @@ def _main(argv) -> int:
         except (BagError, ReportError, P.ParameterError) as exc:
             failed.append((name, str(exc)))
             print(f"crawler_report: error: {exc}", file=sys.stderr)
+        else:
+            for n in runs[-1].notes:
+                if n.startswith("WARNING: "):
+                    print(f"crawler_report: warning: {name}: {n[len('WARNING: '):]}", file=sys.stderr)
     out = FilePath(opts.out)
     files = []
     if runs:

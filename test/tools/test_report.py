@@ -150,8 +150,9 @@ def test_a_bag_without_the_runs_start_is_warned_and_its_maxima_not_reported(sim,
     assert run.metrics["converged"] is not None         # from convergence on: still measured
     assert np.nanmax(np.abs(run.errors["lateral"])) < 0.2   # searched from where the robot is
     rc = report.main([str(tmp_path / "full"), str(tmp_path / "late"), "-o", str(tmp_path / "o"), "--no-plots"])
-    out = capsys.readouterr().out
-    assert rc == 0
+    cap = capsys.readouterr()
+    out = cap.out
+    assert rc == 0 and f"crawler_report: warning: late: " in cap.err and why in cap.err
     whole = out[out.index("## Whole run"):out.index("## After first convergence")]
     assert f"| late | {report.NOT_SEEN} |" in whole
     assert f"{run.metrics['whole']['max_lateral'] * 100:.2f}" not in whole.split("| late |")[1].split("\n")[0]
