@@ -18,6 +18,7 @@ from crawler_sm_adrc import cli  # noqa: I001 (first: Ctrl-C and missing package
 
 import csv
 import dataclasses
+import math
 import sys
 from pathlib import Path as FilePath
 from typing import Sequence
