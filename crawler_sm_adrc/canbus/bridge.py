@@ -33,6 +33,7 @@ from typing import Callable, Sequence
 import can
 
 from ..core.params import positive, spec
+from ..core.smadrc import ControllerConfig
 from . import errorframe
 from .codec import CommandFrame, FeedbackFrame, M8Codec, Reason, Rejection, StatusFrame
 from ..interfaces import JOINTS
@@ -58,8 +59,12 @@ class BridgeParams:
     output_mode: str = spec("voltage", choices=MODES, doc="meaning of track_cmd: volts or track m/s")
     tx_rate_hz: float = positive(50.0, unit="Hz", hi=1000.0, doc="command frames per second, steady")
     cmd_timeout: float = positive(0.2, unit="s", doc="no track_cmd for this long: zero command (watchdog)")
-    max_voltage: float = positive(48.0, unit="V", doc="setpoint clamp in voltage mode")
-    max_speed: float = positive(1.2, unit="m/s", doc="setpoint clamp in speed mode")
+    # The package's track limits have one home, the controller's ControllerConfig: the bridge
+    # without a params file clamps where the controller limits (not at the 48 V battery).
+    max_voltage: float = positive(ControllerConfig.u_max, unit="V",
+                                  doc="setpoint clamp in voltage mode (default: the controller's u_max)")
+    max_speed: float = positive(ControllerConfig.speed_max, unit="m/s",
+                                doc="setpoint clamp in speed mode (default: the controller's speed_max)")
     slew_rate: float = spec(0.0, lo=0.0, unit="V/s or m/s^2",
                             doc="largest setpoint change per second; 0: no slew limit")
     feedback_timeout: float = positive(0.1, unit="s", doc="feedback older than this: board ERROR, odometry paused")

@@ -24,7 +24,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from crawler_sm_adrc import interfaces
 from crawler_sm_adrc.core import params as P
-from crawler_sm_adrc.nodes.diagnostics import Diagnostics, RejectCounter, Watchdog
+from crawler_sm_adrc.nodes.diagnostics import ClockSources, Diagnostics, RejectCounter, Watchdog
 from crawler_sm_adrc.nodes.parameters import ParameterGate, WholeSetParameterServices
 
 
@@ -53,6 +53,7 @@ class CrawlerNode(Node):
         self._parameter_services = WholeSetParameterServices(self, self.parameter_gate)
         self.rejects = RejectCounter(self.get_logger())
         self.diagnostics = Diagnostics(self)
+        self.clock_sources = ClockSources(self)
 
     def declare_group(self, cls: type, prefix: str = "", **kwargs) -> Any:
         """See :meth:`ParameterGate.declare`."""
@@ -78,13 +79,20 @@ class CrawlerNode(Node):
 
 
 def shutdown_node(node: Node) -> None:
-    """Call ``on_shutdown()`` (errors logged, not raised) and destroy the node."""
+    """Call ``on_shutdown()`` (errors logged, not raised), publish the node's last diagnostics
+    status (STALE "stopped") and destroy the node."""
     hook = getattr(node, "on_shutdown", None)
     if hook is not None:
         try:
             hook()
         except Exception as exc:  # a failing hook must not keep the node alive
             node.get_logger().error(f"on_shutdown failed: {exc!r}")
+    diagnostics = getattr(node, "diagnostics", None)
+    if isinstance(diagnostics, Diagnostics):
+        try:
+            diagnostics.stop()
+        except Exception as exc:  # the context is already gone: nobody to tell
+            node.get_logger().warning(f"final diagnostics not sent: {exc!r}")
     node.destroy_node()
 
 

@@ -60,6 +60,7 @@ LIVE = ("tx_rate_hz", "cmd_timeout", "max_voltage", "max_speed", "slew_rate", "f
 _POLL = 0.01           # s wall: longest TX-thread sleep on wall time (bus health checks)
 _SIM_POLL = 0.002      # s wall: TX-thread poll of the sim clock (no wall deadline to sleep to)
 _STATE_CHECK = 0.1     # s steady: bus up/down and estop checked for an immediate diagnostic
+_BUS_ERROR_LOG = 10.0  # s: a bus that stays down is logged as ERROR at most this often
 
 
 @dataclasses.dataclass(frozen=True)
@@ -163,9 +164,10 @@ class CanBridgeNode(CrawlerNode):
             self.board = LockstepBoard(self, M8Codec(self.p.dbc_file, self.p.mapping_file),
                                        self.p.channel, self.p.output_mode)
 
-        self.diagnostics.hardware_id = f"{self.p.interface}:{self.p.channel}"
+        self.diagnostics.hardware_id = self.p.channel     # the CAN channel: can0, PCAN_USBBUS1, ...
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_state = None
+        self._bus_logged_down = False
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.create_timer(_STATE_CHECK, self._check_state, clock=steady)
         self.warn_unknown_overrides()
@@ -365,8 +367,23 @@ class CanBridgeNode(CrawlerNode):
 
     def _check_state(self) -> None:
         self._apply_parameters()
+        self._log_bus_state()
         if self._state_key() != self._diag_state:
             self._publish_diagnostics()
+
+    def _log_bus_state(self) -> None:
+        """A bus that is down is an ERROR on the console too (not only on /diagnostics): at
+        once, then every ``_BUS_ERROR_LOG`` s while the supervisor keeps retrying."""
+        sup = self.supervisor
+        if sup.state == "waiting" and not self._stop.is_set():
+            self._bus_logged_down = True
+            self.get_logger().error(
+                f"CAN bus {self.p.interface} '{self.p.channel}' down: {sup.last_error}; zero "
+                f"commands, retrying ({sup.backoff.failures} failed attempts so far)",
+                throttle_duration_sec=_BUS_ERROR_LOG)
+        elif sup.state == "connected" and self._bus_logged_down:
+            self._bus_logged_down = False
+            self.get_logger().info(f"CAN bus {self.p.interface} '{self.p.channel}' up")
 
     def _publish_diagnostics(self) -> None:
         self._diag_state = self._state_key()
@@ -397,7 +414,6 @@ class CanBridgeNode(CrawlerNode):
     def on_shutdown(self) -> None:
         sent = self.close()
         self.get_logger().info(f"bus closed after {sent or 0} zero command frames")
-        self.diagnostics.update(Diagnostics.STALE, "stopped")
 
     def destroy_node(self):
         self.close()          # no thread may touch the node or the bus after this

@@ -8,14 +8,23 @@ from typing import Any, Callable, Mapping
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from crawler_sm_adrc import interfaces as I
 
 
 def format_value(v: Any) -> str:
-    """A value as diagnostics and parameter logs show it (floats to 6 significant digits)."""
+    """A value as parameter logs show it (floats to 6 significant digits, strings quoted)."""
     return f"{v:.6g}" if isinstance(v, float) else repr(v) if isinstance(v, str) else str(v)
+
+
+def diagnostic_value(v: Any) -> str:
+    """A value as a diagnostics KeyValue carries it: plain text a monitor or rqt shows as is
+    (strings unquoted, booleans as ROS parameters write them, floats to 6 significant digits)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
 class Diagnostics:
@@ -23,7 +32,9 @@ class Diagnostics:
 
     ``update(level, message, values)`` publishes at once when the level or message changed;
     keep messages short fixed texts and put numbers in ``values``. ``values_fn`` (optional) adds
-    live key values at every publication.
+    live key values at every publication. ``hardware_id`` is the node's fully qualified name
+    unless the node names its hardware (the bridge: its CAN interface and channel).
+    ``stop()`` (the node's shutdown) publishes the last status, STALE "stopped".
     """
 
     OK, WARN, ERROR, STALE = 0, 1, 2, 3
@@ -34,7 +45,7 @@ class Diagnostics:
                  period: float = 1.0, values_fn: Callable[[], Mapping[str, Any]] | None = None):
         self._node = node
         self.name = name or node.get_fully_qualified_name().lstrip("/")
-        self.hardware_id = hardware_id
+        self.hardware_id = hardware_id or node.get_fully_qualified_name()
         self.values_fn = values_fn
         self.level, self.message, self.values = self.STALE, "starting", {}
         self._pub = node.create_publisher(DiagnosticArray, I.DIAGNOSTICS, 10)
@@ -55,7 +66,15 @@ class Diagnostics:
             values.update(self.values_fn())
         return DiagnosticStatus(level=self._LEVELS[self.level], name=self.name,
                                 message=self.message, hardware_id=self.hardware_id,
-                                values=[KeyValue(key=str(k), value=format_value(v)) for k, v in values.items()])
+                                values=[KeyValue(key=str(k), value=diagnostic_value(v))
+                                        for k, v in values.items()])
+
+    def stop(self, timeout: float = 0.3) -> None:
+        """The last status, STALE "stopped", waited for (up to ``timeout``) until reliable
+        subscribers have it: a monitor then knows the node went away, not that it hangs."""
+        self._timer.cancel()
+        self.update(self.STALE, "stopped")
+        self._pub.wait_for_all_acked(Duration(seconds=timeout))
 
     def publish(self) -> None:
         try:
@@ -65,6 +84,40 @@ class Diagnostics:
         except Exception as exc:  # a context shut down between timer and publish: nothing to do
             if rclpy.ok(context=self._node.context):
                 raise exc
+
+
+class ClockSources:
+    """Warns when a node on sim time sees more than one publisher on its clock topic.
+
+    Two ``/clock`` streams (two SIL robots sharing the global clock) make every node's time
+    jump between them: timers fire at random and watchdogs read stale. The check follows the
+    topic the node's time source really subscribes to (``/clock`` after its remaps) and runs
+    every ``period`` s on the steady clock while ``use_sim_time`` is true; while there are
+    several publishers it warns, naming them, at once and then every ``repeat`` s.
+    """
+
+    def __init__(self, node: Node, period: float = 1.0, repeat: float = 30.0):
+        self._node, self._repeat = node, repeat
+        self.topic = node.resolve_topic_name(I.CLOCK)
+        self.publishers: list[str] = []
+        self._timer = node.create_timer(period, self.check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def check(self) -> list[str]:
+        """The publishers on the clock topic when there are several (and the node is on sim
+        time), else []."""
+        node = self._node
+        if not node.get_parameter("use_sim_time").value:
+            self.publishers = []
+            return self.publishers
+        infos = node.get_publishers_info_by_topic(self.topic)
+        names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+        self.publishers = names if len(names) > 1 else []
+        if self.publishers:
+            node.get_logger().warning(
+                f"{len(names)} clock sources on '{self.topic}' ({', '.join(names)}): this node's "
+                "sim time jumps between them; give each robot its own clock (remap /clock) or "
+                "run one clock publisher", throttle_duration_sec=self._repeat)
+        return self.publishers
 
 
 class Watchdog:

@@ -10,6 +10,11 @@ followed (empty, one point, non-finite, or in another frame than ``path_frame``)
 a logged reason and the current path is kept. At the path's end the node commands zero and says
 "goal reached" in its diagnostics. Stale odom (``odom_timeout``) -> zero cmd_vel and WARN; the
 reference point waits meanwhile (the robot was stopped, its reference should not run away).
+
+Without a path the node commands zero and says so: a WARN at the first step, then every
+``_WAITING_LOG`` s, until a path arrives (logged with its source). A ``path_file`` is published
+on ``path`` (latched), so a bag or rviz started later has the reference the robot follows; the
+node does not take that publication of its own for a new path.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import dataclasses
 import math
 import sys
 
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from std_msgs.msg import Float64MultiArray
@@ -33,6 +38,9 @@ from crawler_sm_adrc.interfaces import TRACKING_ERROR_LABELS as ERROR_LABELS
 from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, run_node, wait_acked
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, ODOM_SUB_QOS, PATH_QOS
+
+#: s between two "waiting for a path" lines (the first at the first step without one)
+_WAITING_LOG = 10.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,22 +79,46 @@ class GuidanceNode(CrawlerNode):
         self._state = "no path"
         self.last_refusal = ""
         self.paths_accepted = 0
+        self._file_path_msg: PathMsg | None = None   # what this node published from path_file
+        waypoints = None
         if self.p.path_file:
             path = I.resolve_parameter_file(self.p.path_file)
-            self._set_path(Path(load_waypoints(path), spacing=self.path_params.spacing,
+            waypoints = load_waypoints(path)
+            self._set_path(Path(waypoints, spacing=self.path_params.spacing,
                                 smooth=self.path_params.smooth), f"file {path}")
 
         self.cmd_pub = self.create_publisher(TwistStamped, I.CMD_VEL, COMMAND_QOS)
         self.error_pub = self.create_publisher(Float64MultiArray, I.TRACKING_ERROR,
                                                MONITOR_QOS)
-        self.create_subscription(PathMsg, I.PATH, self._on_path, PATH_QOS)
+        if waypoints is not None:
+            # Latched, as the subscription below: every bag and late rviz gets the reference.
+            self.path_pub = self.create_publisher(PathMsg, I.PATH, PATH_QOS)
+            self._file_path_msg = self._path_message(waypoints)
+            self.path_pub.publish(self._file_path_msg)
+        sub = self.create_subscription(PathMsg, I.PATH, self._on_path, PATH_QOS)
+        self.path_topic = sub.topic_name    # resolved: the namespace and remaps a user gave
         self.create_subscription(Odometry, I.ODOM, self._on_odom, ODOM_SUB_QOS)
         self.diagnostics.values_fn = self._diagnostic_values
         self.timer = self.create_timer(self.period, self._step)
         self.warn_unknown_overrides()
 
+    def _path_message(self, waypoints) -> PathMsg:
+        """The waypoints as given (not resampled) in ``path_frame``, stamped now."""
+        msg = PathMsg()
+        msg.header.frame_id = self.p.path_frame
+        msg.header.stamp = self.get_clock().now().to_msg()
+        for x, y in waypoints:
+            ps = PoseStamped()
+            ps.header = msg.header
+            ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+            ps.pose.orientation.w = 1.0
+            msg.poses.append(ps)
+        return msg
+
     # -- inputs
     def _on_path(self, msg: PathMsg) -> None:
+        if self._file_path_msg is not None and msg == self._file_path_msg:
+            return          # our own path_file coming back: already followed, not a new path
         frame = msg.header.frame_id
         if frame and frame != self.p.path_frame:
             self._refuse(f"path in frame '{frame}' but path_frame is '{self.p.path_frame}': "
@@ -146,6 +178,9 @@ class GuidanceNode(CrawlerNode):
         if self.guidance is None:
             self._publish_zero()
             self.diagnostics.update(Diagnostics.WARN, "no path")
+            self.get_logger().warning(
+                f"no path: waiting for one on '{self.path_topic}' (nav_msgs/Path, latched) or "
+                f"set 'path_file'; zero cmd_vel", throttle_duration_sec=_WAITING_LOG)
             return
         if self.odom_watch.stale():
             if self._state != "odom stale":

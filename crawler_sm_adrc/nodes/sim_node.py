@@ -399,8 +399,7 @@ class SimNode(CrawlerNode):
                 "ignored_track_cmd": self.rejects.counts.get("track_cmd", 0)}
 
     def on_shutdown(self) -> None:
-        self.stop()
-        self.diagnostics.update(Diagnostics.STALE, "stopped")
+        self.stop()             # the final STALE "stopped" follows (nodes/base.py shutdown_node)
 
     def destroy_node(self):
         self.stop()          # never publish from the stepping thread on a destroyed node

@@ -67,3 +67,40 @@ def test_labelled_array_messages():
         I.unpack_array(labelled_array(("a", "b"), (1, 2)), ("left", "right"))
     with pytest.raises(ValueError, match="labels"):
         labelled_array(("left",), (1.0, 2.0))
+
+
+def _sim_time_node(harness, *remaps):
+    from rclpy.parameter import Parameter
+    from test_parameters import DemoNode
+    args = ["--ros-args", *[a for r in remaps for a in ("-r", r)]] if remaps else None
+    return harness.add(DemoNode(context=harness.context, cli_args=args,
+                                parameter_overrides=[Parameter("use_sim_time", value=True)]))
+
+
+def test_a_node_on_sim_time_warns_when_it_sees_two_clock_sources(harness, capfd):
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    node = _sim_time_node(harness)
+    first = harness.node.create_publisher(Clock, "/clock", 10)
+    harness.spin_for(1.5)
+    assert node.clock_sources.check() == []              # one clock: nothing to say
+    second = harness.add(Node("sim_node", namespace="/robot2", context=harness.context))
+    second.create_publisher(Clock, "/clock", 10)
+    assert harness.spin_until(lambda: node.clock_sources.publishers, 5.0)
+    warnings = [line for line in capfd.readouterr().err.splitlines() if "clock sources" in line]
+    assert warnings and warnings[0].startswith("[WARN]")
+    assert "2 clock sources on '/clock' (/robot2/sim_node, /test_harness)" in warnings[0]
+    assert first
+
+
+def test_a_remapped_clock_is_the_one_checked(harness):
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    node = _sim_time_node(harness, "/clock:=/robot1/clock")
+    assert node.clock_sources.topic == "/robot1/clock"
+    other = harness.add(Node("sim_node", namespace="/robot2", context=harness.context))
+    other.create_publisher(Clock, "/clock", 10)
+    harness.node.create_publisher(Clock, "/clock", 10)
+    harness.node.create_publisher(Clock, "/robot1/clock", 10)
+    harness.spin_for(1.5)
+    assert node.clock_sources.check() == []              # two on /clock, one on its own

@@ -166,8 +166,8 @@ def next_status(rig: Rig, since: int, level, text: str, timeout: float = 2.0) ->
 
 
 def values(status: DiagnosticStatus) -> dict[str, str]:
-    """Key values as text (nodes/diagnostics.py quotes strings: 'up')."""
-    return {kv.key: kv.value.strip("'") for kv in status.values}
+    """Key values as text."""
+    return {kv.key: kv.value for kv in status.values}
 
 
 def test_steady_rate_and_watchdog_on_the_bus(harness, channel, observer):
@@ -352,6 +352,25 @@ def test_an_absent_interface_is_error_and_retried_without_restarting(harness, ch
     t0 = time.monotonic()
     rig.feed(0.1)
     assert observer.live(t0)
+
+
+def test_a_bus_that_cannot_be_opened_is_an_error_on_the_console_throttled(harness, channel, observer,
+                                                                         capfd):
+    rig = Rig(harness, "crawlertest0", observer, interface="socketcan")   # no such adapter here
+    rig.wait_status(DiagnosticStatus.ERROR, "cannot open socketcan bus on channel 'crawlertest0'")
+    assert harness.spin_until(lambda: rig.node.supervisor.backoff.failures >= 3, 5.0)
+    harness.spin_for(0.3)
+    errors = [line for line in capfd.readouterr().err.splitlines() if line.startswith("[ERROR]")]
+    assert len(errors) == 1, errors                  # once, then throttled, while it retries
+    assert "crawlertest0" in errors[0] and "retrying" in errors[0]
+
+
+def test_without_a_params_file_the_bridge_clamps_at_the_controllers_limit(harness, channel):
+    from crawler_sm_adrc.core.smadrc import ControllerConfig
+    node = harness.add(CanBridgeNode(context=harness.context, parameter_overrides=[
+        Parameter("interface", value="virtual"), Parameter("channel", value=channel)]))
+    assert node.p.max_voltage == ControllerConfig().u_max == 24.0
+    assert node.p.max_speed == ControllerConfig().speed_max
 
 
 def test_params_yaml_documents_every_parameter_with_the_real_defaults(harness):

@@ -67,3 +67,46 @@ def test_reject_counter_counts_per_topic(harness):
     node.rejects.reject("odom", "NaN")
     node.rejects.reject("cmd_vel", "inf")
     assert node.rejects.counts == {"odom": 2, "cmd_vel": 1} and node.rejects.total == 3
+
+
+def test_values_are_plain_strings_and_the_hardware_id_names_the_node(harness):
+    node = harness.add(DemoNode(context=harness.context))
+    node.diagnostics.update(Diagnostics.OK, "running",
+                            {"output_mode": "voltage", "saturated": False, "gains_file": "", "n": 3})
+    status = node.diagnostics.status()
+    assert {kv.key: kv.value for kv in status.values} == {
+        "output_mode": "voltage", "saturated": "false", "gains_file": "", "n": "3"}
+    assert status.hardware_id == "/demo"
+
+
+def _any_node(kind: str, context):
+    import uuid
+    from rclpy.parameter import Parameter
+    from crawler_sm_adrc.nodes.can_bridge_node import CanBridgeNode
+    from crawler_sm_adrc.nodes.controller_node import ControllerNode
+    from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
+    from crawler_sm_adrc.nodes.sim_node import SimNode
+    if kind == "can_bridge_node":
+        channel = uuid.uuid4().hex
+        return CanBridgeNode(context=context, parameter_overrides=[
+            Parameter("interface", value="virtual"), Parameter("channel", value=channel)]), channel
+    cls = {"controller_node": ControllerNode, "guidance_node": GuidanceNode, "sim_node": SimNode}[kind]
+    return cls(context=context), f"/{kind}"
+
+
+@pytest.mark.parametrize("kind", ["controller_node", "guidance_node", "sim_node", "can_bridge_node"])
+def test_every_node_says_stopped_as_its_last_status_with_its_hardware_id(harness, kind):
+    from crawler_sm_adrc.nodes.base import shutdown_node
+    got = harness.collect(DiagnosticArray, "/diagnostics", 50)
+    node, hardware_id = _any_node(kind, harness.context)
+    harness.add(node)
+    assert harness.spin_until(lambda: harness.node.count_subscribers("/diagnostics") > 0
+                              and node.count_subscribers("/diagnostics") > 0)
+    harness.spin_for(0.2)
+    harness.remove(node)
+    shutdown_node(node)
+    mine = lambda: [s for a in got for s in a.status if s.name == kind]   # noqa: E731
+    assert harness.spin_until(lambda: mine() and mine()[-1].message == "stopped", 3.0), \
+        [(s.level, s.message) for s in mine()]
+    last = mine()[-1]
+    assert last.level == DiagnosticStatus.STALE and last.hardware_id == hardware_id

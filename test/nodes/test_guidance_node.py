@@ -323,6 +323,36 @@ def test_the_default_params_file_starts_the_node_waiting_for_a_path(harness, sim
     assert harness.spin_until(lambda: node.diagnostics.message == "no path", 2.0)
 
 
+def test_without_a_path_it_says_it_waits_once_then_throttled_and_logs_the_path(harness, sim_clock,
+                                                                             capfd):
+    node = make(harness)
+    loop = Loop(harness, sim_clock, node)
+    for _ in range(20):
+        assert loop.step() == (0.0, 0.0)
+    err = capfd.readouterr().err
+    waiting = [line for line in err.splitlines() if "waiting for one on '/path'" in line]
+    assert len(waiting) == 1 and waiting[0].startswith("[WARN]"), err
+    loop.send_path(path_msg(STRAIGHT))
+    err = capfd.readouterr().err
+    assert "new path from topic 'path' (2 poses)" in err and "waiting for one" not in err
+
+
+def test_a_path_file_is_published_latched_on_path_and_not_taken_for_a_new_one(harness, sim_clock):
+    node = make(harness, path_file="config/paths/u_path.csv")
+    late = harness.collect(PathMsg, "path", PATH_QOS)      # subscribed after the publication
+    assert harness.spin_until(lambda: late, 5.0)
+    msg = late[-1]
+    expected = load_waypoints(ROOT / "config" / "paths" / "u_path.csv")
+    assert msg.header.frame_id == "odom"
+    assert [(p.pose.position.x, p.pose.position.y) for p in msg.poses] == \
+        [tuple(map(float, p)) for p in expected]
+    harness.spin_for(0.2)
+    assert node.paths_accepted == 1 and node.rejects.total == 0   # its own message came back
+    loop = Loop(harness, sim_clock, node)
+    loop.send_path(path_msg(STRAIGHT))                            # another source still replaces it
+    assert node.guidance.path.length == pytest.approx(2.0)
+
+
 def test_params_yaml_documents_every_parameter_with_the_real_defaults(harness):
     node = harness.add(GuidanceNode(context=harness.context))
     assert undocumented_parameters(node) == []
