@@ -66,6 +66,11 @@ controller_node:
     cmd_timeout: 0.5           # [s] >= 1/rate_hz: cmd_vel older than this -> the same (as twist_mux)
     sync_to_odom: true         # step when an odom stamped in the 2nd half of a period arrives, not
                                # at the tick: odom->track_cmd latency = compute time; false: timer only
+    # At a zero cmd_vel (the goal) once at rest: zero = zero track_cmd, observers and integrals
+    # reset until a non-zero cmd_vel; hold = keep controlling to zero speed (a slope). docs/nodes.md
+    # standstill: zero         # zero | hold
+    # standstill_speed: 0.02   # [m/s] > 0: |v| below this counts as at rest
+    # standstill_yaw_rate: 0.05  # [rad/s] > 0: |omega| below this counts as at rest
     # The best gains the package has: SPSO-tuned in simulation on the V path (crawler_compare,
     # docs/tuning.md), the best all-rounder on held-out ground (mean position error 3.8 cm on U,
     # 4.6 cm on V). The paper's own tuned sets (u_spsma.yaml ...) were tuned for the authors'

@@ -8,6 +8,13 @@ Safety: stale odom (``odom_timeout``) or stale cmd_vel (``cmd_timeout``) -> zero
 the next control step on, observers and integrators reset; when both are fresh again the
 observer restarts at the measurement (no jump). A non-finite message is ignored and counted.
 SIGINT/SIGTERM publish a final zero command.
+
+Standstill (``standstill``): a zero cmd_vel (both components exactly 0, as guidance_node at the
+goal, Nav2 and teleop send) first brakes the robot in closed loop; once it is at rest (below
+``standstill_speed`` and ``standstill_yaw_rate``) 'zero' (the default) commands zero and resets
+the observers and integrals until a non-zero cmd_vel comes, so no estimate drifts and no
+integral winds up at rest; 'hold' keeps closing the loop on zero speed (a slope the robot would
+otherwise roll down, at the cost of a command that follows the observer's drift).
 """
 
 from __future__ import annotations
@@ -46,6 +53,13 @@ class ControllerNodeParams:
                               "within the last half of a period instead of at the timer's tick (that "
                               "tick then passes): the odom->track_cmd latency is the step's compute "
                               "time, not up to a period; false: every step at the timer")
+    standstill: str = spec("zero", choices=("zero", "hold"), doc="at a zero cmd_vel with the "
+                           "robot at rest: 'zero' = zero track_cmd, observers and integrals reset "
+                           "until a non-zero cmd_vel; 'hold' = keep controlling to zero speed")
+    standstill_speed: float = positive(0.02, unit="m/s", doc="|v| below this (with a zero cmd_vel) "
+                                       "counts as at rest")
+    standstill_yaw_rate: float = positive(0.05, unit="rad/s", doc="|omega| below this (with a zero "
+                                          "cmd_vel) counts as at rest")
     gains_file: str = spec("", doc="gains YAML (ROS parameter format, config/gains/*.yaml) loaded at "
                            "start and by ~/reload_gains; relative: against the package share; "
                            "'' = use the linear.*/angular.* parameters")
@@ -78,6 +92,7 @@ class ControllerNode(CrawlerNode):
         self.cmd_watch = self.watchdog(self.p.cmd_timeout)
         self._v = self._omega = self._v_d = self._omega_d = 0.0
         self._stopped_for: str | None = "starting"
+        self._standstill = False      # zero command held at rest (standstill 'zero')
         self._u = (0.0, 0.0)
         self._steps = 0
         self._last_step_ns = None     # when the last step was due: its tick, or its odom's stamp
@@ -151,12 +166,38 @@ class ControllerNode(CrawlerNode):
         if self._stopped_for is not None:
             self.get_logger().info(f"odom and cmd_vel fresh after '{self._stopped_for}': running")
             self._stopped_for = None
+            self._standstill = False
+        if self._at_standstill():
+            self._publish(0.0, 0.0)
+            self.diagnostics.update(Diagnostics.OK, "standstill")
+            return
         u_l, u_r = self.controller.step(self._v, self._omega, self._v_d, self._omega_d)
         self._publish(u_l, u_r)
         self._steps += 1
         z3_v, z3_w = self.controller.disturbance
         self.disturbance_pub.publish(labelled_array(DISTURBANCE_LABELS, (z3_v, z3_w)))
         self.diagnostics.update(Diagnostics.OK, "running")
+
+    def _at_standstill(self) -> bool:
+        """True while the zero command of standstill 'zero' holds: entered when cmd_vel is zero
+        and the robot at rest (the controller reset then, once), left at the first non-zero
+        cmd_vel (the observer restarts at the measurement). Odom noise at rest cannot toggle it."""
+        zero_cmd = self._v_d == 0.0 and self._omega_d == 0.0
+        if self._standstill:
+            if zero_cmd and self.p.standstill == "zero":
+                return True
+            self._standstill = False
+            why = "standstill is 'hold'" if zero_cmd else "cmd_vel non-zero"
+            self.get_logger().info(f"{why}: leaving standstill, running")
+            return False
+        if (zero_cmd and self.p.standstill == "zero" and abs(self._v) < self.p.standstill_speed
+                and abs(self._omega) < self.p.standstill_yaw_rate):
+            self.controller.reset()
+            self._standstill = True
+            self.get_logger().info("zero cmd_vel at rest: zero track_cmd, controller reset "
+                                   "(standstill 'zero')")
+            return True
+        return False
 
     def _stale_reason(self) -> str | None:
         odom, cmd = self.odom_watch.stale(), self.cmd_watch.stale()
@@ -243,7 +284,8 @@ class ControllerNode(CrawlerNode):
                 "saturated": bool(self.controller.last_step_saturated), "steps": self._steps,
                 "ignored_odom": self.rejects.counts.get("odom", 0),
                 "ignored_cmd_vel": self.rejects.counts.get("cmd_vel", 0),
-                "output_mode": self.config.output_mode, "gains_file": self.p.gains_file}
+                "output_mode": self.config.output_mode, "gains_file": self.p.gains_file,
+                "standstill": self.p.standstill}
 
     def on_shutdown(self) -> None:
         self._publish(0.0, 0.0)   # the last word on the tracks is zero

@@ -250,6 +250,36 @@ def test_stale_cmd_vel_zeroes_the_command(harness, sim_clock):
     assert loop.step() != (0.0, 0.0)
 
 
+def test_a_zero_cmd_vel_brakes_then_zeroes_and_resets_at_rest_until_a_new_command(harness, sim_clock):
+    node = make(harness)
+    assert node.p.standstill == "zero"                       # the default
+    loop = Loop(harness, sim_clock, node)
+    loop.run(150)                                            # moving at 0.5 m/s, 0.3 rad/s
+    braking = loop.run(5, cmd=(0.0, 0.0))
+    assert all(u != (0.0, 0.0) for u in braking)             # still moving: braked in closed loop
+    us = loop.run(300, cmd=(0.0, 0.0))
+    k = next(i for i, u in enumerate(us) if u == (0.0, 0.0))
+    assert all(u == (0.0, 0.0) for u in us[k:])              # at rest: exactly zero from then on
+    assert abs(loop.plant.v) < 0.02 and abs(loop.plant.omega) < 0.05
+    assert node.controller.disturbance == (0.0, 0.0)         # observers reset, not drifting
+    assert node.diagnostics.message == "standstill"
+    moving = loop.run(100)                                   # a new command: running again
+    assert all(u != (0.0, 0.0) for u in moving) and loop.plant.v == pytest.approx(0.5, abs=0.05)
+    assert node.diagnostics.message == "running"
+
+
+def test_standstill_hold_keeps_controlling_at_rest(harness, sim_clock):
+    node = make(harness, standstill="hold")
+    loop = Loop(harness, sim_clock, node)
+    loop.run(150)
+    us = loop.run(300, cmd=(0.0, 0.0))
+    assert abs(loop.plant.v) < 0.02
+    assert all(u != (0.0, 0.0) for u in us)                  # the loop stays closed
+    assert node.diagnostics.message == "running"
+    refused = node.set_parameters([Parameter("standstill", value="brake")])[0]
+    assert not refused.successful and "standstill" in refused.reason
+
+
 def test_non_finite_inputs_are_ignored_and_counted(harness, sim_clock):
     node = make(harness)
     loop = Loop(harness, sim_clock, node)
