@@ -10,28 +10,33 @@
 #                latched publisher sent before the recorder started (the path); auto: follows
 #                the publishers (transient_local only if all of them offer it).
 #   depth:       queue length (keep_last); generous, so a slow disk write never drops a message.
-# The recorder re-subscribes when the publishers' QoS changes what auto resolves to.
+# The recorder re-subscribes when the publishers' QoS changes what auto resolves to, or when a
+# publisher cannot meet what is asked (reliable asked, a best-effort publisher: best_effort).
+# The package's own topics are asked for with the QoS their nodes publish with (reliable,
+# docs/nodes.md), so they are subscribed that way at once, before any publisher appears: a run's
+# start is recorded from its first message, without a QoS switch when the robot comes up.
+# /parameter_events is recorded even when a preset leaves it out.
 topics:
   - {name: path, type: nav_msgs/msg/Path,
      qos: {reliability: reliable, durability: transient_local, depth: 1}}
   - {name: odom, type: nav_msgs/msg/Odometry,
-     qos: {reliability: auto, durability: volatile, depth: 100}}
+     qos: {reliability: reliable, durability: volatile, depth: 100}}
   - {name: cmd_vel, type: geometry_msgs/msg/TwistStamped,
-     qos: {reliability: auto, durability: volatile, depth: 100}}
+     qos: {reliability: reliable, durability: volatile, depth: 100}}
   - {name: track_cmd, type: std_msgs/msg/Float64MultiArray,
-     qos: {reliability: auto, durability: volatile, depth: 100}}
+     qos: {reliability: reliable, durability: volatile, depth: 100}}
   - {name: joint_states, type: sensor_msgs/msg/JointState,
-     qos: {reliability: auto, durability: volatile, depth: 100}}
+     qos: {reliability: reliable, durability: volatile, depth: 100}}
   - {name: wheel_odom, type: nav_msgs/msg/Odometry,
-     qos: {reliability: auto, durability: volatile, depth: 100}}
+     qos: {reliability: reliable, durability: volatile, depth: 100}}
   - {name: guidance/tracking_error, type: std_msgs/msg/Float64MultiArray,
-     qos: {reliability: auto, durability: volatile, depth: 100}}
+     qos: {reliability: reliable, durability: volatile, depth: 100}}
   - {name: controller/disturbance, type: std_msgs/msg/Float64MultiArray,
-     qos: {reliability: auto, durability: volatile, depth: 100}}
+     qos: {reliability: reliable, durability: volatile, depth: 100}}
   # sim_node only: recorded when present.
   - {name: ground_truth, type: nav_msgs/msg/Odometry,
-     qos: {reliability: auto, durability: volatile, depth: 100}}
+     qos: {reliability: reliable, durability: volatile, depth: 100}}
   - {name: /diagnostics, type: diagnostic_msgs/msg/DiagnosticArray,
-     qos: {reliability: auto, durability: volatile, depth: 100}}
+     qos: {reliability: reliable, durability: volatile, depth: 100}}
   - {name: /parameter_events, type: rcl_interfaces/msg/ParameterEvent,
      qos: {reliability: reliable, durability: volatile, depth: 1000}}

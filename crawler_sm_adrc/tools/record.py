@@ -77,6 +77,10 @@ class TopicSpec:
     depth: int = 100
 
 
+#: Recorded whatever the preset says: the parameters each node ran with and their live changes.
+PARAMETER_EVENTS = TopicSpec("/parameter_events", "rcl_interfaces/msg/ParameterEvent",
+                             "reliable", "volatile", 1000)
+
 _RELIABILITY = ("reliable", "best_effort", "auto")
 _DURABILITY = ("volatile", "transient_local", "auto")
 _TYPE = re.compile(r"^[A-Za-z_]\w*/msg/[A-Za-z_]\w*$")
@@ -225,6 +229,8 @@ class Recorder(CrawlerNode):
         for name in re.split(r"[\s,]+", self.p.extra_topics.strip()):
             if name and not any(s.name == name for s in specs):
                 specs.append(TopicSpec(name, None))
+        if specs and not any(s.name == PARAMETER_EVENTS.name for s in specs):
+            specs.append(PARAMETER_EVENTS)     # what every node ran with: in every bag
         if not specs:
             raise ValueError("nothing to record: no preset and no extra_topics")
         self.specs = specs

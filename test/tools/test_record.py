@@ -130,6 +130,58 @@ def test_records_what_was_published_and_service_sessions(graph, tmp_path):
         rec.destroy_node()
 
 
+def test_preset_topics_are_subscribed_at_once_with_the_qos_of_the_nodes(graph, tmp_path):
+    from crawler_sm_adrc.nodes.qos import STATE_PUB_QOS
+    ctx, ex, node = graph
+    rec = record.Recorder(context=ctx, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "b")), Parameter("graph_period", value=0.05)])
+    ex.add_node(rec)
+    try:
+        first = dict(rec._subs)                 # before any publisher of these topics exists
+        assert {"/path", "/odom", "/cmd_vel", "/track_cmd", "/joint_states", "/wheel_odom",
+                "/guidance/tracking_error", "/controller/disturbance", "/ground_truth",
+                "/diagnostics", "/parameter_events"} <= set(first)
+        assert all(q.reliability == ReliabilityPolicy.RELIABLE for _, q in first.values())
+        pub = node.create_publisher(Odometry, "odom", STATE_PUB_QOS)     # as the nodes publish
+        spin_until(ex, lambda: pub.get_subscription_count() > 0)
+        for k in range(50):
+            pub.publish(_odom(k))
+            ex.spin_once(timeout_sec=0.002)
+        spin_until(ex, lambda: rec.writer.counts.get("/odom", 0) >= 50)
+        end = time.monotonic() + 0.5                # several graph refreshes with the publisher
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+        assert rec._subs["/odom"][0] is first["/odom"][0] and not rec._pending  # no QoS switch
+        rec.stop()
+        assert [m.pose.pose.position.x for _, m in read_bag(tmp_path / "b").messages["/odom"]] == \
+            [0.005 * k for k in range(50)]
+    finally:
+        ex.remove_node(rec)
+        rec.on_shutdown()
+        rec.destroy_node()
+
+
+def test_parameter_events_are_recorded_without_the_preset(graph, tmp_path):
+    ctx, ex, node = graph
+    rec = record.Recorder(context=ctx, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "b")), Parameter("preset", value=""),
+        Parameter("extra_topics", value="/imu")])
+    ex.add_node(rec)
+    try:
+        assert set(rec._subs) == {"/parameter_events"}      # /imu: no publisher, type unknown yet
+        node.declare_parameter("gain", 1.0)
+        spin_until(ex, lambda: rec._subs["/parameter_events"][0].get_publisher_count() > 0)
+        node.set_parameters([Parameter("gain", value=2.0)])
+        spin_until(ex, lambda: rec.writer.counts.get("/parameter_events", 0) >= 2)  # declared, set
+    finally:
+        ex.remove_node(rec)
+        rec.on_shutdown()
+        rec.destroy_node()
+    events = [m for _, m in read_bag(tmp_path / "b").messages["/parameter_events"]
+              if m.node == "/test_publisher"]
+    assert any(p.name == "gain" and p.value.double_value == 2.0 for e in events for p in e.changed_parameters)
+
+
 def _recorder_process(out: Path, *extra):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TOP), os.environ.get("PYTHONPATH", "")])}
     return subprocess.Popen([sys.executable, "-m", "crawler_sm_adrc.tools.record", "-o", str(out),
