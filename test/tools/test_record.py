@@ -352,3 +352,7 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
         for k in metrics.STAT_KEYS:
             assert run.metrics[section][k] == pytest.approx(result.metrics[section][k], rel=1e-9, abs=1e-12), k
     assert run.diagnostics and run.disturbance and run.tracks
+    # guidance_node published its path_file on path (latched): the bag alone is reportable
+    assert bag.count(f"{ns}/path") == 1
+    alone = report.analyse(tmp_path / "sil")
+    assert alone.metrics["whole"] == pytest.approx(run.metrics["whole"], rel=1e-12, abs=1e-15)
