@@ -33,7 +33,7 @@ class Diagnostics:
     ``update(level, message, values)`` publishes at once when the level or message changed;
     keep messages short fixed texts and put numbers in ``values``. ``values_fn`` (optional) adds
     live key values at every publication. ``hardware_id`` is the node's fully qualified name
-    unless the node names its hardware (the bridge: its CAN interface and channel).
+    unless the node names its hardware (the bridge: its CAN channel).
     ``stop()`` (the node's shutdown) publishes the last status, STALE "stopped".
     """
 
