@@ -45,6 +45,7 @@ console_scripts = [
     "crawler_compare=crawler_sm_adrc.tools.compare:main",
     "crawler_record=crawler_sm_adrc.tools.record:main",
     "crawler_report=crawler_sm_adrc.tools.report:main",
+    "crawler_identify=crawler_sm_adrc.tools.identify:main",
 ]
 
 # Optional extras. None of them is needed by the nodes; ROS itself (rclpy, messages) is never a

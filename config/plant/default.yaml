@@ -18,6 +18,9 @@ Ra: 0.2               # [ohm] motor coil resistance (Table 2)
 Be: 0.0               # [N m s/rad] viscous damping at the drive wheel (eq. 7; not given)
 i_max: 39.0           # [A] driver current limit (Table 2 rated current)
 u_max: 48.0           # [V] bus voltage (Table 2): bound on the driver's output
+drive_left: 1.0       # [-] left track's drive relative to nominal: scales its force per amp (eq. 7)
+drive_right: 1.0      # [-] right track's drive relative to nominal
+skid: 0.0             # [-] the robot's own track skid, added to the terrain's
 tau: 0.02             # [s] driver lag, first order on the command (0: none); not given
 delay_steps: 1        # [-] control periods from a command to its effect (one: CAN + driver)
 f: 0.05               # [-] rolling resistance coefficient, F_f = f m g (eq. 6; not given: grass)

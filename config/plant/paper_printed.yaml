@@ -19,6 +19,9 @@ Ra: 0.2               # [ohm] (unused by first_order)
 Be: 0.0               # [N m s/rad] (unused by first_order)
 i_max: 39.0           # [A] (unused by first_order)
 u_max: 48.0           # [V] command bound
+drive_left: 1.0       # [-] left track's drive relative to nominal: scales its force per amp (eq. 7)
+drive_right: 1.0      # [-] right track's drive relative to nominal
+skid: 0.0             # [-] the robot's own track skid, added to the terrain's
 tau: 0.0              # [s] no driver lag in the paper's model
 delay_steps: 0        # [-] no delay in the paper's model
 f: 0.0                # [-] printed resistance dropped (see above)

@@ -6,7 +6,8 @@ Per track (left, right), voltage mode:
   ``u_max`` and passes the driver's first-order lag ``tau``;
 - motor current ``i = (u - kb ω_m) / Ra`` (eq. 9; coil inductance neglected as in the paper),
   ``ω_m = n v_t / r`` from the track surface speed ``v_t``, clamped to the driver's ``±i_max``;
-- traction force ``F = n η ka i / r`` (eq. 7, the wheel inertia moved to the body, below).
+- traction force ``F = s n η ka i / r`` (eq. 7, the wheel inertia moved to the body, below),
+  ``s`` the track's ``drive_left`` / ``drive_right`` (1: nominal; real tracks are never equal).
 
 Speed mode: the driver closes its own PI loop on track surface speed (m/s) and sets the current,
 within ``±i_max`` and what the bus voltage can push. Body (eq. 5-6), ``d = b/2``:
@@ -16,7 +17,7 @@ within ``±i_max`` and what the bus voltage can push. Body (eq. 5-6), ``d = b/2`
 
 with ``m_e = m + 2 Je / r²``, ``J_e = J + 2 Je d² / r²`` (eq. 8; Je = 0 by default: docs/plant.md).
 Track ground speeds ``v ∓ ω d`` (eq. 3); the track surface runs faster by the terrain's skid k:
-``v_t = (1 + k) (v ∓ ω d)``. Kinematics with slip angle ϕ (eq. 1).
+``v_t = (1 + k + skid) (v ∓ ω d)``, ``skid`` the robot's own. Kinematics with slip angle ϕ (eq. 1).
 
 ``model: first_order`` replaces tracks and motors by eq. 11, ``v̇ = a1 v + b1 u_v - (F_f + F_c)/m``,
 ``ω̇ = a2 ω + b2 u_ω - (M_μ + M_c)/J``, with ``u_v = (u_r + u_l)/2``, ``u_ω = (u_r - u_l)/2``
@@ -73,6 +74,14 @@ class PlantParams:
                      "(eq. 7; not given)")
     i_max: float = positive(39.0, unit="A", doc="driver current limit (Table 2 rated current)")
     u_max: float = positive(48.0, unit="V", doc="bus voltage (Table 2): bound on the driver output")
+    drive_left: float = spec(1.0, lo=0.0, lo_open=True, hi=2.0, doc="motor model: the left track's "
+                             "drive relative to the nominal (a worn gearbox, a weak motor): scales its "
+                             "traction force at a given current, so its force per volt, back-EMF "
+                             "damping and force limit")
+    drive_right: float = spec(1.0, lo=0.0, lo_open=True, hi=2.0, doc="motor model: the right "
+                              "track's drive relative to the nominal (as drive_left)")
+    skid: float = spec(0.0, lo=0.0, hi=1.0, doc="motor model: this robot's own track skid, added to "
+                       "the terrain's: track surface speed = (1 + k_terrain + skid) x ground speed")
     tau: float = spec(0.02, unit="s", lo=0.0, doc="driver lag, first order on the command (0: none)")
     delay_steps: int = spec(1, lo=0, hi=1000, doc="control periods from a command to its effect")
     f: float = spec(0.05, lo=0.0, hi=1.0, doc="rolling resistance coefficient, F_f = f m g (eq. 6; "
@@ -178,6 +187,13 @@ class CrawlerPlant:
         # Per-track constants (force units: N, N per m/s).
         self._Gu, self._De, self._Fmax = c["force_per_volt"], c["K_F"] * c["K_e"] / p.Ra, c["F_max"]
         self._visc = p.Be / p.r ** 2
+        # Per-track drive scale s (eq. 7): the track's force, its slope and its limit scale by s.
+        self._scale = (p.drive_left, p.drive_right) if p.model == "motor" else (1.0, 1.0)
+        self._scaled = self._scale != (1.0, 1.0)
+        self._scol = np.array(self._scale).reshape((2,) + (1,) * len(shape or ()))
+        self._skid = float(p.skid) if p.model == "motor" else 0.0
+        self._skid_factor = (np.full(self._scol.shape, 1.0 + self._skid) if shape is not None
+                             else (1.0 + self._skid, 1.0 + self._skid))
         # Speed-mode PI (A per m/s, A per m): the proportional part gives speed_tau on mass m/2.
         self._Kp = 0.5 * p.m / (c["K_F"] * p.speed_tau)
         self._Ki = self._Kp / p.speed_ti
@@ -232,14 +248,16 @@ class CrawlerPlant:
         self._lag = cmd
         self._buffer = collections.deque([cmd] * self.params.delay_steps)
         d = self._d
-        self._vt_end = self._pair(self.v - self.omega * d, self.v + self.omega * d)
-        self._factor = self._pair(zero + 1.0, zero + 1.0)
+        fs = 1.0 + self._skid
+        self._vt_end = self._pair(fs * (self.v - self.omega * d), fs * (self.v + self.omega * d))
+        self._factor = self._pair(zero + fs, zero + fs)
         self.F_c = self.M_c = self.phi = zero
         self.t, self.steps = 0.0, 0
         self.nonfinite_commands = np.zeros(self.shape, dtype=np.int64) if self._batched else 0
         i_l, i_r = self._steady_currents(self.v, self.omega)
         K_F = self._c["K_F"]
-        self._Fi = self._pair(f(K_F * i_l, "current"), f(K_F * i_r, "current"))
+        s_l, s_r = self._scale
+        self._Fi = self._pair(f(K_F * s_l * i_l, "current"), f(K_F * s_r * i_r, "current"))
         self._F = self._pair(self._Fi[0] - self._visc * self._vt_end[0],
                              self._Fi[1] - self._visc * self._vt_end[1])
         self._integ = self._pair(f(i_l / self._Ki, "current"), f(i_r / self._Ki, "current"))
@@ -255,9 +273,11 @@ class CrawlerPlant:
         if p.model != "motor":
             return 0.0 * v, 0.0 * v
         xp = _xp.namespace(v, omega)
-        F_sum = c["F_f"] * xp.sign(v) + self._visc * 2.0 * v                  # F_L + F_R
-        F_diff = c["M_mu"] * xp.sign(omega) / d + self._visc * 2.0 * omega * d   # F_R - F_L
-        return 0.5 * (F_sum - F_diff) / c["K_F"], 0.5 * (F_sum + F_diff) / c["K_F"]
+        visc = self._visc * (1.0 + self._skid)                                # on v_t, eq. 7
+        F_sum = c["F_f"] * xp.sign(v) + visc * 2.0 * v                        # F_L + F_R
+        F_diff = c["M_mu"] * xp.sign(omega) / d + visc * 2.0 * omega * d      # F_R - F_L
+        s_l, s_r = self._scale
+        return 0.5 * (F_sum - F_diff) / (c["K_F"] * s_l), 0.5 * (F_sum + F_diff) / (c["K_F"] * s_r)
 
     def steady_command(self, v, omega):
         """(left, right) command holding (v, omega) on flat ground: volts, or m/s in speed mode.
@@ -273,7 +293,9 @@ class CrawlerPlant:
             u_w = (c["M_mu"] / p.J * xp.sign(omega) - p.a2 * omega) / p.b2
             return u_v - u_w, u_v + u_w
         i_l, i_r = self._steady_currents(v, omega)
-        return p.Ra * i_l + c["K_e"] * (v - omega * d), p.Ra * i_r + c["K_e"] * (v + omega * d)
+        f = 1.0 + self._skid
+        return (p.Ra * i_l + c["K_e"] * f * (v - omega * d),
+                p.Ra * i_r + c["K_e"] * f * (v + omega * d))
 
     # ---- per-track readings -----------------------------------------------------------------------
     v_left = property(lambda self: self._vt_end[0], doc="left track surface speed (m/s)")
@@ -328,6 +350,12 @@ class CrawlerPlant:
         else:
             F_c = M_c = phi = factor = None
             imp_v, imp_w = k.imp_v, k.imp_w
+        if self._skid:       # the robot's own skid on top of the terrain's
+            if factor is None:
+                factor = self._skid_factor
+            else:
+                factor = factor + self._skid if batched else (factor[0] + self._skid, factor[1] + self._skid)
+            self._factor = factor
         kappa, one_m_alpha, h, d, p = k.kappa, k.one_m_alpha, self._h, k.d, self.params
         for _ in range(p.substeps):
             # Driver lag, exact for the held command; u is its mean output over the sub-step.
@@ -343,11 +371,17 @@ class CrawlerPlant:
                 if batched:
                     vg = v + self._dcol * omega                           # eq. 3, (2, N)
                     F, D, self._Fi, self._u, self._integ = self._track(np, u, vg, factor, self._integ)
+                    if self._scaled:                                      # eq. 7, per track
+                        F, D, self._Fi = F * self._scol, D * self._scol, self._Fi * self._scol
                 else:
                     k_l, k_r = factor if factor is not None else (None, None)
                     F, D, self._Fi, self._u, self._integ = zip(
                         self._track(xp, u[0], v - omega * d, k_l, self._integ[0]),
                         self._track(xp, u[1], v + omega * d, k_r, self._integ[1]))
+                    if self._scaled:
+                        (s_l, s_r) = self._scale
+                        F, D = (F[0] * s_l, F[1] * s_r), (D[0] * s_l, D[1] * s_r)
+                        self._Fi = (self._Fi[0] * s_l, self._Fi[1] * s_r)
                 self._F = F
                 F_L, F_R, D_sum = F[0], F[1], D[0] + D[1]
                 if F_c is None:                                           # eq. 5, times h / m_e
@@ -428,9 +462,9 @@ class CrawlerPlant:
     @property
     def i_left(self):
         """Left motor current (A)."""
-        return self._Fi[0] / self._c["K_F"]
+        return self._Fi[0] / (self._c["K_F"] * self._scale[0])
 
     @property
     def i_right(self):
         """Right motor current (A)."""
-        return self._Fi[1] / self._c["K_F"]
+        return self._Fi[1] / (self._c["K_F"] * self._scale[1])

@@ -1,0 +1,176 @@
+"""Bags -> :class:`~.segments.Series`: what identification reads from a field or SIL bag.
+
+Read (relative names, any namespace unless one is given): ``track_cmd`` (the commands, labelled
+left/right; volts or m/s per the controller's ``output_mode``, from the bag's parameter events or
+the caller), the body speeds from ``ground_truth`` (when there is one), else ``odom``, else
+``wheel_odom`` (both twists come from the track encoders: then the fit compares encoder speeds
+and the skid cannot be measured),
+``joint_states`` (track surface speeds, motor currents), ``/diagnostics`` (an ``estop`` value
+marks estop stretches). Everything is put on the control period: commands held as the driver
+holds them, speeds interpolated. track_cmd carries no stamp: its receive times are mapped onto
+the speed source's stamps (piecewise linear through that topic's receive/stamp pairs).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path as FilePath
+
+import numpy as np
+
+from ..tools.bagio import read_bag
+from .fit import IdentifyError
+from .segments import Series
+
+SPEED_SOURCES = ("ground_truth", "odom", "wheel_odom")
+
+
+def _stamp(msg) -> float:
+    s = msg.header.stamp
+    return s.sec + s.nanosec * 1e-9
+
+
+def _labelled(msg, labels=("left", "right")):
+    data = [float(v) for v in msg.data]
+    given = [d.label for d in msg.layout.dim]
+    if len(given) == len(data) and all(given):
+        return [data[given.index(k)] for k in labels] if all(k in given for k in labels) else None
+    return data[:len(labels)] if len(data) >= len(labels) else None
+
+
+def _one(bag, name, namespace):
+    found = [t for t in bag.find(name, namespace) if bag.count(t)]
+    if len(found) > 1:
+        raise IdentifyError(f"{bag.path}: several '{name}' topics {found}: pick one with --namespace")
+    return found[0] if found else None
+
+
+def _output_mode(bag, given):
+    events = _one(bag, "/parameter_events", None)
+    mode = None
+    if events:
+        for _, ev in bag.messages[events]:
+            if ev.node.rstrip("/").rsplit("/", 1)[-1] == "controller_node":
+                for p in list(ev.new_parameters) + list(ev.changed_parameters):
+                    if p.name == "output_mode" and p.value.string_value:
+                        mode = p.value.string_value
+    if given is not None and mode is not None and given != mode:
+        raise IdentifyError(f"{bag.path}: --output-mode {given} but the bag's controller ran in {mode}")
+    return given or mode
+
+
+def load_series(path, *, namespace: str | None = None, output_mode: str | None = None,
+                dt: float | None = None) -> Series:
+    """One bag on its control period; IdentifyError when it cannot identify anything."""
+    bag = read_bag(path)
+    name = FilePath(path).name
+    notes = [f"{name}: {n}" for n in bag.notes]
+    cmd_topic = _one(bag, "track_cmd", namespace)
+    if cmd_topic is None:
+        raise IdentifyError(f"{path}: no track_cmd messages: no commands, nothing to identify "
+                            f"(topics: {', '.join(sorted(bag.types)) or 'none'})")
+    src = None
+    for key in SPEED_SOURCES:
+        src = _one(bag, key, namespace)
+        if src is not None and bag.count(src) >= 10:
+            break
+        src = None
+    if src is None:
+        raise IdentifyError(f"{path}: no odometry: none of {', '.join(SPEED_SOURCES)} has 10 messages "
+                            "or more, so the response to the commands is unknown")
+    key = src.rsplit("/", 1)[-1]
+    rows = bag.messages[src]
+    tb = np.array([t for t, _ in rows], float) * 1e-9
+    ts = np.array([_stamp(m) for _, m in rows])
+    if np.all(ts == 0.0):
+        ts = tb.copy()
+        notes.append(f"{name}: {src} has no stamps: receive times used")
+    order = np.argsort(ts, kind="stable")
+    tb, ts = tb[order], ts[order]
+    v = np.array([rows[i][1].twist.twist.linear.x for i in order])
+    w = np.array([rows[i][1].twist.twist.angular.z for i in order])
+    cmds = [(t, _labelled(m)) for t, m in bag.messages[cmd_topic]]
+    bad = sum(1 for _, c in cmds if c is None)
+    if bad:
+        notes.append(f"{name}: {bad} track_cmd message(s) without left/right values ignored")
+    cmds = [(t, c) for t, c in cmds if c is not None]
+    if len(cmds) < 10:
+        raise IdentifyError(f"{path}: fewer than 10 usable track_cmd messages: no commands")
+    t_cmd = np.interp(np.array([t for t, _ in cmds], float) * 1e-9, tb, ts,
+                      left=np.nan, right=np.nan)
+    ok = np.isfinite(t_cmd)
+    u = np.array([c for _, c in cmds])[ok]
+    t_cmd = t_cmd[ok]
+    if len(t_cmd) < 10:
+        raise IdentifyError(f"{path}: the commands do not overlap the odometry in time")
+    order = np.argsort(t_cmd, kind="stable")
+    t_cmd, u = t_cmd[order], u[order]
+    if dt is None:
+        dt = float(np.median(np.diff(t_cmd)))
+        dt = round(dt, 4) if dt > 0 else 0.01
+    grid = np.arange(max(t_cmd[0], ts[0]), min(t_cmd[-1], ts[-1]), dt)
+    if len(grid) < 50:
+        raise IdentifyError(f"{path}: commands and odometry overlap for {len(grid) * dt:.2f} s only")
+    # a command acts from the control period it arrived in (half a period: receive jitter)
+    k = np.searchsorted(t_cmd, grid + 0.5 * dt, side="right") - 1
+    have = k >= 0
+    kk = np.clip(k, 0, None)
+    age = np.where(have, grid - t_cmd[kk], np.inf)
+    ul = np.where(have, u[kk, 0], np.nan)
+    ur = np.where(have, u[kk, 1], np.nan)
+    gap = age > 3.0 * dt
+    vv, ww = np.interp(grid, ts, v), np.interp(grid, ts, w)
+    nan = np.full(len(grid), np.nan)
+    vt_l, vt_r, i_l, i_r = nan.copy(), nan.copy(), nan.copy(), nan.copy()
+    joints = _one(bag, "joint_states", namespace)
+    if joints:
+        t_j, vel, eff = [], [], []
+        for tr, m in bag.messages[joints]:
+            names = list(m.name)
+            il, ir = (names.index("left_track"), names.index("right_track")) \
+                if "left_track" in names and "right_track" in names else (0, 1)
+            if len(m.velocity) > max(il, ir):
+                t_j.append(_stamp(m) or float(np.interp(tr * 1e-9, tb, ts)))
+                vel.append((m.velocity[il], m.velocity[ir]))
+                eff.append((m.effort[il], m.effort[ir]) if len(m.effort) > max(il, ir) else (math.nan,) * 2)
+        if len(t_j) >= 2:
+            t_j, vel, eff = np.array(t_j), np.array(vel, float), np.array(eff, float)
+            o = np.argsort(t_j, kind="stable")
+            t_j, vel, eff = t_j[o], vel[o], eff[o]
+            vt_l, vt_r = np.interp(grid, t_j, vel[:, 0]), np.interp(grid, t_j, vel[:, 1])
+            i_l, i_r = np.interp(grid, t_j, eff[:, 0]), np.interp(grid, t_j, eff[:, 1])
+    else:
+        notes.append(f"{name}: no joint_states: no track speeds (skid) nor currents (current limit)")
+    estop = np.zeros(len(grid), dtype=bool)
+    diag = _one(bag, "/diagnostics", None)
+    if diag:
+        changes = []
+        for tr, msg in bag.messages[diag]:
+            for st in msg.status:
+                for kv in st.values:
+                    if kv.key == "estop":
+                        changes.append((float(np.interp(tr * 1e-9, tb, ts)), kv.value.lower() == "true"))
+        for (t0, on), (t1, _) in zip(changes, changes[1:] + [(math.inf, False)]):
+            if on:
+                estop |= (grid >= t0) & (grid < t1)
+    noise = {}
+    odom = _one(bag, "odom", namespace) if key == "ground_truth" else None
+    if odom and bag.count(odom) >= 10:
+        o = bag.messages[odom]
+        to = np.array([_stamp(m) for _, m in o])
+        for ch, get, ref in (("v", lambda m: m.twist.twist.linear.x, vv),
+                             ("omega", lambda m: m.twist.twist.angular.z, ww)):
+            inside = (to >= grid[0]) & (to <= grid[-1])
+            if inside.sum() >= 10:
+                vals = np.array([get(m) for _, m in o])[inside]
+                noise[ch] = float(np.std(vals - np.interp(to[inside], grid, ref)))
+    mode = _output_mode(bag, output_mode)
+    if mode is None:
+        mode = "voltage"
+        notes.append(f"{name}: no controller output_mode in the bag: track_cmd taken as volts "
+                     "(give --output-mode)")
+    notes.insert(0, f"{name}: {len(grid) * dt:.1f} s at dt {dt:g} s; speeds from {src}; "
+                    f"commands from {cmd_topic} ({mode})")
+    return Series(name=name, dt=dt, t=grid, u_left=ul, u_right=ur, v=vv, omega=ww, vt_left=vt_l,
+                  vt_right=vt_r, i_left=i_l, i_right=i_r, input_mode=mode, estop=estop, gap=gap,
+                  speed_source=key, noise=noise, notes=notes)

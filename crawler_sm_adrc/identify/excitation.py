@@ -1,0 +1,113 @@
+"""The identification sequence crawler_excite drives: steps, a chirp and a PRBS in v and omega.
+
+Pure and repeatable (the PRBS from a seed): :meth:`Excitation.at` gives the sequence's two
+channel values at time t, as speed references (m/s, rad/s: ``mode: reference``, through
+controller_node) or as channel voltages (V of u_v, u_omega, eq. 10: ``mode: voltage``, open loop,
+track volts ``u_v ∓ u_omega``). Every phase has zero mean and both signs, so the robot moves back
+and forth near its start; :func:`limit_reason` is the safety check of every tick (speed, turn
+rate, voltage, duration, radius from the start): a reason stops the run at zero.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..core.params import positive, spec
+
+PHASES = ("v steps", "omega steps", "v chirp", "omega chirp", "prbs")
+
+
+@dataclasses.dataclass(frozen=True)
+class ExcitationParams:
+    """The sequence and the user's limits (config/excite.yaml)."""
+
+    mode: str = spec("reference", choices=("reference", "voltage"),
+                     doc="'reference': cmd_vel to controller_node; 'voltage': track_cmd volts, open loop")
+    v_amp: float = positive(0.4, unit="m/s", doc="reference mode: amplitude of the v channel")
+    w_amp: float = positive(0.5, unit="rad/s", doc="reference mode: amplitude of the omega channel")
+    uv_amp: float = positive(6.0, unit="V", doc="voltage mode: amplitude of u_v (eq. 10)")
+    uw_amp: float = positive(4.0, unit="V", doc="voltage mode: amplitude of u_omega (eq. 10)")
+    step_time: float = positive(2.5, unit="s", doc="length of each step (+, 0, -, 0)")
+    chirp_time: float = positive(12.0, unit="s", doc="length of each chirp")
+    chirp_f0: float = positive(0.1, unit="Hz", doc="chirp start frequency")
+    chirp_f1: float = positive(2.0, unit="Hz", doc="chirp end frequency")
+    prbs_time: float = positive(30.0, unit="s", doc="length of the PRBS phase (both channels)")
+    prbs_hold: float = positive(0.3, unit="s", doc="PRBS: shortest hold of a level")
+    seed: int = spec(1, lo=0, doc="PRBS seed: the same seed drives the same sequence")
+    repeats: int = spec(1, lo=1, hi=100, doc="times the whole sequence is driven")
+    max_speed: float = positive(0.6, unit="m/s", doc="limit: stop when |v| measured exceeds it")
+    max_turn_rate: float = positive(0.8, unit="rad/s", doc="limit: stop when |omega| exceeds it")
+    max_voltage: float = positive(24.0, unit="V", doc="limit: track commands are clipped to it")
+    max_duration: float = positive(180.0, unit="s", doc="limit: stop after this long")
+    max_radius: float = positive(3.0, unit="m", doc="limit: stop beyond this distance from the start")
+
+    def __post_init__(self):
+        if self.chirp_f1 <= self.chirp_f0:
+            raise ValueError(f"chirp_f1 ({self.chirp_f1}) must exceed chirp_f0 ({self.chirp_f0})")
+
+
+class Excitation:
+    """The sequence of :class:`ExcitationParams` as a function of time since the start."""
+
+    def __init__(self, p: ExcitationParams):
+        self.p = p
+        self.spans = (4 * p.step_time, 4 * p.step_time, p.chirp_time, p.chirp_time, p.prbs_time)
+        self.period = float(sum(self.spans))
+        rng = np.random.default_rng(p.seed)
+        n = int(math.ceil(p.prbs_time / p.prbs_hold)) + 1
+        # levels held for 1-3 holds: a broad band without long drifts in one direction
+        self._prbs = rng.choice((-1.0, 1.0), size=(n, 2)).repeat(rng.integers(1, 4, size=n), axis=0)
+
+    @property
+    def duration(self) -> float:
+        return self.period * self.p.repeats
+
+    def amplitudes(self) -> tuple[float, float]:
+        p = self.p
+        return (p.v_amp, p.w_amp) if p.mode == "reference" else (p.uv_amp, p.uw_amp)
+
+    def at(self, t: float) -> tuple[float, float, str]:
+        """(v channel, omega channel, phase name) at t s; (0, 0, 'done') after the sequence."""
+        if t < 0 or t >= self.duration:
+            return 0.0, 0.0, "done"
+        t = t % self.period
+        a_v, a_w = self.amplitudes()
+        p = self.p
+        for k, span in enumerate(self.spans):
+            if t < span:
+                break
+            t -= span
+        if k in (0, 1):
+            level = (1.0, 0.0, -1.0, 0.0)[min(int(t // p.step_time), 3)]
+            return (a_v * level, 0.0, PHASES[k]) if k == 0 else (0.0, a_w * level, PHASES[k])
+        if k in (2, 3):
+            # linear chirp, phase 2 pi (f0 t + (f1 - f0) t^2 / 2T); zero at both ends
+            ph = 2 * math.pi * (p.chirp_f0 * t + 0.5 * (p.chirp_f1 - p.chirp_f0) * t * t / p.chirp_time)
+            s = math.sin(ph)
+            return (a_v * s, 0.0, PHASES[k]) if k == 2 else (0.0, a_w * s, PHASES[k])
+        i = min(int(t // p.prbs_hold), len(self._prbs) - 1)
+        return a_v * self._prbs[i, 0], a_w * self._prbs[i, 1], PHASES[4]
+
+    def track_volts(self, u_v: float, u_w: float) -> tuple[float, float]:
+        """Voltage mode: (left, right) track volts of the channel voltages (eq. 10), clipped."""
+        lim = self.p.max_voltage
+        return (min(max(u_v - u_w, -lim), lim), min(max(u_v + u_w, -lim), lim))
+
+
+def limit_reason(p: ExcitationParams, t: float, v: float, omega: float, dx: float, dy: float) -> str | None:
+    """Why the run must stop now (None: within every limit). Non-finite readings stop it too."""
+    if not all(math.isfinite(x) for x in (v, omega, dx, dy)):
+        return "non-finite odometry"
+    if t >= p.max_duration:
+        return f"duration {t:.1f} s reached max_duration {p.max_duration:g} s"
+    if abs(v) > p.max_speed:
+        return f"|v| {abs(v):.2f} m/s above max_speed {p.max_speed:g} m/s"
+    if abs(omega) > p.max_turn_rate:
+        return f"|omega| {abs(omega):.2f} rad/s above max_turn_rate {p.max_turn_rate:g} rad/s"
+    r = math.hypot(dx, dy)
+    if r > p.max_radius:
+        return f"{r:.2f} m from the start, beyond max_radius {p.max_radius:g} m"
+    return None

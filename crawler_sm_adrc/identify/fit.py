@@ -1,0 +1,357 @@
+"""Simulation-error identification of the plant: the core's own plant, run on the recorded commands.
+
+The criterion: every training segment is simulated by :class:`CrawlerPlant` (one batched plant,
+a robot per segment, flat ground) from its measured initial speeds under the commands that were
+recorded, and the simulated body speeds v, omega are compared with the measured ones after a
+short burn-in (the driver's lag and the delay buffer fill from the segment's own commands).
+``scipy.optimize.least_squares`` moves the log of each fitted parameter relative to the base
+preset; the command delay, an integer number of control periods, is searched around the base's.
+
+What the data cannot fix is kept from the base preset, with the reason (:attr:`FitResult.kept`):
+mass is never separable from the drive gains by speeds alone (the fit scales the drives, and J
+with them: the per-mass dynamics are what is identified); turning parameters need turning;
+a parameter whose fitted uncertainty stays large is put back to the base value and the fit rerun.
+Uncertainty: the cluster-robust (sandwich) covariance of the fit, clusters = segments, since
+simulation-error residuals within a segment are strongly correlated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..core.params import ParameterError
+from ..core.plant import CrawlerPlant, PlantParams, derived
+from .segments import Segment
+
+
+class IdentifyError(ParameterError):
+    """The data cannot identify the plant (the message says what is missing)."""
+
+
+#: Parameters fitted per model and driver mode (when the data covers them), in this order.
+FITTED = {
+    ("motor", "voltage"): ("drive_left", "drive_right", "kb", "f", "mu", "b", "J", "tau"),
+    ("motor", "speed"): ("drive_left", "drive_right", "speed_tau", "speed_ti", "f", "mu", "b", "J", "tau"),
+    ("first_order", "voltage"): ("a1", "b1", "a2", "b2", "f", "mu", "tau"),
+}
+TURNING = ("mu", "b", "J", "a2", "b2")          # need turning in the data
+TURN_RATE = 0.2                                 # rad/s: "turning"
+SPEED = 0.15                                    # m/s: "driving"
+BURN_IN = 0.25                                  # s not scored at a segment's start
+MAX_REL_STD = 0.3                               # a fitted parameter this uncertain is kept
+SPAN = math.log(4.0)
+DELAY_SEGMENTS = 12                             # segments the delay search uses at most                            # a fit moves a parameter at most 4x from base
+_SIGNED = ("a1", "a2")                          # negative: fitted as log(-value)
+
+
+@dataclasses.dataclass
+class FitResult:
+    """What :func:`identify` found."""
+
+    params: PlantParams                   # the identified plant (as simulated by the fit)
+    estimated: dict[str, float]           # fitted parameter -> value
+    rel_std: dict[str, float]             # fitted parameter -> relative standard deviation
+    kept: dict[str, str]                  # base parameter kept -> why
+    measured: dict[str, float]            # parameters measured directly (skid, i_max)
+    delay_costs: dict[int, float]         # delay_steps -> training cost
+    fit_train: dict[str, float]           # NRMSE fit in % per channel
+    fit_held_out: dict[str, float]
+    residual_std: dict[str, float]
+    segments: list[Segment]
+    sim: dict[str, list[np.ndarray]]      # per segment: simulated v, omega (and the scored mask)
+    limits: list[str]                     # what limited the fit
+    notes: list[str]
+    nfev: int
+    input_mode: str
+
+
+def simulate_segments(params: PlantParams, segments: Sequence[Segment], input_mode: str,
+                      ground_speed: bool = True):
+    """Simulated (v, omega) of each segment, ``(L, S)`` arrays, padded past each segment's end:
+    the body's ground speeds, or (``ground_speed`` False) what the encoders see (eq. 3 inverted
+    on the track surface speeds, the skid included), as odom and wheel_odom report them."""
+    S, L = len(segments), max(len(s) for s in segments)
+    dt = segments[0].dt
+    ul, ur = np.zeros((L, S)), np.zeros((L, S))
+    for j, s in enumerate(segments):
+        ul[:len(s), j], ur[:len(s), j] = s.u_left, s.u_right
+    plant = CrawlerPlant(params, None, dt, shape=S, input_mode=input_mode)
+    plant.reset(0.0, 0.0, 0.0, v=np.array([s.v[0] for s in segments]),
+                omega=np.array([s.omega[0] for s in segments]))
+    v, w = np.empty((L, S)), np.empty((L, S))
+    inv_b = 1.0 / params.b
+    for k in range(L):
+        if ground_speed:
+            v[k], w[k] = plant.v, plant.omega
+        else:
+            v[k], w[k] = 0.5 * (plant.v_left + plant.v_right), (plant.v_right - plant.v_left) * inv_b
+        plant.step(ul[k], ur[k])
+    return v, w
+
+
+def nrmse_fit(measured: np.ndarray, simulated: np.ndarray) -> float:
+    """Fit in % (100: exact; 0: no better than the mean): 100 (1 - |y - ŷ| / |y - mean y|)."""
+    y, e = np.asarray(measured, float), np.asarray(measured, float) - np.asarray(simulated, float)
+    spread = np.linalg.norm(y - y.mean())
+    return float(100.0 * (1.0 - np.linalg.norm(e) / spread)) if spread > 0 else float("nan")
+
+
+class _Problem:
+    """The least-squares problem over a set of fitted names at a fixed delay."""
+
+    def __init__(self, base: PlantParams, names: Sequence[str], segments: Sequence[Segment],
+                 input_mode: str, scale: tuple[float, float], ground_speed: bool = True):
+        self.base, self.names, self.segments, self.mode = base, tuple(names), list(segments), input_mode
+        self.ground = ground_speed
+        L = max(len(s) for s in segments)
+        burn = int(round(BURN_IN / segments[0].dt))
+        self.mask = np.zeros((L, len(segments)), dtype=bool)
+        self.v, self.w = np.zeros((L, len(segments))), np.zeros((L, len(segments)))
+        for j, s in enumerate(segments):
+            self.mask[burn:len(s), j] = True
+            self.v[:len(s), j], self.w[:len(s), j] = s.v, s.omega
+        self.sv, self.sw = scale
+        self.x0 = np.array([self._log(n, getattr(base, n)) for n in self.names])
+
+    @staticmethod
+    def _log(name, value):
+        value = -value if name in _SIGNED else value
+        return math.log(max(value, 1e-6))
+
+    def params(self, x, **fixed) -> PlantParams:
+        values = {n: (-math.exp(xi) if n in _SIGNED else math.exp(xi)) for n, xi in zip(self.names, x)}
+        return dataclasses.replace(self.base, **values, **fixed)
+
+    def columns(self, x, **fixed):
+        v, w = simulate_segments(self.params(x, **fixed), self.segments, self.mode, self.ground)
+        return (v - self.v) / self.sv, (w - self.w) / self.sw
+
+    def residuals(self, x, **fixed) -> np.ndarray:
+        rv, rw = self.columns(x, **fixed)
+        return np.concatenate([rv[self.mask], rw[self.mask]])
+
+    def bounds(self):
+        lo, hi = [], []
+        for n, x0 in zip(self.names, self.x0):
+            top = PlantParams.__dataclass_fields__[n].metadata.get("hi")
+            a, b = x0 - SPAN, x0 + SPAN
+            if top is not None and n not in _SIGNED:
+                b = min(b, math.log(top))
+            lo.append(a)
+            hi.append(max(b, a + 1e-6))
+        return np.array(lo), np.array(hi)
+
+    def solve(self, x0, delay, max_nfev=None):
+        lo, hi = self.bounds()
+        x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
+        return least_squares(self.residuals, x0, bounds=(lo, hi), method="trf", diff_step=1e-3,
+                             x_scale=1.0, max_nfev=max_nfev, ftol=1e-6, xtol=1e-6, kwargs={"delay_steps": delay})
+
+    def covariance(self, sol, delay) -> np.ndarray:
+        """Cluster-robust covariance of the log-parameters (clusters: segments)."""
+        J = sol.jac
+        r = sol.fun
+        n_v = int(self.mask.sum())
+        seg_of = np.concatenate([np.nonzero(self.mask)[1]] * 2)
+        assert len(seg_of) == len(r) == 2 * n_v
+        try:
+            bread = np.linalg.pinv(J.T @ J)
+        except np.linalg.LinAlgError:
+            return np.full((len(self.names),) * 2, np.inf)
+        meat = np.zeros_like(bread)
+        for j in range(len(self.segments)):
+            g = J[seg_of == j].T @ r[seg_of == j]
+            meat += np.outer(g, g)
+        return bread @ meat @ bread
+
+
+def _coverage(segments: Sequence[Segment]) -> dict[str, float]:
+    v = np.concatenate([s.v for s in segments])
+    w = np.concatenate([s.omega for s in segments])
+    return dict(v_max=float(np.max(np.abs(v))), w_max=float(np.max(np.abs(w))),
+                v_std=float(np.std(v)), w_std=float(np.std(w)),
+                w_pos=float(np.max(w)), w_neg=float(-np.min(w)))
+
+
+def _skid(segments: Sequence[Segment], ground_speed: bool):
+    """Total track skid from the encoders' mean surface speed over the ground speed (eq. 3)."""
+    if not ground_speed:
+        return None, ("the body speeds came from the encoders (odom, wheel_odom), not from the "
+                      "ground: skid not measurable; the fit compares encoder speeds with the model's")
+    vt = np.concatenate([0.5 * (s.vt_left + s.vt_right) for s in segments])
+    v = np.concatenate([s.v for s in segments])
+    ok = np.isfinite(vt) & (np.abs(v) > SPEED)
+    if ok.sum() < 50:
+        return None, f"fewer than 50 samples with encoder speeds and |v| > {SPEED} m/s"
+    return float(np.sum(vt[ok] * v[ok]) / np.sum(v[ok] ** 2) - 1.0), None
+
+
+def _current_limit(segments: Sequence[Segment], base: PlantParams):
+    i = np.concatenate([np.concatenate([s.i_left, s.i_right]) for s in segments])
+    i = np.abs(i[np.isfinite(i)])
+    if i.size == 0:
+        return None, "no motor currents recorded"
+    top = float(i.max())
+    near = int(np.sum(i >= 0.98 * top))
+    if top < 0.9 * base.i_max or near * segments[0].dt < 0.2:
+        return None, f"current limit not reached (max |i| {top:.1f} A, base limit {base.i_max:g} A)"
+    return top, None
+
+
+def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str = "voltage",
+             ground_speed: bool = True, terrain_skid: float = 0.0,
+             delays: Sequence[int] | None = None, notes: Sequence[str] = ()) -> FitResult:
+    """Fit the base preset's parameters that the segments determine; raise IdentifyError if none.
+
+    ``ground_speed``: the segments' v/omega are ground speeds (ground truth, GNSS), not the
+    encoders' (then the skid can be measured from the encoders); ``terrain_skid``: the mean skid
+    of the terrain the runs were on (the written ``skid`` is the robot's own, beyond it).
+    """
+    notes, limits = list(notes), []
+    key = (base.model, input_mode)
+    if key not in FITTED:
+        raise IdentifyError(f"identification of a '{base.model}' plant in {input_mode} mode is not "
+                            f"supported (supported: {sorted(FITTED)})")
+    train = [s for s in segments if not s.held_out]
+    held = [s for s in segments if s.held_out]
+    if not train:
+        raise IdentifyError("no usable segment: every stretch was skipped (see the notes)")
+    if not held:
+        notes.append("too few segments to hold any out: the held-out fit is the training fit")
+        held = train
+    cov = _coverage(train)
+    if cov["v_std"] < 0.02 and cov["w_std"] < 0.02:
+        raise IdentifyError(f"constant speed: v varies by {cov['v_std']:.3f} m/s and omega by "
+                            f"{cov['w_std']:.3f} rad/s (std): nothing to identify; run crawler_excite")
+    kept: dict[str, str] = {"m": "mass is not separable from the drive gains by speeds: the drives "
+                                 "(drive_left, drive_right) and J carry the per-mass dynamics"}
+    names = list(FITTED[key])
+    if cov["v_max"] < SPEED:
+        raise IdentifyError(f"no driving: |v| stays below {SPEED} m/s (max {cov['v_max']:.3f}): "
+                            "the drive cannot be identified")
+    if cov["w_max"] < TURN_RATE or min(cov["w_pos"], cov["w_neg"]) < 0.5 * TURN_RATE:
+        for n in TURNING:
+            if n in names:
+                names.remove(n)
+                kept[n] = (f"no turning above {TURN_RATE} rad/s both ways in these bags "
+                           f"(max {cov['w_pos']:.2f} / -{cov['w_neg']:.2f} rad/s)")
+    measured: dict[str, float] = {}
+    fixed: dict[str, float] = {}
+    if base.model == "motor":
+        k_total, why = _skid(train, ground_speed)
+        if k_total is None:
+            kept["skid"] = why
+            fixed["skid"] = base.skid + terrain_skid     # what the encoders see on this terrain
+        else:
+            measured["skid"] = max(0.0, k_total - terrain_skid)
+            fixed["skid"] = max(0.0, k_total)
+            if k_total < terrain_skid:
+                notes.append(f"measured skid {k_total:.3f} is below the terrain's {terrain_skid:.3f}")
+        i_max, why = _current_limit(train, base)
+        if i_max is None:
+            kept["i_max"] = why
+        else:
+            measured["i_max"] = fixed["i_max"] = i_max
+    base_fit = dataclasses.replace(base, **fixed)
+    sv = max(float(np.std(np.concatenate([s.v for s in train]))), 1e-3)
+    sw = max(float(np.std(np.concatenate([s.omega for s in train]))), 1e-3)
+    nfev = 0
+    # The delay (an integer) trades against the lag: a first fit at the base delay, then a short
+    # refit (two iterations, on at most DELAY_SEGMENTS segments) at every candidate, then the
+    # full fit at the cheapest.
+    prob = _Problem(base_fit, names, train, input_mode, (sv, sw), ground_speed)
+    d0 = base.delay_steps if delays is None else min(delays, key=lambda d: abs(d - base.delay_steps))
+    sol = prob.solve(prob.x0, d0)
+    nfev += sol.nfev
+    few = train[::max(1, math.ceil(len(train) / DELAY_SEGMENTS))]
+    short = _Problem(base_fit, names, few, input_mode, (sv, sw), ground_speed)
+    candidates = list(delays) if delays is not None else list(range(0, max(d0, 2) + 7))
+    delay_costs = {}
+    for d in candidates:
+        trial = short.solve(sol.x, d, max_nfev=2)
+        nfev += trial.nfev
+        delay_costs[d] = float(trial.cost)
+    # the two cheapest fitted in full (a short refit still leans toward the first delay)
+    best = None
+    for d in sorted(delay_costs, key=delay_costs.get)[:2]:
+        trial = sol if d == d0 else prob.solve(sol.x, d)
+        nfev += 0 if trial is sol else trial.nfev
+        delay_costs[d] = float(trial.cost)
+        if best is None or trial.cost < best.cost:
+            best_d, best = d, trial
+    first = True
+    while True:
+        if not first:
+            best = prob.solve(x, best_d)
+            nfev += best.nfev
+        first = False
+        cov_x = prob.covariance(best, best_d)
+        rel = {n: float(math.sqrt(max(cov_x[i, i], 0.0))) for i, n in enumerate(names)}
+        loose = [n for n in names if not rel[n] < MAX_REL_STD]
+        if not loose:
+            break
+        for n in loose:
+            kept[n] = f"poorly determined by these bags (relative std {rel[n]:.0%} > {MAX_REL_STD:.0%})"
+        if len(loose) == len(names):
+            raise IdentifyError("no parameter is determined by these bags: " +
+                                "; ".join(f"{n}: {kept[n]}" for n in loose))
+        x = np.array([xi for n, xi in zip(names, best.x) if n not in loose])
+        names = [n for n in names if n not in loose]
+        prob = _Problem(base_fit, names, train, input_mode, (sv, sw), ground_speed)
+    params = prob.params(best.x, delay_steps=best_d)
+    estimated = {n: float(getattr(params, n)) for n in names}
+    estimated["delay_steps"] = best_d
+    rel["delay_steps"] = 0.0
+    sim = {"v": [], "omega": []}
+    fits = {}
+    for group, segs in (("train", train), ("held_out", held)):
+        v, w = simulate_segments(params, segs, input_mode, ground_speed)
+        burn = int(round(BURN_IN / segs[0].dt))
+        mv = np.concatenate([s.v[burn:] for s in segs])
+        mw = np.concatenate([s.omega[burn:] for s in segs])
+        pv = np.concatenate([v[burn:len(s), j] for j, s in enumerate(segs)])
+        pw = np.concatenate([w[burn:len(s), j] for j, s in enumerate(segs)])
+        fits[group] = {"v": nrmse_fit(mv, pv), "omega": nrmse_fit(mw, pw)}
+        if group == "held_out":
+            resid = {"v": float(np.std(mv - pv)), "omega": float(np.std(mw - pw))}
+    v_all, w_all = simulate_segments(params, segments, input_mode, ground_speed)
+    for j, s in enumerate(segments):
+        sim["v"].append(v_all[:len(s), j])
+        sim["omega"].append(w_all[:len(s), j])
+    params_out = dataclasses.replace(params, skid=measured.get("skid", base.skid))
+    # what limited the fit
+    if "mu" in kept or "J" in kept:
+        limits.append("little turning: the steering parameters are the base preset's")
+    if kept.get("i_max", "").startswith("current limit not reached"):
+        limits.append("the current limit was never reached: i_max is the base preset's")
+    for n, r in rel.items():
+        if n != "delay_steps" and r > 0.1:
+            limits.append(f"{n} is determined to ±{r:.0%} only")
+    if fits["held_out"]["v"] < 90 or fits["held_out"]["omega"] < 90:
+        limits.append("held-out fit below 90 %: terrain, noise or unmodelled dynamics dominate the "
+                      "residuals (see the residual figure)")
+    if not limits:
+        limits.append("residuals are at the level of the terrain's disturbance and the sensor noise")
+    return FitResult(params=params_out, estimated=estimated, rel_std=rel, kept=kept, measured=measured,
+                     delay_costs=dict(sorted(delay_costs.items())), fit_train=fits["train"],
+                     fit_held_out=fits["held_out"], residual_std=resid, segments=list(segments),
+                     sim=sim, limits=limits, notes=notes, nfev=nfev, input_mode=input_mode)
+
+
+def per_mass(p: PlantParams, terrain_skid: float = 0.0) -> dict[str, float]:
+    """What speeds determine, whatever the mass: per-track drive (m/s² per V) and damping (1/s,
+    on ground speed: the skid of the robot and of its terrain included), the resistances, the
+    effective gauge, J per mass, the lag and the delay."""
+    c = derived(p)
+    out = {}
+    for side, s in (("left", p.drive_left), ("right", p.drive_right)):
+        out[f"drive_{side}_per_mass"] = s * c["force_per_volt"] / c["m_e"]
+        out[f"damping_{side}_per_mass"] = s * c["force_per_volt"] * c["K_e"] * (1.0 + p.skid + terrain_skid) / c["m_e"]
+    out.update(f=p.f, mu_per_J=p.mu * p.m / c["J_e"], b=p.b, J_per_mass=c["J_e"] / p.m,
+               tau=p.tau, delay_steps=float(p.delay_steps))
+    return out

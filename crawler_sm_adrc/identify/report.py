@@ -1,0 +1,93 @@
+"""The identification report: Markdown with figures (measured vs simulated, residuals).
+
+Fit in % is the NRMSE fit ``100 (1 - |y - ŷ| / |y - mean y|)`` of the simulated v and omega on
+the held-out segments (and the training ones beside it), after each segment's burn-in.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path as FilePath
+from typing import Sequence
+
+import numpy as np
+
+from ..core.plant import PlantParams
+from ..tools.plots import _pyplot, _save
+from .fit import BURN_IN, FitResult, per_mass
+
+UNITS = {"v": "m/s", "omega": "rad/s"}
+
+
+def figures(result: FitResult, out: FilePath, shown: int = 4) -> list[FilePath]:
+    plt = _pyplot()
+    out.mkdir(parents=True, exist_ok=True)
+    held = [j for j, s in enumerate(result.segments) if s.held_out][:shown] or [0]
+    files = []
+    fig, axes = plt.subplots(2, len(held), figsize=(4 * len(held), 5), squeeze=False)
+    for c, j in enumerate(held):
+        s = result.segments[j]
+        t = s.t0 + np.arange(len(s)) * s.dt
+        for r, ch in enumerate(("v", "omega")):
+            ax = axes[r][c]
+            ax.plot(t, getattr(s, ch), lw=0.8, label="measured")
+            ax.plot(t, result.sim[ch][j], lw=0.8, label="simulated")
+            ax.axvspan(t[0], t[0] + BURN_IN, color="0.9")
+            ax.set_ylabel(f"{ch} ({UNITS[ch]})")
+            ax.set_xlabel(f"t (s), {s.source}")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle("Held-out segments: measured vs simulated (grey: burn-in)")
+    files.append(_save(fig, out / "identify_held_out.png"))
+    fig, axes = plt.subplots(2, 2, figsize=(9, 5))
+    burn = int(round(BURN_IN / result.segments[0].dt))
+    for r, ch in enumerate(("v", "omega")):
+        res = [getattr(s, ch)[burn:] - result.sim[ch][j][burn:] for j, s in enumerate(result.segments)]
+        t = [s.t0 + np.arange(burn, len(s)) * s.dt for s in result.segments]
+        for ti, ri in zip(t, res):
+            axes[r][0].plot(ti, ri, lw=0.5, color="C0")
+        axes[r][0].set_ylabel(f"{ch} residual ({UNITS[ch]})")
+        axes[r][1].hist(np.concatenate(res), bins=60, color="C1")
+        axes[r][1].set_xlabel(f"{ch} residual ({UNITS[ch]})")
+    axes[1][0].set_xlabel("t (s)")
+    fig.suptitle("Residuals (measured - simulated), all segments")
+    files.append(_save(fig, out / "identify_residuals.png"))
+    return files
+
+
+def markdown(result: FitResult, *, base: PlantParams, base_name: str, bags: Sequence[str],
+             preset_file: FilePath, figure_files: Sequence[FilePath], out: FilePath, notes: Sequence[str],
+             elapsed: float, terrain_skid: float = 0.0, noise: dict | None = None) -> str:
+    held = sum(1 for s in result.segments if s.held_out)
+    used = sum(len(s) for s in result.segments) * result.segments[0].dt
+    lines = [f"# Plant identification: {preset_file.name}", "",
+             f"Bags: {', '.join(bags)}. Base preset: {base_name}. Driver mode: {result.input_mode}. "
+             f"{len(result.segments)} segments ({used:.0f} s), {held} held out. "
+             f"{result.nfev} fit evaluations, {elapsed:.1f} s.", "",
+             "## Fit (NRMSE, %)", "", "| channel | held-out | training | residual std (held-out) |",
+             "|---|---|---|---|"]
+    for ch in ("v", "omega"):
+        lines.append(f"| {ch} | {result.fit_held_out[ch]:.1f} | {result.fit_train[ch]:.1f} | "
+                     f"{result.residual_std[ch]:.4f} {UNITS[ch]} |")
+    lines += ["", "## Estimated parameters", "", "| parameter | base | identified | relative std |",
+              "|---|---|---|---|"]
+    for n, v in result.estimated.items():
+        std = "-" if n == "delay_steps" else f"{result.rel_std[n]:.1%}"
+        lines.append(f"| {n} | {getattr(base, n):.6g} | {v:.6g} | {std} |")
+    for n, v in result.measured.items():
+        lines.append(f"| {n} (measured) | {getattr(base, n):.6g} | {v:.6g} | - |")
+    lines += ["", f"Delay search (training cost per delay_steps): "
+              + ", ".join(f"{d}: {c:.4g}" for d, c in result.delay_costs.items()), "",
+              "## Per-mass dynamics (what the speeds determine)", "", "| quantity | base | identified |",
+              "|---|---|---|"]
+    a, b = per_mass(base, terrain_skid), per_mass(result.params, terrain_skid)
+    for k in a:
+        lines.append(f"| {k} | {a[k]:.5g} | {b[k]:.5g} |")
+    lines += ["", "## Kept from the base preset", ""]
+    lines += [f"- **{n}**: {why}" for n, why in result.kept.items()]
+    if noise:
+        lines += ["", "## Sensor noise (odom twist against ground truth, std)", ""]
+        lines += [f"- {k}: {v:.4g} {UNITS[k]}" for k, v in noise.items()]
+    lines += ["", "## What limited the fit", ""] + [f"- {x}" for x in result.limits]
+    lines += ["", "## Notes", ""] + ([f"- {n}" for n in notes] or ["- none"])
+    lines += ["", "## Figures", ""] + [f"![{f.stem}]({f.relative_to(out) if f.is_relative_to(out) else f})"
+                                        for f in figure_files]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,113 @@
+"""crawler_identify: fit a plant preset to recorded bags (no ROS needed), with a report.
+
+    crawler_identify excite.mcap-dir u_trial --out robot.yaml [--base default] [--report DIR]
+
+Reads every bag (``crawler_sm_adrc.identify.data``), skips standstill, estop, saturated and
+command-gap stretches, fits the base preset's parameters that the data determines by a
+simulation-error least-squares fit of the package's own plant, writes the complete preset (a
+header names what was estimated, measured or kept, and why) and a Markdown report with figures
+(held-out fit per channel, residuals, uncertainty, limits). Exit 2 when the data cannot identify
+anything (the message says why). docs/identify.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path as FilePath
+from typing import Sequence
+
+PROG = "crawler_identify"
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bags", nargs="+", help="bag directories (or storage files); several are joined")
+    ap.add_argument("--out", required=True, help="plant preset YAML to write")
+    ap.add_argument("--base", default="default",
+                    help="base preset: what the data cannot determine is kept from it (default: default)")
+    ap.add_argument("--terrain", default="grass",
+                    help="terrain preset the bags were recorded on: its mean skid is not the robot's "
+                         "(default: grass; 'flat' for none)")
+    ap.add_argument("--report", default=None, help="report directory (default: beside --out, <stem>_report)")
+    ap.add_argument("--output-mode", choices=("voltage", "speed"), default=None,
+                    help="what track_cmd carries when the bag does not say (default: the bag's, else voltage)")
+    ap.add_argument("--namespace", default=None, help="the robot's namespace when a bag has several")
+    ap.add_argument("--hold-out", type=int, default=4, metavar="K",
+                    help="every K-th segment is held out of the fit (default: 4)")
+    ap.add_argument("--segment", type=float, default=5.0, metavar="S", help="segment length, s (default: 5)")
+    return ap
+
+
+def run(bags: Sequence[str], out, *, base="default", terrain="grass", report=None, output_mode=None,
+        namespace=None, hold_out=4, segment=5.0, command=""):
+    """Everything the CLI does; returns (FitResult, preset file, report file). Raises on bad data."""
+    from crawler_sm_adrc.core.plant import load_plant_params
+    from crawler_sm_adrc.core.terrain import load_terrain_params
+    from crawler_sm_adrc.identify import cut_segments, identify
+    from crawler_sm_adrc.identify.data import load_series
+    from crawler_sm_adrc.identify.fit import IdentifyError
+    from crawler_sm_adrc.identify.preset import write_preset
+    from crawler_sm_adrc.identify.report import figures, markdown
+
+    t0 = time.monotonic()
+    out = FilePath(out)
+    if out.suffix.lower() not in (".yaml", ".yml"):
+        raise IdentifyError(f"--out must be a .yaml file, got '{out}'")
+    base_params = load_plant_params(base)
+    terrain_skid = load_terrain_params(terrain).skid_mean
+    series = [load_series(b, namespace=namespace, output_mode=output_mode) for b in bags]
+    modes = {s.input_mode for s in series}
+    if len(modes) > 1:
+        raise IdentifyError(f"the bags mix driver modes {sorted(modes)}: identify each mode apart")
+    dts = {s.dt for s in series}
+    if len(dts) > 1:
+        raise IdentifyError(f"the bags have different control periods {sorted(dts)} s")
+    mode = modes.pop()
+    limit = base_params.u_max if mode == "voltage" else base_params.u_max / (base_params.n * base_params.kb / base_params.r)
+    segments, notes = cut_segments(series, limit, seg_len=segment, hold_out_every=hold_out)
+    notes = [n for s in series for n in s.notes] + notes
+    result = identify(segments, base_params, input_mode=mode,
+                      ground_speed=all(s.speed_source == "ground_truth" for s in series),
+                      terrain_skid=terrain_skid, notes=notes)
+    names = [str(b) for b in bags]
+    write_preset(out, result, str(base), names, command)
+    rdir = FilePath(report) if report else out.with_name(out.stem + "_report")
+    figs = figures(result, rdir)
+    noise = {}
+    for s in series:
+        for k, v in s.noise.items():
+            noise[k] = max(noise.get(k, 0.0), v)
+    md = rdir / "identify.md"
+    md.write_text(markdown(result, base=base_params, base_name=str(base), bags=names, preset_file=out,
+                           figure_files=figs, out=rdir, notes=result.notes, elapsed=time.monotonic() - t0,
+                           terrain_skid=terrain_skid, noise=noise))
+    return result, out, md
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = _parser().parse_args(argv)
+    from crawler_sm_adrc.core.params import ParameterError
+
+    t0 = time.monotonic()
+    try:
+        result, out, md = run(args.bags, args.out, base=args.base, terrain=args.terrain, report=args.report,
+                              output_mode=args.output_mode, namespace=args.namespace,
+                              hold_out=args.hold_out, segment=args.segment,
+                              command=shlex.join([PROG, *argv]))
+    except (ParameterError, ValueError, OSError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    h = result.fit_held_out
+    print(f"{PROG}: held-out fit v {h['v']:.1f} %, omega {h['omega']:.1f} %; estimated "
+          f"{', '.join(result.estimated)}; kept {', '.join(result.kept)}; wrote {out} and {md} "
+          f"({time.monotonic() - t0:.1f} s)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

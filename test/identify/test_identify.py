@@ -1,0 +1,124 @@
+"""Identification on synthetic data with known parameters, its refusals, and the written preset."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from synthbag import write_bag
+from crawler_sm_adrc.core.plant import CrawlerPlant, PlantParams, load_plant_params
+from crawler_sm_adrc.core.sensors import SensorModel, SensorParams
+from crawler_sm_adrc.identify import IdentifyError, cut_segments, identify
+from crawler_sm_adrc.identify.excitation import Excitation, ExcitationParams
+from crawler_sm_adrc.identify.fit import per_mass
+from crawler_sm_adrc.identify.preset import read_uncertainty
+from crawler_sm_adrc.identify.segments import Series
+from crawler_sm_adrc.identify.synthetic import open_loop_run
+from crawler_sm_adrc.tools import identify as cli
+
+DT = 0.01
+TRUTH = dataclasses.replace(PlantParams(), m=130.0, J=6.4, drive_left=0.8, tau=0.05, delay_steps=3,
+                            skid=0.05, f=0.07, mu=0.8)
+SHORT = ExcitationParams(mode="voltage", step_time=1.5, chirp_time=8.0, prbs_time=14.0)
+
+
+def _series(run, noise=(0.0, 0.0), name="synthetic"):
+    rng = np.random.default_rng(7)
+    n = len(run["t"])
+    nan = np.full(n, np.nan)
+    return Series(name, DT, run["t"], run["u_left"], run["u_right"],
+                  run["v"] + noise[0] * rng.standard_normal(n), run["omega"] + noise[1] * rng.standard_normal(n),
+                  run["v_left"], run["v_right"], run["i_left"], run["i_right"])
+
+
+def _saturated_run():
+    """SHORT's sequence into TRUTH, with 1.5 s of 60 V on both tracks (clamped at 48 V)."""
+    ex = Excitation(SHORT)
+    n = int(ex.duration / DT)
+    plant = CrawlerPlant(TRUTH, None, DT)
+    out = {k: np.empty(n) for k in ("t", "u_left", "u_right", "v", "omega", "v_left", "v_right",
+                                    "i_left", "i_right")}
+    for k in range(n):
+        t = k * DT
+        ul, ur = ex.track_volts(*ex.at(t)[:2])
+        if 20.0 <= t < 21.5:
+            ul = ur = 60.0
+        for key, val in (("t", t), ("u_left", ul), ("u_right", ur), ("v", plant.v), ("omega", plant.omega),
+                         ("v_left", plant.v_left), ("v_right", plant.v_right), ("i_left", plant.i_left),
+                         ("i_right", plant.i_right)):
+            out[key][k] = val
+        plant.step(ul, ur)
+    return out
+
+
+def test_recovers_known_parameters_under_noise_delay_and_saturation():
+    s = _series(_saturated_run(), noise=(0.005, 0.01))
+    segments, notes = cut_segments([s], TRUTH.u_max)
+    assert any("saturated command" in n for n in notes)
+    r = identify(segments, PlantParams(), notes=notes)
+    truth, got = per_mass(TRUTH), per_mass(r.params)
+    for side in ("left", "right"):
+        for q in ("drive", "damping"):
+            key = f"{q}_{side}_per_mass"
+            assert got[key] == pytest.approx(truth[key], rel=0.10), key
+    assert got["drive_left_per_mass"] / got["drive_right_per_mass"] == pytest.approx(0.8, rel=0.05)
+    assert abs(r.params.tau - TRUTH.tau) <= DT
+    assert abs(r.params.delay_steps - TRUTH.delay_steps) <= 1
+    assert r.params.skid == pytest.approx(TRUTH.skid, abs=0.01)
+    assert r.fit_held_out["v"] > 90 and r.fit_held_out["omega"] > 90
+    assert "m" in r.kept and r.params.m == PlantParams().m      # mass: the base's, and said why
+    assert all(0 <= r.rel_std[n] < 0.3 for n in r.estimated)
+
+
+def test_refuses_constant_speed_and_no_driving():
+    n = 3000
+    t = np.arange(n) * DT
+    still = Series("still", DT, t, np.full(n, 20.0), np.full(n, 20.0), np.full(n, 1.2), np.zeros(n),
+                   *(np.full(n, np.nan) for _ in range(4)))
+    segments, _ = cut_segments([still], 48.0)
+    with pytest.raises(IdentifyError, match="constant speed"):
+        identify(segments, PlantParams())
+    parked = dataclasses.replace(still, v=np.zeros(n))
+    segments, notes = cut_segments([parked], 48.0)
+    assert segments == [] and any("standstill" in x for x in notes)
+    with pytest.raises(IdentifyError, match="no usable segment"):
+        identify(segments, PlantParams())
+
+
+@pytest.fixture(scope="module")
+def bag_run():
+    return open_loop_run(TRUTH, SHORT, sensors=SensorParams(), seed=2)
+
+
+def test_refuses_bags_without_commands_or_odometry(tmp_path, bag_run):
+    short = {k: v[:1500] for k, v in bag_run.items()}
+    no_cmd = write_bag(tmp_path / "no_cmd", short, commands=False)
+    with pytest.raises(IdentifyError, match="no track_cmd"):
+        cli.run([no_cmd], tmp_path / "a.yaml")
+    no_odom = write_bag(tmp_path / "no_odom", short, truth=False, odom=False)
+    with pytest.raises(IdentifyError, match="no odometry"):
+        cli.run([no_odom], tmp_path / "b.yaml")
+    assert cli.main([str(no_odom), "--out", str(tmp_path / "c.yaml")]) == 2
+
+
+def test_cli_joins_bags_and_writes_a_complete_preset_and_report(tmp_path, bag_run):
+    half = len(bag_run["t"]) // 2
+    a = write_bag(tmp_path / "a", {k: v[:half] for k, v in bag_run.items()})
+    b = write_bag(tmp_path / "b", {k: v[half:] for k, v in bag_run.items()}, t0=500.0)
+    out = tmp_path / "robot.yaml"
+    assert cli.main([str(a), str(b), "--out", str(out), "--terrain", "flat"]) == 0
+    p = load_plant_params(out)                 # complete: every field present
+    text = out.read_text()
+    assert "kept from the base preset" in text and "m: mass is not separable" in text
+    rel = read_uncertainty(out)
+    assert set(rel) >= {"drive_left", "drive_right", "tau"} and all(v >= 0 for v in rel.values())
+    assert p.drive_left / p.drive_right == pytest.approx(0.8, rel=0.05)
+    assert abs(p.delay_steps - TRUTH.delay_steps) <= 1
+    md = (tmp_path / "robot_report" / "identify.md").read_text()
+    assert "held-out" in md and "What limited the fit" in md
+    assert (tmp_path / "robot_report" / "identify_held_out.png").stat().st_size > 0
+    assert "a:" in md and "b:" in md                             # both bags' notes
+    assert math.isfinite(p.tau)
