@@ -258,8 +258,8 @@ class CrawlerPlant:
         K_F = self._c["K_F"]
         s_l, s_r = self._scale
         self._Fi = self._pair(f(K_F * s_l * i_l, "current"), f(K_F * s_r * i_r, "current"))
-        self._F = self._pair(self._Fi[0] - self._visc * self._vt_end[0],
-                             self._Fi[1] - self._visc * self._vt_end[1])
+        self._F = self._pair(self._Fi[0] - s_l * self._visc * self._vt_end[0],
+                             self._Fi[1] - s_r * self._visc * self._vt_end[1])
         self._integ = self._pair(f(i_l / self._Ki, "current"), f(i_r / self._Ki, "current"))
         if self.input_mode == "speed":
             Ra, K_e = self.params.Ra, self._c["K_e"]
@@ -273,11 +273,12 @@ class CrawlerPlant:
         if p.model != "motor":
             return 0.0 * v, 0.0 * v
         xp = _xp.namespace(v, omega)
-        visc = self._visc * (1.0 + self._skid)                                # on v_t, eq. 7
-        F_sum = c["F_f"] * xp.sign(v) + visc * 2.0 * v                        # F_L + F_R
-        F_diff = c["M_mu"] * xp.sign(omega) / d + visc * 2.0 * omega * d      # F_R - F_L
-        s_l, s_r = self._scale
-        return 0.5 * (F_sum - F_diff) / (c["K_F"] * s_l), 0.5 * (F_sum + F_diff) / (c["K_F"] * s_r)
+        F_sum = c["F_f"] * xp.sign(v)                                         # F_L + F_R
+        F_diff = c["M_mu"] * xp.sign(omega) / d                               # F_R - F_L
+        # each track's force s (K_F i - visc v_t) (eq. 7) carries its half
+        fs, (s_l, s_r) = 1.0 + self._skid, self._scale
+        return ((0.5 * (F_sum - F_diff) / s_l + self._visc * fs * (v - omega * d)) / c["K_F"],
+                (0.5 * (F_sum + F_diff) / s_r + self._visc * fs * (v + omega * d)) / c["K_F"])
 
     def steady_command(self, v, omega):
         """(left, right) command holding (v, omega) on flat ground: volts, or m/s in speed mode.
