@@ -63,7 +63,8 @@ def _horizon(text: str):
         raise argparse.ArgumentTypeError(f"expected seconds or 'auto', got {text!r}") from None
 
 
-def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[int] = (1,)) -> None:
+def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[int] = (1,),
+                          plants: bool = False) -> None:
     """Options shared with crawler_compare: what is simulated and how a particle is scored."""
     ap.add_argument("--terrain-seeds", type=_seed, nargs="+", default=list(default_seeds), metavar="SEED",
                     help="terrain (and sensor-noise) seeds of the fitness, which is the mean over them "
@@ -73,7 +74,17 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
     ap.add_argument("--horizon", type=_horizon, default="auto",
                     help="seconds simulated per particle, or 'auto': until 2 s after the reference "
                          "point leaves the path's last turn (default)")
-    ap.add_argument("--plant", default="default", help="plant preset under config/plant (default: default)")
+    if plants:
+        ap.add_argument("--plant", nargs="+", default=["default"], metavar="PLANT",
+                        help="plant presets under config/plant or YAML files; with several the fitness "
+                             "combines them (--plant-fitness) (default: default)")
+        ap.add_argument("--plant-samples", type=_int_at_least(0, "non-negative"), default=0, metavar="N",
+                        help="N plants per preset instead: its nominal and N-1 draws from the "
+                             "uncertainty crawler_identify wrote in its header (default: 0, none)")
+        ap.add_argument("--plant-fitness", choices=("mean", "worst"), default="mean",
+                        help="how the plants' fitnesses combine: their mean or the worst (default: mean)")
+    else:
+        ap.add_argument("--plant", default="default", help="plant preset under config/plant (default: default)")
     ap.add_argument("--terrain", default="grass", help="terrain preset under config/terrain (default: grass)")
     ap.add_argument("--sensors", default="default",
                     help="sensor preset under config/sensors, e.g. rtk (10 Hz fixes, late, pose held "
@@ -99,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--force", action="store_true", help="overwrite existing output files")
     ap.add_argument("--no-plot", action="store_true", help="no fitness figure (no matplotlib needed)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
-    add_problem_arguments(ap)
+    add_problem_arguments(ap, plants=True)
     return ap
 
 
@@ -133,8 +144,13 @@ def check_path(path_arg: str) -> None:
 
 
 def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), horizon="auto",
-                 plant="default", terrain="grass", sensors="default", workers=None) -> Problem:
-    """Build and check everything (raises ParameterError / ValueError before any work)."""
+                 plant="default", terrain="grass", sensors="default", workers=None,
+                 plant_samples: int = 0, plant_fitness: str = "mean", seed: int = 1) -> Problem:
+    """Build and check everything (raises ParameterError / ValueError before any work).
+
+    ``plant``: a preset, or a list of them: several (or ``plant_samples``) make the fitness a
+    :class:`~crawler_sm_adrc.tuning.robust.RobustFitness` (``plant_fitness``: mean or worst).
+    """
     from crawler_sm_adrc.core import simulate
     from crawler_sm_adrc.core.gainfile import load_gains_file
     from crawler_sm_adrc.tuning.fitness import GainFitness, default_bounds_file, load_bounds
@@ -147,8 +163,20 @@ def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), 
     start_gains = load_gains_file(start)
     bounds_file = FilePath(bounds) if bounds is not None else default_bounds_file()
     space = load_bounds(bounds_file, base=start_gains)
-    scenario = simulate.make_scenario(path_arg, plant=plant, terrain=terrain, sensors=sensors)
-    fitness = GainFitness(scenario, space, seeds=terrain_seeds, horizon=horizon)
+    plants = list(plant) if isinstance(plant, (list, tuple)) else [plant]
+    if len(plants) == 1 and not plant_samples:
+        plant = plants[0]
+        scenario = simulate.make_scenario(path_arg, plant=plant, terrain=terrain, sensors=sensors)
+        fitness = GainFitness(scenario, space, seeds=terrain_seeds, horizon=horizon)
+    else:
+        from crawler_sm_adrc.tuning.robust import RobustFitness, plant_set
+
+        labelled = plant_set(plants, plant_samples, seed)
+        fitness = RobustFitness(
+            [GainFitness(simulate.make_scenario(path_arg, plant=p, terrain=terrain, sensors=sensors), space,
+                         seeds=terrain_seeds, horizon=horizon) for _, p in labelled],
+            [label for label, _ in labelled], plant_fitness)
+        plant = ", ".join(str(p) for p in plants) + (f" ({plant_samples} samples each)" if plant_samples else "")
     init = np.clip(space.vector(*start_gains), space.bounds.lower, space.bounds.upper)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ParameterError(f"workers must be a positive integer, got {workers!r}")
@@ -170,11 +198,16 @@ def evaluator(problem: Problem, rows: int):
     """
     from crawler_sm_adrc.tuning import ChunkedPoolEvaluator
 
+    from crawler_sm_adrc.tuning.robust import RobustFitness, RobustPoolEvaluator
+
     terms = problem.fitness.terms()
     per_term = max(1, math.ceil(problem.workers / len(terms)))
     chunk = max(MIN_CHUNK, math.ceil(rows / per_term))
     if problem.workers == 1 or len(terms) * math.ceil(rows / chunk) == 1:
         return problem.fitness, None
+    if isinstance(problem.fitness, RobustFitness):     # plants combine by mean or worst, not a mean of terms
+        pool = RobustPoolEvaluator(problem.fitness, problem.workers, chunk)
+        return pool, pool
     pool = ChunkedPoolEvaluator(terms, workers=problem.workers, chunk_size=chunk)
     return pool, pool
 
@@ -200,6 +233,8 @@ def header(problem: Problem, *, algorithm: str, seed: int, particles: int, resul
         f"best fitness: {result.best_fitness!r}",
         f"fitness: {f.describe()}",
         f"path: {problem.path_arg}; presets: " + ", ".join(f"{k} '{v}'" for k, v in problem.presets.items()),
+        *([f"plants tuned on ({len(f.labels)}, {f.combine_mode} fitness): " + "; ".join(f.labels)]
+          if hasattr(f, "labels") else []),
         f"tuned: {', '.join(problem.space.names)}",
         f"bounds: {shown_path(problem.bounds_file)}; start and untuned fields: {shown_path(problem.start_file)}",
         *extra,
@@ -292,7 +327,9 @@ def _main(argv) -> int:
         plots = None if args.no_plot else cli.require(PROG, "crawler_sm_adrc.tools.plots", "matplotlib")
         problem = make_problem(args.path, bounds=args.bounds, start=args.start,
                                terrain_seeds=args.terrain_seeds, horizon=args.horizon, plant=args.plant,
-                               terrain=args.terrain, sensors=args.sensors, workers=args.workers)
+                               terrain=args.terrain, sensors=args.sensors, workers=args.workers,
+                               plant_samples=args.plant_samples, plant_fitness=args.plant_fitness,
+                               seed=args.seed)
         output = FilePath(args.output) if args.output else FilePath("out", "tune",
                                                                       f"{problem.path_label}_{args.algorithm}.yaml")
         if output.suffix.lower() not in (".yaml", ".yml"):
