@@ -27,6 +27,8 @@
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- crawler_identify only (scipy.optimize.least_squares) -->
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-can</exec_depend>
   <!-- rosdistro has no apt key for cantools, only the pip key python3-cantools-pip
        (rosdep/python.yaml): `rosdep install` then runs `pip install cantools`. -->

@@ -46,13 +46,14 @@ console_scripts = [
     "crawler_record=crawler_sm_adrc.tools.record:main",
     "crawler_report=crawler_sm_adrc.tools.report:main",
     "crawler_identify=crawler_sm_adrc.tools.identify:main",
+    "crawler_excite=crawler_sm_adrc.nodes.excite_node:main",
 ]
 
 # Optional extras. None of them is needed by the nodes; ROS itself (rclpy, messages) is never a
 # pip requirement: on the robot it comes from apt, in the venv from requirements-dev.txt.
 extras_require = {
-    # offline tools: plots, progress bars, bag reading and writing
-    "tools": ["matplotlib", "tqdm", "rosbags", "ruamel.yaml", "mcap", "mcap-ros2-support"],
+    # offline tools: plots, progress bars, bag reading and writing, plant identification (scipy)
+    "tools": ["matplotlib", "tqdm", "rosbags", "ruamel.yaml", "mcap", "mcap-ros2-support", "scipy"],
     # the test suite on a machine whose ROS comes from apt (requirements-dev.txt adds the wheels)
     "test": ["pytest", "pytest-timeout", "hypothesis", "pyswarms", "python-can-remote",
              "colcon-core", "colcon-ros"],

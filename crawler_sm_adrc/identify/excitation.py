@@ -47,6 +47,12 @@ class ExcitationParams:
     def __post_init__(self):
         if self.chirp_f1 <= self.chirp_f0:
             raise ValueError(f"chirp_f1 ({self.chirp_f1}) must exceed chirp_f0 ({self.chirp_f0})")
+        if self.mode == "reference" and (self.v_amp > self.max_speed or self.w_amp > self.max_turn_rate):
+            raise ValueError(f"v_amp {self.v_amp} / w_amp {self.w_amp} exceed max_speed {self.max_speed} / "
+                             f"max_turn_rate {self.max_turn_rate}: the first step would stop the run")
+        if self.mode == "voltage" and self.uv_amp + self.uw_amp > self.max_voltage:
+            raise ValueError(f"uv_amp + uw_amp ({self.uv_amp + self.uw_amp} V) exceed max_voltage "
+                             f"{self.max_voltage} V: the track volts would be clipped")
 
 
 class Excitation:

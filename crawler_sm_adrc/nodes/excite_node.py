@@ -1,0 +1,131 @@
+"""excite_node (crawler_excite): drive the identification sequence, within the user's limits.
+
+The sequence (identify/excitation.py: steps, chirps and a PRBS in v and omega, both signs) starts
+at the first fresh odom, from that pose. ``mode: reference`` publishes it on cmd_vel for
+controller_node (closed loop, run guidance_node NOT at the same time); ``mode: voltage`` publishes
+channel voltages as track volts on track_cmd (open loop: run the bridge WITHOUT controller_node).
+
+Safety: every tick checks the limits (max_speed, max_turn_rate, max_duration, max_radius from
+the start pose; track volts are clipped to max_voltage): the first limit reached ends the run at
+zero, and the diagnostics say which. Stale odom (``odom_timeout``) ends it too. After the end,
+and on SIGINT/SIGTERM, the node publishes zero (the bridge's own watchdog and estop stay in
+charge of the tracks). config/excite.yaml; docs/identify.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from std_msgs.msg import Float64MultiArray
+
+from crawler_sm_adrc.core.params import positive
+from crawler_sm_adrc.identify.excitation import Excitation, ExcitationParams, limit_reason
+from crawler_sm_adrc.nodes import common as C
+
+TRACK_LABELS = ("left", "right")
+
+
+@dataclasses.dataclass(frozen=True)
+class ExciteNodeParams:
+    """The node's own parameters (the sequence and limits are ExcitationParams)."""
+
+    rate_hz: float = positive(50.0, unit="Hz", hi=1000.0, doc="rate of the published commands "
+                              "(reference mode: cmd_vel; voltage mode: track_cmd, use the control rate)")
+    odom_timeout: float = positive(0.2, unit="s", doc="odom older than this ends the run at zero")
+
+
+class ExciteNode(C.CrawlerNode):
+    NAME = "excite_node"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NAME, **kwargs)
+        self.p: ExciteNodeParams = self.declare_group(ExciteNodeParams, key="node", read_only=True)
+        self.x: ExcitationParams = self.declare_group(ExcitationParams, key="excite", read_only=True)
+        self.sequence = Excitation(self.x)
+        self.odom_watch = self.watchdog(self.p.odom_timeout)
+        self._odom = None            # (x, y, v, omega) of the last good odom
+        self._start = None           # (t0 ns, x0, y0) once running
+        self.state, self.stop_reason, self.phase = "waiting for odom", "", ""
+        self.cmd_pub = self.create_publisher(TwistStamped, "cmd_vel", C.COMMAND_QOS) \
+            if self.x.mode == "reference" else None
+        self.track_pub = self.create_publisher(Float64MultiArray, "track_cmd", C.COMMAND_QOS) \
+            if self.x.mode == "voltage" else None
+        self.create_subscription(Odometry, "odom", self._on_odom, C.ODOM_SUB_QOS)
+        self.diagnostics.values_fn = self._diagnostic_values
+        self.timer = self.create_timer(1.0 / self.p.rate_hz, self._on_tick)
+        self.warn_unknown_overrides()
+        self.get_logger().info(f"excitation of {self.sequence.duration:.0f} s in {self.x.mode} mode; "
+                               f"limits |v| {self.x.max_speed:g} m/s, |omega| {self.x.max_turn_rate:g} "
+                               f"rad/s, {self.x.max_voltage:g} V, {self.x.max_duration:g} s, "
+                               f"{self.x.max_radius:g} m")
+
+    def _on_odom(self, msg: Odometry) -> None:
+        x, y, _, v, omega = C.odom_state(msg)
+        if not C.finite(x, y, v, omega):
+            self.rejects.reject("odom", f"non-finite odom x={x}, y={y}, v={v}, omega={omega}")
+            return
+        self._odom = (x, y, v, omega)
+        self.odom_watch.feed()
+
+    def _on_tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self.state == "waiting for odom":
+            if self._odom is None or self.odom_watch.stale():
+                self._publish(0.0, 0.0)
+                return
+            self._start = (now, self._odom[0], self._odom[1])
+            self.state = "running"
+            self.get_logger().info("odom fresh: excitation started here")
+        if self.state != "running":
+            self._publish(0.0, 0.0)
+            return
+        t = (now - self._start[0]) * 1e-9
+        x, y, v, omega = self._odom
+        reason = "odom stale" if self.odom_watch.stale() else limit_reason(
+            self.x, t, v, omega, x - self._start[1], y - self._start[2])
+        a, b, self.phase = self.sequence.at(t)
+        if reason is None and self.phase == "done":
+            reason = f"sequence complete ({self.sequence.duration:.0f} s)"
+        if reason is not None:
+            self._finish(reason)
+            return
+        self._publish(a, b)
+        self.diagnostics.update(C.Diagnostics.OK, f"running: {self.phase}")
+
+    def _finish(self, reason: str) -> None:
+        self.state, self.stop_reason = "done", reason
+        self._publish(0.0, 0.0)
+        complete = reason.startswith("sequence complete")
+        (self.get_logger().info if complete else self.get_logger().warning)(f"stopped at zero: {reason}")
+        self.diagnostics.update(C.Diagnostics.OK if complete else C.Diagnostics.WARN,
+                                f"stopped at zero: {reason}")
+
+    def _publish(self, a: float, b: float) -> None:
+        if self.cmd_pub is not None:
+            msg = TwistStamped()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.twist.linear.x, msg.twist.angular.z = float(a), float(b)
+            self.cmd_pub.publish(msg)
+        else:
+            self.track_pub.publish(C.labelled_array(TRACK_LABELS, self.sequence.track_volts(a, b)))
+
+    def _diagnostic_values(self):
+        t = 0.0 if self._start is None else (self.get_clock().now().nanoseconds - self._start[0]) * 1e-9
+        return {"state": self.state, "phase": self.phase, "t": t, "stop_reason": self.stop_reason,
+                "mode": self.x.mode, "ignored_odom": self.rejects.counts.get("odom", 0)}
+
+    def on_shutdown(self) -> None:
+        self._publish(0.0, 0.0)   # the last word is zero
+        C.wait_acked(self.cmd_pub or self.track_pub)
+
+
+def main(args=None) -> int:
+    return C.run_node(ExciteNode, sys.argv if args is None else args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
