@@ -23,6 +23,8 @@ CONSOLE_SCRIPTS = {
     "crawler_compare": "crawler_sm_adrc.tools.compare:main",
     "crawler_record": "crawler_sm_adrc.tools.record:main",
     "crawler_report": "crawler_sm_adrc.tools.report:main",
+    "crawler_identify": "crawler_sm_adrc.tools.identify:main",
+    "crawler_excite": "crawler_sm_adrc.nodes.excite_node:main",
 }
 
 # Added to every copy: a config file in a new nested directory and a new launch file, so a test
