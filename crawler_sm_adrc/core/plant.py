@@ -215,6 +215,10 @@ class CrawlerPlant:
         # (2, 1, ...): track ground speeds (2, *shape) = v + (∓d) omega, eq. 3.
         self._dcol = np.array([-d, d]).reshape((2,) + (1,) * len(shape or ()))
         self._track = {"voltage": self._track_voltage, "speed": self._track_speed}[input_mode]
+        #: Per-robot scale of the Coulomb resistances of eq. 6 on top of the terrain's (None: 1):
+        #: a float, or an array of ``shape``. Identification fits one per recorded segment (the
+        #: ground under it, unknown to the model).
+        self.resist_scale = None
         self.reset(0.0, 0.0, 0.0)
 
     # ---- state ---------------------------------------------------------------------------------
@@ -351,6 +355,8 @@ class CrawlerPlant:
         else:
             F_c = M_c = phi = factor = None
             imp_v, imp_w = k.imp_v, k.imp_w
+        if self.resist_scale is not None:
+            imp_v, imp_w = imp_v * self.resist_scale, imp_w * self.resist_scale
         if self._skid:       # the robot's own skid on top of the terrain's
             if factor is None:
                 factor = self._skid_factor

@@ -11,6 +11,9 @@ What the data cannot fix is kept from the base preset, with the reason (:attr:`F
 mass is never separable from the drive gains by speeds alone (the fit scales the drives, and J
 with them: the per-mass dynamics are what is identified); turning parameters need turning;
 a parameter whose fitted uncertainty stays large is put back to the base value and the fit rerun.
+The ground under each segment resists more or less than the mean (soft ground, ``resist_var`` of
+the terrain): each segment gets its own scale of the Coulomb resistances (a nuisance parameter,
+``CrawlerPlant.resist_scale``, with a prior of ±30 % that pins their mean to the preset's f, mu).
 Uncertainty: the cluster-robust (sandwich) covariance of the fit, clusters = segments, since
 simulation-error residuals within a segment are strongly correlated.
 """
@@ -22,6 +25,7 @@ import math
 from typing import Sequence
 
 import numpy as np
+from scipy import sparse
 from scipy.optimize import least_squares
 
 from ..core.params import ParameterError
@@ -45,6 +49,8 @@ SPEED = 0.15                                    # m/s: "driving"
 BURN_IN = 0.25                                  # s not scored at a segment's start
 MAX_REL_STD = 0.3                               # a fitted parameter this uncertain is kept
 SPAN = math.log(4.0)
+GROUND_SPAN = math.log(2.0)                     # a segment's ground resists 1/2 to 2x the mean
+GROUND_PRIOR = 0.3                              # prior std of a segment's log ground scale
 DELAY_SEGMENTS = 12                             # segments the delay search uses at most                            # a fit moves a parameter at most 4x from base
 _SIGNED = ("a1", "a2")                          # negative: fitted as log(-value)
 
@@ -60,7 +66,8 @@ class FitResult:
     measured: dict[str, float]            # parameters measured directly (skid, i_max)
     delay_costs: dict[int, float]         # delay_steps -> training cost
     fit_train: dict[str, float]           # NRMSE fit in % per channel
-    fit_held_out: dict[str, float]
+    fit_held_out: dict[str, float]        # each held-out segment's ground resistance fitted to it
+    fit_held_out_mean_ground: dict[str, float]   # ... and on the mean ground
     residual_std: dict[str, float]
     segments: list[Segment]
     sim: dict[str, list[np.ndarray]]      # per segment: simulated v, omega (and the scored mask)
@@ -71,7 +78,7 @@ class FitResult:
 
 
 def simulate_segments(params: PlantParams, segments: Sequence[Segment], input_mode: str,
-                      ground_speed: bool = True):
+                      ground_speed: bool = True, resist=None):
     """Simulated (v, omega) of each segment, ``(L, S)`` arrays, padded past each segment's end:
     the body's ground speeds, or (``ground_speed`` False) what the encoders see (eq. 3 inverted
     on the track surface speeds, the skid included), as odom and wheel_odom report them."""
@@ -81,6 +88,7 @@ def simulate_segments(params: PlantParams, segments: Sequence[Segment], input_mo
     for j, s in enumerate(segments):
         ul[:len(s), j], ur[:len(s), j] = s.u_left, s.u_right
     plant = CrawlerPlant(params, None, dt, shape=S, input_mode=input_mode)
+    plant.resist_scale = resist
     plant.reset(0.0, 0.0, 0.0, v=np.array([s.v[0] for s in segments]),
                 omega=np.array([s.omega[0] for s in segments]))
     v, w = np.empty((L, S)), np.empty((L, S))
@@ -102,21 +110,42 @@ def nrmse_fit(measured: np.ndarray, simulated: np.ndarray) -> float:
 
 
 class _Problem:
-    """The least-squares problem over a set of fitted names at a fixed delay."""
+    """The least-squares problem over a set of fitted names at a fixed delay.
+
+    With ``ground`` (the default) every segment also gets its own scale of the Coulomb
+    resistances (``CrawlerPlant.resist_scale``, log-bounded to [1/2, 2]): the ground under a
+    segment resists more or less than the mean (the terrain's ``resist_var``), and left unfitted
+    that difference biases the drive estimates. Its columns touch only their segment's rows
+    (``jac_sparsity``: all of them cost two simulations per Jacobian).
+    """
 
     def __init__(self, base: PlantParams, names: Sequence[str], segments: Sequence[Segment],
-                 input_mode: str, scale: tuple[float, float], ground_speed: bool = True):
+                 input_mode: str, scale: tuple[float, float], ground_speed: bool = True,
+                 ground: bool = True):
         self.base, self.names, self.segments, self.mode = base, tuple(names), list(segments), input_mode
-        self.ground = ground_speed
-        L = max(len(s) for s in segments)
+        self.ground_speed, self.ground = ground_speed, ground
+        L, S = max(len(s) for s in segments), len(segments)
         burn = int(round(BURN_IN / segments[0].dt))
-        self.mask = np.zeros((L, len(segments)), dtype=bool)
-        self.v, self.w = np.zeros((L, len(segments))), np.zeros((L, len(segments)))
+        self.mask = np.zeros((L, S), dtype=bool)
+        self.v, self.w = np.zeros((L, S)), np.zeros((L, S))
         for j, s in enumerate(segments):
             self.mask[burn:len(s), j] = True
             self.v[:len(s), j], self.w[:len(s), j] = s.v, s.omega
         self.sv, self.sw = scale
-        self.x0 = np.array([self._log(n, getattr(base, n)) for n in self.names])
+        self.G = len(self.names)
+        self.x0 = np.array([self._log(n, getattr(base, n)) for n in self.names] + [0.0] * (S if ground else 0))
+        seg_of = np.concatenate([np.nonzero(self.mask)[1]] * 2)
+        rows = np.arange(len(seg_of))
+        r_idx, c_idx = np.repeat(rows, self.G), np.tile(np.arange(self.G), len(rows))
+        if ground:
+            # data rows touch their segment's ground; one prior row per segment pins the mean
+            # ground to 1 (else the grounds' mean and the global resistances are one direction)
+            prior = len(rows) + np.arange(S)
+            r_idx = np.concatenate([r_idx, rows, prior])
+            c_idx = np.concatenate([c_idx, self.G + seg_of, self.G + np.arange(S)])
+            seg_of = np.concatenate([seg_of, np.arange(S)])
+        self.seg_of = seg_of
+        self.sparsity = sparse.csr_matrix((np.ones(len(r_idx)), (r_idx, c_idx)), shape=(len(seg_of), len(self.x0)))
 
     @staticmethod
     def _log(name, value):
@@ -127,13 +156,17 @@ class _Problem:
         values = {n: (-math.exp(xi) if n in _SIGNED else math.exp(xi)) for n, xi in zip(self.names, x)}
         return dataclasses.replace(self.base, **values, **fixed)
 
+    def resist(self, x):
+        return np.exp(x[self.G:]) if self.ground else None
+
     def columns(self, x, **fixed):
-        v, w = simulate_segments(self.params(x, **fixed), self.segments, self.mode, self.ground)
+        v, w = simulate_segments(self.params(x[:self.G], **fixed), self.segments, self.mode,
+                                 self.ground_speed, self.resist(x))
         return (v - self.v) / self.sv, (w - self.w) / self.sw
 
     def residuals(self, x, **fixed) -> np.ndarray:
         rv, rw = self.columns(x, **fixed)
-        return np.concatenate([rv[self.mask], rw[self.mask]])
+        return np.concatenate([rv[self.mask], rw[self.mask], x[self.G:] / GROUND_PRIOR])
 
     def bounds(self):
         lo, hi = [], []
@@ -144,30 +177,30 @@ class _Problem:
                 b = min(b, math.log(top))
             lo.append(a)
             hi.append(max(b, a + 1e-6))
-        return np.array(lo), np.array(hi)
+        extra = len(self.x0) - self.G
+        return np.array(lo + [-GROUND_SPAN] * extra), np.array(hi + [GROUND_SPAN] * extra)
 
     def solve(self, x0, delay, max_nfev=None):
         lo, hi = self.bounds()
         x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
         return least_squares(self.residuals, x0, bounds=(lo, hi), method="trf", diff_step=1e-3,
-                             x_scale=1.0, max_nfev=max_nfev, ftol=1e-6, xtol=1e-6, kwargs={"delay_steps": delay})
+                             x_scale=1.0, max_nfev=max_nfev, ftol=1e-6, xtol=1e-6, jac_sparsity=self.sparsity,
+                             tr_solver="lsmr", kwargs={"delay_steps": delay})
 
-    def covariance(self, sol, delay) -> np.ndarray:
-        """Cluster-robust covariance of the log-parameters (clusters: segments)."""
-        J = sol.jac
+    def with_x(self, x_globals):
+        """x for these globals, each segment's ground at the mean (1)."""
+        return np.concatenate([x_globals, np.zeros(len(self.x0) - self.G)])
+
+    def covariance(self, sol) -> np.ndarray:
+        """Cluster-robust covariance of the global log-parameters (clusters: segments)."""
+        J = sparse.csr_matrix(sol.jac)
         r = sol.fun
-        n_v = int(self.mask.sum())
-        seg_of = np.concatenate([np.nonzero(self.mask)[1]] * 2)
-        assert len(seg_of) == len(r) == 2 * n_v
-        try:
-            bread = np.linalg.pinv(J.T @ J)
-        except np.linalg.LinAlgError:
-            return np.full((len(self.names),) * 2, np.inf)
-        meat = np.zeros_like(bread)
-        for j in range(len(self.segments)):
-            g = J[seg_of == j].T @ r[seg_of == j]
-            meat += np.outer(g, g)
-        return bread @ meat @ bread
+        S = len(self.segments)
+        A = sparse.csr_matrix((np.ones(len(r)), (self.seg_of, np.arange(len(r)))), shape=(S, len(r)))
+        scores = (A @ J.multiply(r[:, None])).toarray()      # (S, P): each segment's gradient
+        bread = np.linalg.pinv((J.T @ J).toarray())
+        cov = bread @ (scores.T @ scores) @ bread
+        return cov[:self.G, :self.G]
 
 
 def _coverage(segments: Sequence[Segment]) -> dict[str, float]:
@@ -268,12 +301,14 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
     d0 = base.delay_steps if delays is None else min(delays, key=lambda d: abs(d - base.delay_steps))
     sol = prob.solve(prob.x0, d0)
     nfev += sol.nfev
-    few = train[::max(1, math.ceil(len(train) / DELAY_SEGMENTS))]
-    short = _Problem(base_fit, names, few, input_mode, (sv, sw), ground_speed)
+    G = len(names)
+    pick = list(range(0, len(train), max(1, math.ceil(len(train) / DELAY_SEGMENTS))))
+    short = _Problem(base_fit, names, [train[i] for i in pick], input_mode, (sv, sw), ground_speed)
+    x_short = np.concatenate([sol.x[:G], sol.x[G:][pick]])
     candidates = list(delays) if delays is not None else list(range(0, max(d0, 2) + 7))
     delay_costs = {}
     for d in candidates:
-        trial = short.solve(sol.x, d, max_nfev=2)
+        trial = short.solve(x_short, d, max_nfev=2)
         nfev += trial.nfev
         delay_costs[d] = float(trial.cost)
     # the two cheapest fitted in full (a short refit still leans toward the first delay)
@@ -284,13 +319,8 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
         delay_costs[d] = float(trial.cost)
         if best is None or trial.cost < best.cost:
             best_d, best = d, trial
-    first = True
     while True:
-        if not first:
-            best = prob.solve(x, best_d)
-            nfev += best.nfev
-        first = False
-        cov_x = prob.covariance(best, best_d)
+        cov_x = prob.covariance(best)
         rel = {n: float(math.sqrt(max(cov_x[i, i], 0.0))) for i, n in enumerate(names)}
         loose = [n for n in names if not rel[n] < MAX_REL_STD]
         if not loose:
@@ -300,17 +330,27 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
         if len(loose) == len(names):
             raise IdentifyError("no parameter is determined by these bags: " +
                                 "; ".join(f"{n}: {kept[n]}" for n in loose))
-        x = np.array([xi for n, xi in zip(names, best.x) if n not in loose])
+        x = np.concatenate([[xi for n, xi in zip(names, best.x) if n not in loose], best.x[len(names):]])
         names = [n for n in names if n not in loose]
         prob = _Problem(base_fit, names, train, input_mode, (sv, sw), ground_speed)
-    params = prob.params(best.x, delay_steps=best_d)
+        best = prob.solve(x, best_d)
+        nfev += best.nfev
+    G = len(names)
+    params = prob.params(best.x[:G], delay_steps=best_d)
     estimated = {n: float(getattr(params, n)) for n in names}
     estimated["delay_steps"] = best_d
     rel["delay_steps"] = 0.0
-    sim = {"v": [], "omega": []}
+    # Held out: the identified plant on segments the fit never saw, on the mean ground, and with
+    # each segment's ground (one resistance scale each, the plant fixed) fitted to it.
+    held_prob = _Problem(params, (), held, input_mode, (sv, sw), ground_speed)
+    held_sol = held_prob.solve(held_prob.x0, best_d)
+    nfev += held_sol.nfev
+    ground = {id(s): g for s, g in zip(train, np.exp(best.x[G:]))}
+    ground.update({id(s): g for s, g in zip(held, np.exp(held_sol.x))} if held is not train else {})
     fits = {}
-    for group, segs in (("train", train), ("held_out", held)):
-        v, w = simulate_segments(params, segs, input_mode, ground_speed)
+    for group, segs, rs in (("train", train, np.exp(best.x[G:])), ("held_out", held, np.exp(held_sol.x)),
+                            ("held_out_mean_ground", held, None)):
+        v, w = simulate_segments(params, segs, input_mode, ground_speed, rs)
         burn = int(round(BURN_IN / segs[0].dt))
         mv = np.concatenate([s.v[burn:] for s in segs])
         mw = np.concatenate([s.omega[burn:] for s in segs])
@@ -319,10 +359,10 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
         fits[group] = {"v": nrmse_fit(mv, pv), "omega": nrmse_fit(mw, pw)}
         if group == "held_out":
             resid = {"v": float(np.std(mv - pv)), "omega": float(np.std(mw - pw))}
-    v_all, w_all = simulate_segments(params, segments, input_mode, ground_speed)
-    for j, s in enumerate(segments):
-        sim["v"].append(v_all[:len(s), j])
-        sim["omega"].append(w_all[:len(s), j])
+    scales = np.array([ground.get(id(s), 1.0) for s in segments])
+    v_all, w_all = simulate_segments(params, segments, input_mode, ground_speed, scales)
+    sim = {"v": [v_all[:len(s), j] for j, s in enumerate(segments)],
+           "omega": [w_all[:len(s), j] for j, s in enumerate(segments)], "ground": scales}
     params_out = dataclasses.replace(params, skid=measured.get("skid", base.skid))
     # what limited the fit
     if "mu" in kept or "J" in kept:
@@ -332,6 +372,12 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
     for n, r in rel.items():
         if n != "delay_steps" and r > 0.1:
             limits.append(f"{n} is determined to ±{r:.0%} only")
+    g = np.exp(best.x[G:])
+    if g.max() / g.min() > 1.3:
+        limits.append(f"the ground's resistance varies between segments ({g.min():.2f} to {g.max():.2f} "
+                      "of the mean): fitted per segment; on the mean ground the fit is lower "
+                      f"(v {fits['held_out_mean_ground']['v']:.0f} %, omega "
+                      f"{fits['held_out_mean_ground']['omega']:.0f} %)")
     if fits["held_out"]["v"] < 90 or fits["held_out"]["omega"] < 90:
         limits.append("held-out fit below 90 %: terrain, noise or unmodelled dynamics dominate the "
                       "residuals (see the residual figure)")
@@ -339,7 +385,8 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
         limits.append("residuals are at the level of the terrain's disturbance and the sensor noise")
     return FitResult(params=params_out, estimated=estimated, rel_std=rel, kept=kept, measured=measured,
                      delay_costs=dict(sorted(delay_costs.items())), fit_train=fits["train"],
-                     fit_held_out=fits["held_out"], residual_std=resid, segments=list(segments),
+                     fit_held_out=fits["held_out"], fit_held_out_mean_ground=fits["held_out_mean_ground"],
+                     residual_std=resid, segments=list(segments),
                      sim=sim, limits=limits, notes=notes, nfev=nfev, input_mode=input_mode)
 
 

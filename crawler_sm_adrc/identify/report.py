@@ -62,11 +62,18 @@ def markdown(result: FitResult, *, base: PlantParams, base_name: str, bags: Sequ
              f"Bags: {', '.join(bags)}. Base preset: {base_name}. Driver mode: {result.input_mode}. "
              f"{len(result.segments)} segments ({used:.0f} s), {held} held out. "
              f"{result.nfev} fit evaluations, {elapsed:.1f} s.", "",
-             "## Fit (NRMSE, %)", "", "| channel | held-out | training | residual std (held-out) |",
-             "|---|---|---|---|"]
+             "## Fit (NRMSE, %)", "",
+             "Held-out: the identified plant on segments the fit never saw, each with its ground's "
+             "resistance scale fitted to it (one number per segment, the plant fixed); beside it on "
+             "the mean ground (the resistance the preset holds).", "",
+             "| channel | held-out | held-out, mean ground | training | residual std (held-out) |",
+             "|---|---|---|---|---|"]
     for ch in ("v", "omega"):
-        lines.append(f"| {ch} | {result.fit_held_out[ch]:.1f} | {result.fit_train[ch]:.1f} | "
-                     f"{result.residual_std[ch]:.4f} {UNITS[ch]} |")
+        lines.append(f"| {ch} | {result.fit_held_out[ch]:.1f} | {result.fit_held_out_mean_ground[ch]:.1f} | "
+                     f"{result.fit_train[ch]:.1f} | {result.residual_std[ch]:.4f} {UNITS[ch]} |")
+    g = result.sim["ground"]
+    lines += ["", f"Ground resistance scale per segment (fitted): {g.min():.2f} to {g.max():.2f}, "
+              f"median {float(np.median(g)):.2f}."]
     lines += ["", "## Estimated parameters", "", "| parameter | base | identified | relative std |",
               "|---|---|---|---|"]
     for n, v in result.estimated.items():

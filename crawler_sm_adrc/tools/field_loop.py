@@ -1,0 +1,265 @@
+"""The field loop in software: excite and record, identify, retune, and check on the "robot".
+
+    crawler_demo --field-loop [--out out/field_loop] [--quick]
+
+The "robot" is config/plant/field_robot.yaml, a plant no gains were tuned on. Through the real
+nodes on sim time (sim_node with the robot, controller_node, and excite_node or guidance_node),
+recorded by crawler_record's own Recorder node with its default preset:
+
+1. an excitation run (config/excite.yaml, reference mode) and a U-path trial with the shipped
+   gains (config/gains/u_spsma_sim.yaml);
+2. crawler_identify on the two bags -> identified.yaml; recovered against true parameters
+   (what speeds determine: per-mass drive and damping per track, lag, delay...) with a stated
+   tolerance each;
+3. crawler_tune on the identified preset (and samples of its uncertainty);
+4. on held-out terrain seeds, on the TRUE robot: the shipped gains against the retuned ones
+   (mean and max lateral error, runs finished).
+
+Everything lands in ``--out`` with a summary (field_loop.md). docs/identify.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+import uuid
+from pathlib import Path as FilePath
+from typing import Sequence
+
+ROBOT = "field_robot"      # config/plant/field_robot.yaml
+SHIPPED = "config/gains/u_spsma_sim.yaml"
+#: Tolerance per recovered quantity (relative unless said): the issue's 10 % on drive and damping,
+#: one control period on lag and delay; the rest looser (the terrain's resistance varies ±30 %).
+TOLERANCE = {"drive_left_per_mass": 0.10, "drive_right_per_mass": 0.10, "damping_left_per_mass": 0.10,
+             "damping_right_per_mass": 0.10, "tau": ("abs", 0.01), "delay_steps": ("abs", 1.0),
+             "f": 0.30, "mu_per_J": 0.30, "b": 0.10, "J_per_mass": 0.20}
+
+
+def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str = "grass", seed: int = 1,
+               gains_file: str = SHIPPED, excite_overrides: dict | None = None, path: str = "u",
+               timeout: float = 600.0) -> dict:
+    """One run through the nodes on sim time, recorded into ``bag``; returns a summary.
+
+    driver: 'excite' (excite_node -> cmd_vel) or 'guidance' (guidance_node on ``path``).
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from crawler_sm_adrc.core import simulate
+    from crawler_sm_adrc.core.resources import config_path
+    from crawler_sm_adrc.nodes.common import shutdown_node
+    from crawler_sm_adrc.nodes.controller_node import ControllerNode
+    from crawler_sm_adrc.nodes.sim_node import SimNode
+    from crawler_sm_adrc.tools.record import Recorder
+    from crawler_sm_adrc.tools.sil import PATH_FILES, resolve_path_file
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    over = lambda d: [Parameter(k, value=v) for k, v in d.items()]  # noqa: E731
+    if driver == "guidance":
+        sc = simulate.make_scenario(path)
+        x0, y0, th0 = simulate.start_pose(sc)
+    elif driver == "excite":
+        x0, y0, th0 = 0.0, 0.0, 0.0
+    else:
+        raise ValueError(f"driver must be 'excite' or 'guidance', got {driver!r}")
+    ns = f"/field_{os.getpid()}_{uuid.uuid4().hex[:8]}"
+    context = Context()
+    rclpy.init(context=context, args=["crawler_field_loop", "--ros-args", "--params-file",
+                                      str(config_path("params.yaml")), "-r", f"__ns:={ns}",
+                                      "-r", f"/clock:={ns}/clock", "-r", f"/diagnostics:={ns}/diagnostics"])
+    nodes, executor = [], None
+    wall0 = time.monotonic()
+    try:
+        sim = SimNode(context=context, autostart=False, parameter_overrides=over(dict(
+            use_sim_time=True, plant=plant,
+            terrain=terrain, terrain_seed=seed, sensor_seed=seed, publish_clock=True, lockstep=True,
+            real_time_factor=0.0, dt=0.01, initial_x=x0, initial_y=y0, initial_theta=th0)))
+        nodes.append(sim)
+        nodes.append(ControllerNode(context=context, parameter_overrides=over(dict(
+            use_sim_time=True, sync_to_odom=False, gains_file=gains_file))))
+        if driver == "excite":
+            import yaml
+
+            from crawler_sm_adrc.nodes.excite_node import ExciteNode
+
+            cfg = yaml.safe_load(config_path("excite.yaml").read_text())["excite_node"]["ros__parameters"]
+            drv = ExciteNode(context=context, parameter_overrides=over(
+                {**cfg, **(excite_overrides or {}), "use_sim_time": True}))
+            finished = lambda: drv.state == "done"  # noqa: E731
+        else:
+            from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
+
+            drv = GuidanceNode(context=context, parameter_overrides=over(dict(
+                use_sim_time=True, path_file=str(resolve_path_file(PATH_FILES.get(path, path))))))
+            finished = lambda: drv._state == "goal reached"  # noqa: E731
+        nodes.append(drv)
+        rec = Recorder(context=context, parameter_overrides=over(dict(output=str(bag))))
+        nodes.append(rec)
+        executor = SingleThreadedExecutor(context=context)
+        for n in nodes:
+            executor.add_node(n)
+        wanted = {rec.resolve_topic_name(t) for t in ("odom", "ground_truth", "track_cmd", "joint_states",
+                                                       "cmd_vel")}
+        deadline = wall0 + timeout
+        while not (wanted <= set(rec._subs) and sim.count_subscribers("odom") >= 3
+                   and sim.count_publishers("track_cmd") >= 1):
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"nodes did not connect within {timeout:g} s (recording {sorted(rec._subs)})")
+            executor.spin_once(timeout_sec=0.01)
+        sim.start()
+        done_at = None
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+            if done_at is None and finished():
+                done_at = sim.steps
+            if done_at is not None and sim.steps - done_at >= 100:    # 1 s of zero after the end
+                break
+        sim.stop()
+        for _ in range(50):
+            executor.spin_once(timeout_sec=0.005)
+        summary = dict(bag=str(bag), driver=driver, sim_time=sim.steps * 0.01, wall_time=time.monotonic() - wall0,
+                       finished=done_at is not None, received=rec.received,
+                       stop_reason=getattr(drv, "stop_reason", ""))
+        rec.stop()
+    finally:
+        if executor is not None:
+            for n in reversed(nodes):
+                executor.remove_node(n)
+        for n in reversed(nodes):
+            shutdown_node(n)
+        if executor is not None:
+            executor.shutdown()
+        context.try_shutdown()
+    return summary
+
+
+def held_out_trials(plant: str, gains: dict[str, str], seeds: Sequence[int], path: str = "u",
+                    terrain: str = "grass") -> dict[str, list[dict]]:
+    """Core trials of each gain file on ``plant``: mean and max lateral error, finished."""
+    from crawler_sm_adrc.core import simulate
+    from crawler_sm_adrc.core.gainfile import load_gains_file
+
+    sc = simulate.make_scenario(path, plant=plant, terrain=terrain)
+    out = {}
+    for label, file in gains.items():
+        lin, ang = load_gains_file(file)
+        rows = []
+        for s in seeds:
+            r = simulate.run(sc, lin, ang, terrain_seed=s, sensor_seed=s)
+            w = r.metrics["whole"]
+            rows.append(dict(seed=s, mean_lateral=w["mean_lateral"], max_lateral=w["max_lateral"],
+                             done=bool(r.done)))
+        out[label] = rows
+    return out
+
+
+def recovered_table(truth, identified, terrain_skid: float) -> list[dict]:
+    from crawler_sm_adrc.identify.fit import per_mass
+
+    a, b = per_mass(truth, terrain_skid), per_mass(identified, terrain_skid)
+    rows = []
+    for k, tol in TOLERANCE.items():
+        if isinstance(tol, tuple):
+            err, ok, shown = b[k] - a[k], abs(b[k] - a[k]) <= tol[1] + 1e-12, f"± {tol[1]:g}"
+        else:
+            err = (b[k] - a[k]) / a[k] if a[k] else float("nan")
+            ok, shown = abs(err) <= tol, f"± {tol:.0%}"
+        rows.append(dict(quantity=k, truth=a[k], identified=b[k], error=err, tolerance=shown, ok=bool(ok),
+                         relative=not isinstance(tol, tuple)))
+    return rows
+
+
+def _parser():
+    ap = argparse.ArgumentParser(prog="crawler_demo --field-loop", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="out/field_loop", help="output directory (default: out/field_loop)")
+    ap.add_argument("--quick", action="store_true",
+                    help="a smoke run: short excitation, tiny swarm, 2 held-out seeds (not a result)")
+    ap.add_argument("--particles", type=int, default=30)
+    ap.add_argument("--iterations", type=int, default=40)
+    ap.add_argument("--plant-samples", type=int, default=4)
+    ap.add_argument("--held-out", type=int, nargs="+", default=list(range(101, 111)), metavar="SEED")
+    ap.add_argument("--workers", type=int, default=None)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from crawler_sm_adrc.core.plant import load_plant_params
+    from crawler_sm_adrc.core.resources import config_path
+    from crawler_sm_adrc.core.terrain import load_terrain_params
+    from crawler_sm_adrc.tools import identify as identify_tool
+    from crawler_sm_adrc.tools import tune as tune_tool
+
+    out = FilePath(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.quick:
+        args.particles, args.iterations, args.plant_samples, args.held_out = 4, 2, 2, args.held_out[:2]
+    times, summary = {}, {}
+    excite = dict(step_time=1.0, chirp_time=4.0, prbs_time=8.0) if args.quick else {}
+    t0 = time.monotonic()
+    bags = []
+    for name, driver in (("excite", "excite"), ("u_trial", "guidance")):
+        bag = out / name
+        if bag.exists():
+            import shutil
+
+            shutil.rmtree(bag)
+        summary[name] = sil_record(bag, driver, excite_overrides=excite)
+        bags.append(str(bag))
+        times[f"record {name}"] = summary[name]["wall_time"]
+        print(f"field loop: recorded {bag} ({summary[name]['sim_time']:.0f} s sim, "
+              f"{summary[name]['wall_time']:.0f} s wall)", file=sys.stderr)
+    t = time.monotonic()
+    result, preset, report = identify_tool.run(bags, out / "identified.yaml", report=out / "identify_report")
+    times["identify"] = time.monotonic() - t
+    truth = load_plant_params(ROBOT)
+    table = recovered_table(truth, result.params, load_terrain_params("grass").skid_mean)
+    t = time.monotonic()
+    tuned = out / "u_retuned.yaml"
+    argv = ["u", "--plant", str(preset), "--plant-samples", str(args.plant_samples), "--terrain-seeds", "1", "2",
+            "--particles", str(args.particles), "--iterations", str(args.iterations), "--output", str(tuned),
+            "--quiet"] + (["--workers", str(args.workers)] if args.workers else [])
+    if tune_tool.main(argv) != 0:
+        print("field loop: crawler_tune failed", file=sys.stderr)
+        return 1
+    times["retune"] = time.monotonic() - t
+    gains = {"shipped u_spsma_sim": str(config_path("gains", "u_spsma_sim.yaml")),
+             "pre-tuning u_sma": str(config_path("gains", "u_sma.yaml")), "retuned": str(tuned)}
+    trials = held_out_trials(ROBOT, gains, args.held_out)
+    stats = {}
+    for label, rows in trials.items():
+        stats[label] = dict(mean_lateral=sum(r["mean_lateral"] for r in rows) / len(rows),
+                            max_lateral=max(r["max_lateral"] for r in rows),
+                            finished=sum(r["done"] for r in rows), runs=len(rows))
+    times["total"] = time.monotonic() - t0
+    md = [f"# Field loop on {ROBOT}", "", "## Recorded (SIL, real nodes, crawler_record)", ""]
+    md += [f"- {k}: {v['sim_time']:.0f} s of sim time in {v['wall_time']:.0f} s, "
+           f"{v['received']} messages{'; ' + v['stop_reason'] if v['stop_reason'] else ''}" for k, v in summary.items()]
+    md += ["", f"## Identified ({preset.name}): held-out fit v {result.fit_held_out['v']:.1f} %, "
+           f"omega {result.fit_held_out['omega']:.1f} %", "",
+           "| quantity | truth | identified | error | tolerance | within |", "|---|---|---|---|---|---|"]
+    for r in table:
+        err = f"{r['error']:+.1%}" if r["relative"] else f"{r['error']:+.4g}"
+        md.append(f"| {r['quantity']} | {r['truth']:.5g} | {r['identified']:.5g} | {err} | {r['tolerance']} | "
+                  f"{'yes' if r['ok'] else 'NO'} |")
+    md += ["", f"## Held-out terrain seeds {args.held_out} on the true robot (U path, grass)", "",
+           "| gains | mean lateral (m) | max lateral (m) | finished |", "|---|---|---|---|"]
+    for label, s in stats.items():
+        md.append(f"| {label} | {s['mean_lateral']:.4f} | {s['max_lateral']:.3f} | {s['finished']}/{s['runs']} |")
+    md += ["", "## Wall times (s)", ""] + [f"- {k}: {v:.0f}" for k, v in times.items()]
+    (out / "field_loop.md").write_text("\n".join(md) + "\n")
+    (out / "field_loop.json").write_text(json.dumps(dict(summary=summary, recovered=table, held_out=trials,
+                                                         stats=stats, times=times,
+                                                         fit=result.fit_held_out), indent=1, default=str))
+    print("\n".join(md))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
