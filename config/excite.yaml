@@ -17,8 +17,8 @@ excite_node:
     mode: reference            # 'reference': cmd_vel (m/s, rad/s); 'voltage': track_cmd volts
     v_amp: 0.4                 # [m/s] reference mode: v amplitude
     w_amp: 0.6                 # [rad/s] reference mode: omega amplitude
-    uv_amp: 6.0                # [V] voltage mode: u_v amplitude (eq. 10)
-    uw_amp: 6.0                # [V] voltage mode: u_omega amplitude
+    uv_amp: 4.0                # [V] voltage mode: u_v amplitude (eq. 10; ~0.4 m/s on default.yaml)
+    uw_amp: 4.0                # [V] voltage mode: u_omega amplitude (~1 rad/s on default.yaml)
     step_time: 2.5             # [s] each step level
     chirp_time: 12.0           # [s] each chirp
     chirp_f0: 0.1              # [Hz]

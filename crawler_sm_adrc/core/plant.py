@@ -219,6 +219,9 @@ class CrawlerPlant:
         #: a float, or an array of ``shape``. Identification fits one per recorded segment (the
         #: ground under it, unknown to the model).
         self.resist_scale = None
+        #: Per-robot (F_c, M_c) added to the terrain's in eq. 5 (None: none), N and N m: a ground
+        #: force and yaw torque the model does not know (identification fits one per segment).
+        self.external = None
         self.reset(0.0, 0.0, 0.0)
 
     # ---- state ---------------------------------------------------------------------------------
@@ -357,6 +360,9 @@ class CrawlerPlant:
             imp_v, imp_w = k.imp_v, k.imp_w
         if self.resist_scale is not None:
             imp_v, imp_w = imp_v * self.resist_scale, imp_w * self.resist_scale
+        if self.external is not None:        # more force and torque from the ground, eq. 5
+            F_x, M_x = self.external
+            F_c, M_c = (F_x, M_x) if F_c is None else (F_c + F_x, M_c + M_x)
         if self._skid:       # the robot's own skid on top of the terrain's
             if factor is None:
                 factor = self._skid_factor

@@ -111,8 +111,8 @@ def load_series(path, *, namespace: str | None = None, output_mode: str | None =
     grid = np.arange(max(t_cmd[0], ts[0]), min(t_cmd[-1], ts[-1]), dt)
     if len(grid) < 50:
         raise IdentifyError(f"{path}: commands and odometry overlap for {len(grid) * dt:.2f} s only")
-    # a command acts from the control period it arrived in (half a period: receive jitter)
-    k = np.searchsorted(t_cmd, grid + 0.5 * dt, side="right") - 1
+    # a command acts from the control period it arrived in: it answers that period's odometry
+    k = np.searchsorted(t_cmd, grid + (1.0 - 1e-6) * dt, side="right") - 1
     have = k >= 0
     kk = np.clip(k, 0, None)
     age = np.where(have, grid - t_cmd[kk], np.inf)

@@ -50,7 +50,9 @@ BURN_IN = 0.25                                  # s not scored at a segment's st
 MAX_REL_STD = 0.3                               # a fitted parameter this uncertain is kept
 SPAN = math.log(4.0)
 GROUND_SPAN = math.log(2.0)                     # a segment's ground resists 1/2 to 2x the mean
-GROUND_PRIOR = 0.3                              # prior std of a segment's log ground scale
+GROUND_PRIOR = np.array([0.3, 1.0, 1.0])        # prior std of a segment's ground values
+GROUND_SLOPE = 0.05                             # ground force unit: a 5 % slope (torque: 5 % of M_mu)
+NUISANCE = 3                                    # per segment: resistance scale, force, yaw torque
 DELAY_SEGMENTS = 12                             # segments the delay search uses at most                            # a fit moves a parameter at most 4x from base
 _SIGNED = ("a1", "a2")                          # negative: fitted as log(-value)
 
@@ -78,7 +80,7 @@ class FitResult:
 
 
 def simulate_segments(params: PlantParams, segments: Sequence[Segment], input_mode: str,
-                      ground_speed: bool = True, resist=None):
+                      ground_speed: bool = True, resist=None, external=None):
     """Simulated (v, omega) of each segment, ``(L, S)`` arrays, padded past each segment's end:
     the body's ground speeds, or (``ground_speed`` False) what the encoders see (eq. 3 inverted
     on the track surface speeds, the skid included), as odom and wheel_odom report them."""
@@ -88,7 +90,7 @@ def simulate_segments(params: PlantParams, segments: Sequence[Segment], input_mo
     for j, s in enumerate(segments):
         ul[:len(s), j], ur[:len(s), j] = s.u_left, s.u_right
     plant = CrawlerPlant(params, None, dt, shape=S, input_mode=input_mode)
-    plant.resist_scale = resist
+    plant.resist_scale, plant.external = resist, external
     plant.reset(0.0, 0.0, 0.0, v=np.array([s.v[0] for s in segments]),
                 omega=np.array([s.omega[0] for s in segments]))
     v, w = np.empty((L, S)), np.empty((L, S))
@@ -132,20 +134,26 @@ class _Problem:
             self.mask[burn:len(s), j] = True
             self.v[:len(s), j], self.w[:len(s), j] = s.v, s.omega
         self.sv, self.sw = scale
-        self.G = len(self.names)
-        self.x0 = np.array([self._log(n, getattr(base, n)) for n in self.names] + [0.0] * (S if ground else 0))
+        self.G, self.S, self.K = len(self.names), S, (NUISANCE if ground else 0)
+        self.x0 = np.array([self._log(n, getattr(base, n)) for n in self.names] + [0.0] * (S * self.K))
         seg_of = np.concatenate([np.nonzero(self.mask)[1]] * 2)
         rows = np.arange(len(seg_of))
         r_idx, c_idx = np.repeat(rows, self.G), np.tile(np.arange(self.G), len(rows))
         if ground:
-            # data rows touch their segment's ground; one prior row per segment pins the mean
-            # ground to 1 (else the grounds' mean and the global resistances are one direction)
-            prior = len(rows) + np.arange(S)
-            r_idx = np.concatenate([r_idx, rows, prior])
-            c_idx = np.concatenate([c_idx, self.G + seg_of, self.G + np.arange(S)])
-            seg_of = np.concatenate([seg_of, np.arange(S)])
+            # data rows touch their segment's ground; one prior row per ground value keeps it
+            # near the mean ground (else their mean and the global resistances are one direction)
+            for q in range(self.K):
+                r_idx = np.concatenate([r_idx, rows])
+                c_idx = np.concatenate([c_idx, self.G + seg_of * self.K + q])
+            prior = len(rows) + np.arange(S * self.K)
+            r_idx = np.concatenate([r_idx, prior])
+            c_idx = np.concatenate([c_idx, self.G + np.arange(S * self.K)])
+            seg_of = np.concatenate([seg_of, np.repeat(np.arange(S), self.K)])
         self.seg_of = seg_of
         self.sparsity = sparse.csr_matrix((np.ones(len(r_idx)), (r_idx, c_idx)), shape=(len(seg_of), len(self.x0)))
+        c = derived(base)
+        self.force_unit = GROUND_SLOPE * base.m * base.g                    # N per unit of x
+        self.torque_unit = GROUND_SLOPE * c["M_mu"] / max(base.mu, 1e-3)   # N m per unit of x
 
     @staticmethod
     def _log(name, value):
@@ -156,17 +164,23 @@ class _Problem:
         values = {n: (-math.exp(xi) if n in _SIGNED else math.exp(xi)) for n, xi in zip(self.names, x)}
         return dataclasses.replace(self.base, **values, **fixed)
 
-    def resist(self, x):
-        return np.exp(x[self.G:]) if self.ground else None
+    def grounds(self, x):
+        """(resistance scale, (force N, torque N m)) per segment, or (None, None)."""
+        if not self.ground:
+            return None, None
+        g = np.asarray(x[self.G:]).reshape(self.S, self.K)
+        return np.exp(g[:, 0]), (self.force_unit * g[:, 1], self.torque_unit * g[:, 2])
 
     def columns(self, x, **fixed):
+        resist, external = self.grounds(x)
         v, w = simulate_segments(self.params(x[:self.G], **fixed), self.segments, self.mode,
-                                 self.ground_speed, self.resist(x))
+                                 self.ground_speed, resist, external)
         return (v - self.v) / self.sv, (w - self.w) / self.sw
 
     def residuals(self, x, **fixed) -> np.ndarray:
         rv, rw = self.columns(x, **fixed)
-        return np.concatenate([rv[self.mask], rw[self.mask], x[self.G:] / GROUND_PRIOR])
+        prior = (np.asarray(x[self.G:]).reshape(self.S, self.K) / GROUND_PRIOR).ravel() if self.ground else ()
+        return np.concatenate([rv[self.mask], rw[self.mask], prior])
 
     def bounds(self):
         lo, hi = [], []
@@ -177,8 +191,8 @@ class _Problem:
                 b = min(b, math.log(top))
             lo.append(a)
             hi.append(max(b, a + 1e-6))
-        extra = len(self.x0) - self.G
-        return np.array(lo + [-GROUND_SPAN] * extra), np.array(hi + [GROUND_SPAN] * extra)
+        span = [GROUND_SPAN, 5.0, 5.0] * self.S
+        return np.array(lo + [-x for x in span]), np.array(hi + span)
 
     def solve(self, x0, delay, max_nfev=None):
         lo, hi = self.bounds()
@@ -304,7 +318,7 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
     G = len(names)
     pick = list(range(0, len(train), max(1, math.ceil(len(train) / DELAY_SEGMENTS))))
     short = _Problem(base_fit, names, [train[i] for i in pick], input_mode, (sv, sw), ground_speed)
-    x_short = np.concatenate([sol.x[:G], sol.x[G:][pick]])
+    x_short = np.concatenate([sol.x[:G], sol.x[G:].reshape(-1, NUISANCE)[pick].ravel()])
     candidates = list(delays) if delays is not None else list(range(0, max(d0, 2) + 7))
     delay_costs = {}
     for d in candidates:
@@ -345,12 +359,17 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
     held_prob = _Problem(params, (), held, input_mode, (sv, sw), ground_speed)
     held_sol = held_prob.solve(held_prob.x0, best_d)
     nfev += held_sol.nfev
-    ground = {id(s): g for s, g in zip(train, np.exp(best.x[G:]))}
-    ground.update({id(s): g for s, g in zip(held, np.exp(held_sol.x))} if held is not train else {})
+    ground_train, ground_held = best.x[G:].reshape(-1, NUISANCE), held_sol.x.reshape(-1, NUISANCE)
+    ground = {id(s): g for s, g in zip(train, ground_train)}
+    ground.update({id(s): g for s, g in zip(held, ground_held)} if held is not train else {})
     fits = {}
-    for group, segs, rs in (("train", train, np.exp(best.x[G:])), ("held_out", held, np.exp(held_sol.x)),
+    for group, segs, gx in (("train", train, best.x), ("held_out", held, held_sol.x),
                             ("held_out_mean_ground", held, None)):
-        v, w = simulate_segments(params, segs, input_mode, ground_speed, rs)
+        if gx is None:
+            rs = ext = None
+        else:
+            rs, ext = (prob if group == "train" else held_prob).grounds(gx)
+        v, w = simulate_segments(params, segs, input_mode, ground_speed, rs, ext)
         burn = int(round(BURN_IN / segs[0].dt))
         mv = np.concatenate([s.v[burn:] for s in segs])
         mw = np.concatenate([s.omega[burn:] for s in segs])
@@ -359,10 +378,13 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
         fits[group] = {"v": nrmse_fit(mv, pv), "omega": nrmse_fit(mw, pw)}
         if group == "held_out":
             resid = {"v": float(np.std(mv - pv)), "omega": float(np.std(mw - pw))}
-    scales = np.array([ground.get(id(s), 1.0) for s in segments])
-    v_all, w_all = simulate_segments(params, segments, input_mode, ground_speed, scales)
+    all_prob = _Problem(params, (), segments, input_mode, (sv, sw), ground_speed)
+    gx = np.concatenate([ground.get(id(s), np.zeros(NUISANCE)) for s in segments])
+    scales, ext = all_prob.grounds(gx)
+    v_all, w_all = simulate_segments(params, segments, input_mode, ground_speed, scales, ext)
     sim = {"v": [v_all[:len(s), j] for j, s in enumerate(segments)],
-           "omega": [w_all[:len(s), j] for j, s in enumerate(segments)], "ground": scales}
+           "omega": [w_all[:len(s), j] for j, s in enumerate(segments)], "ground": scales,
+           "force": ext[0], "torque": ext[1]}
     params_out = dataclasses.replace(params, skid=measured.get("skid", base.skid))
     # what limited the fit
     if "mu" in kept or "J" in kept:
@@ -372,7 +394,7 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
     for n, r in rel.items():
         if n != "delay_steps" and r > 0.1:
             limits.append(f"{n} is determined to ±{r:.0%} only")
-    g = np.exp(best.x[G:])
+    g = scales
     if g.max() / g.min() > 1.3:
         limits.append(f"the ground's resistance varies between segments ({g.min():.2f} to {g.max():.2f} "
                       "of the mean): fitted per segment; on the mean ground the fit is lower "
@@ -391,14 +413,14 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
 
 
 def per_mass(p: PlantParams, terrain_skid: float = 0.0) -> dict[str, float]:
-    """What speeds determine, whatever the mass: per-track drive (m/s² per V) and damping (1/s,
-    on ground speed: the skid of the robot and of its terrain included), the resistances, the
-    effective gauge, J per mass, the lag and the delay."""
+    """What speeds determine, whatever the mass: per-track drive (m/s² per V) and back-EMF
+    damping (1/s, per m/s of track surface speed), the total skid (the robot's and its
+    terrain's), the resistances, the effective gauge, J per mass, the lag and the delay."""
     c = derived(p)
     out = {}
     for side, s in (("left", p.drive_left), ("right", p.drive_right)):
         out[f"drive_{side}_per_mass"] = s * c["force_per_volt"] / c["m_e"]
-        out[f"damping_{side}_per_mass"] = s * c["force_per_volt"] * c["K_e"] * (1.0 + p.skid + terrain_skid) / c["m_e"]
-    out.update(f=p.f, mu_per_J=p.mu * p.m / c["J_e"], b=p.b, J_per_mass=c["J_e"] / p.m,
-               tau=p.tau, delay_steps=float(p.delay_steps))
+        out[f"damping_{side}_per_mass"] = s * c["force_per_volt"] * c["K_e"] / c["m_e"]
+    out.update(skid_total=p.skid + terrain_skid, f=p.f, mu_per_J=p.mu * p.m / c["J_e"], b=p.b,
+               J_per_mass=c["J_e"] / p.m, tau=p.tau, delay_steps=float(p.delay_steps))
     return out

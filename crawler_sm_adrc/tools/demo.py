@@ -8,6 +8,9 @@ paper's Tables 4/6 (whole run and after first convergence) and writes the figure
 ``--backend nodes`` (the default) runs the real ROS 2 nodes (sim_node + guidance_node +
 controller_node over DDS on loopback, sim time faster than real time) and computes the table
 from what they published; ``--backend core`` runs the same loop in the pure core, no ROS.
+
+``crawler_demo --field-loop`` runs the identification loop instead (tools/field_loop.py,
+docs/identify.md): excite and record, identify, retune, check on a plant never tuned on.
 """
 
 from __future__ import annotations
@@ -93,6 +96,11 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--field-loop" in argv:      # excite, identify, retune, check: docs/identify.md
+        from crawler_sm_adrc.tools import field_loop
+
+        return field_loop.main([a for a in argv if a != "--field-loop"])
     ap = build_parser()
     args = ap.parse_args(cli.ignore_ros_args("crawler_demo", sys.argv[1:] if argv is None else argv))
     if args.can and args.backend != "nodes":

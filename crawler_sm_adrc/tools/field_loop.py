@@ -33,9 +33,11 @@ from typing import Sequence
 ROBOT = "field_robot"      # config/plant/field_robot.yaml
 SHIPPED = "config/gains/u_spsma_sim.yaml"
 #: Tolerance per recovered quantity (relative unless said): the issue's 10 % on drive and damping,
-#: one control period on lag and delay; the rest looser (the terrain's resistance varies ±30 %).
+#: one control period on lag and delay; the total skid to the terrain's skid_var (its mean over
+#: the ground driven on is not the preset's mean); the rest looser (resistance varies ±30 %).
 TOLERANCE = {"drive_left_per_mass": 0.10, "drive_right_per_mass": 0.10, "damping_left_per_mass": 0.10,
              "damping_right_per_mass": 0.10, "tau": ("abs", 0.01), "delay_steps": ("abs", 1.0),
+             "skid_total": ("abs", 0.03),
              "f": 0.30, "mu_per_J": 0.30, "b": 0.10, "J_per_mass": 0.20}
 
 
@@ -81,16 +83,19 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
             terrain=terrain, terrain_seed=seed, sensor_seed=seed, publish_clock=True, lockstep=True,
             real_time_factor=0.0, dt=0.01, initial_x=x0, initial_y=y0, initial_theta=th0)))
         nodes.append(sim)
-        nodes.append(ControllerNode(context=context, parameter_overrides=over(dict(
-            use_sim_time=True, sync_to_odom=False, gains_file=gains_file))))
+        excite = {}
         if driver == "excite":
             import yaml
 
+            excite = yaml.safe_load(config_path("excite.yaml").read_text())["excite_node"]["ros__parameters"]
+            excite.update(excite_overrides or {}, use_sim_time=True)
+        if excite.get("mode") != "voltage":      # open loop: excite_node alone sends track_cmd
+            nodes.append(ControllerNode(context=context, parameter_overrides=over(dict(
+                use_sim_time=True, sync_to_odom=False, gains_file=gains_file))))
+        if driver == "excite":
             from crawler_sm_adrc.nodes.excite_node import ExciteNode
 
-            cfg = yaml.safe_load(config_path("excite.yaml").read_text())["excite_node"]["ros__parameters"]
-            drv = ExciteNode(context=context, parameter_overrides=over(
-                {**cfg, **(excite_overrides or {}), "use_sim_time": True}))
+            drv = ExciteNode(context=context, parameter_overrides=over(excite))
             finished = lambda: drv.state == "done"  # noqa: E731
         else:
             from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
@@ -107,7 +112,8 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
         wanted = {rec.resolve_topic_name(t) for t in ("odom", "ground_truth", "track_cmd", "joint_states",
                                                        "cmd_vel")}
         deadline = wall0 + timeout
-        while not (wanted <= set(rec._subs) and sim.count_subscribers("odom") >= 3
+        while not (wanted - ({rec.resolve_topic_name("cmd_vel")} if excite.get("mode") == "voltage" else set())
+                   <= set(rec._subs) and sim.count_subscribers("odom") >= len(nodes) - 1
                    and sim.count_publishers("track_cmd") >= 1):
             if time.monotonic() > deadline:
                 raise TimeoutError(f"nodes did not connect within {timeout:g} s (recording {sorted(rec._subs)})")
@@ -185,6 +191,8 @@ def _parser():
     ap.add_argument("--plant-samples", type=int, default=4)
     ap.add_argument("--held-out", type=int, nargs="+", default=list(range(101, 111)), metavar="SEED")
     ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--excite-mode", choices=("voltage", "reference"), default="voltage",
+                    help="excitation open loop (track volts, default) or closed loop (speed references)")
     return ap
 
 
@@ -202,6 +210,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.particles, args.iterations, args.plant_samples, args.held_out = 4, 2, 2, args.held_out[:2]
     times, summary = {}, {}
     excite = dict(step_time=1.0, chirp_time=4.0, prbs_time=8.0) if args.quick else {}
+    if args.excite_mode == "voltage":
+        excite.update(mode="voltage", rate_hz=100.0, uv_amp=4.0, uw_amp=4.0, max_speed=0.8, max_turn_rate=1.5)
     t0 = time.monotonic()
     bags = []
     for name, driver in (("excite", "excite"), ("u_trial", "guidance")):

@@ -18,6 +18,7 @@ from crawler_sm_adrc.identify.preset import read_uncertainty
 from crawler_sm_adrc.identify.segments import Series
 from crawler_sm_adrc.identify.synthetic import open_loop_run
 from crawler_sm_adrc.tools import identify as cli
+from crawler_sm_adrc.tools import tune
 
 DT = 0.01
 TRUTH = dataclasses.replace(PlantParams(), m=130.0, J=6.4, drive_left=0.8, tau=0.05, delay_steps=3,
@@ -122,3 +123,32 @@ def test_cli_joins_bags_and_writes_a_complete_preset_and_report(tmp_path, bag_ru
     assert (tmp_path / "robot_report" / "identify_held_out.png").stat().st_size > 0
     assert "a:" in md and "b:" in md                             # both bags' notes
     assert math.isfinite(p.tau)
+    # the preset round trip: crawler_tune on it (and its samples), sim_node loads it unchanged
+    gains = tmp_path / "g.yaml"
+    assert tune.main(["u", "--plant", str(out), "--plant-samples", "2", "--particles", "2", "--iterations", "1",
+                      "--horizon", "0.5", "--workers", "1", "--quiet", "--output", str(gains)]) == 0
+    assert f"plants tuned on (2, mean fitness): {out} (nominal); {out} (sample 1)" in gains.read_text()
+    assert sim_node_plant(out) == p
+
+
+def sim_node_plant(preset):
+    import os
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from crawler_sm_adrc.nodes.sim_node import SimNode
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = SimNode(context=context, autostart=False,
+                       parameter_overrides=[Parameter("plant", value=str(preset))])
+        try:
+            return node.plant_params
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)

@@ -1,0 +1,32 @@
+"""The field loop through the real nodes (crawler_demo --field-loop --quick): it runs end to end.
+
+A smoke run (short excitation, tiny swarm): every artefact is written and loads; the numbers
+of the full run are in docs/identify.md.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+from crawler_sm_adrc.core.gainfile import load_gains_file
+from crawler_sm_adrc.core.plant import load_plant_params
+from crawler_sm_adrc.tools import field_loop
+from crawler_sm_adrc.tools.bagio import read_bag
+
+
+def test_quick_field_loop_writes_every_artefact(tmp_path):
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    assert field_loop.main(["--quick", "--out", str(tmp_path), "--workers", "1"]) == 0
+    for bag in ("excite", "u_trial"):
+        b = read_bag(tmp_path / bag)
+        assert sum(b.count(t) for t in b.find("track_cmd")) > 1000
+        assert b.find("ground_truth") and b.find("joint_states")
+    p = load_plant_params(tmp_path / "identified.yaml")
+    assert p.drive_left < p.drive_right                # the weak left track is seen
+    load_gains_file(tmp_path / "u_retuned.yaml")
+    data = json.loads((tmp_path / "field_loop.json").read_text())
+    assert {r["quantity"] for r in data["recovered"]} >= {"drive_left_per_mass", "tau", "delay_steps"}
+    assert set(data["stats"]) == {"shipped u_spsma_sim", "pre-tuning u_sma", "retuned"}
+    assert all(s["runs"] == 2 for s in data["stats"].values())
+    assert "Field loop" in (tmp_path / "field_loop.md").read_text()
