@@ -325,9 +325,11 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
         trial = short.solve(x_short, d, max_nfev=2)
         nfev += trial.nfev
         delay_costs[d] = float(trial.cost)
-    # the two cheapest fitted in full (a short refit still leans toward the first delay)
+    # the cheapest fitted in full, and the second too when close (a short refit still leans
+    # toward the first delay)
     best = None
-    for d in sorted(delay_costs, key=delay_costs.get)[:2]:
+    ranked = sorted(delay_costs, key=delay_costs.get)
+    for d in ranked[:2] if delay_costs[ranked[1]] < 2.0 * delay_costs[ranked[0]] else ranked[:1]:
         trial = sol if d == d0 else prob.solve(sol.x, d)
         nfev += 0 if trial is sol else trial.nfev
         delay_costs[d] = float(trial.cost)
