@@ -18,7 +18,7 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from ..tools.bagio import read_bag
+from ..tools.bagio import iter_connections, read_bag
 from .fit import IdentifyError
 from .segments import Series
 
@@ -59,10 +59,44 @@ def _output_mode(bag, given):
     return given or mode
 
 
+def _wanted(path, namespace):
+    """The topics identification reads (one speed source: the best present); None: all (a bag
+    whose files do not list their connections, after a crash)."""
+    try:
+        names = {c.topic for c in iter_connections(path)}
+    except Exception:   # noqa: BLE001 - an unfinished file: read it all, bagio copes
+        return None
+
+    def matching(rel):
+        if rel.startswith("/"):
+            return {t for t in names if t == rel}
+        return {t for t in names if (t == f"{namespace.rstrip('/')}/{rel}" if namespace
+                                     else t == f"/{rel}" or t.endswith(f"/{rel}"))}
+
+    out = set()
+    for rel in ("track_cmd", "joint_states", "/diagnostics", "/parameter_events"):
+        out |= matching(rel)
+    for rel in SPEED_SOURCES:
+        if matching(rel):
+            out |= matching(rel)
+            break
+    return sorted(out) or None
+
+
+def noise_std(x) -> float:
+    """White-noise std of a sampled smooth signal: the robust spread of its second differences
+    (median absolute deviation; a smooth signal's second difference is negligible)."""
+    d2 = np.diff(np.asarray(x, dtype=float), n=2)
+    d2 = d2[np.isfinite(d2)]
+    if d2.size < 10:
+        return float("nan")
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+
+
 def load_series(path, *, namespace: str | None = None, output_mode: str | None = None,
                 dt: float | None = None) -> Series:
     """One bag on its control period; IdentifyError when it cannot identify anything."""
-    bag = read_bag(path)
+    bag = read_bag(path, topics=_wanted(path, namespace))
     name = FilePath(path).name
     notes = [f"{name}: {n}" for n in bag.notes]
     cmd_topic = _one(bag, "track_cmd", namespace)
@@ -153,17 +187,13 @@ def load_series(path, *, namespace: str | None = None, output_mode: str | None =
         for (t0, on), (t1, _) in zip(changes, changes[1:] + [(math.inf, False)]):
             if on:
                 estop |= (grid >= t0) & (grid < t1)
+    # sensor noise: the encoders' (joint_states, as the sensor model's track_speed_noise), and
+    # the twist's when it is not ground truth
     noise = {}
-    odom = _one(bag, "odom", namespace) if key == "ground_truth" else None
-    if odom and bag.count(odom) >= 10:
-        o = bag.messages[odom]
-        to = np.array([_stamp(m) for _, m in o])
-        for ch, get, ref in (("v", lambda m: m.twist.twist.linear.x, vv),
-                             ("omega", lambda m: m.twist.twist.angular.z, ww)):
-            inside = (to >= grid[0]) & (to <= grid[-1])
-            if inside.sum() >= 10:
-                vals = np.array([get(m) for _, m in o])[inside]
-                noise[ch] = float(np.std(vals - np.interp(to[inside], grid, ref)))
+    if np.isfinite(vt_l).any():
+        noise["track_speed"] = noise_std(np.concatenate([vt_l, vt_r]))
+    if key != "ground_truth":
+        noise["v"], noise["omega"] = noise_std(v), noise_std(w)
     mode = _output_mode(bag, output_mode)
     if mode is None:
         mode = "voltage"

@@ -53,6 +53,7 @@ GROUND_SPAN = math.log(2.0)                     # a segment's ground resists 1/2
 GROUND_PRIOR = np.array([0.3, 1.0, 1.0])        # prior std of a segment's ground values
 GROUND_SLOPE = 0.05                             # ground force unit: a 5 % slope (torque: 5 % of M_mu)
 NUISANCE = 3                                    # per segment: resistance scale, force, yaw torque
+MAX_FIT_SEGMENTS = 40                           # training segments the fit uses at most
 DELAY_SEGMENTS = 12                             # segments the delay search uses at most                            # a fit moves a parameter at most 4x from base
 _SIGNED = ("a1", "a2")                          # negative: fitted as log(-value)
 
@@ -266,6 +267,11 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
                             f"supported (supported: {sorted(FITTED)})")
     train = [s for s in segments if not s.held_out]
     held = [s for s in segments if s.held_out]
+    if len(train) > MAX_FIT_SEGMENTS:   # a long recording: an even spread is as informative
+        keep = np.linspace(0, len(train) - 1, MAX_FIT_SEGMENTS).round().astype(int)
+        notes.append(f"the fit uses {MAX_FIT_SEGMENTS} of the {len(train)} training segments, evenly "
+                     "spread (a simulation per Jacobian column costs the longest segment's steps)")
+        train = [train[i] for i in sorted(set(keep))]
     if not train:
         raise IdentifyError("no usable segment: every stretch was skipped (see the notes)")
     if not held:

@@ -91,8 +91,8 @@ def markdown(result: FitResult, *, base: PlantParams, base_name: str, bags: Sequ
     lines += ["", "## Kept from the base preset", ""]
     lines += [f"- **{n}**: {why}" for n, why in result.kept.items()]
     if noise:
-        lines += ["", "## Sensor noise (odom twist against ground truth, std)", ""]
-        lines += [f"- {k}: {v:.4g} {UNITS[k]}" for k, v in noise.items()]
+        lines += ["", "## Sensor noise (std, from the second differences of the recorded signals)", ""]
+        lines += [f"- {k}: {v:.4g} {UNITS.get(k, 'm/s')}" for k, v in noise.items()]
     lines += ["", "## What limited the fit", ""] + [f"- {x}" for x in result.limits]
     lines += ["", "## Notes", ""] + ([f"- {n}" for n in notes] or ["- none"])
     lines += ["", "## Figures", ""] + [f"![{f.stem}]({f.relative_to(out) if f.is_relative_to(out) else f})"
