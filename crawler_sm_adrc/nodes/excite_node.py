@@ -22,11 +22,13 @@ from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray
 
+from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core.params import positive
 from crawler_sm_adrc.identify.excitation import Excitation, ExcitationParams, limit_reason
-from crawler_sm_adrc.nodes import common as C
-
-TRACK_LABELS = ("left", "right")
+from crawler_sm_adrc.interfaces import TRACK_LABELS
+from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, run_node, wait_acked
+from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
+from crawler_sm_adrc.nodes.qos import COMMAND_QOS, ODOM_SUB_QOS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,7 +40,7 @@ class ExciteNodeParams:
     odom_timeout: float = positive(0.2, unit="s", doc="odom older than this ends the run at zero")
 
 
-class ExciteNode(C.CrawlerNode):
+class ExciteNode(CrawlerNode):
     NAME = "excite_node"
 
     def __init__(self, **kwargs):
@@ -50,11 +52,11 @@ class ExciteNode(C.CrawlerNode):
         self._odom = None            # (x, y, v, omega) of the last good odom
         self._start = None           # (t0 ns, x0, y0) once running
         self.state, self.stop_reason, self.phase = "waiting for odom", "", ""
-        self.cmd_pub = self.create_publisher(TwistStamped, "cmd_vel", C.COMMAND_QOS) \
+        self.cmd_pub = self.create_publisher(TwistStamped, I.CMD_VEL, COMMAND_QOS) \
             if self.x.mode == "reference" else None
-        self.track_pub = self.create_publisher(Float64MultiArray, "track_cmd", C.COMMAND_QOS) \
+        self.track_pub = self.create_publisher(Float64MultiArray, I.TRACK_CMD, COMMAND_QOS) \
             if self.x.mode == "voltage" else None
-        self.create_subscription(Odometry, "odom", self._on_odom, C.ODOM_SUB_QOS)
+        self.create_subscription(Odometry, I.ODOM, self._on_odom, ODOM_SUB_QOS)
         self.diagnostics.values_fn = self._diagnostic_values
         self.timer = self.create_timer(1.0 / self.p.rate_hz, self._on_tick)
         self.warn_unknown_overrides()
@@ -64,8 +66,8 @@ class ExciteNode(C.CrawlerNode):
                                f"{self.x.max_radius:g} m")
 
     def _on_odom(self, msg: Odometry) -> None:
-        x, y, _, v, omega = C.odom_state(msg)
-        if not C.finite(x, y, v, omega):
+        x, y, _, v, omega = I.odom_state(msg)
+        if not finite(x, y, v, omega):
             self.rejects.reject("odom", f"non-finite odom x={x}, y={y}, v={v}, omega={omega}")
             return
         self._odom = (x, y, v, omega)
@@ -94,14 +96,14 @@ class ExciteNode(C.CrawlerNode):
             self._finish(reason)
             return
         self._publish(a, b)
-        self.diagnostics.update(C.Diagnostics.OK, f"running: {self.phase}")
+        self.diagnostics.update(Diagnostics.OK, f"running: {self.phase}")
 
     def _finish(self, reason: str) -> None:
         self.state, self.stop_reason = "done", reason
         self._publish(0.0, 0.0)
         complete = reason.startswith("sequence complete")
         (self.get_logger().info if complete else self.get_logger().warning)(f"stopped at zero: {reason}")
-        self.diagnostics.update(C.Diagnostics.OK if complete else C.Diagnostics.WARN,
+        self.diagnostics.update(Diagnostics.OK if complete else Diagnostics.WARN,
                                 f"stopped at zero: {reason}")
 
     def _publish(self, a: float, b: float) -> None:
@@ -111,7 +113,7 @@ class ExciteNode(C.CrawlerNode):
             msg.twist.linear.x, msg.twist.angular.z = float(a), float(b)
             self.cmd_pub.publish(msg)
         else:
-            self.track_pub.publish(C.labelled_array(TRACK_LABELS, self.sequence.track_volts(a, b)))
+            self.track_pub.publish(labelled_array(TRACK_LABELS, self.sequence.track_volts(a, b)))
 
     def _diagnostic_values(self):
         t = 0.0 if self._start is None else (self.get_clock().now().nanoseconds - self._start[0]) * 1e-9
@@ -120,11 +122,11 @@ class ExciteNode(C.CrawlerNode):
 
     def on_shutdown(self) -> None:
         self._publish(0.0, 0.0)   # the last word is zero
-        C.wait_acked(self.cmd_pub or self.track_pub)
+        wait_acked(self.cmd_pub or self.track_pub)
 
 
 def main(args=None) -> int:
-    return C.run_node(ExciteNode, sys.argv if args is None else args)
+    return run_node(ExciteNode, sys.argv if args is None else args)
 
 
 if __name__ == "__main__":

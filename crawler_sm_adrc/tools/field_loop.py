@@ -55,11 +55,11 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
 
     from crawler_sm_adrc.core import simulate
     from crawler_sm_adrc.core.resources import config_path
-    from crawler_sm_adrc.nodes.common import shutdown_node
+    from crawler_sm_adrc.nodes.base import shutdown_node
     from crawler_sm_adrc.nodes.controller_node import ControllerNode
     from crawler_sm_adrc.nodes.sim_node import SimNode
     from crawler_sm_adrc.tools.record import Recorder
-    from crawler_sm_adrc.tools.sil import PATH_FILES, resolve_path_file
+    from crawler_sm_adrc.interfaces import resolve_path_file
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     over = lambda d: [Parameter(k, value=v) for k, v in d.items()]  # noqa: E731
@@ -101,7 +101,7 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
             from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
 
             drv = GuidanceNode(context=context, parameter_overrides=over(dict(
-                use_sim_time=True, path_file=str(resolve_path_file(PATH_FILES.get(path, path))))))
+                use_sim_time=True, path_file=str(resolve_path_file(path)))))
             finished = lambda: drv._state == "goal reached"  # noqa: E731
         nodes.append(drv)
         rec = Recorder(context=context, parameter_overrides=over(dict(output=str(bag))))

@@ -15,7 +15,8 @@ from conftest import SimClock, odometry
 from crawler_sm_adrc.core.params import ParameterError
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.identify.excitation import Excitation, ExcitationParams, limit_reason
-from crawler_sm_adrc.nodes import common as C
+from crawler_sm_adrc.interfaces import unpack_array
+from crawler_sm_adrc.nodes.qos import MONITOR_QOS, ODOM_SUB_QOS
 from crawler_sm_adrc.nodes.excite_node import ExciteNode
 
 FAST = dict(step_time=0.2, chirp_time=0.4, prbs_time=0.6, prbs_hold=0.1)
@@ -70,8 +71,8 @@ def test_reference_mode_publishes_the_sequence_and_a_radius_limit_stops_it_at_ze
     clock = SimClock(harness)
     node = make(harness)
     clock.wait_matched(node)
-    cmds = harness.collect(TwistStamped, "cmd_vel", C.MONITOR_QOS)
-    odom_pub = harness.node.create_publisher(type(odometry()), "odom", C.ODOM_SUB_QOS)
+    cmds = harness.collect(TwistStamped, "cmd_vel", MONITOR_QOS)
+    odom_pub = harness.node.create_publisher(type(odometry()), "odom", ODOM_SUB_QOS)
     run_ticks(harness, clock, node, odom_pub, 45)
     assert node.state == "running"
     moving = [m.twist.linear.x for m in cmds]
@@ -87,10 +88,10 @@ def test_voltage_mode_publishes_clipped_track_volts_and_stale_odom_ends_the_run(
     clock = SimClock(harness)
     node = make(harness, mode="voltage", uv_amp=6.0, uw_amp=6.0, max_voltage=12.0)
     clock.wait_matched(node)
-    tracks = harness.collect(Float64MultiArray, "track_cmd", C.MONITOR_QOS)
-    odom_pub = harness.node.create_publisher(type(odometry()), "odom", C.ODOM_SUB_QOS)
+    tracks = harness.collect(Float64MultiArray, "track_cmd", MONITOR_QOS)
+    odom_pub = harness.node.create_publisher(type(odometry()), "odom", ODOM_SUB_QOS)
     run_ticks(harness, clock, node, odom_pub, 40)
-    values = np.array([C.unpack_labelled(m, ("left", "right")) for m in tracks])
+    values = np.array([unpack_array(m, ("left", "right")) for m in tracks])
     assert np.abs(values).max() <= 12.0 and np.abs(values).max() >= 6.0
     assert node.state == "running"
     for _ in range(20):            # no odom for 0.4 s of sim time

@@ -23,6 +23,7 @@ PYTHON_DEPENDENCIES = {
     "tqdm": ("tqdm", "python3-tqdm"),
     "rosbags": ("rosbags", "python3-rosbags-pip"),
     "ruamel": ("ruamel.yaml", "python3-ruamel.yaml"),
+    "scipy": ("scipy", "python3-scipy"),
     # rosdistro has no key for mcap alone; mcap-ros2-support's pip install brings it
     "mcap": ("mcap", "mcap-ros2-support"),
 }
