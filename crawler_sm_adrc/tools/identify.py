@@ -12,6 +12,8 @@ anything (the message says why). docs/identify.md.
 
 from __future__ import annotations
 
+from crawler_sm_adrc import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+
 import argparse
 import shlex
 import sys
@@ -23,8 +25,7 @@ PROG = "crawler_identify"
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.parser(PROG, __doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("bags", nargs="+", help="bag directories (or storage files); several are joined")
     ap.add_argument("--out", required=True, help="plant preset YAML to write")
     ap.add_argument("--base", default="default",
@@ -39,6 +40,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--hold-out", type=int, default=4, metavar="K",
                     help="every K-th segment is held out of the fit (default: 4)")
     ap.add_argument("--segment", type=float, default=5.0, metavar="S", help="segment length, s (default: 5)")
+    ap.add_argument("--force", action="store_true", help="overwrite an existing --out preset")
     return ap
 
 
@@ -89,12 +91,17 @@ def run(bags: Sequence[str], out, *, base="default", terrain="grass", report=Non
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    return cli.run(PROG, lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    argv = cli.ignore_ros_args(PROG, list(sys.argv[1:] if argv is None else argv))
     args = _parser().parse_args(argv)
     from crawler_sm_adrc.core.params import ParameterError
 
     t0 = time.monotonic()
     try:
+        cli.check_new_file(args.out, args.force, "plant preset")
         result, out, md = run(args.bags, args.out, base=args.base, terrain=args.terrain, report=args.report,
                               output_mode=args.output_mode, namespace=args.namespace,
                               hold_out=args.hold_out, segment=args.segment,

@@ -22,6 +22,7 @@ TOOLS = {
     "crawler_report": ("crawler_sm_adrc.tools.report", "--no-plot"),
     "crawler_record": ("crawler_sm_adrc.tools.record", "--no-pre"),
     "crawler_bringup": ("crawler_sm_adrc.tools.bringup", "--node"),
+    "crawler_identify": ("crawler_sm_adrc.tools.identify", "--hold"),
 }
 #: these pass ROS arguments to ROS; the others start no node and say they ignore them
 ROS_TOOLS = {"crawler_record", "crawler_bringup"}
