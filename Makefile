@@ -2,7 +2,9 @@
 #   make demo [ARGS="..."]          the main job (crawler_demo)
 #   make test [PYTEST_ARGS="..."]   the whole test suite (pytest.ini: testpaths = test); PYTEST_ARGS
 #                                   may narrow it, e.g. PYTEST_ARGS="test/packaging -x"
-# and `make bench` (every benchmarks/*.py), `make venv` (only the set-up).
+# and `make bench` (every benchmarks/*.py), `make venv` (only the set-up);
+#   make test-loaded [PYTEST_ARGS="..."]  the suite with two busy loops beside it (a machine
+#                                   about 3x slower: what the robot's shared cores look like)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV ?= .venv
@@ -18,7 +20,7 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT
 # Re-installs only when what it installs from changes; otherwise `make venv` does nothing.
 STAMP := $(VENV)/.crawler_sm_adrc-installed
 
-.PHONY: venv demo test bench clean-venv
+.PHONY: venv demo test test-loaded bench clean-venv
 
 venv: $(STAMP)
 
@@ -34,6 +36,15 @@ demo: $(STAMP)
 	$(VENV)/bin/crawler_demo $(ARGS)
 
 test: $(STAMP)
+	$(VENV)/bin/python -m pytest $(PYTEST_ARGS)
+
+# The busy loops are this recipe's own children, ended by pid when pytest ends (pass or fail).
+test-loaded: $(STAMP)
+	@$(VENV)/bin/python -c "import time;t=time.perf_counter();sum(range(10_000_000));print(f'machine speed (quiet): {time.perf_counter()-t:.2f} s')"
+	@$(VENV)/bin/python -c 'while True: pass' & b1=$$!; \
+	$(VENV)/bin/python -c 'while True: pass' & b2=$$!; \
+	trap 'kill $$b1 $$b2 2>/dev/null' EXIT; sleep 1; \
+	$(VENV)/bin/python -c "import time;t=time.perf_counter();sum(range(10_000_000));print(f'machine speed (two busy loops): {time.perf_counter()-t:.2f} s')"; \
 	$(VENV)/bin/python -m pytest $(PYTEST_ARGS)
 
 bench: $(STAMP)

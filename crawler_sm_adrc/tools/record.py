@@ -8,6 +8,14 @@ false; each start opens a new bag. The latched topics (transient_local: the path
 cache and written at the start of every bag, so a bag started after the path was published
 still holds it. See docs/record_report.md.
 
+Nothing is lost silently: per topic the recorder counts what its subscriptions delivered, what
+it wrote, and what never reached it (gaps in the publisher's sequence numbers, and the DDS
+"message lost" event). The counts are in the diagnostics, in a line at close, and in
+``recorder_stats.yaml`` beside ``metadata.yaml`` (crawler_report shows them). A QoS change
+keeps the old subscription until the new one is seen to deliver everything the old one does:
+a subscription matched on its own side may not be matched yet on the publisher's, which is
+what once cost a 100 Hz recording 26 messages mid-run.
+
 Options are ROS parameters (``--ros-args -p storage:=sqlite3`` or ``--params-file``) and, for
 the command line, flags that set the same parameters (``crawler_record -o run1 --topics /imu``).
 """
@@ -21,10 +29,12 @@ import datetime
 import importlib
 import re
 import sys
+import time
 from pathlib import Path as FilePath
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
@@ -40,6 +50,8 @@ from crawler_sm_adrc.tools.bagwrite import qos as bag_qos
 
 NAME = "crawler_record"
 _DEDUP_WINDOW = 2000   # samples per topic remembered to drop a sample seen twice
+_SETTLE_S = 0.2        # a sample recorded this long ago must have reached a new subscription too
+STATS_FILE = "recorder_stats.yaml"
 PRESET = "config/record_topics.yaml"
 
 
@@ -72,6 +84,56 @@ class TopicSpec:
     reliability: str = "auto"
     durability: str = "auto"
     depth: int = 100
+
+
+@dataclasses.dataclass
+class TopicStats:
+    """One topic's accounting: ``received`` (delivered, duplicates removed), ``written``,
+    ``lost`` (never delivered: publisher sequence gaps and DDS message-lost events)."""
+
+    received: int = 0
+    written: int = 0
+    duplicates: int = 0
+    seq_gaps: int = 0
+    dds_lost: int = 0
+    last_seq: int | None = None
+
+    @property
+    def lost(self) -> int:
+        return max(self.seq_gaps, self.dds_lost) + (self.received - self.written)
+
+    def on_sequence(self, seq: int | None, publishers: int) -> None:
+        """Count a gap in the publication sequence numbers (only with one publisher: the
+        numbers are per publisher and the sample does not say which one sent it)."""
+        if seq is None or seq <= 0:
+            return
+        if publishers == 1 and self.last_seq is not None and seq > self.last_seq + 1:
+            self.seq_gaps += seq - self.last_seq - 1
+        self.last_seq = seq if publishers == 1 else None
+
+    def as_dict(self) -> dict:
+        return {"received": self.received, "written": self.written, "lost": self.lost,
+                "sequence_gaps": self.seq_gaps, "dds_lost": self.dds_lost,
+                "duplicates": self.duplicates}
+
+
+class _Switch:
+    """A QoS change under way on one topic: the new subscription is promoted only once every
+    sample recorded since its first delivery (and older than ``_SETTLE_S``) came through it too."""
+
+    def __init__(self):
+        self.delivered: set = set()
+        self.recorded: collections.deque = collections.deque(maxlen=_DEDUP_WINDOW)
+
+    def verified(self, now: float) -> bool:
+        if not self.delivered:
+            return False
+        settled = [key for t, key in self.recorded if t <= now - _SETTLE_S]
+        if any(key not in self.delivered for key in settled):
+            self.delivered.clear()          # the new one missed a sample: verify afresh
+            self.recorded.clear()
+            return False
+        return bool(settled)
 
 
 _RELIABILITY = ("reliable", "best_effort", "auto")
@@ -231,6 +293,10 @@ class Recorder(CrawlerNode):
         self._base, self._session = base, 0
         self._subs: dict[str, tuple[Any, QoSProfile]] = {}   # resolved name -> (sub, qos)
         self._pending: dict[str, tuple[Any, QoSProfile]] = {}  # a QoS change under way
+        self._switch: dict[str, _Switch] = {}
+        self._publisher_counts: dict[str, int] = {}
+        self.stats: dict[str, TopicStats] = {}
+        self._stats_written = 0.0
         self._seen: dict[str, tuple[set, collections.deque]] = {}
         self._types: dict[str, str] = {}
         self._latched: dict[str, tuple[int, bytes]] = {}
@@ -267,7 +333,9 @@ class Recorder(CrawlerNode):
                 if not found:
                     continue
                 msgtype = found[0]
-            q, note = subscription_qos(s, self.get_publishers_info_by_topic(name))
+            publishers = self.get_publishers_info_by_topic(name)
+            self._publisher_counts[name] = len(publishers)
+            q, note = subscription_qos(s, publishers)
             current = self._pending.get(name) or self._subs.get(name)
             if current is not None and current[1] == q:
                 continue
@@ -290,11 +358,15 @@ class Recorder(CrawlerNode):
             return False
         if name in self._pending:
             self.destroy_subscription(self._pending.pop(name)[0])
-        sub = self.create_subscription(cls, name, lambda raw, info, n=name: self._on_message(n, raw, info),
-                                       q, raw=True)
+        pending = name in self._subs
+        events = SubscriptionEventCallbacks(message_lost=lambda info, n=name: self._on_lost(n, info))
+        sub = self.create_subscription(
+            cls, name, lambda raw, info, n=name, p=pending: self._on_message(n, raw, info, p),
+            q, raw=True, event_callbacks=events)
         self._types[name] = msgtype
-        if name in self._subs:
+        if pending:
             self._pending[name] = (sub, q)
+            self._switch[name] = _Switch()
         else:
             self._subs[name] = (sub, q)
             self._seen[name] = (set(), collections.deque(maxlen=_DEDUP_WINDOW))
@@ -304,6 +376,9 @@ class Recorder(CrawlerNode):
         pending = self._pending.get(name)
         if pending is None or pending[0].get_publisher_count() < len(self.get_publishers_info_by_topic(name)):
             return
+        if not self._switch[name].verified(time.monotonic()):
+            return                    # matched here, maybe not yet at the publisher: keep both
+        del self._switch[name]
         old = self._subs[name]
         self._subs[name] = self._pending.pop(name)
         self.destroy_subscription(old[0])
@@ -311,19 +386,43 @@ class Recorder(CrawlerNode):
         self.get_logger().info(f"{name}: now subscribed {q.reliability.name.lower()}, "
                                f"{q.durability.name.lower()}, to match its publishers")
 
-    def _on_message(self, name: str, raw: bytes, info) -> None:
+    def _topic_stats(self, name: str) -> TopicStats:
+        st = self.stats.get(name)
+        if st is None:
+            st = self.stats[name] = TopicStats()
+        return st
+
+    def _on_lost(self, name: str, info) -> None:
+        if self.writer is not None:
+            self._topic_stats(name).dds_lost += int(info.total_count_change)
+
+    def _on_message(self, name: str, raw: bytes, info, from_pending: bool = False) -> None:
         # The same sample through two subscriptions (during a QoS change): keep it once.
         key = (info.get("source_timestamp"), info.get("publication_sequence_number"))
+        switch = self._switch.get(name)
+        if switch is not None and from_pending:
+            if len(switch.delivered) > 4 * _DEDUP_WINDOW:
+                switch.delivered.clear()
+                switch.recorded.clear()
+            switch.delivered.add(key)
         if key[0] is not None and key[1] is not None:
             seen, order = self._seen[name]
             if key in seen:
+                if self.writer is not None:
+                    self._topic_stats(name).duplicates += 1
                 return
             if len(order) == order.maxlen:
                 seen.discard(order[0])
             order.append(key)
             seen.add(key)
+            if switch is not None:
+                switch.recorded.append((time.monotonic(), key))
         t = self.get_clock().now().nanoseconds
         self.received += 1
+        if self.writer is not None:
+            st = self._topic_stats(name)
+            st.received += 1
+            st.on_sequence(key[1], self._publisher_counts.get(name, 0))
         if self._subs[name][1].durability == DurabilityPolicy.TRANSIENT_LOCAL or \
                 (name in self._pending and self._pending[name][1].durability == DurabilityPolicy.TRANSIENT_LOCAL):
             self._latched[name] = (t, raw)
@@ -338,6 +437,8 @@ class Recorder(CrawlerNode):
                 offered = [_offered(p.qos_profile) for p in pubs] or [_offered(self._subs[name][1])]
                 conn = self._conns[name] = self.writer.add_topic(name, self._types[name], offered)
             self.writer.write(conn, t, raw)
+            if name in self.stats:
+                self.stats[name].written += 1
         except OSError as exc:            # disk full, media removed: stop, say so, keep running
             self.failed = f"write failed: {exc}"
             self.get_logger().error(f"{self.failed}; recording stopped")
@@ -371,6 +472,7 @@ class Recorder(CrawlerNode):
             metadata_period=p.metadata_period, fsync=p.fsync, compression=p.compression,
             typestore=self.typestore)
         self._conns = {}
+        self.stats = {}
         self.failed = ""
         for name, (t, raw) in sorted(self._latched.items()):
             self._write(name, t, raw)
@@ -385,8 +487,9 @@ class Recorder(CrawlerNode):
             return "not recording"
         w.close()
         self.last_bag = w.path
+        self.write_stats(w.path)
         counts = ", ".join(f"{t} {n}" for t, n in w.counts.items())
-        text = f"closed {w.path}: {sum(w.counts.values())} messages ({counts or 'none'})"
+        text = f"closed {w.path}: {sum(w.counts.values())} messages ({counts or 'none'}); {self.loss_line()}"
         self.get_logger().info(text)
         self.diagnostics.update(Diagnostics.WARN, "not recording")
         return text
@@ -409,14 +512,42 @@ class Recorder(CrawlerNode):
         if self.writer is not None:
             try:
                 self.writer.poll()
+                now = time.monotonic()
+                if now - self._stats_written >= self.p.metadata_period:
+                    self._stats_written = now
+                    self.write_stats(self.writer.path)
+                if self.lost() and self.diagnostics.level == C.Diagnostics.OK:
+                    self.diagnostics.update(C.Diagnostics.WARN, "recording, messages lost")
             except OSError as exc:
                 self.failed = f"write failed: {exc}"
                 self._abandon()
 
+    def lost(self) -> int:
+        return sum(st.lost for st in self.stats.values())
+
+    def loss_line(self) -> str:
+        """'lost 0 of N received', or the losses per topic."""
+        received = sum(st.received for st in self.stats.values())
+        lost = {n: st.lost for n, st in self.stats.items() if st.lost}
+        detail = "".join(f", {n} {k}" for n, k in sorted(lost.items()))
+        return f"lost {sum(lost.values())} of {received + sum(lost.values())} messages received or due{detail}"
+
+    def write_stats(self, bag: FilePath) -> None:
+        """``recorder_stats.yaml`` in the bag directory, atomically (tmp + rename)."""
+        import yaml
+
+        doc = {"lost": self.lost(), "topics": {n: st.as_dict() for n, st in sorted(self.stats.items())}}
+        tmp = FilePath(bag) / (STATS_FILE + ".tmp")
+        tmp.write_text(yaml.safe_dump(doc, sort_keys=False))
+        tmp.replace(FilePath(bag) / STATS_FILE)
+
     def _diagnostic_values(self) -> dict:
         w = self.writer
         v = {"bag": str(w.path) if w else "", "messages": sum(w.counts.values()) if w else 0,
-             "subscribed": len(self._subs), "received": self.received}
+             "subscribed": len(self._subs), "received": self.received, "lost": self.lost()}
+        for n, st in self.stats.items():
+            if st.lost:
+                v[f"lost {n}"] = st.lost
         silent = [n for n in self._subs if w is not None and not w.counts.get(n)]
         if silent:
             v["no messages yet"] = " ".join(silent)

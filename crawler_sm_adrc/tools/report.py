@@ -22,6 +22,7 @@ from pathlib import Path as FilePath
 from typing import Sequence
 
 import numpy as np
+import yaml
 
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core import metrics
@@ -194,6 +195,25 @@ def resolve_path_file(name) -> FilePath:
 # ---------------------------------------------------------------------------------------------
 # One bag
 
+def recorder_notes(bag_path) -> list[str]:
+    """What crawler_record counted (``recorder_stats.yaml``, if the bag has one): a line with
+    the messages lost, per topic; none is written by other recorders."""
+    f = FilePath(bag_path) / "recorder_stats.yaml"
+    if not f.is_file():
+        return []
+    try:
+        doc = yaml.safe_load(f.read_text()) or {}
+        topics = doc.get("topics") or {}
+        received = sum(int(v.get("received", 0)) for v in topics.values())
+        lost = {n: int(v.get("lost", 0)) for n, v in topics.items() if int(v.get("lost", 0))}
+    except (yaml.YAMLError, AttributeError, TypeError, ValueError) as exc:
+        return [f"recorder_stats.yaml is unreadable ({exc})"]
+    if not lost:
+        return [f"recorder: no message lost ({received} received)"]
+    detail = ", ".join(f"{n} {k}" for n, k in sorted(lost.items()))
+    return [f"recorder: {sum(lost.values())} message(s) LOST ({detail}; {received} received)"]
+
+
 def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=None,
             v0: float | None = None, namespace: str | None = None,
             converge_threshold: float = 0.05) -> Run:
@@ -204,7 +224,7 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
     if bag.total == 0:
         raise ReportError(f"{bag_path}: empty bag (no messages"
                           + (f"; topics {sorted(bag.types)})" if bag.types else ")"))
-    notes = list(bag.notes)
+    notes = list(bag.notes) + recorder_notes(bag_path)
     topic: dict[str, str | None] = {}
     for key, rel in TOPICS.items():
         found = [t for t in bag.find(rel, namespace) if bag.count(t)]

@@ -16,6 +16,7 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # before rc
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
@@ -104,7 +105,10 @@ def test_records_what_was_published_and_service_sessions(graph, tmp_path):
             return fut.result()
 
         r = call(False)
-        assert r.success and "closed" in r.message
+        assert r.success and "closed" in r.message and "lost 0 of" in r.message
+        stats = yaml.safe_load((tmp_path / "b" / record.STATS_FILE).read_text())
+        assert stats["lost"] == 0 and stats["topics"]["/odom"]["written"] == 60, stats
+        assert "recorder: no message lost" in " ".join(report.recorder_notes(tmp_path / "b"))
         bag = read_bag(tmp_path / "b")
         assert bag.notes == []
         assert [m.pose.pose.position.x for _, m in bag.messages["/odom"]] == [0.005 * k for k in range(60)]
@@ -136,10 +140,9 @@ def _recorder_process(out: Path, *extra):
                              *extra], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
 
 
-# Once in seven clean-clone CI runs the sqlite3 case saw a mid-run gap (26 messages) under load:
-# a recorder throughput/QoS-switch issue to investigate (closing note), not the crash loss this
-# test is about; rerun rather than relax the assertion.
-@pytest.mark.flaky(reruns=2)
+# The recorder first subscribes best-effort (no publisher seen yet), then switches to reliable:
+# the old subscription is dropped only once the new one delivers everything (a mid-run gap
+# came from dropping it when the new one was matched on the recorder's side only).
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_kill_9_loses_at_most_the_last_second(graph, tmp_path, storage):
     ctx, ex, node = graph
@@ -180,6 +183,8 @@ def test_kill_9_loses_at_most_the_last_second(graph, tmp_path, storage):
     assert xs == [0.005 * i for i in range(n)]          # a prefix: nothing missing in between
     lost_s = killed_at - sent_at[n - 1]
     assert lost_s <= 1.0, f"{len(sent_at) - n} messages ({lost_s:.2f} s) lost"
+    stats = yaml.safe_load((tmp_path / "k" / record.STATS_FILE).read_text())   # <= 1 s old
+    assert stats["lost"] == 0 and stats["topics"]["/odom"]["received"] > 0, stats
     if storage == "mcap":                               # the other reader opens it too
         from mcap.reader import make_reader
         with open(bag.files[0], "rb") as f:
@@ -300,3 +305,28 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
         for k in metrics.STAT_KEYS:
             assert run.metrics[section][k] == pytest.approx(result.metrics[section][k], rel=1e-9, abs=1e-12), k
     assert run.diagnostics and run.disturbance and run.tracks
+
+
+def test_topic_stats_count_sequence_gaps_and_unwritten():
+    st = record.TopicStats()
+    for seq in (1, 2, 3, 7, 8):                          # 4, 5, 6 never arrived
+        st.received += 1
+        st.on_sequence(seq, publishers=1)
+    st.written = 4                                       # one delivered but not written
+    assert st.seq_gaps == 3 and st.lost == 4
+    two = record.TopicStats()
+    for seq in (1, 1, 2, 5, 2):                          # two publishers: numbers interleave
+        two.on_sequence(seq, publishers=2)
+    assert two.seq_gaps == 0                             # not attributable: not counted
+
+
+def test_qos_switch_waits_until_the_new_subscription_delivers_everything():
+    sw = record._Switch()
+    assert not sw.verified(100.0)                        # nothing through the new one yet
+    sw.recorded.extend([(10.0, "a"), (10.1, "b")])
+    sw.delivered.add("b")                                # "a" went through the old one only
+    assert not sw.verified(11.0) and not sw.delivered    # missed one: verification restarts
+    sw.recorded.extend([(12.0, "c"), (12.01, "d")])
+    sw.delivered.update({"c", "d"})
+    assert not sw.verified(12.05)                        # too recent to judge
+    assert sw.verified(12.5)
