@@ -147,7 +147,8 @@ class Counters:
 class RateSchedule:
     """Ticks on a fixed grid (no drift). A caller late by up to ``catch_up`` periods gets the
     missed ticks back to back, so the average rate holds through a short stall (a busy CPU, the
-    GIL); later than that, the grid restarts from now instead of bursting."""
+    GIL); later than that, the grid restarts from now instead of bursting, and the ticks given
+    up are counted in ``skipped``: ticks taken + ``skipped`` = the periods of the clock."""
 
     def __init__(self, rate_hz: float, start: float, catch_up: int = 2):
         if not rate_hz > 0:
@@ -155,6 +156,7 @@ class RateSchedule:
         self.period = 1.0 / rate_hz
         self.next_time = float(start)
         self.catch_up = catch_up
+        self.skipped = 0
 
     def due(self, now: float) -> bool:
         """True (and advance) if a tick is due at ``now``."""
@@ -162,6 +164,7 @@ class RateSchedule:
             return False
         self.next_time += self.period
         if now - self.next_time >= self.catch_up * self.period:   # hopelessly late: restart
+            self.skipped += int((now - self.next_time) / self.period + 1e-9) + 1
             self.next_time = now + self.period
         return True
 

@@ -8,6 +8,14 @@ Safety: stale odom (``odom_timeout``) or stale cmd_vel (``cmd_timeout``) -> zero
 the next control step on, observers and integrators reset; when both are fresh again the
 observer restarts at the measurement (no jump). A non-finite message is ignored and counted.
 SIGINT/SIGTERM publish a final zero command.
+
+Under load (a busy CPU, a slow executor) the loop degrades without bursts: one step per period
+at most (rclpy's timer skips the periods it missed; an odom stamped over a period before the
+node's clock, one that queued up during a stall, updates the measurement but takes no step of
+its own: the tick takes it); a step taken more than 1.5 periods after
+the previous one is counted in ``late_steps`` and the periods it skipped in ``missed_steps``
+(the observer takes its fixed step once: skipped periods are not caught up); diagnostics say
+"deadline missed" (WARN) for a second after one. ``stale_stops`` counts the watchdog stops.
 """
 
 from __future__ import annotations
@@ -81,6 +89,10 @@ class ControllerNode(CrawlerNode):
         self._u = (0.0, 0.0)
         self._steps = 0
         self._last_step_ns = None     # when the last step was due: its tick, or its odom's stamp
+        self._last_step_clock = None  # the node clock when the last step was taken
+        self.late_steps = self.missed_steps = self.stale_stops = self.coalesced_odom = 0
+        self.longest_step_gap = 0.0   # s on the node clock, since start
+        self._missed_at = None        # node clock of the last late step (diagnostics)
 
         self.track_pub = self.create_publisher(Float64MultiArray, I.TRACK_CMD, COMMAND_QOS)
         self.disturbance_pub = self.create_publisher(Float64MultiArray, I.DISTURBANCE,
@@ -107,7 +119,11 @@ class ControllerNode(CrawlerNode):
         self.odom_watch.feed()
         if self.p.sync_to_odom and self._last_step_ns is not None:
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            if self._odom_is_due(stamp, self.get_clock().now().nanoseconds):
+            now = self.get_clock().now().nanoseconds
+            if self._odom_is_due(stamp, now):
+                if stamp < now - self._period_ns:
+                    self.coalesced_odom += 1    # queued behind a stall: no burst of steps
+                    return
                 self._last_step_ns = stamp
                 self._step()
 
@@ -136,12 +152,28 @@ class ControllerNode(CrawlerNode):
         self.cmd_watch.feed()
 
     # -- one control period
+    def _account_timing(self) -> bool:
+        """Count a late step and the periods it skipped; True while a deadline was missed in
+        the last second."""
+        now = self.get_clock().now().nanoseconds
+        last, self._last_step_clock = self._last_step_clock, now
+        if last is not None and now > last:
+            gap = now - last
+            self.longest_step_gap = max(self.longest_step_gap, gap * 1e-9)
+            if 2 * gap > 3 * self._period_ns:
+                self.late_steps += 1
+                self.missed_steps += max(1, round(gap / self._period_ns) - 1)
+                self._missed_at = now
+        return self._missed_at is not None and 0 <= now - self._missed_at < 1_000_000_000
+
     def _step(self) -> None:
         self._apply_parameters()   # between two steps: never mid-step
+        late = self._account_timing()
         reason = self._stale_reason()
         if reason:
             if self._stopped_for != reason:
                 if self._stopped_for is None:
+                    self.stale_stops += 1
                     self.get_logger().warning(f"{reason}: zero command, controller reset")
                 self.controller.reset()
                 self._stopped_for = reason
@@ -156,7 +188,10 @@ class ControllerNode(CrawlerNode):
         self._steps += 1
         z3_v, z3_w = self.controller.disturbance
         self.disturbance_pub.publish(labelled_array(DISTURBANCE_LABELS, (z3_v, z3_w)))
-        self.diagnostics.update(Diagnostics.OK, "running")
+        if late:
+            self.diagnostics.update(Diagnostics.WARN, "running, deadline missed")
+        else:
+            self.diagnostics.update(Diagnostics.OK, "running")
 
     def _stale_reason(self) -> str | None:
         odom, cmd = self.odom_watch.stale(), self.cmd_watch.stale()
@@ -241,6 +276,9 @@ class ControllerNode(CrawlerNode):
         return {"odom_age": self.odom_watch.age(), "cmd_age": self.cmd_watch.age(),
                 "u_left": self._u[0], "u_right": self._u[1], "z3_linear": z3_v, "z3_angular": z3_w,
                 "saturated": bool(self.controller.last_step_saturated), "steps": self._steps,
+                "late_steps": self.late_steps, "missed_steps": self.missed_steps,
+                "longest_step_gap": self.longest_step_gap, "stale_stops": self.stale_stops,
+                "coalesced_odom": self.coalesced_odom,
                 "ignored_odom": self.rejects.counts.get("odom", 0),
                 "ignored_cmd_vel": self.rejects.counts.get("cmd_vel", 0),
                 "output_mode": self.config.output_mode, "gains_file": self.p.gains_file}

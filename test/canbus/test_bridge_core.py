@@ -348,7 +348,9 @@ def test_rate_schedule_is_steady_catches_up_briefly_and_never_bursts():
     assert len(ticks) == 50 and ticks[:3] == [0.0, 0.02, 0.04]
     # a 30 ms stall: the missed tick comes at once, then the grid continues
     assert s.due(1.03) and s.due(1.03) and not s.due(1.035) and s.due(1.045)
+    assert s.skipped == 0                       # caught up: nothing given up
     assert s.due(5.0) and not s.due(5.0)        # 4 s late: one tick, not 200
+    assert 50 + 2 + 1 + 1 + s.skipped == round(5.0 / 0.02) + 1   # taken + given up = periods
     assert s.wait_time(5.0) == pytest.approx(0.02)
 
 

@@ -239,6 +239,30 @@ def test_odom_of_the_coming_step_is_used_at_once_and_the_tick_then_passes(harnes
     assert node._steps == 25
 
 
+def test_a_late_tick_gives_one_step_counted_late_and_queued_odom_no_burst(harness, sim_clock):
+    """A stall of 5 periods (the clock jumps): one step, not five; it is counted late with the 4
+    periods it skipped, diagnostics say so; odom that queued up meanwhile (stamped over a period
+    before the clock) takes no step of its own."""
+    node = make(harness, sync_to_odom=True)
+    loop = Loop(harness, sim_clock, node)
+    loop.run(20)
+    assert (node.late_steps, node.missed_steps) == (0, 0)
+    n, P = len(loop.track), int(DT * 1e9)
+    loop.cmd_pub.publish(twist(0.5, 0.3))
+    sim_clock.advance(5 * DT)
+    assert harness.spin_until(lambda: len(loop.track) > n, 2.0)
+    for k in range(4):                               # the odom of the stalled periods
+        loop.odom_pub.publish(_stamped(loop.plant.odometry(), sim_clock.ns - (4 - k) * P - P // 2))
+        assert harness.spin_until(lambda: node.odom_watch.age() == 0.0, 2.0)
+    harness.spin_for(0.05)
+    assert len(loop.track) == n + 1                  # one step for the stall, none for its odom
+    assert (node.late_steps, node.missed_steps) == (1, 4)
+    assert node.longest_step_gap == pytest.approx(5 * DT)
+    assert node.diagnostics.message == "running, deadline missed"
+    loop.run(3)
+    assert (node.late_steps, node.missed_steps) == (1, 4) and node.stale_stops == 0
+
+
 def test_stale_cmd_vel_zeroes_the_command(harness, sim_clock):
     node = make(harness, cmd_timeout=0.1)
     loop = Loop(harness, sim_clock, node)
