@@ -121,7 +121,7 @@ def spin_until_signal(nodes: Sequence[Node], executor=None) -> None:
 
 
 def make_executor(kind: str, context=None, threads: int | None = None):
-    """'multi': MultiThreadedExecutor (crawler_bringup's default); 'single': SingleThreadedExecutor;
+    """'multi': MultiThreadedExecutor (slowest under the GIL); 'single': SingleThreadedExecutor;
     'events': rclpy's EventsExecutor (Jazzy, experimental: a C++ event queue, no wait set
     rebuilt per wake-up; about a third of the CPU per control step, docs/sil.md), falling back
     to 'single' where rclpy has none."""

@@ -7,8 +7,12 @@ without ``ros2 launch``.
 
 Every node reads the same ``--params-file`` (its own section and ``/**``), exactly as with
 ``ros2 run ... --ros-args --params-file``; anything after ``--ros-args`` goes to ROS unchanged.
-The nodes spin in one MultiThreadedExecutor (``--executor single`` or ``events`` for less
-overhead under Python's GIL, see docs/sil.md). SIGINT/SIGTERM stop the executor, then
+The nodes spin in one executor, by default (``--executor auto``) rclpy's EventsExecutor when
+every node publishes from the executor's thread only (guidance, controller), else the
+SingleThreadedExecutor (sim_node's stepping thread and the CAN bridge's receive thread publish
+from threads of their own, where the EventsExecutor can deadlock). ``--executor multi`` (the
+MultiThreadedExecutor) stays available but is the slowest under Python's GIL: tens of ms of CPU
+per 10 ms control step (docs/sil.md); it logs a warning. SIGINT/SIGTERM stop the executor, then
 each node's ``on_shutdown`` runs in reverse start order (controller and CAN bridge: a final zero
 command), then the nodes are destroyed. Exit code 0 after a signal, 1 if a node cannot start,
 2 for a bad command line.
@@ -26,6 +30,16 @@ from typing import Sequence
 #: --nodes key -> executable / node name, in start order (shutdown runs in reverse).
 NODES = {"sim": "sim_node", "guidance": "guidance_node", "controller": "controller_node",
          "can_bridge": "can_bridge_node"}
+#: Nodes that publish from a thread of their own (not safe with rclpy's EventsExecutor.spin).
+OWN_THREADS = {"sim", "can_bridge"}
+MULTI_WARNING = ("the MultiThreadedExecutor costs tens of ms of CPU per 10 ms control step under "
+                 "Python's GIL (late and missed steps on a busy CPU): prefer --executor single or auto")
+
+
+def default_executor(keys: Sequence[str]) -> str:
+    """``--executor auto``: 'events' if no node of ``keys`` publishes from its own thread, else
+    'single'."""
+    return "single" if OWN_THREADS & set(keys) else "events"
 
 
 def node_class(key: str) -> type:
@@ -78,9 +92,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--use-sim-time", choices=("auto", "true", "false"), default="auto",
                     help="auto: true when 'sim' is among the nodes (sim_node publishes /clock), "
                          "else as the parameter file says")
-    ap.add_argument("--executor", choices=("multi", "single", "events"), default="multi",
-                    help="MultiThreadedExecutor (default), SingleThreadedExecutor, or rclpy's "
-                         "experimental EventsExecutor (least CPU)")
+    ap.add_argument("--executor", choices=("auto", "single", "events", "multi"), default="auto",
+                    help="auto (default): events for guidance/controller alone, else single; "
+                         "single: SingleThreadedExecutor; events: rclpy's experimental "
+                         "EventsExecutor (least CPU); multi: MultiThreadedExecutor (slowest, "
+                         "warns)")
     ap.add_argument("--threads", type=int, default=None,
                     help="threads of the MultiThreadedExecutor (default: one per CPU)")
     return ap
@@ -152,7 +168,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 InvalidParameterValueException) as exc:
             log.fatal(f"cannot start: {exc}")
             return 1
-        executor = make_executor(opts.executor, threads=opts.threads)
+        kind = default_executor(keys) if opts.executor == "auto" else opts.executor
+        if kind == "multi":
+            log.warning(MULTI_WARNING)
+        executor = make_executor(kind, threads=opts.threads)
         log.info(f"running {', '.join(NODES[k] for k in keys)} in one {type(executor).__name__}"
                  f" (params: {params_file or 'none'}, use_sim_time: "
                  f"{'from the file' if sim_time is None else sim_time})")

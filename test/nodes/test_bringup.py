@@ -53,13 +53,13 @@ def sil_params(tmp_path):
 
 
 @pytest.mark.parametrize("sig, executor", [(signal.SIGINT, "multi"), (signal.SIGTERM, "single"),
-                                           (signal.SIGINT, "events")])
+                                           (signal.SIGINT, "events"), (signal.SIGTERM, None)])
 def test_sil_bringup_drives_then_stops_cleanly_with_a_final_zero_command(harness, sil_params, sig,
                                                                           executor):
     track = harness.collect(Float64MultiArray, "track_cmd", QOS)
     truth = harness.collect(Odometry, "ground_truth", QOS)
     proc = _bringup("--nodes", "sim,guidance,controller", "--params-file", str(sil_params),
-                    "--executor", executor)
+                    *(("--executor", executor) if executor else ()))
     try:
         assert harness.spin_until(lambda: sum(1 for m in track if any(m.data)) > 30, 30.0), \
             "no non-zero track_cmd from the bringup"
@@ -72,8 +72,11 @@ def test_sil_bringup_drives_then_stops_cleanly_with_a_final_zero_command(harness
         out = proc.stdout.read().decode()
         assert list(track[-1].data) == [0.0, 0.0], out
         assert "final zero track_cmd sent" in out and "all nodes shut down" in out
-        kind = {"multi": "MultiThreaded", "single": "SingleThreaded", "events": "Events"}[executor]
+        # the default: sim_node publishes from its stepping thread, so single, not events
+        kind = {"multi": "MultiThreaded", "single": "SingleThreaded", "events": "Events",
+                None: "SingleThreaded"}[executor]
         assert f"in one {kind}Executor" in out
+        assert (bringup.MULTI_WARNING in out) == (executor == "multi")
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -167,3 +170,10 @@ def test_launch_file_generates_a_description_where_launch_ros_exists(path):
     spec.loader.exec_module(module)
     ld = module.generate_launch_description()
     assert len(ld.entities) == 5
+
+
+def test_default_executor_is_events_only_without_publishing_threads():
+    assert bringup.default_executor(["guidance", "controller"]) == "events"
+    assert bringup.default_executor(["sim", "guidance", "controller"]) == "single"
+    assert bringup.default_executor(["guidance", "controller", "can_bridge"]) == "single"
+    assert bringup.build_parser().parse_args([]).executor == "auto"
