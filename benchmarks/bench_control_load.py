@@ -152,7 +152,6 @@ def run_case(executor_kind: str, load: int) -> dict:
             sim.terminate()
             sim.wait(10)
     a = np.asarray(rows)
-    print("DEBUG rows", len(rows), a[0, 0], a[-1, 0], time.time(), state, file=sys.stderr)
     lat, lon, hdg, _ = metrics.errors_along_path(cfg.path, a[:, 0], a[:, 1], a[:, 2], a[:, 3],
                                                  params=cfg.guidance)
     m = metrics.tracking_metrics(a[:, 0] - a[0, 0], lat, lon, hdg)
@@ -167,7 +166,7 @@ def run_case(executor_kind: str, load: int) -> dict:
 def show(c: dict) -> None:
     p, m = c["periods"], c["metrics"]
     pc = lambda q: float(np.percentile(p, q))  # noqa: E731
-    print(f"== {'two busy loops' if c['load'] else 'idle'} (machine-speed loop {c['speed']:.2f} s): "
+    print(f"== {c['load']} busy loops (machine-speed loop {c['speed']:.2f} s): "
           f"{c['steps']} steps in {c['duration']:.1f} s, {'done' if c['done'] else 'NOT done'}")
     print(f"   control period p50 {pc(50):.2f} ms, p99 {pc(99):.2f} ms, max {p.max():.1f} ms "
           f"(target period 10 ms)")
@@ -185,11 +184,14 @@ def main() -> None:
     opts = ap.parse_args()
     print(f"executor {opts.executor}; U path in real time, idle then loaded, back to back")
     for _ in range(opts.repeats):
-        idle, loaded = run_case(opts.executor, 0), run_case(opts.executor, 2)
-        show(idle)
-        show(loaded)
-        mi, ml = idle["metrics"], loaded["metrics"]
-        print("   loaded vs idle: " + ", ".join(f"{k} {100 * (ml[k] - mi[k]) / mi[k]:+.1f} %" for k in KEYS))
+        cases = [run_case(opts.executor, n) for n in opts.loads]
+        for c in cases:
+            show(c)
+        mi = cases[0]["metrics"]
+        for c in cases[1:]:
+            ml = c["metrics"]
+            print(f"   {c['load']} busy loops vs {cases[0]['load']}: "
+                  + ", ".join(f"{k} {100 * (ml[k] - mi[k]) / mi[k]:+.1f} %" for k in KEYS))
 
 
 if __name__ == "__main__":

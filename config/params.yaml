@@ -146,3 +146,4 @@ can_bridge_node:
     # odom_frame: odom         # read-only, set in /** above: frame of wheel_odom
     # base_frame: base_link    # read-only, set in /** above: its child frame
     # sim_board: false         # read-only, SIL only: lock-step simulated board on a virtual bus
+    # switch_interval: 0.001   # [s] 0..0.1, read-only: Python's GIL switch interval for the process (0: 5 ms)

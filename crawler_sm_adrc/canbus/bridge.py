@@ -147,8 +147,9 @@ class Counters:
 class RateSchedule:
     """Ticks on a fixed grid (no drift). A caller late by up to ``catch_up`` periods gets the
     missed ticks back to back, so the average rate holds through a short stall (a busy CPU, the
-    GIL); later than that, the grid restarts from now instead of bursting, and the ticks given
-    up are counted in ``skipped``: ticks taken + ``skipped`` = the periods of the clock."""
+    GIL); later than that, the ticks already past are given up instead of bursting (counted in
+    ``skipped``) and the grid goes on at its next point: ticks taken + ``skipped`` = the grid
+    points passed."""
 
     def __init__(self, rate_hz: float, start: float, catch_up: int = 2):
         if not rate_hz > 0:
@@ -163,9 +164,10 @@ class RateSchedule:
         if now < self.next_time:
             return False
         self.next_time += self.period
-        if now - self.next_time >= self.catch_up * self.period:   # hopelessly late: restart
-            self.skipped += int((now - self.next_time) / self.period + 1e-9) + 1
-            self.next_time = now + self.period
+        if now - self.next_time >= self.catch_up * self.period:   # hopelessly late: skip ahead
+            passed = int((now - self.next_time) / self.period + 1e-9) + 1
+            self.skipped += passed
+            self.next_time += passed * self.period
         return True
 
     def wait_time(self, now: float) -> float:

@@ -74,6 +74,11 @@ class CanBridgeNodeParams:
     sim_board: bool = spec(False, doc="SIL only (read-only): a lock-step simulated M8 board on "
                            "the same virtual bus, fed by sim_node's joint_states remapped to "
                            "m8_board/encoders, driving sim_node through m8_board/motor_input")
+    switch_interval: float = spec(0.001, unit="s", lo=0.0, hi=0.1, doc="read-only: Python's thread "
+                                  "switch interval for this whole process (sys.setswitchinterval; "
+                                  "0: leave Python's 5 ms). How long the TX thread can wait for the "
+                                  "GIL while the receive thread decodes a flood of frames "
+                                  "(docs/realtime.md)")
 
     def __post_init__(self):
         for name in ("odom_frame", "base_frame"):
@@ -134,7 +139,10 @@ class CanBridgeNode(CrawlerNode):
         ro = tuple(f.name for f in dataclasses.fields(BridgeParams) if f.name not in LIVE)
         self.p: BridgeParams = self.declare_group(BridgeParams, key="bridge", read_only=ro)
         self.node_p: CanBridgeNodeParams = self.declare_group(
-            CanBridgeNodeParams, key="node", read_only=("odom_frame", "base_frame", "sim_board"))
+            CanBridgeNodeParams, key="node",
+            read_only=("odom_frame", "base_frame", "sim_board", "switch_interval"))
+        if self.node_p.switch_interval > 0.0:
+            sys.setswitchinterval(self.node_p.switch_interval)
         self.parameter_gate.add_check(self._check)
         self._check({"bridge": self.p, "node": self.node_p})
         codec = M8Codec(self.p.dbc_file, self.p.mapping_file)   # a bad mapping stops the start here

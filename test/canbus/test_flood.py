@@ -164,8 +164,6 @@ def flood(channel, seconds, rate=10_000, trace=True):
         deadline = time.monotonic() + 10.0
         while counted() < total and time.monotonic() < deadline:   # the bridge drains its queue
             time.sleep(0.01)
-        while rest.tx_seen < sent1 - sent0 + tx0 and time.monotonic() < deadline:
-            time.sleep(0.01)                                      # the observer drains its own
         tx1 = rest.tx_seen
         end = memory()
     finally:
@@ -177,9 +175,13 @@ def flood(channel, seconds, rate=10_000, trace=True):
             time.sleep(0.01)
         stop.set()
         tx.join(5)
+        deadline = time.monotonic() + 5.0
+        while rest.tx_seen < core.counters.tx and time.monotonic() < deadline:
+            time.sleep(0.01)                                      # the observer drains its queue
         rest.close()
     times = rest.tx_times[tx0:tx1]
     return dict(core=core, flooder=flooder, rx=rx1 - rx0, tx=tx1 - tx0, tx_sent=sent1 - sent0,
+                tx_seen_total=rest.tx_seen,
                 skipped=skip1 - skip0, tx_window=t1 - t0, base=base, end=end,
                 peak_growth=max(samples) - base, elapsed=flooder.elapsed, ages=ages,
                 board_sent=board.sent,
@@ -199,11 +201,11 @@ def check(result, seconds, rate):
     # stale), and the feedback was mostly fresh (each sample: age of the older side)
     assert c.rx == result["board_sent"] and result["rx"] > 0
     # TX: each period of the bridge's own clock during the flood gave a frame, or was given up
-    # and counted (a stall of more than two periods); +-2 for the window's edges. Every frame
-    # sent was seen on the bus.
+    # and counted (a stall of more than two periods); +-3 for the window's edges (a catch-up
+    # under way). Every frame sent, zeros included, was seen on the bus.
     periods = result["tx_window"] * core.params.tx_rate_hz
     assert abs(result["tx_sent"] + result["skipped"] - periods) <= 2 + 1, (result, periods)
-    assert result["tx"] == result["tx_sent"]
+    assert result["tx_seen_total"] == c.tx and c.tx_failed == 0
     print(f"flood {seconds:g} s: {int(rate * seconds) / elapsed:,.0f} foreign frames/s achieved, "
           f"{result['tx_sent']} command frames in {result['tx_window']:.2f} s "
           f"({result['skipped']} periods given up), longest gap between command frames "
