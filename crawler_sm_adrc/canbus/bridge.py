@@ -175,11 +175,18 @@ class RateSchedule:
 
 
 class BridgeCore:
-    """See the module docstring. ``clock`` gives monotonic seconds (injected for tests)."""
+    """See the module docstring. ``clock`` gives monotonic seconds (injected for tests).
+
+    ``frame_time``: dead reckoning integrates over the frames' own receive timestamps
+    (``msg.timestamp``: socketcan's kernel time) where they have one, so a receive thread
+    that falls behind and decodes a burst late still integrates 10 ms per feedback period;
+    false (sim time or an injected clock, where frames carry another time): over the clock at
+    decoding. Default: true with the wall clock ``time.monotonic`` only."""
 
     def __init__(self, codec: M8Codec, params: BridgeParams = BridgeParams(),
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, frame_time: bool | None = None):
         self.codec = codec
+        self.frame_time = (clock is time.monotonic) if frame_time is None else frame_time
         self.params = params
         self.clock = clock
         self._lock = threading.RLock()
@@ -201,6 +208,7 @@ class BridgeCore:
         self._status: tuple[StatusFrame, float] | None = None
         self._odom = DeadReckoning(params.track_gauge)
         self._odom_time: float | None = None
+        self.odom_paused = 0.0            # s of feedback gaps over which odometry did not move
         self._travel = {s: 0.0 for s in SIDES}
         self._snapshot = (now, 0, 0, 0, 0, 0)   # t, tx, rx, dropped, unknown, error frames
 
@@ -369,7 +377,8 @@ class BridgeCore:
                 self.counters.dropped[event.reason.value] += 1
         elif isinstance(event, FeedbackFrame):
             self.counters.rx += 1
-            self._integrate(now)
+            stamp = getattr(msg, "timestamp", 0.0) if self.frame_time else 0.0
+            self._integrate(now, stamp if stamp and stamp > 0.0 else None)
             self._fb[event.side] = (event, now)
         elif isinstance(event, StatusFrame):
             self.counters.rx += 1
@@ -381,13 +390,17 @@ class BridgeCore:
         fb = self._fb[side]
         return fb is not None and now - fb[1] <= self.params.feedback_timeout
 
-    def _integrate(self, now: float) -> None:
-        """Dead-reckon from the last update to ``now`` with the speeds held since then."""
-        t0, self._odom_time = self._odom_time, now
-        if t0 is None or not all(self._fresh(s, now) for s in SIDES):
+    def _integrate(self, now: float, stamp: float | None = None) -> None:
+        """Dead-reckon from the last update to this frame (its ``stamp``, else ``now``) with the
+        speeds held since then."""
+        t = now if stamp is None else stamp
+        t0, self._odom_time = self._odom_time, t
+        if t0 is None:
             return
-        dt = now - t0
-        if not 0.0 < dt <= self.params.feedback_timeout:
+        dt = t - t0
+        if not (0.0 < dt <= self.params.feedback_timeout and all(self._fresh(s, now) for s in SIDES)):
+            if 0.0 < dt < 1e6:
+                self.odom_paused += dt   # a feedback gap: no motion is made up for it
             return
         vl, vr = self._fb["left"][0].speed, self._fb["right"][0].speed
         self._odom.step(vl, vr, dt)

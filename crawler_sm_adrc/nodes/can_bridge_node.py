@@ -149,7 +149,7 @@ class CanBridgeNode(CrawlerNode):
 
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         self.core = _NodeBridgeCore(codec, self.p, clock=self._ros_seconds if self.sim_time
-                                    else time.monotonic)
+                                    else time.monotonic, frame_time=not self.sim_time)
         self.supervisor = BusSupervisor.from_params(self.core, self.p, clock=time.monotonic)
         if open_bus is not None:
             self.supervisor.open_fn = open_bus

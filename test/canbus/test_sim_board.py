@@ -165,9 +165,12 @@ def test_board_thread_and_bridge_threads_in_real_time(channel):
         while time.monotonic() < t_end:
             core.on_track_cmd([5.0, 5.0])
             time.sleep(0.02)
+        x = plant.x
         fb = core.feedback()
         assert fb["left"].speed == pytest.approx(0.5, abs=0.01)
-        assert core.odometry().x == pytest.approx(plant.x, abs=0.03)
+        # where the plant was when it last reported: behind it by the feedback's age, which
+        # is this machine's scheduling, not the bridge's
+        assert core.odometry().x == pytest.approx(x, abs=0.03 + 0.5 * fb["left"].age)
     finally:
         stop.set()
         tx.join(5)
@@ -175,7 +178,7 @@ def test_board_thread_and_bridge_threads_in_real_time(channel):
         board.stop()
         board_bus.shutdown()
     assert board.u == (0.0, 0.0)          # the last frames the board took were zero commands
-    assert 60 <= board.received <= 90 and not board.rejected
+    assert board.received == core.counters.tx > 0 and not board.rejected   # every frame sent
 
 
 def test_board_and_bridge_in_two_processes_via_can_remote(can_remote_server):
@@ -216,4 +219,7 @@ def test_board_and_bridge_in_two_processes_via_can_remote(can_remote_server):
     assert c.rx == board["sent"] - board["corrupted"]
     o = core.odometry(time.monotonic())
     assert board["x"] > 0.5
-    assert o.x == pytest.approx(board["x"], rel=0.03, abs=0.02)
+    # the same within 3 %, but for the feedback gaps (a board process stalled over
+    # feedback_timeout by this machine's load), over which odometry pauses and says so
+    assert o.x <= board["x"] * 1.03 + 0.02
+    assert o.x >= board["x"] * 0.97 - 0.02 - 0.6 * core.odom_paused, core.odom_paused

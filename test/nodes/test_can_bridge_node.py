@@ -247,13 +247,7 @@ def test_feedback_becomes_joint_states_wheel_odom_and_diagnostics(harness, chann
     board_bus = can.Bus(interface="virtual", channel=channel)
     board = SimBoard(board_bus, M8Codec(DBC, MAPPING), plant).start()
     try:
-        rig.feed(1.5, value=(6.0, 6.0))
-        s = rig.wait_status(DiagnosticStatus.OK, "CAN bus up, board feedback fresh")
-        kv = values(s)
-        assert float(kv["battery_voltage"]) == pytest.approx(48.0, abs=2.0)
-        # rates: what this machine's threads achieved; the counts are the guarantee
-        assert float(kv["rx_rate_hz"]) > 0 and float(kv["tx_rate_hz"]) > 0
-        assert kv["dropped_frames"] == "0" and kv["unknown_frames"] == "0"
+        rig.feed(2.0, value=(6.0, 6.0))              # the 1 Hz diagnostics go out meanwhile
         board.stop()                                  # the board goes silent, the plant stops
         harness.spin_for(0.3)                         # its last frames reach ROS, however late
         assert rig.joints and rig.odom
@@ -269,6 +263,14 @@ def test_feedback_becomes_joint_states_wheel_odom_and_diagnostics(harness, chann
         assert o.header.frame_id == "odom" and o.child_frame_id == "base_link"
         assert o.pose.pose.position.x == pytest.approx(plant.x, abs=0.05)
         assert abs(o.pose.pose.position.y) < 0.01 and o.twist.twist.linear.x == pytest.approx(v, abs=0.03)
+        ok = [st for m in rig.diag for st in m.status
+              if st.name == "can_bridge_node" and st.level == DiagnosticStatus.OK]
+        assert ok and "CAN bus up, board feedback fresh" in ok[-1].message, rig.status()
+        kv = values(ok[-1])
+        assert float(kv["battery_voltage"]) == pytest.approx(48.0, abs=2.0)
+        # rates: what this machine's threads achieved; the counts are the guarantee
+        assert float(kv["rx_rate_hz"]) > 0 and float(kv["tx_rate_hz"]) > 0
+        assert kv["dropped_frames"] == "0" and kv["unknown_frames"] == "0"
         s = rig.wait_status(DiagnosticStatus.ERROR, "feedback lost")
         assert s.message.startswith("M8 board:")
         n = len(rig.joints)
