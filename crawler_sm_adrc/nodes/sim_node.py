@@ -83,6 +83,8 @@ class SimNode(CrawlerNode):
         self._cmd_t_ns: int | None = None     # sim time of the last accepted track_cmd
         self.lockstep_timeouts = 0
         self.zero_input_steps = 0
+        self.skipped_steps = 0          # real-time mode: periods given up when over a period late
+        self.real_time_start: float | None = None
         self._state = "starting"
 
         if p.publish_clock and self.get_parameter("use_sim_time").value:
@@ -253,12 +255,18 @@ class SimNode(CrawlerNode):
         self._publish_odom()
         self._publish_state()
         period = self._dt_ns * 1e-9
-        next_wall = time.monotonic() + period
+        self.real_time_start = time.monotonic()
+        next_wall = self.real_time_start + period
         while not self._stop.is_set():
             self._apply_parameters()
             if self._stop.wait(max(0.0, next_wall - time.monotonic())):
                 break
-            next_wall = max(next_wall + period, time.monotonic() - period)
+            # over a period late (a busy CPU): one step to catch up, the rest given up, counted
+            now = time.monotonic()
+            behind = int((now - period - (next_wall + period)) / period + 1e-9) + 1 \
+                if now - period > next_wall + period else 0
+            self.skipped_steps += behind
+            next_wall += (1 + behind) * period
             self._step_plant()
             self._measure()
             self._publish_odom()
@@ -396,6 +404,7 @@ class SimNode(CrawlerNode):
                 "v": pl.v, "omega": pl.omega, "u_left": cmd[0], "u_right": cmd[1],
                 "cmd_age": math.inf if cmd_t is None else self.t - cmd_t * 1e-9,
                 "lockstep_timeouts": self.lockstep_timeouts, "zero_input_steps": self.zero_input_steps,
+                "skipped_steps": self.skipped_steps,
                 "ignored_track_cmd": self.rejects.counts.get("track_cmd", 0)}
 
     def on_shutdown(self) -> None:

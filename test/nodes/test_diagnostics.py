@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 from hypothesis import given
@@ -23,10 +22,13 @@ def test_diagnostics_publish_on_change_with_values(harness):
     node.diagnostics.values_fn = lambda: {"ignored": 3}
     harness.spin_for(0.3)
     got.clear()
-    t0 = time.monotonic()
+    published = []
+    node.diagnostics.publish = lambda: published.append(node.diagnostics.status())
     node.diagnostics.update(Diagnostics.WARN, "odom stale", {"odom_age": 0.25})
+    assert [s.message for s in published] == ["odom stale"]   # at once, in update(): no 1 Hz tick
+    del node.diagnostics.publish
+    node.diagnostics.publish()
     assert harness.spin_until(lambda: any(s.message == "odom stale" for a in got for s in a.status), 2.0)
-    assert time.monotonic() - t0 < 0.5  # at once, not at the next 1 Hz tick
     status = [s for a in got for s in a.status if s.message == "odom stale"][0]
     assert status.level == DiagnosticStatus.WARN and status.name == "demo"
     assert {kv.key: kv.value for kv in status.values} == {"odom_age": "0.25", "ignored": "3"}

@@ -205,10 +205,11 @@ def test_params_file_with_shared_section_reaches_sim_node(harness, tmp_path):
 def test_real_time_mode_steps_at_the_wall_rate(harness):
     truth = harness.collect(Odometry, "ground_truth", QOS)
     sim = make(harness, publish_clock=False)
-    t0 = time.monotonic()
     harness.spin_for(1.0)
-    elapsed = time.monotonic() - t0
-    assert 0.5 * elapsed / DT <= sim.steps <= 1.2 * elapsed / DT + 5
+    # one step per period of the wall clock since stepping began, or the period given up and
+    # counted (a busy CPU): not this machine's speed
+    steps, skipped, elapsed = sim.steps, sim.skipped_steps, time.monotonic() - sim.real_time_start
+    assert steps > 0 and abs(steps + skipped - elapsed / DT) <= 3, (steps, skipped, elapsed / DT)
     now = harness.node.get_clock().now().nanoseconds * 1e-9
     assert truth and abs(stamp(truth[-1]) - now) < 0.5   # stamped on the node's own clock
 

@@ -34,10 +34,13 @@ def read_csv(path):
     (["u", "--horizon", "500", "--output", "OUT"], "horizon 500 s must be between"),
     (["u", "--output", "OUT.txt"], "--output must be a .yaml file"),
 ])
-def test_bad_input_errors_before_any_work(argv, message, tmp_path, capsys):
+def test_bad_input_errors_before_any_work(argv, message, tmp_path, capsys, monkeypatch):
     out = tmp_path / "g.yaml"
     argv = [str(out) if a == "OUT" else (str(tmp_path / "g.txt") if a == "OUT.txt" else a) for a in argv]
-    t0 = time.monotonic()
+    def no_simulation(*a, **k):
+        raise AssertionError("a simulation ran before the input was refused")
+
+    monkeypatch.setattr(tune, "evaluator", no_simulation)   # refused up front, no swarm built
     try:
         rc = tune.main(argv)
     except SystemExit as exc:   # argparse's own refusals
@@ -45,7 +48,6 @@ def test_bad_input_errors_before_any_work(argv, message, tmp_path, capsys):
     assert rc == 2
     assert message in capsys.readouterr().err
     assert not out.exists() and not out.with_suffix(".csv").exists()
-    assert time.monotonic() - t0 < 5.0   # refused up front, no simulation ran
 
 
 def test_bounds_low_above_high_is_refused_naming_the_gain(tmp_path, capsys):
