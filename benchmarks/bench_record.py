@@ -79,13 +79,82 @@ def recorder(rate: float, seconds: float = 3.0) -> tuple[int, int, float]:
         return n, got, sent_rate
 
 
+def robot_mix(storage: str, seconds: float, topics: int = 6, rate: float = 100.0) -> dict:
+    """The robot's load: ``topics`` Odometry topics at ``rate`` Hz each (6 x 100 = 600 msg/s,
+    about what the preset records on the robot), each from its own publisher as the nodes do;
+    missing = published - in the bag, against the recorder's own count (recorder_stats.yaml)."""
+    import rclpy
+    import yaml
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+
+    names = [f"/bench_mix{k}" for k in range(topics)]
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "b"
+        env = {**os.environ, "PYTHONPATH": str(TOP)}
+        proc = subprocess.Popen([sys.executable, "-m", "crawler_sm_adrc.tools.record", "-o", str(out),
+                                 "-s", storage, "--no-preset", "--topics", *names], env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        rclpy.init()
+        node = Node("bench_mix")
+        pubs = [node.create_publisher(Odometry, n, 100) for n in names]
+        try:
+            while any(p.get_subscription_count() == 0 for p in pubs):
+                rclpy.spin_once(node, timeout_sec=0.05)
+            time.sleep(1.5)                     # the recorder's QoS switch settles
+            msg, n = Odometry(), int(rate * seconds)
+            t0 = time.perf_counter()
+            for k in range(n):
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k, 1000)
+                for p in pubs:
+                    p.publish(msg)
+                delay = t0 + (k + 1) / rate - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+            offered = n * topics / (time.perf_counter() - t0)
+            time.sleep(1.0)
+        finally:
+            proc.send_signal(signal.SIGINT)
+            log = proc.communicate(timeout=30)[0].decode()
+            node.destroy_node()
+            rclpy.shutdown()
+        bag = read_bag(out)
+        got = sum(bag.count(t) for t in names)
+        stats = yaml.safe_load((out / "recorder_stats.yaml").read_text())
+        close = next((line for line in log.splitlines() if "closed" in line), "")
+        queued = next((line.split("]: ")[-1].split()[0] for line in log.splitlines()
+                       if "still queued at shutdown" in line), "0")
+        return dict(sent=n * topics, got=got, offered=offered, counted=stats["lost"],
+                    close=close[close.find("lost"):], queued=int(queued))
+
+
 def main() -> None:
-    for storage in ("mcap", "sqlite3"):
-        print(f"BagWriter alone, {storage}: {writer_only(storage):,.0f} messages/s")
-    for rate in (1000.0, 3000.0, 6000.0):
-        n, got, sent = recorder(rate)
-        print(f"crawler_record at {sent:,.0f} msg/s offered: {got}/{n} recorded "
-              f"({100 * (n - got) / n:.1f} % lost)")
+    import argparse
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from loadgen import busy_loops, machine_speed
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--mix-only", action="store_true", help="only the 600 msg/s robot mix")
+    ap.add_argument("--seconds", type=float, default=10.0, help="length of each robot-mix run")
+    opts = ap.parse_args()
+    if not opts.mix_only:
+        for storage in ("mcap", "sqlite3"):
+            print(f"BagWriter alone, {storage}: {writer_only(storage):,.0f} messages/s")
+        for rate in (1000.0, 3000.0, 6000.0):
+            n, got, sent = recorder(rate)
+            print(f"crawler_record at {sent:,.0f} msg/s offered: {got}/{n} recorded "
+                  f"({100 * (n - got) / n:.1f} % lost)")
+    for load in (0, 2):
+        with busy_loops(load):
+            speed = machine_speed()
+            for storage in ("mcap", "sqlite3"):
+                r = robot_mix(storage, opts.seconds)
+                print(f"robot mix 6 x 100 Hz, {storage}, {load} busy loops (machine-speed loop "
+                      f"{speed:.2f} s): {r['offered']:,.0f} msg/s offered, {r['sent'] - r['got']} of "
+                      f"{r['sent']} missing from the bag, {r['counted']} counted lost by the "
+                      f"recorder ({r['queued']} taken from the queues at shutdown); its close "
+                      f"line: {r['close']}")
 
 
 if __name__ == "__main__":

@@ -554,7 +554,35 @@ class Recorder(CrawlerNode):
         return v
 
     def on_shutdown(self) -> None:
+        self.drain()
         self.stop()
+
+    def drain(self, quiet: float = 0.3, limit: float = 10.0) -> int:
+        """Take what the subscriptions still hold (a backlog behind a busy CPU: the executor
+        has stopped, DDS has not) until nothing came for ``quiet`` s; the number taken."""
+        if self.writer is None or not self.context.ok():
+            return 0
+        from rclpy.executors import SingleThreadedExecutor
+
+        ex = SingleThreadedExecutor(context=self.context)
+        first = last = self.received
+        try:
+            ex.add_node(self)
+            end = idle_since = time.monotonic()
+            end += limit
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.05)
+                now = time.monotonic()
+                if self.received != last:
+                    last, idle_since = self.received, now
+                elif now - idle_since > quiet:
+                    break
+        finally:
+            ex.remove_node(self)
+            ex.shutdown()
+        if last > first:
+            self.get_logger().info(f"{last - first} messages still queued at shutdown: written")
+        return last - first
 
 
 def _parser() -> argparse.ArgumentParser:
