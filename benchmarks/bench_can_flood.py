@@ -14,11 +14,14 @@ idle and beside two busy loops. Numbers only, no asserts.
 The flooder and the board are Python threads in the bridge's own process: they hold the GIL
 that the TX thread needs to wake up, which a real bus (frames from other devices, in the
 kernel) does not. The case "flooded, 1 ms switch interval" shows how much of the gap is that.
+``--fifo N`` adds, beside the busy loops, that case with the rig's threads at SCHED_FIFO
+priority N (``chrt -f N``, docs/realtime.md; root or an rtprio limit): what is left is the GIL.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import uuid
 from pathlib import Path
@@ -30,13 +33,16 @@ from loadgen import busy_loops, machine_speed  # noqa: E402
 from test_flood import flood  # noqa: E402
 
 
-def case(seconds: float, rate: int, trace: bool, switch: float) -> dict:
-    old = sys.getswitchinterval()
+def case(seconds: float, rate: int, trace: bool, switch: float, fifo: int = 0) -> dict:
+    old, policy = sys.getswitchinterval(), (os.sched_getscheduler(0), os.sched_getparam(0))
     sys.setswitchinterval(switch)
+    if fifo:   # the threads the rig starts from here on inherit it
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo))
     try:
         r = flood(f"bench-flood-{uuid.uuid4().hex}", seconds, rate=rate, trace=trace)
     finally:
         sys.setswitchinterval(old)
+        os.sched_setscheduler(0, *policy)
     return r
 
 
@@ -48,6 +54,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--rate", type=int, default=10_000)
+    ap.add_argument("--fifo", type=int, default=0)
     opts = ap.parse_args()
     cases = [("not flooded", 0, False, 0.005), ("flooded", opts.rate, False, 0.005),
              ("flooded, tracemalloc (as the test)", opts.rate, True, 0.005),
@@ -55,8 +62,11 @@ def main() -> None:
     for load in (0, 2):
         with busy_loops(load):
             print(f"== {'two busy loops' if load else 'idle'}: machine-speed loop {machine_speed():.2f} s")
-            for name, rate, trace, switch in cases:
-                r = case(opts.seconds, rate, trace, switch)
+            extra = [("flooded, 1 ms, SCHED_FIFO %d" % opts.fifo, opts.rate, False, 0.001, opts.fifo),
+                     ("not flooded, SCHED_FIFO %d" % opts.fifo, 0, False, 0.001, opts.fifo)] \
+                if load and opts.fifo else []
+            for name, rate, trace, switch, *fifo in [c + (0,) for c in cases] + extra:
+                r = case(opts.seconds, rate, trace, switch, fifo[0])
                 achieved = sum(r["flooder"].sent.values()) / max(r["elapsed"], 1e-9)
                 print(f"{name:38s} {gaps(r)}, {r['tx_sent']} frames in {r['tx_window']:.1f} s, "
                       f"{r['skipped']} periods given up, flood {achieved:7,.0f}/s, "

@@ -17,6 +17,9 @@ package's parameters (controller ``sync_to_odom`` true). Per case:
 - tracking error from sim_node's ground truth (core metrics, as tools/sil.py computes them):
   mean position error, max lateral error, ITAE; loaded against idle (the target: within 5 %).
 
+``--fifo N`` adds a case: two busy loops, with this process and sim_node's at SCHED_FIFO
+priority N (``chrt -f N``, docs/realtime.md; needs root or an rtprio limit).
+
 The machine-speed loop is printed beside each case. Numbers only, no asserts.
 """
 
@@ -47,7 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 KEYS = ("mean_position", "max_lateral", "itae")
 
 
-def _sim_process(ns: str, cfg, params_file: Path) -> subprocess.Popen:
+def _sim_process(ns: str, cfg, params_file: Path, fifo: int = 0) -> subprocess.Popen:
     x0, y0, th0 = sil.start_pose(cfg.path, simulate.SimConfig())
     values = {**cfg.sections["sim_node"], "publish_clock": False, "lockstep": False,
               "use_sim_time": False, "dt": 1.0 / cfg.rate_hz, "initial_x": x0, "initial_y": y0,
@@ -58,13 +61,14 @@ def _sim_process(ns: str, cfg, params_file: Path) -> subprocess.Popen:
             values[k] = cfg.sim[k]
     params_file.write_text(yaml.safe_dump({f"{ns}/sim_node": {"ros__parameters": values}}))
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
-    return subprocess.Popen([sys.executable, "-m", "crawler_sm_adrc.nodes.sim_node", "--ros-args",
+    prefix = ["chrt", "-f", str(fifo)] if fifo else []
+    return subprocess.Popen([*prefix, sys.executable, "-m", "crawler_sm_adrc.nodes.sim_node", "--ros-args",
                              "--params-file", str(params_file), "-r", f"__ns:={ns}",
                              "-r", f"/diagnostics:={ns}/diagnostics"],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
-def run_case(executor_kind: str, load: int) -> dict:
+def run_case(executor_kind: str, load: int, fifo: int = 0) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
@@ -81,7 +85,10 @@ def run_case(executor_kind: str, load: int) -> dict:
     ns = f"/bench_{os.getpid()}_{uuid.uuid4().hex[:8]}"
     with busy_loops(load), tempfile.TemporaryDirectory() as tmp:
         speed = machine_speed()
-        sim = _sim_process(ns, cfg, Path(tmp) / "sim.yaml")
+        sim = _sim_process(ns, cfg, Path(tmp) / "sim.yaml", fifo)
+        policy = os.sched_getscheduler(0), os.sched_getparam(0)
+        if fifo:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo))
         ctx = Context()
         rclpy.init(context=ctx, args=["bench", "--ros-args", "--params-file", str(cfg.params_file),
                                       "-r", f"__ns:={ns}", "-r", f"/diagnostics:={ns}/diagnostics"])
@@ -151,12 +158,13 @@ def run_case(executor_kind: str, load: int) -> dict:
             ctx.try_shutdown()
             sim.terminate()
             sim.wait(10)
+            os.sched_setscheduler(0, *policy)
     a = np.asarray(rows)
     lat, lon, hdg, _ = metrics.errors_along_path(cfg.path, a[:, 0], a[:, 1], a[:, 2], a[:, 3],
                                                  params=cfg.guidance)
     m = metrics.tracking_metrics(a[:, 0] - a[0, 0], lat, lon, hdg)
     periods = np.diff(np.asarray(wall[50:])) * 1e3
-    return dict(load=load, speed=speed, metrics=m["whole"], periods=periods, late=ctrl.late_steps,
+    return dict(load=load, fifo=fifo, speed=speed, metrics=m["whole"], periods=periods, late=ctrl.late_steps,
                 missed=ctrl.missed_steps, longest=ctrl.longest_step_gap, stale=ctrl.stale_stops,
                 guidance_stale=state.get("guidance_stale", 0), steps=ctrl._steps,
                 zero_input=state.get("zero_last", 0) - state.get("zero_first", 0),
@@ -166,7 +174,7 @@ def run_case(executor_kind: str, load: int) -> dict:
 def show(c: dict) -> None:
     p, m = c["periods"], c["metrics"]
     pc = lambda q: float(np.percentile(p, q))  # noqa: E731
-    print(f"== {c['load']} busy loops (machine-speed loop {c['speed']:.2f} s): "
+    print(f"== {c['load']} busy loops{', SCHED_FIFO %d' % c['fifo'] if c['fifo'] else ''} (machine-speed loop {c['speed']:.2f} s): "
           f"{c['steps']} steps in {c['duration']:.1f} s, {'done' if c['done'] else 'NOT done'}")
     print(f"   control period p50 {pc(50):.2f} ms, p99 {pc(99):.2f} ms, max {p.max():.1f} ms "
           f"(target period 10 ms)")
@@ -181,16 +189,19 @@ def main() -> None:
     ap.add_argument("--executor", default="single", choices=("single", "events", "multi"))
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--loads", type=int, nargs="+", default=[0, 2], help="busy loops per case")
+    ap.add_argument("--fifo", type=int, default=0, help="add a loaded case at this SCHED_FIFO priority")
     opts = ap.parse_args()
     print(f"executor {opts.executor}; U path in real time, idle then loaded, back to back")
     for _ in range(opts.repeats):
         cases = [run_case(opts.executor, n) for n in opts.loads]
+        if opts.fifo:
+            cases.append(run_case(opts.executor, max(opts.loads), opts.fifo))
         for c in cases:
             show(c)
         mi = cases[0]["metrics"]
         for c in cases[1:]:
             ml = c["metrics"]
-            print(f"   {c['load']} busy loops vs {cases[0]['load']}: "
+            print(f"   {c['load']} busy loops{' (FIFO)' if c['fifo'] else ''} vs {cases[0]['load']}: "
                   + ", ".join(f"{k} {100 * (ml[k] - mi[k]) / mi[k]:+.1f} %" for k in KEYS))
 
 
