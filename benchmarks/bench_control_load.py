@@ -17,8 +17,8 @@ package's parameters (controller ``sync_to_odom`` true). Per case:
 - tracking error from sim_node's ground truth (core metrics, as tools/sil.py computes them):
   mean position error, max lateral error, ITAE; loaded against idle (the target: within 5 %).
 
-``--fifo N`` adds a case: two busy loops, with this process and sim_node's at SCHED_FIFO
-priority N (``chrt -f N``, docs/realtime.md; needs root or an rtprio limit).
+``--fifo N`` repeats the cases with this process and sim_node's at SCHED_FIFO priority N
+(``chrt -f N``, docs/realtime.md; needs root or an rtprio limit).
 
 The machine-speed loop is printed beside each case. Numbers only, no asserts.
 """
@@ -194,15 +194,16 @@ def main() -> None:
     print(f"executor {opts.executor}; U path in real time, idle then loaded, back to back")
     for _ in range(opts.repeats):
         cases = [run_case(opts.executor, n) for n in opts.loads]
-        if opts.fifo:
-            cases.append(run_case(opts.executor, max(opts.loads), opts.fifo))
+        fifo = [run_case(opts.executor, n, opts.fifo) for n in opts.loads] if opts.fifo else []
+        cases += fifo
         for c in cases:
             show(c)
-        mi = cases[0]["metrics"]
-        for c in cases[1:]:
-            ml = c["metrics"]
-            print(f"   {c['load']} busy loops{' (FIFO)' if c['fifo'] else ''} vs {cases[0]['load']}: "
-                  + ", ".join(f"{k} {100 * (ml[k] - mi[k]) / mi[k]:+.1f} %" for k in KEYS))
+        for group in (cases[:len(opts.loads)], fifo):
+            for c in group[1:]:
+                mi, ml = group[0]["metrics"], c["metrics"]
+                print(f"   {c['load']} busy loops vs {group[0]['load']}"
+                      f"{' (both SCHED_FIFO)' if c['fifo'] else ''}: "
+                      + ", ".join(f"{k} {100 * (ml[k] - mi[k]) / mi[k]:+.1f} %" for k in KEYS))
 
 
 if __name__ == "__main__":
