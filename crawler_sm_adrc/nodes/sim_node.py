@@ -85,6 +85,7 @@ class SimNode(CrawlerNode):
         self.zero_input_steps = 0
         self.skipped_steps = 0          # real-time mode: periods given up when over a period late
         self.real_time_start: float | None = None
+        self.next_step_at: float | None = None   # real-time mode: wall time of the next step
         self._state = "starting"
 
         if p.publish_clock and self.get_parameter("use_sim_time").value:
@@ -267,6 +268,7 @@ class SimNode(CrawlerNode):
                 if now - period > next_wall + period else 0
             self.skipped_steps += behind
             next_wall += (1 + behind) * period
+            self.next_step_at = next_wall
             self._step_plant()
             self._measure()
             self._publish_odom()

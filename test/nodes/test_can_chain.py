@@ -31,6 +31,9 @@ from crawler_sm_adrc.sil.run import run_sil
 ROOT = Path(__file__).resolve().parents[2]
 DBC, MAPPING = ROOT / "config" / "m8.dbc", ROOT / "config" / "m8_mapping.yaml"
 GAINS = config_path("gains", "u_psma.yaml")
+# Lock-step waits this long (wall) for the controller before stepping on: a busy machine can
+# stall one process past sim_node's 0.5 s default, and these runs must repeat exactly.
+PATIENT = {"sim_node": {"lockstep_timeout": 30.0}}
 SHORT = simulate.SimConfig(t_max=3.0)
 
 # Stated tolerance of the CAN chain against the direct SIL run (same YAML, seeds, gains): the
@@ -44,8 +47,8 @@ DIST_KEYS = ("max_lateral", "mean_lateral", "max_longitudinal", "mean_longitudin
 
 
 def test_the_u_run_through_can_follows_the_direct_sil_run():
-    r = run_sil("u", gains_file=GAINS, seed=1, timeout=100.0, can=True)
-    d = run_sil("u", gains_file=GAINS, seed=1, timeout=100.0)
+    r = run_sil("u", gains_file=GAINS, seed=1, timeout=100.0, can=True, node_overrides=PATIENT)
+    d = run_sil("u", gains_file=GAINS, seed=1, timeout=100.0, node_overrides=PATIENT)
     assert r.done and d.done and not r.timed_out and r.lockstep_timeouts == 0
     assert r.progress[-1] > r.path.length - 0.1
     n = min(len(r.t), len(d.t))
@@ -78,8 +81,10 @@ def test_the_u_run_through_can_follows_the_direct_sil_run():
 
 
 def test_can_runs_repeat_exactly():
-    a = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT, can=True)
-    b = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT, can=True)
+    a = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT, can=True,
+                node_overrides=PATIENT)
+    b = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT, can=True,
+                node_overrides=PATIENT)
     assert a.can["channel"] != b.can["channel"]          # a private bus per run
     n = min(len(a.t), len(b.t))
     assert n > 250 and a.lockstep_timeouts == b.lockstep_timeouts == 0

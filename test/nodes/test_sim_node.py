@@ -206,10 +206,14 @@ def test_real_time_mode_steps_at_the_wall_rate(harness):
     truth = harness.collect(Odometry, "ground_truth", QOS)
     sim = make(harness, publish_clock=False)
     harness.spin_for(1.0)
-    # one step per period of the wall clock since stepping began, or the period given up and
-    # counted (a busy CPU): not this machine's speed
-    steps, skipped, elapsed = sim.steps, sim.skipped_steps, time.monotonic() - sim.real_time_start
-    assert steps > 0 and abs(steps + skipped - elapsed / DT) <= 3, (steps, skipped, elapsed / DT)
+    sim.stop()
+    # every period of the wall-clock grid since stepping began was stepped, or given up and
+    # counted (a busy CPU), and the grid does not run ahead of the wall clock: not how fast
+    # this machine is
+    steps, skipped = sim.steps, sim.skipped_steps
+    periods = round((sim.next_step_at - sim.real_time_start) / DT)
+    assert steps > 0 and abs(steps + skipped - (periods - 1)) <= 1, (steps, skipped, periods)
+    assert sim.next_step_at <= time.monotonic() + DT
     now = harness.node.get_clock().now().nanoseconds * 1e-9
     assert truth and abs(stamp(truth[-1]) - now) < 0.5   # stamped on the node's own clock
 

@@ -12,6 +12,9 @@ from crawler_sm_adrc.sil.reference import run_core
 from crawler_sm_adrc.sil.run import run_demo_trial, run_sil
 
 GAINS = config_path("gains", "u_psma.yaml")   # a gain set that finishes the U path in the core
+# Lock-step waits this long (wall) for the controller before stepping on: a busy machine can
+# stall one process past sim_node's 0.5 s default, and these runs must repeat exactly.
+PATIENT = {"sim_node": {"lockstep_timeout": 30.0}}
 SHORT = simulate.SimConfig(t_max=3.0)
 
 # Stated tolerance of a SIL run against the core alone (same YAML, seeds, gains; docs/sil.md):
@@ -28,7 +31,7 @@ DIST_KEYS = ("max_lateral", "mean_lateral", "max_longitudinal", "mean_longitudin
 
 
 def test_a_u_run_through_the_nodes_reaches_the_end_and_matches_the_core():
-    r = run_sil("u", gains_file=GAINS, seed=1, timeout=100.0)
+    r = run_sil("u", gains_file=GAINS, seed=1, timeout=100.0, node_overrides=PATIENT)
     c = run_core("u", gains_file=GAINS, seed=1)
     assert r.done and c.done and not r.diverged and not r.timed_out
     assert r.lockstep_timeouts == 0                     # the controller ran at every tick
@@ -80,8 +83,10 @@ def test_messages_flow_end_to_end_at_the_nodes_rates():
 
 
 def test_a_run_is_deterministic():
-    a = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT)
-    b = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT)
+    a = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT,
+                node_overrides=PATIENT)
+    b = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT,
+                node_overrides=PATIENT)
     n = min(len(a.t), len(b.t))
     assert n > 250
     for k in ("x", "y", "theta"):
