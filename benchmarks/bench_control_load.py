@@ -14,7 +14,7 @@ package's parameters (controller ``sync_to_odom`` true). Per case:
   after the previous one; ``missed_steps``: the periods those skipped);
 - false watchdog firings: controller_node's and guidance_node's stops for stale inputs, and
   sim_node's zero-input steps (its track_cmd timeout) once the command flows;
-- tracking error from sim_node's ground truth (core metrics, as tools/sil.py computes them):
+- tracking error from sim_node's ground truth (core metrics, as crawler_sm_adrc.sil computes them):
   mean position error, max lateral error, ITAE; loaded against idle (the target: within 5 %).
 
 ``--fifo N`` repeats the cases with this process and sim_node's at SCHED_FIFO priority N
@@ -44,21 +44,21 @@ import yaml  # noqa: E402
 from loadgen import busy_loops, machine_speed  # noqa: E402
 from crawler_sm_adrc.core import metrics, simulate  # noqa: E402
 from crawler_sm_adrc.core.guidance import Guidance  # noqa: E402
-from crawler_sm_adrc.tools import sil  # noqa: E402
+from crawler_sm_adrc.sil import load_config  # noqa: E402
+from crawler_sm_adrc.sil.run import node_parameters  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = ("mean_position", "max_lateral", "itae")
 
 
-def _sim_process(ns: str, cfg, params_file: Path, fifo: int = 0) -> subprocess.Popen:
-    x0, y0, th0 = sil.start_pose(cfg.path, simulate.SimConfig())
-    values = {**cfg.sections["sim_node"], "publish_clock": False, "lockstep": False,
-              "use_sim_time": False, "dt": 1.0 / cfg.rate_hz, "initial_x": x0, "initial_y": y0,
-              "initial_theta": th0,
-              "output_mode": str(cfg.controller.get("output_mode", "voltage"))}
-    for k in ("terrain_seed", "sensor_seed", "terrain"):
-        if k in cfg.sim:
-            values[k] = cfg.sim[k]
+#: The run on the wall clock, as on the robot: the plant steps at real time, no /clock, no
+#: lock-step; the controller steps on odom as params.yaml sets it.
+WALL_CLOCK = {"sim_node": {"publish_clock": False, "lockstep": False, "use_sim_time": False},
+              "guidance_node": {"use_sim_time": False},
+              "controller_node": {"use_sim_time": False, "sync_to_odom": True}}
+
+
+def _sim_process(ns: str, values: dict, params_file: Path, fifo: int = 0) -> subprocess.Popen:
     params_file.write_text(yaml.safe_dump({f"{ns}/sim_node": {"ros__parameters": values}}))
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     prefix = ["chrt", "-f", str(fifo)] if fifo else []
@@ -75,17 +75,17 @@ def run_case(executor_kind: str, load: int, fifo: int = 0) -> dict:
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
-    from crawler_sm_adrc.nodes.common import shutdown_node
+    from crawler_sm_adrc.nodes.base import make_executor, shutdown_node
     from crawler_sm_adrc.nodes.controller_node import ControllerNode
     from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
-    from crawler_sm_adrc.tools.bringup import make_executor
 
-    cfg = sil.load_config("u")
+    cfg = load_config("u")
     sc = simulate.SimConfig()
+    per_node = node_parameters(cfg, sc, False, WALL_CLOCK)
     ns = f"/bench_{os.getpid()}_{uuid.uuid4().hex[:8]}"
     with busy_loops(load), tempfile.TemporaryDirectory() as tmp:
         speed = machine_speed()
-        sim = _sim_process(ns, cfg, Path(tmp) / "sim.yaml", fifo)
+        sim = _sim_process(ns, per_node["sim_node"], Path(tmp) / "sim.yaml", fifo)
         policy = os.sched_getscheduler(0), os.sched_getparam(0)
         if fifo:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo))
@@ -93,11 +93,8 @@ def run_case(executor_kind: str, load: int, fifo: int = 0) -> dict:
         rclpy.init(context=ctx, args=["bench", "--ros-args", "--params-file", str(cfg.params_file),
                                       "-r", f"__ns:={ns}", "-r", f"/diagnostics:={ns}/diagnostics"])
         over = lambda d: [Parameter(k, value=v) for k, v in d.items()]   # noqa: E731
-        guidance = GuidanceNode(context=ctx, parameter_overrides=over(
-            {**cfg.sections["guidance_node"], "path_file": str(cfg.path_file)}))
-        ctrl = ControllerNode(context=ctx, parameter_overrides=over(
-            {**cfg.sections["controller_node"],
-             **({"gains_file": str(cfg.gains_file)} if cfg.gains_file else {})}))
+        guidance = GuidanceNode(context=ctx, parameter_overrides=over(per_node["guidance_node"]))
+        ctrl = ControllerNode(context=ctx, parameter_overrides=over(per_node["controller_node"]))
         observer = rclpy.create_node("bench_truth", context=ctx)
         wall, truth, rows, state = [], Guidance(cfg.path, cfg.guidance), [], {}
         step = ctrl._step

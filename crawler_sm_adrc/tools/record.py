@@ -516,8 +516,8 @@ class Recorder(CrawlerNode):
                 if now - self._stats_written >= self.p.metadata_period:
                     self._stats_written = now
                     self.write_stats(self.writer.path)
-                if self.lost() and self.diagnostics.level == C.Diagnostics.OK:
-                    self.diagnostics.update(C.Diagnostics.WARN, "recording, messages lost")
+                if self.lost() and self.diagnostics.level == Diagnostics.OK:
+                    self.diagnostics.update(Diagnostics.WARN, "recording, messages lost")
             except OSError as exc:
                 self.failed = f"write failed: {exc}"
                 self._abandon()
