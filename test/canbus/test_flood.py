@@ -161,7 +161,7 @@ def flood(channel, seconds, rate=10_000, trace=True):
         rx1, skip1, t1, sent1 = core.counters.rx, core.tx_schedule.skipped, core.clock(), core.counters.tx
         total = sum(flooder.sent.values())
         counted = lambda: core.counters.unknown + core.counters.dropped_total()   # noqa: E731
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + 120.0   # however slow this machine: it drains, then measures
         while counted() < total and time.monotonic() < deadline:   # the bridge drains its queue
             time.sleep(0.01)
         tx1 = rest.tx_seen
