@@ -184,7 +184,9 @@ def test_kill_9_loses_at_most_the_last_second(graph, tmp_path, storage):
     lost_s = killed_at - sent_at[n - 1]
     assert lost_s <= 1.0, f"{len(sent_at) - n} messages ({lost_s:.2f} s) lost"
     stats = yaml.safe_load((tmp_path / "k" / record.STATS_FILE).read_text())   # <= 1 s old
-    assert stats["lost"] == 0 and stats["topics"]["/odom"]["received"] > 0, stats
+    # none of the 100 Hz run lost (the prefix above); warm-up messages, sent while the recorder
+    # still subscribed best-effort, may be, and are then counted
+    assert stats["topics"]["/odom"]["received"] > 0 and stats["lost"] <= j, (stats, j)
     if storage == "mcap":                               # the other reader opens it too
         from mcap.reader import make_reader
         with open(bag.files[0], "rb") as f:
