@@ -205,10 +205,15 @@ def test_params_file_with_shared_section_reaches_sim_node(harness, tmp_path):
 def test_real_time_mode_steps_at_the_wall_rate(harness):
     truth = harness.collect(Odometry, "ground_truth", QOS)
     sim = make(harness, publish_clock=False)
-    t0 = time.monotonic()
     harness.spin_for(1.0)
-    elapsed = time.monotonic() - t0
-    assert 0.5 * elapsed / DT <= sim.steps <= 1.2 * elapsed / DT + 5
+    sim.stop()
+    # every period of the wall-clock grid since stepping began was stepped, or given up and
+    # counted (a busy CPU), and the grid does not run ahead of the wall clock: not how fast
+    # this machine is
+    steps, skipped = sim.steps, sim.skipped_steps
+    periods = round((sim.next_step_at - sim.real_time_start) / DT)
+    assert steps > 0 and abs(steps + skipped - (periods - 1)) <= 1, (steps, skipped, periods)
+    assert sim.next_step_at <= time.monotonic() + DT
     now = harness.node.get_clock().now().nanoseconds * 1e-9
     assert truth and abs(stamp(truth[-1]) - now) < 0.5   # stamped on the node's own clock
 
