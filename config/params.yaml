@@ -3,7 +3,11 @@
 #   ros2 run crawler_sm_adrc controller_node --ros-args --params-file config/params.yaml
 #   ros2 launch crawler_sm_adrc sil.launch.py          (passes this file to every node)
 #
-# '/**' applies to every node; a node's own section overrides it. Active lines are the choices
+# '/**' applies to every node; a node's own section ('/**/controller_node': that node in any
+# namespace, so -r __ns:=/robot1 keeps this file) overrides it, and also beats a plain
+# `-p name:=value` on the command line (`-p controller_node:name:=value` wins over both).
+# This file is for start-up: `ros2 param load` sends every section of a file to the one node
+# (Jazzy merges them), so load live changes from a one-node file (config/gains/*.yaml). Active lines are the choices
 # this file makes. Lines commented out ('# name: value') show the default the package uses (its
 # one home is the core's parameter dataclass) with its unit and range: uncomment to change.
 # Units are SI (m, s, rad, V). Relative file paths resolve against the package's share
@@ -18,8 +22,11 @@
     base_frame: base_link      # the robot's body frame (odometry child_frame_id)
     output_mode: voltage       # read-only: what track_cmd carries, 'voltage' (V) or 'speed' (m/s);
                                # one value for controller_node, sim_node and can_bridge_node
+    # unknown_parameters: error  # read-only, every node: a name in a node's own section that the
+                               # node does not have (a typo: cmd_timout) refuses to start; 'warn'
+                               # starts on the default and logs it
 
-guidance_node:
+/**/guidance_node:
   ros__parameters:
     rate_hz: 50.0              # [Hz] > 0, <= 1000, read-only: rate of cmd_vel and tracking_error
     odom_timeout: 0.2          # [s] >= 1/rate_hz: odom older than this -> zero cmd_vel, WARN
@@ -59,7 +66,7 @@ guidance_node:
     # path.spacing: 0.01       # [m] > 0: arc-length spacing of the resampled path
     # path.smooth: 0.1         # [m] > 0: curvature smoothing width
 
-controller_node:
+/**/controller_node:
   ros__parameters:
     rate_hz: 100.0             # [Hz] > 0, <= 1000, read-only: control rate; observer step 1/rate_hz
     odom_timeout: 0.2          # [s] >= 1/rate_hz: odom older than this -> zero track_cmd, reset, WARN
@@ -71,13 +78,16 @@ controller_node:
     # standstill: zero         # zero | hold
     # standstill_speed: 0.02   # [m/s] > 0: |v| below this counts as at rest
     # standstill_yaw_rate: 0.05  # [rad/s] > 0: |omega| below this counts as at rest
-    # The best gains the package has: SPSO-tuned in simulation on the V path (crawler_compare,
-    # docs/tuning.md), the best all-rounder on held-out ground (mean position error 3.8 cm on U,
-    # 4.6 cm on V). The paper's own tuned sets (u_spsma.yaml ...) were tuned for the authors'
-    # robot; on this plant v_spsma.yaml chatters and stalls. Retune on your robot's plant preset.
-    # The file wins over linear.* / angular.* given here; `ros2 service call
-    # /controller_node/reload_gains std_srvs/srv/Trigger` re-reads it (all or nothing).
-    gains_file: config/gains/v_spsma_sim.yaml
+    # The default gains are the best the package has: SPSO-tuned in simulation on the V path
+    # (crawler_compare, docs/tuning.md), the best all-rounder on held-out ground (mean position
+    # error 3.8 cm on U, 4.6 cm on V). The paper's own tuned sets (u_spsma.yaml ...) were tuned
+    # for the authors' robot; on this plant v_spsma.yaml chatters and stalls. Retune on your
+    # robot's plant preset. Not set here on purpose: a node's own section beats a plain -p, so
+    # `-p gains_file:=my.yaml` on the command line applies only while this line stays a comment.
+    # The file wins over linear.* / angular.* (a warning names each it replaces); `ros2 param set
+    # /controller_node gains_file my.yaml` loads another (refused if it cannot be read), and
+    # `ros2 service call /controller_node/reload_gains std_srvs/srv/Trigger` re-reads it.
+    # gains_file: config/gains/v_spsma_sim.yaml   # '' = the linear.* / angular.* parameters
     # output_mode: voltage     # read-only, set once for all nodes in '/**' above
     # Controller configuration (core/smadrc.py ControllerConfig), all read-only:
     # observer_substeps: 4     # [-] 1..1000: minimum NLESO Euler sub-steps per period
@@ -100,7 +110,7 @@ controller_node:
 # The simulated crawler for software in the loop (docs/sil.md): the core's plant, seeded
 # terrain and sensor model. With publish_clock it is the /clock source: run every other node
 # with use_sim_time true (sil.launch.py and crawler_bringup --nodes sim,... do).
-sim_node:
+/**/sim_node:
   ros__parameters:
     plant: default             # read-only: preset under config/plant/ (or a YAML file)
     terrain: grass             # read-only: preset under config/terrain/ (flat, grass, rough)
@@ -125,7 +135,7 @@ sim_node:
 # track_cmd -> CAN command frames to the TrongLong M8 board; its feedback -> joint_states,
 # wheel_odom, /diagnostics (docs/can_bridge_node.md). The frame layout is config/m8.dbc +
 # config/m8_mapping.yaml: a DEFAULT, to be replaced by the board's real layout (no code change).
-can_bridge_node:
+/**/can_bridge_node:
   ros__parameters:
     interface: socketcan       # read-only: python-can interface (socketcan, virtual, pcan, slcan, remote, ...)
     channel: can0              # read-only: can0, vcan0, PCAN_USBBUS1, ws://127.0.0.1:54701/ (remote)

@@ -7,7 +7,7 @@
 # Table 3's angular k1 row is printed shifted under 'linear' in the paper's flattened text; it is
 # read here as angular k1 = 120 / 177.5 / 262.9 (SMA / PSMA / SPSMA).
 # Format: ROS parameters (--params-file, ros2 param load, controller_node/reload_gains).
-controller_node:
+/**/controller_node:
   ros__parameters:
     linear:
       k1: 263.7

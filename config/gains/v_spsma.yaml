@@ -5,7 +5,7 @@
 # delta 0.1 (eq. 30-31); a3 0.75, a4 1.25, a5 1.5 (eq. 34).
 # Not in the paper (this package's defaults, docs/smadrc.md): c_s 0.5, gamma 0.5, eps0 1.0.
 # Format: ROS parameters (--params-file, ros2 param load, controller_node/reload_gains).
-controller_node:
+/**/controller_node:
   ros__parameters:
     linear:
       k1: 343.45

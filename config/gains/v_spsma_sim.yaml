@@ -10,7 +10,7 @@
 # date: 2026-12-12T10:51:30+00:00
 # command: crawler_compare
 # Format: ROS parameters (--params-file, ros2 param load, controller_node/reload_gains).
-controller_node:
+/**/controller_node:
   ros__parameters:
     linear:
       k1: 400.0

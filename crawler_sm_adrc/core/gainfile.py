@@ -4,7 +4,7 @@ The format is the one ``ros2 param dump`` and ``--params-file`` use, so the same
 passed to the node at start, loaded live with ``ros2 param load``, or re-read by the node's
 ``reload_gains`` service::
 
-    controller_node:
+    /**/controller_node:             # any namespace: /robot1/controller_node too
       ros__parameters:
         linear:  {k1: 263.7, k2: 175.5, ...}   # every ChannelGains field
         angular: {k1: 262.9, ...}
@@ -24,6 +24,9 @@ from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains
 from crawler_sm_adrc.interfaces import CHANNELS
 
 NODE = "controller_node"
+#: controller_node's gains_file when none is given: the best gains the package has, SPSO-tuned in
+#: simulation on the V path (docs/tuning.md). Relative: against the package share.
+DEFAULT_GAINS_FILE = "config/gains/v_spsma_sim.yaml"
 
 
 def gains_from_parameters(flat: Mapping[str, Any], *, where: str = "gains",
@@ -52,9 +55,14 @@ def load_gains_file(path: str | Path, node_name: str = NODE) -> tuple[ChannelGai
 
 def dump_gains(linear: ChannelGains, angular: ChannelGains, *, node_name: str = NODE,
                header: str = "") -> str:
-    """The YAML text of a gains file for ``node_name`` (every field, full float precision)."""
+    """The YAML text of a gains file for ``node_name`` (every field, full float precision).
+
+    A plain name is keyed ``/**/<name>``, so the file applies to that node in any namespace
+    (``--params-file`` under ``-r __ns:=/robot1``, ``ros2 param load /robot1/controller_node``).
+    """
+    key = node_name if node_name.startswith("/") else f"/**/{node_name}"
     lines = [f"# {h}".rstrip() for h in header.splitlines()]
-    lines += [f"{node_name}:", "  ros__parameters:"]
+    lines += [f"{key}:", "  ros__parameters:"]
     for ch, g in zip(CHANNELS, (linear, angular)):
         if not isinstance(g, ChannelGains):
             raise ValueError(f"dump_gains: {ch} must be a ChannelGains, got {type(g).__name__}")

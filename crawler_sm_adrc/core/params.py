@@ -136,26 +136,56 @@ def load_yaml(path: str | Path) -> Any:
         raise ParameterError(f"'{path}' is not valid YAML: {exc}") from exc
 
 
+def section_matches(key: str, node_name: str) -> bool:
+    """True if a parameter file's section ``key`` applies to the node ``node_name``, by rcl's
+    rules: names are absolute ('controller_node' is '/controller_node'), ``*`` matches one name
+    token, ``**`` any number (none included). ``'/**/controller_node'`` matches a
+    controller_node in every namespace; ``'controller_node'`` only the one in '/'.
+    """
+    def tokens(name: str) -> list[str]:
+        return [t for t in str(name).strip().split("/") if t]
+
+    pattern, name = tokens(key), tokens(node_name)
+
+    def match(i: int, j: int) -> bool:
+        if i == len(pattern):
+            return j == len(name)
+        if pattern[i] == "**":
+            return any(match(i + 1, k) for k in range(j, len(name) + 1))
+        return j < len(name) and pattern[i] in ("*", name[j]) and match(i + 1, j + 1)
+
+    return match(0, 0)
+
+
 def ros_parameters(document: Any, node_name: str, *, where: str = "") -> dict[str, Any]:
-    """The ``ros__parameters`` of ``node_name`` in a ROS parameter YAML, merged over ``/**``.
+    """The ``ros__parameters`` of ``node_name`` in a ROS parameter YAML, as rcl gives them:
+    ``'/**'`` first, then every other section that matches the node (:func:`section_matches`;
+    ``node_name`` is fully qualified, '/robot1/controller_node', or plain, meaning '/'), in the
+    file's order, each over the ones before.
 
     Nested mappings are flattened with dots, the way ROS names them (``linear.k1``).
     """
     if not isinstance(document, Mapping):
         raise ParameterError(f"{where}: a ROS parameter file must be a mapping of node names")
+    keys = [k for k in document if str(k).strip() == "/**"]
+    keys += [k for k in document if str(k).strip() != "/**" and section_matches(k, node_name)]
     merged: dict[str, Any] = {}
-    found = False
-    for key in ("/**", node_name, "/" + node_name.lstrip("/")):
-        section = document.get(key)
-        if section is None:
-            continue
+    for key in keys:
+        section = document[key]
         if not isinstance(section, Mapping) or not isinstance(section.get("ros__parameters"), Mapping):
             raise ParameterError(f"{where}: section '{key}' has no 'ros__parameters' mapping")
         merged.update(flatten(section["ros__parameters"]))
-        found = found or key != "/**"
-    if not found and not merged:
-        raise ParameterError(f"{where}: no section for node '{node_name}' (nor '/**')")
+    if not keys:
+        raise ParameterError(f"{where}: no section for node '{node_name}' (nor '/**'); sections: "
+                             f"{sorted(map(str, document))}")
     return merged
+
+
+def own_sections(document: Any, node_name: str) -> list[str]:
+    """The keys of the sections of ``document`` that match ``node_name``, but ``'/**'``."""
+    if not isinstance(document, Mapping):
+        return []
+    return [str(k) for k in document if str(k).strip() != "/**" and section_matches(k, node_name)]
 
 
 def flatten(mapping: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

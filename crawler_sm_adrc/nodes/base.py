@@ -11,6 +11,7 @@ import io
 import signal
 import sys
 import threading
+import weakref
 from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
@@ -25,7 +26,9 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from crawler_sm_adrc import interfaces
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.nodes.diagnostics import ClockSources, Diagnostics, RejectCounter, Watchdog
-from crawler_sm_adrc.nodes.parameters import ParameterGate, WholeSetParameterServices
+from crawler_sm_adrc.nodes.parameters import (SHARED_PARAMETERS, ParameterGate, StartupArguments,
+                                              StartupParams, WholeSetParameterServices,
+                                              shadowed_overrides, unknown_parameter_message)
 
 
 def labelled_array(labels: Sequence[str], values: Sequence[float]) -> Float64MultiArray:
@@ -36,9 +39,21 @@ def labelled_array(labels: Sequence[str], values: Sequence[float]) -> Float64Mul
     return msg
 
 
-#: Names config/params.yaml sets once in ``/**`` for several nodes; a node that does not use one
-#: of them is not warned about it.
-SHARED_PARAMETERS = ("odom_frame", "base_frame", "output_mode")
+#: The command line each context was initialised with (init_context); rclpy keeps it in rcl only.
+_CONTEXT_ARGS: "weakref.WeakKeyDictionary[Any, list[str]]" = weakref.WeakKeyDictionary()
+
+
+def init_context(args: Sequence[str] | None, *, context=None, **kwargs) -> None:
+    """``rclpy.init`` that remembers ``args``: the nodes in ``context`` then know which values
+    the command line gave (a shadowed ``-p``, where an unknown parameter came from)."""
+    rclpy.init(args=args, context=context, **kwargs)
+    ctx = context if context is not None else rclpy.utilities.get_default_context()
+    _CONTEXT_ARGS[ctx] = list(args if args is not None else sys.argv)
+
+
+def context_arguments(context) -> list[str]:
+    """The arguments ``context`` was initialised with by :func:`init_context` ([] otherwise)."""
+    return list(_CONTEXT_ARGS.get(context, ()))
 
 
 class CrawlerNode(Node):
@@ -49,8 +64,16 @@ class CrawlerNode(Node):
         # there (public API, no look into rclpy's overrides) and drops the rest.
         kwargs["automatically_declare_parameters_from_overrides"] = True
         super().__init__(node_name, **kwargs)
+        self.startup_arguments = StartupArguments.parse(
+            context_arguments(self.context) + list(kwargs.get("cli_args") or ()))
+        self._override_names = {p.name for p in kwargs.get("parameter_overrides") or ()}
         self.parameter_gate = ParameterGate(self)
         self._parameter_services = WholeSetParameterServices(self, self.parameter_gate)
+        self.startup: StartupParams = self.declare_group(StartupParams, key="startup",
+                                                         read_only=True)
+        for line in shadowed_overrides(self.startup_arguments, self.get_fully_qualified_name(),
+                                       self.parameter_gate.started_with):
+            self.get_logger().warning(line)
         self.rejects = RejectCounter(self.get_logger())
         self.diagnostics = Diagnostics(self)
         self.clock_sources = ClockSources(self)
@@ -62,16 +85,30 @@ class CrawlerNode(Node):
     def watchdog(self, timeout: float) -> Watchdog:
         return Watchdog(self.get_clock(), timeout)
 
-    def warn_unknown_overrides(self, shared: Iterable[str] = SHARED_PARAMETERS) -> list[str]:
-        """Log (and return) given parameter names this node did not declare: likely typos.
-        Call it once every group is declared; the unused values are undeclared.
-
-        ``shared`` names (set once in ``/**`` of config/params.yaml for several nodes) are not
-        reported.
+    def check_unknown_parameters(self, shared: Iterable[str] = SHARED_PARAMETERS) -> list[str]:
+        """Refuse to start (ParameterError) on a given parameter this node does not have that
+        was given to it alone: its own section of a params file, ``-p node:name:=``, or the
+        constructor's ``parameter_overrides``; a typo such as ``cmd_timout`` would otherwise
+        leave the default running. ``unknown_parameters: warn`` logs it instead. Names given to
+        every node (``/**``, a plain ``-p``) are logged as a warning: another node may use them.
+        Call it once every group is declared; the unused values are undeclared. Returns every
+        unknown name, but for ``shared`` ones (set once in ``/**`` for several nodes).
         """
         unknown = self.parameter_gate.drop_unused(shared)
-        if unknown:
-            self.get_logger().warning(f"parameters given but not used by this node: {unknown}")
+        own = self.startup_arguments.own_names(self.get_fully_qualified_name())
+        own.update({n: "parameter_overrides" for n in self._override_names})
+        mine = {n: own[n] for n in unknown if n in own}
+        others = [n for n in unknown if n not in own]
+        known = self.parameter_gate.names()
+        if mine:
+            message = unknown_parameter_message(self.get_name(), mine, known)
+            if self.startup.unknown_parameters == "error":
+                raise P.ParameterError(f"{message}; to start anyway, set "
+                                       f"unknown_parameters: warn")
+            self.get_logger().warning(message)
+        if others:
+            self.get_logger().warning(f"parameters given to every node, not used by this one: "
+                                      f"{others}")
         return unknown
 
     def on_shutdown(self) -> None:
@@ -158,7 +195,7 @@ def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, *
     arguments rcl cannot parse give 2.
     """
     try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        init_context(args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # rcl's argument parser (a malformed --ros-args): say it, briefly
         print(f"{getattr(node_cls, 'NAME', node_cls.__name__)}: cannot start: {exc}", file=sys.stderr)
         return 2

@@ -170,7 +170,7 @@ class CanBridgeNode(CrawlerNode):
         self._bus_logged_down = False
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.create_timer(_STATE_CHECK, self._check_state, clock=steady)
-        self.warn_unknown_overrides()
+        self.check_unknown_parameters()
 
         # TX: one thread sends every frame (steady rate, commands at once, zeros last)
         self._stop = threading.Event()

@@ -31,10 +31,11 @@ from std_srvs.srv import Trigger
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains, ControllerConfig, VelocityController
-from crawler_sm_adrc.core.gainfile import load_gains_file
+from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE, load_gains_file
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.interfaces import CHANNELS, DISTURBANCE_LABELS, TRACK_LABELS
 from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, run_node, wait_acked
+from crawler_sm_adrc.nodes.parameters import Changes
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, ODOM_SUB_QOS
 
@@ -60,9 +61,11 @@ class ControllerNodeParams:
                                        "counts as at rest")
     standstill_yaw_rate: float = positive(0.05, unit="rad/s", doc="|omega| below this (with a zero "
                                           "cmd_vel) counts as at rest")
-    gains_file: str = spec("", doc="gains YAML (ROS parameter format, config/gains/*.yaml) loaded at "
-                           "start and by ~/reload_gains; relative: against the package share; "
-                           "'' = use the linear.*/angular.* parameters")
+    gains_file: str = spec(DEFAULT_GAINS_FILE, doc="gains YAML (ROS parameter format, "
+                           "config/gains/*.yaml) loaded at start, when set (a file that cannot be "
+                           "read, or holds invalid gains, refuses the set and keeps the gains) and "
+                           "by ~/reload_gains; relative: against the package share; the file wins "
+                           "over linear.*/angular.* given at start; '' = use those parameters")
 
 
 class ControllerNode(CrawlerNode):
@@ -79,13 +82,17 @@ class ControllerNode(CrawlerNode):
         angular = self.declare_group(ChannelGains, "angular")
         self.parameter_gate.add_check(self._check_timeouts)
         self._check_timeouts({"node": self.p})
+        self._file_gains: tuple[str, ChannelGains, ChannelGains] | None = None
         if self.p.gains_file:  # the file wins over linear.* / angular.* given as parameters
             linear, angular = self._read_gains_file(self.p.gains_file)
+            self._file_gains = (self.p.gains_file, linear, angular)
+            self._warn_replaced_gains(linear, angular)
             result = self.set_parameters_atomically(self._gain_parameters(linear, angular))
             if not result.successful:
                 raise P.ParameterError(result.reason)
             self.parameter_gate.take_pending()
-            self.get_logger().info(f"gains from {I.resolve_parameter_file(self.p.gains_file)}")
+        self.parameter_gate.add_check(self._check_gains_file)
+        self.get_logger().info(self._gains_source())
         self.controller = VelocityController(linear, angular, self.config)
 
         self.odom_watch = self.watchdog(self.p.odom_timeout)
@@ -107,7 +114,7 @@ class ControllerNode(CrawlerNode):
         self.diagnostics.values_fn = self._diagnostic_values
         self._period_ns = round(1e9 / self.p.rate_hz)
         self.timer = self.create_timer(1.0 / self.p.rate_hz, self._on_tick)
-        self.warn_unknown_overrides()
+        self.check_unknown_parameters()
         self.get_logger().info(
             f"SM-ADRC at {self.p.rate_hz:g} Hz, {self.config.output_mode} mode, "
             f"limit ±{self.config.limit:g}, eso_order {self.config.eso_order}")
@@ -217,11 +224,20 @@ class ControllerNode(CrawlerNode):
         changes = self.parameter_gate.take_pending()
         if changes is None:
             return
+        if "node" in changes.groups:
+            new = changes.groups["node"]
+            if new.gains_file and new.gains_file != self.p.gains_file:
+                more = self._take_file_gains(new.gains_file)
+                if more is not None:
+                    changes = Changes({**changes.groups, **more.groups}, changes.diffs + more.diffs)
         if "linear" in changes.groups or "angular" in changes.groups:
             self.controller.set_gains(linear=changes.groups.get("linear"),
                                       angular=changes.groups.get("angular"))  # bumpless
         if "node" in changes.groups:
+            gains_file_changed = changes.groups["node"].gains_file != self.p.gains_file
             self.p = changes.groups["node"]
+            if gains_file_changed:
+                self.get_logger().info(self._gains_source())
             self.odom_watch.timeout, self.cmd_watch.timeout = self.p.odom_timeout, self.p.cmd_timeout
         self.get_logger().info(f"parameters applied: {changes.describe()}")
 
@@ -241,7 +257,40 @@ class ControllerNode(CrawlerNode):
             path = I.resolve_parameter_file(value)
         except OSError as exc:
             raise P.ParameterError(f"cannot resolve gains_file '{value}': {exc}") from exc
-        return load_gains_file(path, self.NAME)
+        return load_gains_file(path, self.get_fully_qualified_name())
+
+    def _gains_source(self) -> str:
+        if not self.p.gains_file:
+            return "gains from the linear.* / angular.* parameters (gains_file '')"
+        return (f"gains from {I.resolve_parameter_file(self.p.gains_file)} "
+                f"(gains_file '{self.p.gains_file}')")
+
+    def _check_gains_file(self, groups) -> None:
+        """Validate step of a gains_file change: the file must read and hold valid gains (the
+        set is refused otherwise); they are kept for the apply step (no file I/O there)."""
+        value = groups["node"].gains_file
+        if value and (self._file_gains is None or self._file_gains[0] != value):
+            self._file_gains = (value, *self._read_gains_file(value))
+
+    def _take_file_gains(self, value: str) -> Changes | None:
+        """Apply step of a gains_file change: its gains become the linear.* / angular.*
+        parameters (so they show what is in use) and are taken at once."""
+        assert self._file_gains is not None and self._file_gains[0] == value
+        result = self.set_parameters_atomically(self._gain_parameters(*self._file_gains[1:]))
+        if not result.successful:   # validated with the file; cannot happen, never half-apply
+            self.get_logger().error(f"gains of gains_file '{value}' refused: {result.reason}")
+            return None
+        return self.parameter_gate.take_pending()
+
+    def _warn_replaced_gains(self, linear: ChannelGains, angular: ChannelGains) -> None:
+        given = self.parameter_gate.started_with
+        replaced = [f"{p.name} {given[p.name]:g} -> {p.value:g}"
+                    for p in self._gain_parameters(linear, angular)
+                    if p.name in given and float(given[p.name]) != p.value]
+        if replaced:
+            self.get_logger().warning(
+                f"gains_file '{self.p.gains_file}' wins over the gains given as parameters: "
+                f"{', '.join(replaced)} (gains_file:='' to use the given ones)")
 
     @staticmethod
     def _gain_parameters(linear: ChannelGains, angular: ChannelGains) -> list[Parameter]:

@@ -100,7 +100,7 @@ class GuidanceNode(CrawlerNode):
         self.create_subscription(Odometry, I.ODOM, self._on_odom, ODOM_SUB_QOS)
         self.diagnostics.values_fn = self._diagnostic_values
         self.timer = self.create_timer(self.period, self._step)
-        self.warn_unknown_overrides()
+        self.check_unknown_parameters()
 
     def _path_message(self, waypoints) -> PathMsg:
         """The waypoints as given (not resampled) in ``path_frame``, stamped now."""

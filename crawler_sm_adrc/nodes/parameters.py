@@ -26,6 +26,7 @@ value is refused whole, not half applied.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import threading
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -44,6 +45,121 @@ from crawler_sm_adrc.nodes.diagnostics import format_value
 
 #: Parameters rclpy's Node declares itself (read from the given values like any other).
 _RCLPY_OWN = ("use_sim_time", "start_type_description_service")
+
+#: Names config/params.yaml sets once in ``/**`` for several nodes; a node that does not use one
+#: of them is not warned about it, and a set request naming one is not refused for it.
+SHARED_PARAMETERS = ("odom_frame", "base_frame", "output_mode")
+
+
+@dataclasses.dataclass(frozen=True)
+class StartupParams:
+    """What every node of the package does with the parameters it was given at start."""
+
+    unknown_parameters: str = P.spec(
+        "error", choices=("error", "warn"),
+        doc="a parameter in the node's own section of a params file (or '-p node:name:=') that "
+            "the node does not have, a typo such as 'cmd_timout': 'error' refuses to start, "
+            "'warn' starts on the defaults and logs it (read-only)")
+
+
+# -- the ROS command line (rcl's syntax), read without rcl: which values came from where
+_ROS_FLAGS_WITH_VALUE = {"-p", "--param", "-r", "--remap", "--params-file", "-e", "--enclave",
+                         "--log-level", "--log-file-name", "--log-config-file"}
+
+
+@dataclasses.dataclass(frozen=True)
+class StartupArguments:
+    """The parameter sources of a ROS command line: ``--params-file`` files, plain ``-p
+    name:=value`` rules (for every node) and ``-p node:name:=value`` rules (for one node)."""
+
+    params_files: tuple[str, ...] = ()
+    plain: tuple[tuple[str, Any], ...] = ()
+    targeted: tuple[tuple[str, str, Any], ...] = ()    # (node, name, value)
+
+    @classmethod
+    def parse(cls, args: Sequence[str] | None) -> "StartupArguments":
+        files, plain, targeted = [], [], []
+        in_ros, args, i = False, list(args or ()), 0
+        while i < len(args):
+            a = args[i]
+            if a == "--ros-args":
+                in_ros = True
+            elif a == "--" and in_ros:
+                in_ros = False
+            elif in_ros and a in _ROS_FLAGS_WITH_VALUE and i + 1 < len(args):
+                value, i = args[i + 1], i + 1
+                if a == "--params-file":
+                    files.append(value)
+                elif a in ("-p", "--param") and ":=" in value:
+                    lhs, _, rhs = value.partition(":=")
+                    node, _, name = lhs.rpartition(":")
+                    parsed = _yaml_value(rhs)
+                    (targeted.append((node, name, parsed)) if node else plain.append((name, parsed)))
+            i += 1
+        return cls(tuple(files), tuple(plain), tuple(targeted))
+
+    def own_names(self, node_name: str) -> dict[str, str]:
+        """{parameter name: where it was given} for the names given to ``node_name`` itself (a
+        matching section of a params file other than ``/**``, or ``-p node:name:=``)."""
+        out: dict[str, str] = {}
+        for f in self.params_files:
+            try:
+                doc = P.load_yaml(f)
+            except P.ParameterError:
+                continue       # rcl read it already, or refused to start
+            for key in P.own_sections(doc, node_name):
+                section = doc[key].get("ros__parameters") if isinstance(doc[key], Mapping) else None
+                if isinstance(section, Mapping):
+                    out.update({n: f"{f} section '{key}'" for n in P.flatten(section)})
+        for node, name, _ in self.targeted:
+            if P.section_matches(node, node_name):
+                out[name] = f"-p {node}:{name}"
+        return out
+
+
+def _yaml_value(text: str) -> Any:
+    import yaml
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def _same_value(a: Any, b: Any) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return float(a) == float(b)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same_value(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+def shadowed_overrides(arguments: StartupArguments, node_name: str,
+                       started_with: Mapping[str, Any]) -> list[str]:
+    """One sentence per plain ``-p name:=value`` the node did not start with: in ROS 2 a node's
+    own section of a params file beats a plain ``-p`` (``started_with``: the node's values)."""
+    own, out = arguments.own_names(node_name), []
+    for name, value in dict(arguments.plain).items():
+        if name in started_with and not _same_value(started_with[name], value):
+            source = own.get(name, "a params file")
+            short = node_name.rsplit("/", 1)[-1]
+            out.append(f"-p {name}:={format_value(value)} was shadowed by {source} "
+                       f"({format_value(started_with[name])}): a node's own section beats a plain "
+                       f"-p in ROS 2; give -p {short}:{name}:=... or leave it out of that section")
+    return out
+
+
+def unknown_parameter_message(node_name: str, unknown: Mapping[str, str],
+                              known: Iterable[str]) -> str:
+    """The sentence naming each unknown given parameter, where it came from, and the nearest
+    name the node has (a typo's likely fix)."""
+    known = sorted(known)
+    parts = []
+    for name, where in sorted(unknown.items()):
+        near = difflib.get_close_matches(name, known, n=1)
+        parts.append(f"'{name}' ({where}{f'; did you mean {near[0]!r}?' if near else ''})")
+    return f"{node_name}: unknown parameter{'s' if len(parts) > 1 else ''}: " + ", ".join(parts)
 
 _ROS_TYPES = {"float": Parameter.Type.DOUBLE, "int": Parameter.Type.INTEGER,
               "bool": Parameter.Type.BOOL, "str": Parameter.Type.STRING}
@@ -109,6 +225,8 @@ class ParameterGate:
         # What was given at startup: the node declared it all from its overrides.
         self._given = {n for n in node.get_parameters_by_prefix("")
                        if n not in _RCLPY_OWN and not node.describe_parameter(n).read_only}
+        #: every value the node started with, by name (rclpy's own included)
+        self.started_with = {n: p.value for n, p in node.get_parameters_by_prefix("").items()}
         self._lock = threading.RLock()
         self._groups: dict[str, type] = {}
         self._owner: dict[str, tuple[str, str]] = {}       # ros name -> (group key, field)
@@ -210,6 +328,10 @@ class ParameterGate:
     def owns(self, name: str) -> bool:
         return name in self._owner
 
+    def names(self) -> list[str]:
+        """Every parameter name the declared groups own."""
+        return sorted(self._owner)
+
     def candidate(self, changes: Mapping[str, Any]) -> dict[str, Any]:
         """Every group validated with ``changes`` applied over the current parameter values."""
         out, problems = {}, []
@@ -237,14 +359,18 @@ class ParameterGate:
     def refuse_reason(self, parameters: Sequence[Parameter]) -> str | None:
         """Why the whole list would be refused (read-only, wrong type, invalid value).
 
-        A name the node does not declare is not a reason: it fails alone, as in rclpy, so that
-        ``ros2 param load`` of a file with shared ``/**`` entries still applies the rest.
+        A name the node does not declare is a reason too (but for the ``/**`` names
+        config/params.yaml shares, which fail alone, as in rclpy): Jazzy's ``ros2 param load
+        /controller_node params.yaml`` sends every node section of the file merged in a random
+        order (another node's ``rate_hz``, ``cmd_timeout``); such a request is refused whole.
         """
-        problems, changes = [], {}
+        problems, changes, foreign = [], {}, []
         for p in parameters:
             try:
                 d = self._node.describe_parameter(p.name)
             except ParameterNotDeclaredException:
+                if p.name not in SHARED_PARAMETERS:
+                    foreign.append(p.name)
                 continue
             if d.read_only:
                 if not self.unchanged(p):
@@ -254,6 +380,11 @@ class ParameterGate:
                                 f"got {p.type_.name}")
             elif self.owns(p.name):
                 changes[p.name] = p.value
+        if foreign:
+            problems.append(f"{self._node.get_name()} has no parameter{'s' if len(foreign) > 1 else ''} "
+                            f"{sorted(foreign)}: is this another node's file? (ros2 param load "
+                            f"merges every node section of a file; load a gains file, or "
+                            f"ros2 param set)")
         if not problems and changes:
             try:
                 self.candidate(changes)

@@ -106,7 +106,7 @@ class SimNode(CrawlerNode):
         self.create_subscription(Float64MultiArray, I.TRACK_CMD, self._on_track_cmd, COMMAND_QOS,
                                  event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.diagnostics.values_fn = self._diagnostic_values
-        self.warn_unknown_overrides()
+        self.check_unknown_parameters()
         if p.lockstep and not p.publish_clock:
             self.get_logger().warning("lockstep needs publish_clock: stepping at real time instead")
         self._stop = threading.Event()

@@ -11,6 +11,7 @@ from typing import Any, Mapping
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core import simulate
+from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE
 from crawler_sm_adrc.core.guidance import GuidanceParams
 from crawler_sm_adrc.core.localisation import LocalisationParams
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
@@ -57,12 +58,11 @@ def pick(cls, flat: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 def _own_section(doc, node: str) -> dict[str, Any]:
-    """``node``'s own ``ros__parameters`` (flat), without ``/**`` (which rcl matches anyway)."""
-    if not isinstance(doc, Mapping):
-        return {}
+    """``node``'s own sections (flat, in the file's order), without ``/**`` (which rcl matches
+    anyway): every key that matches the node in any namespace ('/**/controller_node')."""
     out: dict[str, Any] = {}
-    for key in (node, "/" + node):
-        section = doc.get(key)
+    for key in P.own_sections(doc, "/" + node):
+        section = doc[key]
         if isinstance(section, Mapping) and isinstance(section.get("ros__parameters"), Mapping):
             out.update(P.flatten(section["ros__parameters"]))
     return out
@@ -92,7 +92,8 @@ def load_config(path: str | os.PathLike = "u", params_file: str | os.PathLike | 
     controller = {k: v for k, v in c_flat.items() if not k.startswith(("/", "use_sim_time"))}
     if gains_file is not None:
         controller["gains_file"] = str(I.find_file(gains_file, "gains file"))
-    g = controller.get("gains_file") or None
+    # the node's own default when the file names none (controller_node's gains_file)
+    g = controller.get("gains_file", DEFAULT_GAINS_FILE) or None
     sim = dict(s_flat)
     if seed is not None:
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:

@@ -103,7 +103,9 @@ def node_parameters(cfg: SilConfig, sc: simulate.SimConfig, can: bool,
         # tick, and a lock-step run must repeat exactly (node_overrides can turn it back on).
         "controller_node": {**cfg.sections["controller_node"], "use_sim_time": True,
                             "sync_to_odom": False,
-                            **({"gains_file": str(cfg.gains_file)} if cfg.gains_file else {})},
+                            # always given: '' (the file's choice) must not fall back to the
+                            # node's default file while the core reference runs its defaults
+                            "gains_file": str(cfg.gains_file) if cfg.gains_file else ""},
     }
     if can:
         # A bus channel of its own per run; below half the control rate the bridge sends

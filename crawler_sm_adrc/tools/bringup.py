@@ -142,10 +142,10 @@ def _main(argv) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from crawler_sm_adrc.core.params import ParameterError
-    from crawler_sm_adrc.nodes.base import make_executor, spin_until_signal
+    from crawler_sm_adrc.nodes.base import init_context, make_executor, spin_until_signal
 
-    rclpy.init(args=["crawler_bringup", *ros_arguments(params_file, sim_time, ros_args)],
-               signal_handler_options=SignalHandlerOptions.NO)
+    init_context(["crawler_bringup", *ros_arguments(params_file, sim_time, ros_args)],
+                 signal_handler_options=SignalHandlerOptions.NO)
     log = rclpy.logging.get_logger("crawler_bringup")
     try:
         try:

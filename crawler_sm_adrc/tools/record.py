@@ -219,7 +219,7 @@ class Recorder(CrawlerNode):
     def __init__(self, **kwargs):
         super().__init__(NAME, **kwargs)
         self.p: RecordParams = self.declare_group(RecordParams, read_only=True)
-        self.warn_unknown_overrides()
+        self.check_unknown_parameters()
         specs = []
         if self.p.preset:
             preset = interfaces.resolve_parameter_file(self.p.preset)

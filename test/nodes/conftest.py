@@ -172,15 +172,17 @@ class TrackPlant:
 
 
 def params_yaml_section(node_name: str) -> str:
-    """The text of ``node_name``'s section in config/params.yaml, comments included: its key's
-    line and the indented lines under it. The top-level key is found by parsing the YAML, so a
-    comment or a nested key of the same name cannot be taken for it."""
+    """The text of ``node_name``'s section in config/params.yaml (keyed ``/**/<node_name>``, any
+    namespace; ``'/**'`` for the one of every node), comments included: its key's line and the
+    indented lines under it. The top-level key is found by parsing the YAML, so a comment or a
+    nested key of the same name cannot be taken for it."""
     from pathlib import Path
     import yaml
     text = (Path(__file__).resolve().parents[2] / "config" / "params.yaml").read_text()
     root = yaml.compose(text)
-    keys = [k for k, _ in root.value if k.value == node_name]
-    assert len(keys) == 1, f"config/params.yaml has {len(keys)} top-level '{node_name}' sections"
+    key = "/**" if node_name == "/**" else f"/**/{node_name}"
+    keys = [k for k, _ in root.value if k.value == key]
+    assert len(keys) == 1, f"config/params.yaml has {len(keys)} top-level '{key}' sections"
     lines = text.splitlines()[keys[0].start_mark.line:]
     end = next((i for i, line in enumerate(lines[1:], 1) if line and not line[0].isspace()),
                len(lines))
@@ -192,8 +194,9 @@ def undocumented_parameters(node) -> list[str]:
     commented defaults ('# name: value') that differ from the node's actual default."""
     import re
     import yaml
-    section = params_yaml_section(node.get_name())
-    active = yaml.safe_load(section)[node.get_name()]["ros__parameters"]
+    own = params_yaml_section(node.get_name())
+    active = yaml.safe_load(own)[f"/**/{node.get_name()}"]["ros__parameters"]
+    section = own + params_yaml_section("/**")     # names every node has are documented there
     commented = dict(re.findall(r"^\s*#\s*([A-Za-z_][\w.]*):\s*([^\s#]+)", section, re.M))
     problems = []
     for name in node._parameters:

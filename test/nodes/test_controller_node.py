@@ -145,8 +145,9 @@ def test_reload_gains_good_broken_partial_missing(harness, sim_clock, tmp_path):
     loop.run(3)
     reload = lambda: harness.call(Trigger, "/controller_node/reload_gains", Trigger.Request())  # noqa: E731
     target = tmp_path / "g.yaml"
-    _set(harness, [("gains_file", str(target))])
     kept = node.controller.linear.gains, node.controller.angular.gains
+    target.write_text(dump_gains(*kept))
+    assert _set(harness, [("gains_file", str(target))])[0].successful
 
     target.write_text("controller_node: {ros__parameters: {linear: {k1: 1.0\n")          # broken
     r = reload()
@@ -170,9 +171,86 @@ def test_reload_gains_good_broken_partial_missing(harness, sim_clock, tmp_path):
     assert reload().message.startswith("no change")
 
     _set(harness, [("gains_file", "config/gains/v_spsma.yaml")])   # relative: the package share
-    assert reload().success
-    loop.run(1)
+    loop.run(1)                                          # a set gains_file is loaded: no reload
     assert node.controller.linear.gains == load_gains_file(GAINS / "v_spsma.yaml")[0]
+    assert node.get_parameter("linear.k1").value == load_gains_file(GAINS / "v_spsma.yaml")[0].k1
+
+
+def test_setting_gains_file_loads_it_and_an_unreadable_one_is_refused(harness, sim_clock, tmp_path):
+    node = make(harness)
+    loop = Loop(harness, sim_clock, node)
+    loop.run(3)
+    kept = node.controller.linear.gains, node.controller.angular.gains
+    for bad, reason in ((tmp_path / "missing.yaml", "cannot read"),
+                        (GAINS.parent / "params.yaml", "only linear.* and angular.*")):
+        r = _set(harness, [("gains_file", str(bad))])[0]      # `ros2 param set` does this
+        assert not r.successful and reason in r.reason
+        loop.run(2)
+        assert (node.controller.linear.gains, node.controller.angular.gains) == kept
+        assert node.get_parameter("gains_file").value == str(GAINS / "u_spsma.yaml")
+    assert _set(harness, [("gains_file", str(GAINS / "v_psma.yaml"))])[0].successful
+    loop.run(1)
+    assert (node.controller.linear.gains, node.controller.angular.gains) == \
+        load_gains_file(GAINS / "v_psma.yaml")
+    assert node.get_parameter("angular.b0").value == load_gains_file(GAINS / "v_psma.yaml")[1].b0
+
+
+def test_a_gains_file_that_cannot_be_read_refuses_to_start(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    out = subprocess.run(
+        [sys.executable, "-m", "crawler_sm_adrc.nodes.controller_node", "--ros-args",
+         "--params-file", str(ROOT / "config" / "params.yaml"),
+         "-p", f"gains_file:={tmp_path / 'u_mine.yaml'}"],
+        env=env, cwd="/", capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1
+    assert "cannot start" in out.stderr and "u_mine.yaml" in out.stderr and "cannot read" in out.stderr
+
+
+def test_the_documented_tuned_gains_command_runs_those_gains_and_says_so(harness, tmp_path):
+    """README: `controller_node --ros-args --params-file config/params.yaml -p gains_file:=...`."""
+    mine = tmp_path / "u_mine.yaml"
+    mine.write_text(dump_gains(ChannelGains(k1=90.0), ChannelGains(b0=25.0)))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "crawler_sm_adrc.nodes.controller_node", "--ros-args",
+         "--params-file", str(ROOT / "config" / "params.yaml"), "-p", f"gains_file:={mine}"],
+        env=env, cwd="/", stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        from rcl_interfaces.srv import GetParameters
+        get = lambda: harness.call(GetParameters, "/controller_node/get_parameters",  # noqa: E731
+                                   GetParameters.Request(names=["gains_file", "linear.k1"]), 30.0)
+        values = get().values
+        assert values[0].string_value == str(mine) and values[1].double_value == 90.0
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(10) == 0
+        assert f"gains from {mine} (gains_file '{mine}')" in proc.stdout.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_a_plain_p_shadowed_by_the_nodes_own_section_is_warned(tmp_path):
+    own = tmp_path / "own.yaml"
+    own.write_text("/**:\n  ros__parameters: {use_sim_time: false}\n"
+                   "/**/controller_node:\n  ros__parameters: {cmd_timeout: 0.4}\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "crawler_sm_adrc.nodes.controller_node", "--ros-args",
+         "--params-file", str(own), "-p", "cmd_timeout:=0.3"],
+        env=env, cwd="/", stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        out = []
+        for line in proc.stdout:
+            out.append(line)
+            if "SM-ADRC at" in line or "cannot start" in line:
+                break
+        text = "".join(out)
+        assert "-p cmd_timeout:=0.3 was shadowed by " + f"{own} section '/**/controller_node' (0.4)" in text
+        assert "-p controller_node:cmd_timeout:=" in text
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(10)
 
 
 def test_a_broken_gains_file_at_start_refuses_to_start(harness, tmp_path):

@@ -130,7 +130,15 @@ def test_atomic_service_and_local_set_use_the_same_validation(harness):
 def test_given_values_no_group_takes_are_named_and_dropped(harness):
     node = harness.add(DemoNode(context=harness.context, parameter_overrides=[
         Parameter("linear.kk", value=2.0), Parameter("odom_frame", value="odom"),
-        Parameter("linear.k1", value=2.0)]))
-    assert node.warn_unknown_overrides() == ["linear.kk"]      # odom_frame: shared, not reported
+        Parameter("linear.k1", value=2.0), Parameter("unknown_parameters", value="warn")]))
+    assert node.check_unknown_parameters() == ["linear.kk"]    # odom_frame: shared, not reported
     assert not node.has_parameter("linear.kk") and not node.has_parameter("odom_frame")
     assert node.get_parameter("linear.k1").value == 2.0
+
+
+def test_an_unknown_parameter_given_to_the_node_alone_refuses_to_start(harness):
+    node = harness.add(DemoNode(context=harness.context, parameter_overrides=[
+        Parameter("linear.kk1", value=2.0)]))
+    with pytest.raises(P.ParameterError, match=r"unknown parameter: 'linear.kk1' "
+                       r"\(parameter_overrides; did you mean 'linear.k1'\?\).*unknown_parameters: warn"):
+        node.check_unknown_parameters()
