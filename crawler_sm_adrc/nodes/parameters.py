@@ -143,10 +143,13 @@ def shadowed_overrides(arguments: StartupArguments, node_name: str,
     for name, value in dict(arguments.plain).items():
         if name in started_with and not _same_value(started_with[name], value):
             source = own.get(name, "a params file")
-            short = node_name.rsplit("/", 1)[-1]
+            ns, _, short = node_name.rpartition("/")
+            # rcl takes '-p node:name:=' for a node in '/' only (no namespace in that rule)
+            fix = f"give -p {short}:{name}:=... or leave it out of that section" if not ns \
+                else "leave it out of that section, or give a params file of your own after it"
             out.append(f"-p {name}:={format_value(value)} was shadowed by {source} "
                        f"({format_value(started_with[name])}): a node's own section beats a plain "
-                       f"-p in ROS 2; give -p {short}:{name}:=... or leave it out of that section")
+                       f"-p in ROS 2; {fix}")
     return out
 
 
