@@ -35,8 +35,8 @@ class SilConfig:
     sim: dict[str, Any]            # sim_node parameters (flat ROS names)
     controller: dict[str, Any]     # controller_node parameters
     rate_hz: float                 # controller rate: sim_node's dt is its period
-    #: each node's own section of the file (flat ROS names, without '/**'): the run's nodes live
-    #: in a namespace of their own, where rcl would not match the file's plain node names
+    #: each node's own sections of the file (flat ROS names, without '/**'; '/**/<node>' and any
+    #: other key that matches the node), given to the run's nodes as parameter overrides
     sections: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
 
 

@@ -31,7 +31,7 @@ def test_dump_then_load_round_trips(k1, b0, gamma):
     with tempfile.TemporaryDirectory() as d:
         path = G.write_gains_file(Path(d) / "g.yaml", lin, ang, header="tuned\nby a test")
         assert G.load_gains_file(path) == (lin, ang)
-        assert path.read_text().startswith("# tuned\n# by a test\ncontroller_node:")
+        assert path.read_text().startswith("# tuned\n# by a test\n/**/controller_node:")  # any namespace
 
 
 def test_gain_parameters_refuse_strays_and_name_every_problem():
