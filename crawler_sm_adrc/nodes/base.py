@@ -213,6 +213,50 @@ def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, *
             rclpy.shutdown()
 
 
+def usage_text(node_cls) -> str:
+    """What a node executable's ``--help`` prints after argparse's usage line: its parameters
+    (from the dataclass specs: default, unit, range, doc) and where its YAML is."""
+    from crawler_sm_adrc.core import resources
+    from crawler_sm_adrc.nodes.parameters import parameter_help
+    name = node_cls.NAME
+    try:
+        yaml_file = str(resources.config_path("params.yaml"))
+    except (OSError, LookupError) as exc:   # no share directory: say so, do not fail the help
+        yaml_file = f"(not found: {exc})"
+    groups = (("", StartupParams, ()), *node_cls.PARAMETER_GROUPS)
+    return "\n".join([
+        "ROS arguments (rcl's, after --ros-args, up to a lone --):",
+        "  --params-file FILE   -p NAME:=VALUE   -p " + name + ":NAME:=VALUE   -r __ns:=/robot1",
+        "",
+        f"parameters of {name} (default [unit]; range; doc; `ros2 param describe` shows the same;",
+        "use_sim_time is rclpy's own):",
+        parameter_help(groups),
+        "",
+        f"parameter file: {yaml_file}",
+        f"  sections '/**' (every node) and '/**/{name}' (this node, any namespace)",
+    ])
+
+
+def node_main(node_cls, args: Sequence[str], **node_kwargs) -> int:
+    """A node executable's ``main``: ``--help`` prints its usage and exits 0 without starting
+    anything (no rcl, no bus, no file); a flag that is neither ROS's (``--ros-args ... [--]``)
+    nor ``--help`` is refused (exit 2), never passed over; otherwise :func:`run_node`."""
+    import argparse
+
+    from crawler_sm_adrc import cli
+    args = list(args)
+    own, _ros = cli.split_ros_args(args[1:])
+    module = sys.modules.get(node_cls.__module__)
+    doc = (module.__doc__ or "").strip().split("\n\n", 1)[0] if module else ""
+    ap = cli.parser(node_cls.NAME, doc, usage=f"{node_cls.NAME} [-h] [--ros-args ... [--]]",
+                    epilog=usage_text(node_cls), formatter_class=argparse.RawDescriptionHelpFormatter)
+    try:
+        ap.parse_args(own)
+    except SystemExit as exc:   # --help (0) or an unknown argument (2): argparse said why
+        return int(exc.code or 0)
+    return run_node(node_cls, args, **node_kwargs)
+
+
 def wait_acked(publisher, timeout: float = 0.3) -> bool:
     """Wait until reliable subscribers acknowledged what ``publisher`` sent (final commands)."""
     return publisher.wait_for_all_acked(Duration(seconds=timeout))

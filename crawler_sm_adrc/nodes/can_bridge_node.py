@@ -47,7 +47,7 @@ from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.params import spec
 from crawler_sm_adrc.interfaces import TRACK_LABELS
 from crawler_sm_adrc import interfaces as I
-from crawler_sm_adrc.nodes.base import CrawlerNode, run_node
+from crawler_sm_adrc.nodes.base import CrawlerNode, node_main
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, STATE_PUB_QOS
 from crawler_sm_adrc.sil.board import LockstepBoard
@@ -127,6 +127,8 @@ def fold_diagnostics(statuses) -> tuple[int, str, dict]:
 
 class CanBridgeNode(CrawlerNode):
     NAME = "can_bridge_node"
+    #: (prefix, dataclass, excluded fields) as __init__ declares them: the --help table
+    PARAMETER_GROUPS = (("", BridgeParams, ()), ("", CanBridgeNodeParams, ()))
 
     def __init__(self, *, open_bus: Callable[[], can.BusABC] | None = None, **kwargs):
         """``open_bus`` (tests, tools): a factory for the bus instead of python-can's
@@ -421,7 +423,7 @@ class CanBridgeNode(CrawlerNode):
 
 
 def main(args=None) -> int:
-    return run_node(CanBridgeNode, sys.argv if args is None else args)
+    return node_main(CanBridgeNode, sys.argv if args is None else args)
 
 
 if __name__ == "__main__":

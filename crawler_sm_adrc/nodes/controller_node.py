@@ -34,7 +34,7 @@ from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains, ControllerConf
 from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE, load_gains_file
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.interfaces import CHANNELS, DISTURBANCE_LABELS, TRACK_LABELS
-from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, run_node, wait_acked
+from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, node_main, wait_acked
 from crawler_sm_adrc.nodes.parameters import Changes
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, ODOM_SUB_QOS
@@ -70,6 +70,9 @@ class ControllerNodeParams:
 
 class ControllerNode(CrawlerNode):
     NAME = "controller_node"
+    #: (prefix, dataclass, excluded fields) as __init__ declares them: the --help table
+    PARAMETER_GROUPS = (("", ControllerNodeParams, ()), ("", ControllerConfig, ("dt",)),
+                        ("linear", ChannelGains, ()), ("angular", ChannelGains, ()))
 
     def __init__(self, **kwargs):
         super().__init__(self.NAME, **kwargs)
@@ -343,7 +346,7 @@ class ControllerNode(CrawlerNode):
 
 
 def main(args=None) -> int:
-    return run_node(ControllerNode, sys.argv if args is None else args)
+    return node_main(ControllerNode, sys.argv if args is None else args)
 
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.interfaces import TRACKING_ERROR_LABELS as ERROR_LABELS
-from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, run_node, wait_acked
+from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, node_main, wait_acked
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, ODOM_SUB_QOS, PATH_QOS
 
@@ -58,6 +58,9 @@ class GuidanceNodeParams:
 
 class GuidanceNode(CrawlerNode):
     NAME = "guidance_node"
+    #: (prefix, dataclass, excluded fields) as __init__ declares them: the --help table
+    PARAMETER_GROUPS = (("", GuidanceNodeParams, ()), ("path", PathParams, ()),
+                        ("", GuidanceParams, ()))
 
     def __init__(self, **kwargs):
         super().__init__(self.NAME, **kwargs)
@@ -275,7 +278,7 @@ class GuidanceNode(CrawlerNode):
 
 
 def main(args=None) -> int:
-    return run_node(GuidanceNode, sys.argv if args is None else args)
+    return node_main(GuidanceNode, sys.argv if args is None else args)
 
 
 if __name__ == "__main__":

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import textwrap
 import threading
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -550,3 +551,35 @@ class WholeSetParameterServices:
         except ParameterNotDeclaredException as exc:
             response.result = SetParametersResult(successful=False, reason=str(exc))
         return response
+
+
+# -- usage of a node executable (``--help``): its parameters from the dataclass specs
+def parameter_rows(groups: Iterable[tuple[str, type, Iterable[str]]]) -> list[dict[str, Any]]:
+    """One :func:`params.describe` row per ROS parameter of ``groups`` ((prefix, dataclass,
+    excluded fields), as the node declares them), with its ROS name as ``name``."""
+    rows = []
+    for prefix, cls, exclude in groups:
+        for row in P.describe(cls):
+            if row["name"] not in set(exclude):
+                rows.append({**row, "name": f"{prefix}.{row['name']}" if prefix else row["name"]})
+    return rows
+
+
+def parameter_help(groups: Iterable[tuple[str, type, Iterable[str]]]) -> str:
+    """The parameter table of a node's ``--help``: name, default, unit, range, doc."""
+    rows = parameter_rows(groups)
+    width = max((len(r["name"]) for r in rows), default=0)
+    lines = []
+    for r in rows:
+        unit = f" [{r['unit']}]" if r.get("unit") else ""
+        rng = _range_text(r)
+        head = f"  {r['name']:<{width}}  {_default_text(r['default'])}{unit}" + (f"; {rng}" if rng else "")
+        lines.append(head)
+        if r.get("doc"):
+            lines += textwrap.wrap(r["doc"], 100, initial_indent=" " * 6,
+                                   subsequent_indent=" " * 6)
+    return "\n".join(lines)
+
+
+def _default_text(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, float) else repr(v) if isinstance(v, str) else str(v)

@@ -37,7 +37,7 @@ from crawler_sm_adrc.core.sensors import SensorModel, load_sensor_params
 from crawler_sm_adrc.core.terrain import Terrain, load_terrain_params
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.interfaces import JOINTS, TRACK_LABELS
-from crawler_sm_adrc.nodes.base import CrawlerNode, run_node
+from crawler_sm_adrc.nodes.base import CrawlerNode, node_main
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, STATE_PUB_QOS
 _HOLD_PERIOD = 0.1        # s wall: state and /clock re-published while sim time is held
@@ -53,6 +53,8 @@ def _stamp(ns: int) -> TimeMsg:
 
 class SimNode(CrawlerNode):
     NAME = "sim_node"
+    #: (prefix, dataclass, excluded fields) as __init__ declares them: the --help table
+    PARAMETER_GROUPS = (("", SimNodeParams, ()),)
 
     def __init__(self, *, autostart: bool = True, **kwargs):
         super().__init__(self.NAME, **kwargs)
@@ -407,7 +409,7 @@ class SimNode(CrawlerNode):
 
 
 def main(args=None) -> int:
-    return run_node(SimNode, sys.argv if args is None else args)
+    return node_main(SimNode, sys.argv if args is None else args)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,70 @@
+"""Every node executable answers --help with its usage and refuses unknown flags, starting nothing."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from crawler_sm_adrc.nodes.base import usage_text
+from crawler_sm_adrc.nodes.can_bridge_node import CanBridgeNode
+from crawler_sm_adrc.nodes.controller_node import ControllerNode
+from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
+from crawler_sm_adrc.nodes.parameters import StartupParams, parameter_rows
+from crawler_sm_adrc.nodes.sim_node import SimNode
+
+ROOT = Path(__file__).resolve().parents[2]
+NODES = {"guidance_node": GuidanceNode, "controller_node": ControllerNode, "sim_node": SimNode,
+         "can_bridge_node": CanBridgeNode}
+
+
+def _run(module: str, *args: str):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", f"crawler_sm_adrc.nodes.{module}", *args],
+                          env=env, cwd="/", capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.parametrize("name", sorted(NODES))
+def test_help_prints_the_usage_with_every_parameter_and_starts_nothing(name):
+    out = _run(name, "--help", "--ros-args", "-p", "interface:=socketcan")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith(f"usage: {name} ") and out.stderr == ""   # no rcl log: not started
+    for row in parameter_rows((("", StartupParams, ()), *NODES[name].PARAMETER_GROUPS)):
+        assert f"\n  {row['name']} " in out.stdout, row["name"]
+    assert f"parameter file: {ROOT / 'config' / 'params.yaml'}" in out.stdout
+    assert f"'/**/{name}'" in out.stdout
+
+
+def test_the_help_shows_default_unit_and_range_from_the_dataclass():
+    text = usage_text(ControllerNode)
+    assert "  rate_hz             100 [Hz]; > 0.0; <= 1000.0\n" in text
+    assert "  gains_file          'config/gains/v_spsma_sim.yaml'\n" in text
+
+
+@pytest.mark.parametrize("name", sorted(NODES))
+def test_an_unknown_flag_is_refused_and_starts_nothing(name):
+    out = _run(name, "--gains", "u_mine.yaml", "--ros-args", "-p", "rate_hz:=50.0")
+    assert out.returncode == 2
+    assert "unrecognized arguments: --gains u_mine.yaml" in out.stderr
+    assert "[INFO]" not in out.stderr + out.stdout
+
+
+def test_abbreviations_are_not_taken_for_help():
+    assert _run("controller_node", "--he").returncode == 2
+
+
+def test_the_help_lists_what_a_running_node_declares(harness):
+    import can
+    made = {SimNode: lambda: SimNode(context=harness.context, autostart=False),
+            CanBridgeNode: lambda: CanBridgeNode(context=harness.context, open_bus=lambda: can.Bus(
+                interface="virtual", channel="usage_test", receive_own_messages=False))}
+    for cls in NODES.values():
+        node = harness.add(made[cls]() if cls in made else cls(context=harness.context))
+        listed = {r["name"] for r in parameter_rows((("", StartupParams, ()), *cls.PARAMETER_GROUPS))}
+        declared = {n for n in node.get_parameters_by_prefix("")
+                    if n not in ("use_sim_time", "start_type_description_service")
+                    and not n.startswith("qos_overrides.")}
+        assert declared == listed, cls.NAME
