@@ -60,7 +60,7 @@ class GuidanceNode(CrawlerNode):
     NAME = "guidance_node"
     #: (prefix, dataclass, excluded fields) as __init__ declares them: the --help table
     PARAMETER_GROUPS = (("", GuidanceNodeParams, ()), ("path", PathParams, ()),
-                        ("", GuidanceParams, ()))
+                        ("", GuidanceParams, ()), ("localisation", LocalisationParams, ()))
 
     def __init__(self, **kwargs):
         super().__init__(self.NAME, **kwargs)
