@@ -20,7 +20,13 @@ a double), checks the group with the core, and declares it again with its descri
 The SetParameters service (``ros2 param set``, ``ros2 param load``) sets a request's parameters
 one at a time, each through the callbacks alone; :class:`WholeSetParameterServices` replaces the
 two set services with ones that check the request as a whole first, so a request with one invalid
-value is refused whole, not half applied.
+value, or naming parameters the node does not have (another node's file), is refused whole.
+
+Where startup values came from: :class:`StartupArguments` reads a ROS command line as rcl does
+(``--params-file``, plain ``-p name:=value``, ``-p node:name:=value``), so a node can tell a
+name given to it alone (an unknown one is an error, :class:`StartupParams`) from one given to
+every node, and name a plain ``-p`` that a node's own section shadowed. :func:`parameter_help`
+is the parameter table of a node's ``--help``.
 """
 
 from __future__ import annotations
