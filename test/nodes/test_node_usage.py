@@ -39,9 +39,10 @@ def test_help_prints_the_usage_with_every_parameter_and_starts_nothing(name):
 
 
 def test_the_help_shows_default_unit_and_range_from_the_dataclass():
+    import re
     text = usage_text(ControllerNode)
-    assert "  rate_hz             100 [Hz]; > 0.0; <= 1000.0\n" in text
-    assert "  gains_file          'config/gains/v_spsma_sim.yaml'\n" in text
+    assert re.search(r"^  rate_hz +100 \[Hz\]; > 0.0; <= 1000.0\n", text, re.M)
+    assert re.search(r"^  gains_file +'config/gains/v_spsma_sim.yaml'\n", text, re.M)
 
 
 @pytest.mark.parametrize("name", sorted(NODES))
