@@ -10,8 +10,9 @@
 # every phase has zero mean, so the robot moves back and forth near its start (about 2 m).
 # All values are read-only while running; the first limit reached stops the run at zero.
 
-excite_node:
+/**/excite_node:
   ros__parameters:
+    unknown_parameters: error  # 'error': a name this node does not have stops it; 'warn': start anyway
     rate_hz: 50.0              # [Hz] command rate (voltage mode: the control rate, 100)
     odom_timeout: 0.2          # [s] stale odom ends the run at zero
     mode: reference            # 'reference': cmd_vel (m/s, rad/s); 'voltage': track_cmd volts

@@ -220,7 +220,7 @@ def usage_text(node_cls) -> str:
     from crawler_sm_adrc.nodes.parameters import parameter_help
     name = node_cls.NAME
     try:
-        yaml_file = str(resources.config_path("params.yaml"))
+        yaml_file = str(resources.config_path(getattr(node_cls, "PARAMS_FILE", "params.yaml")))
     except (OSError, LookupError) as exc:   # no share directory: say so, do not fail the help
         yaml_file = f"(not found: {exc})"
     groups = (("", StartupParams, ()), *node_cls.PARAMETER_GROUPS)

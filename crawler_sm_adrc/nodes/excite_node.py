@@ -26,7 +26,7 @@ from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core.params import positive
 from crawler_sm_adrc.identify.excitation import Excitation, ExcitationParams, limit_reason
 from crawler_sm_adrc.interfaces import TRACK_LABELS
-from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, run_node, wait_acked
+from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, node_main, wait_acked
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, ODOM_SUB_QOS
 
@@ -42,6 +42,9 @@ class ExciteNodeParams:
 
 class ExciteNode(CrawlerNode):
     NAME = "excite_node"
+    PARAMS_FILE = "excite.yaml"
+    #: (prefix, dataclass, excluded fields) as __init__ declares them: the --help table
+    PARAMETER_GROUPS = (("", ExciteNodeParams, ()), ("", ExcitationParams, ()))
 
     def __init__(self, **kwargs):
         super().__init__(self.NAME, **kwargs)
@@ -59,7 +62,7 @@ class ExciteNode(CrawlerNode):
         self.create_subscription(Odometry, I.ODOM, self._on_odom, ODOM_SUB_QOS)
         self.diagnostics.values_fn = self._diagnostic_values
         self.timer = self.create_timer(1.0 / self.p.rate_hz, self._on_tick)
-        self.warn_unknown_overrides()
+        self.check_unknown_parameters()
         self.get_logger().info(f"excitation of {self.sequence.duration:.0f} s in {self.x.mode} mode; "
                                f"limits |v| {self.x.max_speed:g} m/s, |omega| {self.x.max_turn_rate:g} "
                                f"rad/s, {self.x.max_voltage:g} V, {self.x.max_duration:g} s, "
@@ -126,7 +129,7 @@ class ExciteNode(CrawlerNode):
 
 
 def main(args=None) -> int:
-    return run_node(ExciteNode, sys.argv if args is None else args)
+    return node_main(ExciteNode, sys.argv if args is None else args)
 
 
 if __name__ == "__main__":

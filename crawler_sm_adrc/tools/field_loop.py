@@ -87,7 +87,9 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
         if driver == "excite":
             import yaml
 
-            excite = yaml.safe_load(config_path("excite.yaml").read_text())["excite_node"]["ros__parameters"]
+            from crawler_sm_adrc.core.params import ros_parameters
+
+            excite = ros_parameters(yaml.safe_load(config_path("excite.yaml").read_text()), "excite_node")
             excite.update(excite_overrides or {}, use_sim_time=True)
         if excite.get("mode") != "voltage":      # open loop: excite_node alone sends track_cmd
             nodes.append(ControllerNode(context=context, parameter_overrides=over(dict(

@@ -12,7 +12,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
 from conftest import SimClock, odometry
-from crawler_sm_adrc.core.params import ParameterError
+from crawler_sm_adrc.core.params import ParameterError, ros_parameters
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.identify.excitation import Excitation, ExcitationParams, limit_reason
 from crawler_sm_adrc.interfaces import unpack_array
@@ -104,7 +104,7 @@ def test_bad_parameters_are_refused_and_excite_yaml_documents_every_parameter(ha
     with pytest.raises((ParameterError, ValueError), match="max_speed"):
         ExciteNode(context=harness.context, parameter_overrides=[Parameter("v_amp", value=2.0)])
     node = make(harness)
-    section = yaml.safe_load(config_path("excite.yaml").read_text())["excite_node"]["ros__parameters"]
-    ours = [n for n in node._parameters if node.parameter_gate.owns(n)]
+    section = ros_parameters(yaml.safe_load(config_path("excite.yaml").read_text()), "excite_node")
+    ours = [n for n in node.get_parameters_by_prefix("") if node.parameter_gate.owns(n)]
     assert ours and sorted(set(ours) - set(section)) == []
     assert re.search(r"crawler_excite", config_path("excite.yaml").read_text())

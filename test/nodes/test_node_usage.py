@@ -12,13 +12,14 @@ import pytest
 from crawler_sm_adrc.nodes.base import usage_text
 from crawler_sm_adrc.nodes.can_bridge_node import CanBridgeNode
 from crawler_sm_adrc.nodes.controller_node import ControllerNode
+from crawler_sm_adrc.nodes.excite_node import ExciteNode
 from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
 from crawler_sm_adrc.nodes.parameters import StartupParams, parameter_rows
 from crawler_sm_adrc.nodes.sim_node import SimNode
 
 ROOT = Path(__file__).resolve().parents[2]
 NODES = {"guidance_node": GuidanceNode, "controller_node": ControllerNode, "sim_node": SimNode,
-         "can_bridge_node": CanBridgeNode}
+         "can_bridge_node": CanBridgeNode, "excite_node": ExciteNode}
 
 
 def _run(module: str, *args: str):
@@ -34,7 +35,7 @@ def test_help_prints_the_usage_with_every_parameter_and_starts_nothing(name):
     assert out.stdout.startswith(f"usage: {name} ") and out.stderr == ""   # no rcl log: not started
     for row in parameter_rows((("", StartupParams, ()), *NODES[name].PARAMETER_GROUPS)):
         assert f"\n  {row['name']} " in out.stdout, row["name"]
-    assert f"parameter file: {ROOT / 'config' / 'params.yaml'}" in out.stdout
+    assert f"parameter file: {ROOT / 'config' / getattr(NODES[name], 'PARAMS_FILE', 'params.yaml')}" in out.stdout
     assert f"'/**/{name}'" in out.stdout
 
 
