@@ -62,6 +62,14 @@ def run(bags: Sequence[str], out, *, base="default", terrain="grass", report=Non
     base_params = load_plant_params(base)
     terrain_skid = load_terrain_params(terrain).skid_mean
     series = [load_series(b, namespace=namespace, output_mode=output_mode) for b in bags]
+    # Each bag's period is estimated from its command stamps, so one recorded on a busy machine
+    # may come out a rounding step off (0.0099 s against 0.01 s): periods within 5 % are one
+    # control rate, and every bag is put on their median; farther apart is refused below.
+    dts = [s.dt for s in series]
+    common = sorted(dts)[len(dts) // 2]
+    if max(dts) <= 1.05 * min(dts):
+        series = [s if s.dt == common else load_series(b, namespace=namespace, output_mode=output_mode, dt=common)
+                  for b, s in zip(bags, series)]
     modes = {s.input_mode for s in series}
     if len(modes) > 1:
         raise IdentifyError(f"the bags mix driver modes {sorted(modes)}: identify each mode apart")

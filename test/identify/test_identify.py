@@ -152,3 +152,16 @@ def sim_node_plant(preset):
             node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_bags_a_rounding_step_apart_share_one_period_and_far_apart_are_refused(tmp_path, bag_run):
+    half = len(bag_run["t"]) // 2
+    a = write_bag(tmp_path / "a", {k: v[:half] for k, v in bag_run.items()})
+    late = {k: v[half:] for k, v in bag_run.items()}
+    late["t"] = late["t"] * 0.99                 # stamps that estimate 0.0099 s, not 0.01 s
+    b = write_bag(tmp_path / "b", late, t0=500.0)
+    result, _, md = cli.run([a, b], tmp_path / "ab.yaml", terrain="flat")
+    assert {n.split(" at dt ")[1].split()[0] for n in result.notes if " at dt " in n} == {"0.01"}
+    c = write_bag(tmp_path / "c", {k: v[:half] for k, v in bag_run.items()}, every=2, t0=900.0)
+    with pytest.raises(IdentifyError, match="different control periods"):
+        cli.run([a, c], tmp_path / "ac.yaml", terrain="flat")
