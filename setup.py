@@ -54,9 +54,12 @@ console_scripts = [
 extras_require = {
     # offline tools: plots, progress bars, bag reading and writing, plant identification (scipy)
     "tools": ["matplotlib", "tqdm", "rosbags", "ruamel.yaml", "mcap", "mcap-ros2-support", "scipy"],
+    # crawler_tune / crawler_compare --cluster: Dask's scheduler, workers and client (docs/cluster.md);
+    # install it on the machine that tunes and on every worker
+    "cluster": ["distributed"],
     # the test suite on a machine whose ROS comes from apt (requirements-dev.txt adds the wheels)
     "test": ["pytest", "pytest-timeout", "hypothesis", "pyswarms", "python-can-remote",
-             "colcon-core", "colcon-ros"],
+             "colcon-core", "colcon-ros", "distributed"],
 }
 
 setup(

@@ -37,6 +37,7 @@ from crawler_sm_adrc.core import metrics
 from crawler_sm_adrc.core.params import ParameterError
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.tools import tune as tune_tool
+from crawler_sm_adrc.tuning.cluster import Cluster, ClusterError
 
 PROG = "crawler_compare"
 ALGORITHMS = (("pso", "PSMA"), ("spso", "SPSMA"))
@@ -91,10 +92,17 @@ def _trial(task):
                 series={k: (res.t if k == "t" else s[k]) for k in keep})
 
 
-def evaluate_sets(path_arg, presets, sets: dict, seeds: Sequence[int], workers: int) -> dict:
-    """{label: [trial per seed]} for every gain set on every held-out seed."""
+def evaluate_sets(path_arg, presets, sets: dict, seeds: Sequence[int], workers: int,
+                  cluster: str | None = None) -> dict:
+    """{label: [trial per seed]} for every gain set on every held-out seed (one task per trial:
+    over ``workers`` local processes, or on the Dask cluster at ``cluster``; results in order)."""
     tasks = [(path_arg, presets, lin, ang, s) for (lin, ang) in sets.values() for s in seeds]
-    if workers > 1:
+    if cluster is not None:
+        from crawler_sm_adrc.tuning.cluster import Cluster
+
+        with Cluster(cluster) as c:
+            out = c.map(_trial, tasks)
+    elif workers > 1:
         with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as ex:
             out = list(ex.map(_trial, tasks))
     else:
@@ -222,7 +230,8 @@ def _main(argv) -> int:
             raise ParameterError(f"held-out seeds {overlap} are also tuning seeds: choose --held-out-start "
                                  f"past {max(args.terrain_seeds)}")
         problems = {p: tune_tool.make_problem(p, bounds=args.bounds, terrain_seeds=args.terrain_seeds,
-                                              horizon=budget["horizon"], workers=args.workers, **presets)
+                                              horizon=budget["horizon"], workers=args.workers,
+                                              cluster=args.cluster, **presets)
                     for p in args.paths}
         for p in problems.values():
             if p.path_label not in ("u", "v"):
@@ -232,9 +241,11 @@ def _main(argv) -> int:
             for _, method in ALGORITHMS:
                 cli.check_new_file(gains_dir / f"{p.path_label}_{method.lower()}_sim.yaml", args.force, "gain file")
         cli.require(PROG, "tqdm", "matplotlib")   # before the tuning, not after it
+        if args.cluster is not None:
+            Cluster(args.cluster).close()   # reachable, with workers that run this code: before any work
         out.mkdir(parents=True, exist_ok=True)
         gains_dir.mkdir(parents=True, exist_ok=True)
-    except (ParameterError, ValueError, OSError) as exc:
+    except (ParameterError, ValueError, OSError, ClusterError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
 
@@ -275,7 +286,7 @@ def _main(argv) -> int:
             if paper.is_file():
                 sets[f"paper {method}"] = load_gains_file(paper)
         t1 = time.monotonic()
-        trials = evaluate_sets(problem.path_arg, presets, sets, held_out, problem.workers)
+        trials = evaluate_sets(problem.path_arg, presets, sets, held_out, problem.workers, problem.cluster)
         summaries = {k: summarise(v) for k, v in trials.items()}
         conv = {k: summarise(v, "converged") for k, v in trials.items()}
         t_eval = time.monotonic() - t1

@@ -33,6 +33,7 @@ import numpy as np
 from crawler_sm_adrc.core.metrics import csv_number
 from crawler_sm_adrc.core.params import ParameterError
 from crawler_sm_adrc.core.resources import config_path
+from crawler_sm_adrc.tuning.cluster import ClusterError, check_address
 
 PROG = "crawler_tune"
 
@@ -91,6 +92,9 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
                          "between fixes), or a YAML file (default: default)")
     ap.add_argument("--workers", type=_positive_int, default=None,
                     help="worker processes (default: all cores; 1 evaluates in this process)")
+    ap.add_argument("--cluster", default=None, metavar="ADDRESS",
+                    help="evaluate on the Dask cluster whose scheduler is at ADDRESS (tcp://HOST:PORT) "
+                         "instead of local processes; needs the 'cluster' extra (docs/cluster.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -128,6 +132,7 @@ class Problem:
     bounds_file: FilePath
     workers: int
     presets: dict           # plant / terrain / sensors preset names
+    cluster: str | None = None   # address of a Dask scheduler (--cluster), or None: local
 
 
 def path_label(path_arg: str) -> str:
@@ -145,7 +150,8 @@ def check_path(path_arg: str) -> None:
 
 def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), horizon="auto",
                  plant="default", terrain="grass", sensors="default", workers=None,
-                 plant_samples: int = 0, plant_fitness: str = "mean", seed: int = 1) -> Problem:
+                 plant_samples: int = 0, plant_fitness: str = "mean", seed: int = 1,
+                 cluster=None) -> Problem:
     """Build and check everything (raises ParameterError / ValueError before any work).
 
     ``plant``: a preset, or a list of them: several (or ``plant_samples``) make the fitness a
@@ -180,8 +186,11 @@ def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), 
     init = np.clip(space.vector(*start_gains), space.bounds.lower, space.bounds.upper)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ParameterError(f"workers must be a positive integer, got {workers!r}")
+    if cluster is not None:
+        cluster = check_address(cluster)   # the form only; evaluator() connects
     return Problem(path_arg, label, fitness, space, start, start_gains, init, bounds_file,
-                   workers or os.cpu_count() or 1, dict(plant=plant, terrain=terrain, sensors=sensors))
+                   workers or os.cpu_count() or 1, dict(plant=plant, terrain=terrain, sensors=sensors),
+                   cluster)
 
 
 #: Smallest chunk of particles worth a task of its own: a batched step costs about the same for
@@ -194,13 +203,21 @@ def evaluator(problem: Problem, rows: int):
     """The evaluation of ``rows`` particles per call: ``(callable, pool or None)``.
 
     Tasks are (seed, chunk) pairs over a process pool, chunks of at least MIN_CHUNK particles;
-    with one worker, or a single task, the swarm is evaluated in this process.
+    with one worker, or a single task, the swarm is evaluated in this process. With
+    ``problem.cluster`` the tasks go to that Dask cluster (connected and checked here: raises
+    ClusterError), chunked over its worker threads.
     """
     from crawler_sm_adrc.tuning import ChunkedPoolEvaluator
 
     from crawler_sm_adrc.tuning.robust import RobustFitness, RobustPoolEvaluator
 
     terms = problem.fitness.terms()
+    if problem.cluster is not None:
+        from crawler_sm_adrc.tuning.cluster import ClusterEvaluator
+
+        combine = problem.fitness.combine if isinstance(problem.fitness, RobustFitness) else None
+        pool = ClusterEvaluator(terms, problem.cluster, min_chunk=MIN_CHUNK, combine=combine)
+        return pool, pool
     per_term = max(1, math.ceil(problem.workers / len(terms)))
     chunk = max(MIN_CHUNK, math.ceil(rows / per_term))
     if problem.workers == 1 or len(terms) * math.ceil(rows / chunk) == 1:
@@ -279,6 +296,15 @@ class ProgressLog:
         self.file.close()
 
 
+def evaluated_on(problem: Problem, pool) -> str:
+    """Where the swarm was evaluated, as the header says it."""
+    if pool is None:
+        return "in one process"
+    if problem.cluster is not None:
+        return pool.describe()
+    return f"pool of {problem.workers} workers"
+
+
 def _signal_name(signum) -> str:
     return "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
 
@@ -321,6 +347,7 @@ def _main(argv) -> int:
     args = ap.parse_args(argv)
     from crawler_sm_adrc.tuning import StopOnInterrupt, optimise
 
+    pool = None
     try:
         if not args.quiet:
             cli.require(PROG, "tqdm")
@@ -329,7 +356,7 @@ def _main(argv) -> int:
                                terrain_seeds=args.terrain_seeds, horizon=args.horizon, plant=args.plant,
                                terrain=args.terrain, sensors=args.sensors, workers=args.workers,
                                plant_samples=args.plant_samples, plant_fitness=args.plant_fitness,
-                               seed=args.seed)
+                               seed=args.seed, cluster=args.cluster)
         output = FilePath(args.output) if args.output else FilePath("out", "tune",
                                                                       f"{problem.path_label}_{args.algorithm}.yaml")
         if output.suffix.lower() not in (".yaml", ".yml"):
@@ -341,12 +368,14 @@ def _main(argv) -> int:
         if not args.quiet:
             print(f"{PROG}: {problem.fitness.describe()}; {problem.space.dim} gains; {args.particles} "
                   f"particles x {args.iterations} iterations", file=sys.stderr)
+        evaluate, pool = evaluator(problem, args.particles)   # --cluster: connected and checked here
         log = ProgressLog(files[1], args.iterations, f"{args.algorithm} {problem.path_label}", quiet=args.quiet)
-    except (ParameterError, ValueError, OSError) as exc:
+    except (ParameterError, ValueError, OSError, ClusterError) as exc:
+        if pool is not None:
+            pool.close()
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     command = shlex.join([PROG, *argv])
-    evaluate, pool = evaluator(problem, args.particles)
     t0 = time.monotonic()
     try:
         with StopOnInterrupt(inner=log, signals=(signal.SIGINT, signal.SIGTERM)) as stop:
@@ -363,7 +392,7 @@ def _main(argv) -> int:
     head = header(problem, algorithm=args.algorithm, seed=args.seed, particles=args.particles,
                   result=result, command=command,
                   extra=[f"wall time: {elapsed:.1f} s, "
-                         + (f"pool of {problem.workers} workers" if pool is not None else "in one process")
+                         + (evaluated_on(problem, pool))
                          + (f"; INTERRUPTED ({_signal_name(stop.signal)}): best so far" if interrupted else "")])
     write_gains(problem, output, result.best_position, head)
     written = [output, files[1]]
