@@ -4,7 +4,8 @@ For each engine that is installed (the package needs only the chosen one, `.[clu
 other is installed by hand to rerun this comparison), on two workers on 127.0.0.1:
   - install size (the engine's distribution and every dependency it pulls in, on disk);
   - import time (a fresh interpreter, median of 3);
-  - cluster start: two local worker processes, until the client sees both;
+  - cluster start: a scheduler and two worker processes on this machine, until a client sees both
+    workers (Dask: `dask scheduler` and `dask worker` as subprocesses; Ray: `ray.init`);
   - per-task overhead: a round trip of a task that evaluates a chunk of 50 particles of the real
     fitness (U path, 0.5 s horizon; the fitness sent to the workers once), minus the same call in
     this process; and a no-op task's round trip;
@@ -139,11 +140,13 @@ class DaskEngine:
     name = "dask"
 
     def start(self):
-        from distributed import Client, LocalCluster
+        # `dask scheduler` and two `dask worker` processes on 127.0.0.1, as a cluster of machines runs
+        from distributed import Client
 
-        self.cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                    dashboard_address=None)
-        self.client = Client(self.cluster)
+        from crawler_sm_adrc.tuning.cluster import LocalCluster
+
+        self.cluster = LocalCluster(workers=2)
+        self.client = Client(self.cluster.address, set_as_default=False)
         self.client.wait_for_workers(2, timeout=60)
 
     def put(self, obj):
