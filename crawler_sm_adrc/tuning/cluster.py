@@ -87,6 +87,7 @@ class Cluster:
     def __init__(self, address: str, timeout: float | None = None):
         self.address = check_address(address)
         timeout = CONNECT_TIMEOUT if timeout is None else timeout
+        self._checked: set[str] = set()
         try:
             from distributed import Client
         except ImportError as exc:
@@ -109,19 +110,27 @@ class Cluster:
             raise
 
     def check_workers(self) -> None:
+        """Refuse workers that run other code, numpy or Python: all of them on the first call, then
+        those that joined since (a restarted worker has a new address and is checked again)."""
+        new = [w for w in self.client.nthreads() if w not in self._checked]
+        if not new:
+            return
         here = environment()
-        try:
-            theirs = self.client.run(environment)
-        except Exception as exc:   # the worker could not even load this module's function
-            raise ClusterError(f"a worker of {self.address} cannot run crawler_sm_adrc "
-                               f"({type(exc).__name__}: {exc}): install the same revision of the package "
-                               "on every worker") from exc
-        bad = [f"{w}: {', '.join(f'{k} {v[k]} (here {here[k]})' for k in here if v.get(k) != here[k])}"
+        theirs = self.client.run(environment, workers=new, on_error="return")
+        present = self.client.nthreads()
+        for w, v in sorted(theirs.items()):
+            if isinstance(v, BaseException) and w in present:   # (a worker that left meanwhile is not)
+                raise ClusterError(f"worker {w} of {self.address} cannot run crawler_sm_adrc "
+                                   f"({type(v).__name__}: {v}): install the same revision of the package "
+                                   "on every worker")
+        theirs = {w: v for w, v in theirs.items() if not isinstance(v, BaseException)}
+        bad = [f"{w}: {', '.join(f'{k} {v.get(k)} (here {here[k]})' for k in here if v.get(k) != here[k])}"
                for w, v in sorted(theirs.items()) if v != here]
         if bad:
             raise ClusterError(f"workers of {self.address} differ from this machine, their results would "
                                "differ: " + "; ".join(bad) + " (install the same package revision, numpy "
                                "and Python on every worker)")
+        self._checked.update(theirs)
 
     @property
     def workers(self) -> int:
@@ -194,9 +203,12 @@ class ClusterEvaluator(ChunkedPoolEvaluator):
         if self._terms_on_cluster is None:
             self._terms_on_cluster = [self.cluster.put(term) for term in self.terms]
         client = self.cluster.client
+        self.cluster.check_workers()   # those that joined since the last iteration
         futures = [client.submit(_evaluate, self._terms_on_cluster[j], part, pure=False,
                                  key=f"crawler-chunk-{uuid.uuid4().hex}") for j, part in tasks]
-        return self.cluster.gather(futures)
+        results = self.cluster.gather(futures)
+        self.cluster.check_workers()   # and those that joined while it ran, before using its results
+        return results
 
     def close(self) -> None:
         self._terms_on_cluster = None

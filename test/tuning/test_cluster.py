@@ -192,3 +192,4 @@ def test_compare_on_the_cluster_equals_in_process(local_cluster, tmp_path):
     for name in ("u_psma_sim.yaml", "u_spsma_sim.yaml"):
         assert load_gains_file(b / "gains" / name) == load_gains_file(a / "gains" / name)
     assert (b / "u_metrics.csv").read_text() == (a / "u_metrics.csv").read_text()   # the held-out trials
+
