@@ -102,7 +102,7 @@ def test_scenario_by_chunk_tasks_equal_one_call(local_cluster):
 
 
 def test_a_worker_killed_mid_iteration_is_replaced_and_the_run_is_not_corrupted(local_cluster, tmp_path):
-    args = ["u", "--particles", "4", "--iterations", "6", "--horizon", "1.5", "--quiet", "--terrain-seeds", "1", "2"]
+    args = ["u", "--particles", "4", "--iterations", "12", "--horizon", "2.0", "--quiet", "--terrain-seeds", "1", "2"]
     clean = tmp_path / "clean.yaml"
     assert tune.main([*args, "--workers", "1", "--output", str(clean)]) == 0
     out = tmp_path / "killed.yaml"
@@ -123,7 +123,7 @@ def test_a_worker_killed_mid_iteration_is_replaced_and_the_run_is_not_corrupted(
             os.kill(pid, signal.SIGKILL)
             _, err = proc.communicate(timeout=240)
             assert proc.returncode == 0, err
-            assert done_before < 6   # killed while the run still had iterations to go
+            assert done_before < 12   # killed while the run still had iterations to go
             c.client.wait_for_workers(2, timeout=120)   # the nanny started a new worker
             assert pid not in c.client.run(os.getpid).values()
     finally:
