@@ -144,21 +144,26 @@ class Cluster:
     def gather(self, futures: list, timeout: float = NO_WORKER_TIMEOUT) -> list:
         """The futures' results in order; waits while workers come and go, raises if none is left
         for ``timeout`` s, or a task's own exception."""
-        out, alone_since = [], None
-        for fut in futures:
-            while True:
-                try:
-                    out.append(fut.result(timeout=1.0))
-                    break
-                except TimeoutError:
-                    pass
+        from distributed import as_completed
+
+        # Waits through as_completed (a polled condition), not Future.result(timeout=...), whose
+        # timeout path in distributed can fail with UnboundLocalError on a loaded machine.
+        pending, alone_since = list(futures), None
+        while pending:
+            try:
+                for fut in as_completed(pending, loop=self.client.loop, timeout=2.0):
+                    if fut.status == "error":
+                        return self.client.gather(futures)   # raises the task's own exception
+                pending = []
+            except TimeoutError:
+                pending = [f for f in pending if not f.done()]
                 if self.client.nthreads():
                     alone_since = None
                 elif alone_since is None:
                     alone_since = time.monotonic()
                 elif time.monotonic() - alone_since > timeout:
-                    raise ClusterError(f"the cluster at {self.address} has had no worker for {timeout:g} s")
-        return out
+                    raise ClusterError(f"the cluster at {self.address} has had no worker for {timeout:g} s") from None
+        return self.client.gather(futures)
 
     def map(self, fn: Callable, items: Iterable) -> list:
         items = list(items)
