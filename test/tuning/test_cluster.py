@@ -21,6 +21,7 @@ pytest.importorskip("distributed")
 
 from crawler_sm_adrc.core.gainfile import load_gains_file  # noqa: E402
 from crawler_sm_adrc.tools import compare, tune  # noqa: E402
+from crawler_sm_adrc.tuning import optimise  # noqa: E402
 from crawler_sm_adrc.tuning import cluster as cluster_mod  # noqa: E402
 from crawler_sm_adrc.tuning.cluster import Cluster, ClusterError, ClusterEvaluator, LocalCluster  # noqa: E402
 
@@ -37,11 +38,13 @@ def local_cluster():
 
 def history(yaml_file):
     with open(Path(yaml_file).with_suffix(".csv")) as f:
-        return [(r["best_fitness"], r["swarm_median"]) for r in csv.DictReader(f)]
+        return [(r["best_fitness"], r["swarm_median_fitness"]) for r in csv.DictReader(f)]
 
 
 def tuned(yaml_file):
-    return load_gains_file(yaml_file), history(yaml_file)
+    """The gains, the best fitness in full (the header's repr) and the per-iteration CSV."""
+    best = Path(yaml_file).read_text().split("best fitness: ")[1].split("\n")[0]
+    return load_gains_file(yaml_file), best, history(yaml_file)
 
 
 def env():
@@ -77,10 +80,22 @@ def test_a_run_is_bitwise_the_same_in_process_on_a_pool_and_on_the_cluster(local
     assert tune.main([*RUN, "--workers", "2", "--output", str(out["pool"])]) == 0
     assert tune.main([*RUN, "--cluster", local_cluster.address, "--output", str(out["cluster"])]) == 0
     here = tuned(out["here"])
-    assert len(here[1]) == 3
+    assert len(here[2]) == 3
     assert tuned(out["pool"]) == here
     assert tuned(out["cluster"]) == here       # == on floats: bitwise
     assert f"Dask cluster at {local_cluster.address} (2 worker threads)" in out["cluster"].read_text()
+
+
+def test_the_swarm_history_is_bitwise_the_same_on_the_cluster(local_cluster):
+    problem = tune.make_problem("u", terrain_seeds=(1, 2), horizon=0.5, workers=1)
+    run = dict(algorithm="spso", particles=5, iterations=3, seed=2, init=problem.init,
+               penalty=2.0 * problem.fitness.penalty)
+    here = optimise(problem.fitness, problem.space.bounds, **run)
+    with ClusterEvaluator(problem.fitness.terms(), local_cluster.address, chunk_size=2) as ev:
+        there = optimise(None, problem.space.bounds, evaluate=ev, **run)
+    np.testing.assert_array_equal(there.history, here.history)
+    np.testing.assert_array_equal(there.best_position, here.best_position)
+    assert there.best_fitness == here.best_fitness
 
 
 def test_scenario_by_chunk_tasks_equal_one_call(local_cluster):
