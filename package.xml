@@ -42,6 +42,8 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-ruamel.yaml</exec_depend>
+  <!-- the cluster option of crawler_tune and crawler_compare (setup.py: the cluster extra): Dask distributed -->
+  <exec_depend>python3-distributed</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

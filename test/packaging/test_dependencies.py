@@ -26,6 +26,8 @@ PYTHON_DEPENDENCIES = {
     "scipy": ("scipy", "python3-scipy"),
     # rosdistro has no key for mcap alone; mcap-ros2-support's pip install brings it
     "mcap": ("mcap", "mcap-ros2-support"),
+    # --cluster only (tuning/cluster.py): Debian's and Ubuntu's package of Dask's distributed
+    "distributed": ("distributed", "python3-distributed"),
 }
 
 
@@ -49,8 +51,8 @@ def exec_depends() -> set[str]:
 def setup_requirements() -> set[str]:
     text = (REPO / "setup.py").read_text()
     install = re.search(r"install_requires=\[(.*?)\]", text, re.S).group(1)
-    tools = re.search(r'"tools": \[(.*?)\]', text, re.S).group(1)
-    return set(re.findall(r'"([^"]+)"', install + tools))
+    extras = "".join(re.search(rf'"{name}": \[(.*?)\]', text, re.S).group(1) for name in ("tools", "cluster"))
+    return set(re.findall(r'"([^"]+)"', install + extras))
 
 
 def test_every_imported_module_is_declared_in_setup_py_and_package_xml():
