@@ -86,6 +86,14 @@ def test_a_run_is_bitwise_the_same_in_process_on_a_pool_and_on_the_cluster(local
     assert f"Dask cluster at {local_cluster.address} (2 worker threads)" in out["cluster"].read_text()
 
 
+def test_robust_worst_case_over_plants_is_bitwise_the_same_on_the_cluster(local_cluster, tmp_path):
+    robust = [*RUN, "--plant", "default", "field_robot", "--plant-fitness", "worst"]
+    here, there = tmp_path / "here.yaml", tmp_path / "there.yaml"
+    assert tune.main([*robust, "--workers", "1", "--output", str(here)]) == 0
+    assert tune.main([*robust, "--cluster", local_cluster.address, "--output", str(there)]) == 0
+    assert tuned(there) == tuned(here)
+
+
 def test_the_swarm_history_is_bitwise_the_same_on_the_cluster(local_cluster):
     problem = tune.make_problem("u", terrain_seeds=(1, 2), horizon=0.5, workers=1)
     run = dict(algorithm="spso", particles=5, iterations=3, seed=2, init=problem.init,
