@@ -216,14 +216,22 @@ def test_the_documented_tuned_gains_command_runs_those_gains_and_says_so(harness
          "--params-file", str(ROOT / "config" / "params.yaml"), "-p", f"gains_file:={mine}"],
         env=env, cwd="/", stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
+        # Ask once the node says it runs: a request sent while it is still starting can be lost
+        # in DDS's service discovery, and its output is read as it comes (a full pipe blocks it).
+        out = []
+        for line in proc.stdout:
+            out.append(line)
+            if "SM-ADRC at" in line or "cannot start" in line:
+                break
         from rcl_interfaces.srv import GetParameters
         get = lambda: harness.call(GetParameters, "/controller_node/get_parameters",  # noqa: E731
                                    GetParameters.Request(names=["gains_file", "linear.k1"]), 30.0)
         values = get().values
         assert values[0].string_value == str(mine) and values[1].double_value == 90.0
         proc.send_signal(signal.SIGINT)
+        out.append(proc.stdout.read())
         assert proc.wait(10) == 0
-        assert f"gains from {mine} (gains_file '{mine}')" in proc.stdout.read()
+        assert f"gains from {mine} (gains_file '{mine}')" in "".join(out)
     finally:
         if proc.poll() is None:
             proc.kill()
