@@ -30,22 +30,7 @@ from crawler_sm_adrc.tools.tune import MIN_CHUNK, evaluator, make_problem  # noq
 from crawler_sm_adrc.tuning import optimise  # noqa: E402
 from crawler_sm_adrc.tuning.cluster import ClusterEvaluator, LocalCluster  # noqa: E402
 
-
-def machine_speed() -> float:
-    """Seconds for a fixed pure-Python loop (best of 3): 0.15 s when this machine is quiet."""
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        sum(range(10_000_000))
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-def swarm(problem, particles, seed=0):
-    b = problem.space.bounds
-    x = b.lower + np.random.default_rng(seed).random((particles, b.dim)) * b.span
-    x[0] = problem.init
-    return x
+from bench_tuning import machine_speed, swarm  # noqa: E402 (this folder's: one speed loop, one swarm)
 
 
 def interleaved(fns, x, repeats):

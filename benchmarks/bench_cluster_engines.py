@@ -38,16 +38,9 @@ sys.path.insert(0, os.path.dirname(HERE))
 
 from crawler_sm_adrc.tools.tune import make_problem  # noqa: E402
 
+from bench_tuning import machine_speed  # noqa: E402 (this folder's scripts: one speed loop)
+
 ENGINES = {"dask": "distributed", "ray": "ray"}
-
-
-def machine_speed() -> float:
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        sum(range(10_000_000))
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def _requirements(dist: md.Distribution) -> list[str]:
