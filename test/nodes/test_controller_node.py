@@ -206,23 +206,32 @@ def test_a_gains_file_that_cannot_be_read_refuses_to_start(tmp_path):
     assert "cannot start" in out.stderr and "u_mine.yaml" in out.stderr and "cannot read" in out.stderr
 
 
+def _start_controller(params_file, *overrides):
+    """controller_node in a subprocess, and what it printed until it runs (or cannot start); the
+    output is read as it comes, since a full pipe would block the node."""
+    args = [a for o in overrides for a in ("-p", o)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "crawler_sm_adrc.nodes.controller_node", "--ros-args",
+         "--params-file", str(params_file), *args],
+        env=dict(os.environ, PYTHONPATH=str(ROOT)), cwd="/", stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True)
+    out = []
+    for line in proc.stdout:
+        out.append(line)
+        if "SM-ADRC at" in line or "cannot start" in line:
+            break
+    return proc, "".join(out)
+
+
 def test_the_documented_tuned_gains_command_runs_those_gains_and_says_so(harness, tmp_path):
     """README: `controller_node --ros-args --params-file config/params.yaml -p gains_file:=...`."""
     mine = tmp_path / "u_mine.yaml"
     mine.write_text(dump_gains(ChannelGains(k1=90.0), ChannelGains(b0=25.0)))
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "crawler_sm_adrc.nodes.controller_node", "--ros-args",
-         "--params-file", str(ROOT / "config" / "params.yaml"), "-p", f"gains_file:={mine}"],
-        env=env, cwd="/", stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # Asked once the node says it runs: a request sent while it is still starting can be lost in
+    # DDS's service discovery.
+    proc, started = _start_controller(ROOT / "config" / "params.yaml", f"gains_file:={mine}")
+    out = [started]
     try:
-        # Ask once the node says it runs: a request sent while it is still starting can be lost
-        # in DDS's service discovery, and its output is read as it comes (a full pipe blocks it).
-        out = []
-        for line in proc.stdout:
-            out.append(line)
-            if "SM-ADRC at" in line or "cannot start" in line:
-                break
         from rcl_interfaces.srv import GetParameters
         get = lambda: harness.call(GetParameters, "/controller_node/get_parameters",  # noqa: E731
                                    GetParameters.Request(names=["gains_file", "linear.k1"]), 30.0)
@@ -242,18 +251,8 @@ def test_a_plain_p_shadowed_by_the_nodes_own_section_is_warned(tmp_path):
     own = tmp_path / "own.yaml"
     own.write_text("/**:\n  ros__parameters: {use_sim_time: false}\n"
                    "/**/controller_node:\n  ros__parameters: {cmd_timeout: 0.4}\n")
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "crawler_sm_adrc.nodes.controller_node", "--ros-args",
-         "--params-file", str(own), "-p", "cmd_timeout:=0.3"],
-        env=env, cwd="/", stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc, text = _start_controller(own, "cmd_timeout:=0.3")
     try:
-        out = []
-        for line in proc.stdout:
-            out.append(line)
-            if "SM-ADRC at" in line or "cannot start" in line:
-                break
-        text = "".join(out)
         assert "-p cmd_timeout:=0.3 was shadowed by " + f"{own} section '/**/controller_node' (0.4)" in text
         assert "-p controller_node:cmd_timeout:=" in text
     finally:
