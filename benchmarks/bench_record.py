@@ -18,14 +18,14 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test" / "tools"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test" / "trials"))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", "93")
 
 from bagfixtures import odometry  # noqa: E402
 
-from crawler_sm_adrc.tools.bagio import read_bag  # noqa: E402
-from crawler_sm_adrc.tools.bagwrite import BagWriter, qos  # noqa: E402
+from crawler_sm_adrc.trials.bagread import read_bag  # noqa: E402
+from crawler_sm_adrc.trials.bagwrite import BagWriter, qos  # noqa: E402
 
 TOP = Path(__file__).resolve().parents[1]
 

@@ -18,7 +18,7 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from ..tools.bagio import iter_connections, read_bag
+from ..trials.bagread import iter_connections, read_bag
 from .fit import IdentifyError
 from .segments import Series
 
@@ -64,7 +64,7 @@ def _wanted(path, namespace):
     whose files do not list their connections, after a crash)."""
     try:
         names = {c.topic for c in iter_connections(path)}
-    except Exception:   # noqa: BLE001 - an unfinished file: read it all, bagio copes
+    except Exception:   # noqa: BLE001 - an unfinished file: read it all, bagread copes
         return None
 
     def matching(rel):

@@ -12,7 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from ..core.plant import PlantParams
-from ..tools.plots import _pyplot, _save
+from ..trials.plots import _pyplot, _save
 from .fit import BURN_IN, FitResult, per_mass
 
 UNITS = {"v": "m/s", "omega": "rad/s"}

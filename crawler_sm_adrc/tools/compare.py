@@ -250,7 +250,7 @@ def _main(argv) -> int:
         return 2
 
     from crawler_sm_adrc.core.gainfile import load_gains_file
-    from crawler_sm_adrc.tools import plots
+    from crawler_sm_adrc.trials import plots
 
     report = [f"# {PROG}: the paper's comparison in simulation\n",
               f"command: `{command}`  \nsource: {source}  \ndate: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}  \n"

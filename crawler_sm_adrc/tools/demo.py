@@ -110,7 +110,7 @@ def _main(argv) -> int:
     except ValueError as exc:
         print(f"crawler_demo: error: {exc}", file=sys.stderr)
         return 2
-    plots = cli.require("crawler_demo", "crawler_sm_adrc.tools.plots", "matplotlib")  # before any run
+    plots = cli.require("crawler_demo", "crawler_sm_adrc.trials.plots", "matplotlib")  # before any run
     runner = nodes_backend if args.backend == "nodes" else core_backend
     if args.can:
         runner = functools.partial(nodes_backend, can=True)

@@ -351,7 +351,7 @@ def _main(argv) -> int:
     try:
         if not args.quiet:
             cli.require(PROG, "tqdm")
-        plots = None if args.no_plot else cli.require(PROG, "crawler_sm_adrc.tools.plots", "matplotlib")
+        plots = None if args.no_plot else cli.require(PROG, "crawler_sm_adrc.trials.plots", "matplotlib")
         problem = make_problem(args.path, bounds=args.bounds, start=args.start,
                                terrain_seeds=args.terrain_seeds, horizon=args.horizon, plant=args.plant,
                                terrain=args.terrain, sensors=args.sensors, workers=args.workers,

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "trials"))
 from bagfixtures import TS, T, header, labelled, odometry  # noqa: E402
 
-from crawler_sm_adrc.tools.bagwrite import BagWriter, qos  # noqa: E402
+from crawler_sm_adrc.trials.bagwrite import BagWriter, qos  # noqa: E402
 
 
 def joints(t, vl, vr, il, ir) -> bytes:

@@ -12,7 +12,7 @@ import os
 from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc.core.plant import load_plant_params
 from crawler_sm_adrc.tools import field_loop
-from crawler_sm_adrc.tools.bagio import read_bag
+from crawler_sm_adrc.trials.bagread import read_bag
 
 
 def test_quick_field_loop_writes_every_artefact(tmp_path):

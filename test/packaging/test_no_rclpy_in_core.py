@@ -1,4 +1,4 @@
-"""The pure floors (core, tuning, canbus) never reach ROS: by source scan and by a real import."""
+"""The pure floors (core, tuning, canbus, identify, trials) never reach ROS: by source scan and by a real import."""
 
 import ast
 import json
@@ -11,7 +11,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = "crawler_sm_adrc"
-PURE = ("core", "tuning", "canbus")
+PURE = ("core", "tuning", "canbus", "identify", "trials")
 #: Single modules of the pure floor outside those folders.
 PURE_MODULES = ("interfaces",)
 

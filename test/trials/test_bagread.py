@@ -1,4 +1,4 @@
-"""BagWriter + bagio without ROS: round trips, splits, crash tolerance, a second reader, bad input."""
+"""BagWriter + bagread without ROS: round trips, splits, crash tolerance, a second reader, bad input."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosDurability, QosReliability
 
 from bagfixtures import labelled, odometry
-from crawler_sm_adrc.tools.bagio import BagError, iter_connections, read_bag
-from crawler_sm_adrc.tools.bagwrite import BagWriter, qos
+from crawler_sm_adrc.trials.bagread import BagError, iter_connections, read_bag
+from crawler_sm_adrc.trials.bagwrite import BagWriter, qos
 
 ODOM, ARR = "nav_msgs/msg/Odometry", "std_msgs/msg/Float64MultiArray"
 
@@ -129,7 +129,7 @@ def test_truncated_mcap_reads_a_prefix(tmp_path_factory, cut):
 
 
 def test_second_independent_reader_agrees(tmp_path):
-    """mcap + mcap_ros2 (their own CDR decoder) read the same values as rosbags/bagio."""
+    """mcap + mcap_ros2 (their own CDR decoder) read the same values as rosbags/bagread."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 

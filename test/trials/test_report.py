@@ -20,7 +20,8 @@ from crawler_sm_adrc.core.paths import Path as RefPath
 from crawler_sm_adrc.core.paths import load_waypoints
 from crawler_sm_adrc.core.resources import resolve
 from crawler_sm_adrc.tools import report
-from crawler_sm_adrc.tools.bagwrite import BagWriter, qos
+from crawler_sm_adrc.trials import analysis
+from crawler_sm_adrc.trials.bagwrite import BagWriter, qos
 
 U_FILE = resolve("config/paths/u_path.csv")
 T0 = 100.0
@@ -63,7 +64,7 @@ def _close(a: dict, b: dict):
 @pytest.mark.parametrize("bag,kw", [("mcap", {}), ("sqlite", {}), ("nopath", {"path_file": "u"}),
                                     ("mcap", {"path_file": str(U_FILE)})])
 def test_numbers_equal_core_metrics(sim, bags, bag, kw):
-    run = report.analyse(bags[0] / bag, **kw)
+    run = analysis.analyse(bags[0] / bag, **kw)
     assert run.source == "/ground_truth"
     _close(run.metrics, _core(sim))
     # and the true-pose errors the simulator logged itself (at its guidance steps; it steps
@@ -72,7 +73,7 @@ def test_numbers_equal_core_metrics(sim, bags, bag, kw):
 
 
 def test_odom_used_without_ground_truth(sim, bags):
-    run = report.analyse(bags[0] / "odom_only")
+    run = analysis.analyse(bags[0] / "odom_only")
     assert run.source == "/odom"
     assert "ground_truth" in run.missing
     _close(run.metrics, _core(sim, true_pose=False))
@@ -96,7 +97,7 @@ def test_cli_tables_csv_improvement_and_figures(sim, bags, tmp_path, capsys):
     assert float(rows[2]["mean_lateral_m"]) == pytest.approx(other["whole"]["mean_lateral"], rel=1e-5)
     imp = list(csv.DictReader(open(out / "improvement.csv")))
     assert imp[0]["run"] == "other" and imp[0]["baseline"] == "mcap"
-    for k, _ in report.IMPROVED:
+    for k, _ in analysis.IMPROVED:
         want = metrics.improvement(base["whole"][k], other["whole"][k])   # eq. 47
         assert float(imp[0][f"{k}_percent"]) == pytest.approx(want, rel=1e-5)
     # figures: non-empty PNGs of the size the plotting functions ask for (inches x 110 dpi)
@@ -122,8 +123,8 @@ def _parked(sim, seconds):
 def test_time_parked_at_the_goal_is_not_counted(sim, tmp_path, capsys):
     """Issue: 23 s parked after the goal gave ITAE 60 against 1.8; the metrics end at the goal."""
     write_sim_bag(tmp_path / "parked", _parked(sim, 20.0), load_waypoints(U_FILE), extras=False)
-    run = report.analyse(tmp_path / "parked")
-    plain = report.analyse(tmp_path / "parked", path_file="u")
+    run = analysis.analyse(tmp_path / "parked")
+    plain = analysis.analyse(tmp_path / "parked", path_file="u")
     _close(run.metrics, _core(sim))                     # the same numbers as without the parking
     assert run.metrics["after_goal"] > 20.0 and plain.metrics["goal_time"] == run.metrics["goal_time"]
     assert any("not in the metrics" in n for n in run.notes)
@@ -145,7 +146,7 @@ def _late_bag(sim, path, k0):
 def test_a_bag_without_the_runs_start_is_warned_and_its_maxima_not_reported(sim, tmp_path, capsys, k0, why):
     _late_bag(sim, tmp_path / "late", k0)
     write_sim_bag(tmp_path / "full", sim, load_waypoints(U_FILE), extras=False)
-    run = report.analyse(tmp_path / "late")
+    run = analysis.analyse(tmp_path / "late")
     assert not run.start_seen and any(why in n and "WARNING" in n for n in run.notes), run.notes
     assert run.metrics["converged"] is not None         # from convergence on: still measured
     assert np.nanmax(np.abs(run.errors["lateral"])) < 0.2   # searched from where the robot is
@@ -154,18 +155,18 @@ def test_a_bag_without_the_runs_start_is_warned_and_its_maxima_not_reported(sim,
     out = cap.out
     assert rc == 0 and f"crawler_report: warning: late: " in cap.err and why in cap.err
     whole = out[out.index("## Whole run"):out.index("## After first convergence")]
-    assert f"| late | {report.NOT_SEEN} |" in whole
+    assert f"| late | {analysis.NOT_SEEN} |" in whole
     assert f"{run.metrics['whole']['max_lateral'] * 100:.2f}" not in whole.split("| late |")[1].split("\n")[0]
     rows = list(csv.DictReader(open(tmp_path / "o" / "metrics.csv")))
     late = [r for r in rows if r["run"] == "late"]
-    assert late[0]["status"] == report.NOT_SEEN and late[0]["max_lateral_m"] == ""
+    assert late[0]["status"] == analysis.NOT_SEEN and late[0]["max_lateral_m"] == ""
     assert late[1]["status"] == "ok" and late[1]["max_lateral_m"] != ""
     imp = [r for r in csv.DictReader(open(tmp_path / "o" / "improvement.csv")) if r["section"] == "whole"]
     assert imp[0]["max_lateral_percent"] == ""
 
 
 def test_a_bag_from_the_start_is_not_warned(bags):
-    run = report.analyse(bags[0] / "mcap")
+    run = analysis.analyse(bags[0] / "mcap")
     assert run.start_seen and not any("WARNING" in n for n in run.notes)
 
 
@@ -197,7 +198,7 @@ def test_cut_short_bag(sim, tmp_path):
     (tmp_path / "cut").mkdir()
     shutil.copy(tmp_path / "live" / "metadata.yaml", tmp_path / "cut")
     (tmp_path / "cut" / "live_0.mcap").write_bytes(data[: len(data) // 2])
-    run = report.analyse(tmp_path / "cut")
+    run = analysis.analyse(tmp_path / "cut")
     text = " ".join(run.notes)
     assert "unfinished record" in text and "cut short" in text
     n = len(run.t)
@@ -213,7 +214,7 @@ def test_time_jump_uses_longest_monotonic_stretch(sim, tmp_path):
             w.write(c, k, odometry(500.0 + 0.01 * k, s["x"][k], s["y"][k], s["theta"][k]))
         for k in range(len(sim.t)):
             w.write(c, 100 + k, odometry(T0 + sim.t[k], s["x"][k], s["y"][k], s["theta"][k]))
-    run = report.analyse(tmp_path / "j", path_file=str(U_FILE))
+    run = analysis.analyse(tmp_path / "j", path_file=str(U_FILE))
     assert any("time goes back" in n for n in run.notes)
     assert len(run.t) == len(sim.t)
     _close(run.metrics, _core(sim))
@@ -247,8 +248,10 @@ def test_bad_input_clear_error_no_traceback(tmp_path):
 
 
 def test_report_and_bag_reading_need_no_ros():
-    code = ("import sys, crawler_sm_adrc.tools.report, crawler_sm_adrc.tools.bagio, "
-            "crawler_sm_adrc.tools.bagwrite; assert 'rclpy' not in sys.modules, 'rclpy imported'")
+    code = ("import sys, crawler_sm_adrc.tools.report, crawler_sm_adrc.trials.bagread, "
+            "crawler_sm_adrc.trials.analysis, crawler_sm_adrc.trials.render, "
+            "crawler_sm_adrc.trials.recording, crawler_sm_adrc.trials.plots, "
+            "crawler_sm_adrc.trials.bagwrite; assert 'rclpy' not in sys.modules, 'rclpy imported'")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
                        env={**os.environ, "PYTHONPATH": str(Path(report.__file__).parents[2])})
     assert r.returncode == 0, r.stderr
@@ -264,7 +267,7 @@ def test_arrays_without_the_labels_are_counted_not_dropped_silently(tmp_path):
             w.write(o, int(t * 1e9), odometry(t, 0.1 * k, 0.2, 0.0))
             w.write(c, int(t * 1e9), labelled(("left", "right"), (1.0, 2.0)) if k % 2
                     else labelled(("a", "b"), (1.0, 2.0)))
-    run = report.analyse(tmp_path / "b", path_file="u")
+    run = analysis.analyse(tmp_path / "b", path_file="u")
     assert any(n.startswith("/track_cmd: 10 of 20 message(s) skipped") and "lacks" in n
                for n in run.notes), run.notes
     assert list(run.tracks["u_left"]) == [1.0] * 10
@@ -278,8 +281,8 @@ def test_a_bad_path_file_is_one_clear_line(bags, tmp_path, text, why):
     r = _cli(str(bags[0] / "mcap"), "--path-file", str(f), "-o", str(tmp_path / "o"))
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert f"--path-file '{f}'" in r.stderr and why in r.stderr
-    with pytest.raises(report.ReportError, match=why):
-        report.analyse(bags[0] / "mcap", path_file=str(f))
+    with pytest.raises(analysis.ReportError, match=why):
+        analysis.analyse(bags[0] / "mcap", path_file=str(f))
 
 
 def test_a_corrupt_metadata_yaml_is_not_called_missing(bags, tmp_path):
@@ -291,7 +294,7 @@ def test_a_corrupt_metadata_yaml_is_not_called_missing(bags, tmp_path):
     assert "metadata.yaml is unreadable (ParserError" in line and "no metadata.yaml" not in line
     shutil.copytree(bags[0] / "mcap", tmp_path / "readable")
     (tmp_path / "readable" / "metadata.yaml").write_text("x: [\n")
-    run = report.analyse(tmp_path / "readable")
+    run = analysis.analyse(tmp_path / "readable")
     assert run.metrics is not None and any("unreadable (ParserError" in n for n in run.notes)
 
 

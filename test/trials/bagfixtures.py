@@ -8,7 +8,7 @@ import math
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from crawler_sm_adrc.tools.bagwrite import BagWriter, qos
+from crawler_sm_adrc.trials.bagwrite import BagWriter, qos
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types

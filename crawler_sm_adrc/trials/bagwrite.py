@@ -8,7 +8,7 @@ write bags too. What it adds to ``rosbags.rosbag2.Writer``:
   the file flushed to the kernel (sqlite3: the transaction committed). After each flush the MCAP
   file ends in a Data End + Footer without a summary section (``summary_start = 0``, valid per
   the MCAP spec): any MCAP reader opens it by a linear scan. The next flush writes over that
-  tail, so during a flush (a few ms) the file is briefly unfinished; :mod:`bagio` reads such a
+  tail, so during a flush (a few ms) the file is briefly unfinished; :mod:`.bagread` reads such a
   file up to its last complete chunk.
 * **Metadata early.** ``metadata.yaml`` is written at the first topic, refreshed at every new
   topic and every ``metadata_period``, atomically (tmp + rename), and finally at close: after a

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from crawler_sm_adrc.core.paths import u_path, v_path
-from crawler_sm_adrc.tools import plots
+from crawler_sm_adrc.trials import plots
 
 
 def _size(file):

@@ -30,11 +30,13 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
 from crawler_sm_adrc.core import metrics  # noqa: E402
-from crawler_sm_adrc.tools import record, report  # noqa: E402
-from crawler_sm_adrc.tools.bagio import iter_connections, read_bag  # noqa: E402
+from crawler_sm_adrc.nodes import recorder_node  # noqa: E402
+from crawler_sm_adrc.tools import record as record_cli  # noqa: E402
+from crawler_sm_adrc.trials import analysis, recording  # noqa: E402
+from crawler_sm_adrc.trials.bagread import iter_connections, read_bag  # noqa: E402
 
 pytestmark = pytest.mark.ros
-TOP = Path(record.__file__).resolve().parents[2]
+TOP = Path(recorder_node.__file__).resolve().parents[2]
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -85,7 +87,7 @@ def test_records_what_was_published_and_service_sessions(graph, tmp_path):
     path_pub.publish(_path_msg())                       # before the recorder exists
     odom_pub = node.create_publisher(Odometry, "odom", qos_profile_sensor_data)  # best effort
     cmd_pub = node.create_publisher(Float64MultiArray, "track_cmd", 10)
-    rec = record.Recorder(context=ctx, parameter_overrides=[
+    rec = recorder_node.Recorder(context=ctx, parameter_overrides=[
         Parameter("output", value=str(tmp_path / "b")), Parameter("graph_period", value=0.2)])
     ex.add_node(rec)
     try:
@@ -106,9 +108,9 @@ def test_records_what_was_published_and_service_sessions(graph, tmp_path):
 
         r = call(False)
         assert r.success and "closed" in r.message and "lost 0 of" in r.message
-        stats = yaml.safe_load((tmp_path / "b" / record.STATS_FILE).read_text())
+        stats = yaml.safe_load((tmp_path / "b" / recording.STATS_FILE).read_text())
         assert stats["lost"] == 0 and stats["topics"]["/odom"]["written"] == 60, stats
-        assert "recorder: no message lost" in " ".join(report.recorder_notes(tmp_path / "b"))
+        assert "recorder: no message lost" in " ".join(analysis.recorder_notes(tmp_path / "b"))
         bag = read_bag(tmp_path / "b")
         assert bag.notes == []
         assert [m.pose.pose.position.x for _, m in bag.messages["/odom"]] == [0.005 * k for k in range(60)]
@@ -137,7 +139,7 @@ def test_records_what_was_published_and_service_sessions(graph, tmp_path):
 def test_preset_topics_are_subscribed_at_once_with_the_qos_of_the_nodes(graph, tmp_path):
     from crawler_sm_adrc.nodes.qos import STATE_PUB_QOS
     ctx, ex, node = graph
-    rec = record.Recorder(context=ctx, parameter_overrides=[
+    rec = recorder_node.Recorder(context=ctx, parameter_overrides=[
         Parameter("output", value=str(tmp_path / "b")), Parameter("graph_period", value=0.05)])
     ex.add_node(rec)
     try:
@@ -167,7 +169,7 @@ def test_preset_topics_are_subscribed_at_once_with_the_qos_of_the_nodes(graph, t
 
 def test_parameter_events_are_recorded_without_the_preset(graph, tmp_path):
     ctx, ex, node = graph
-    rec = record.Recorder(context=ctx, parameter_overrides=[
+    rec = recorder_node.Recorder(context=ctx, parameter_overrides=[
         Parameter("output", value=str(tmp_path / "b")), Parameter("preset", value=""),
         Parameter("extra_topics", value="/imu")])
     ex.add_node(rec)
@@ -235,7 +237,7 @@ def test_kill_9_loses_at_most_the_last_second(graph, tmp_path, storage):
     assert xs == [0.005 * i for i in range(n)]          # a prefix: nothing missing in between
     lost_s = killed_at - sent_at[n - 1]
     assert lost_s <= 1.0, f"{len(sent_at) - n} messages ({lost_s:.2f} s) lost"
-    stats = yaml.safe_load((tmp_path / "k" / record.STATS_FILE).read_text())   # <= 1 s old
+    stats = yaml.safe_load((tmp_path / "k" / recording.STATS_FILE).read_text())   # <= 1 s old
     # none of the 100 Hz run lost (the prefix above); warm-up messages, sent while the recorder
     # still subscribed best-effort, may be, and are then counted
     assert stats["topics"]["/odom"]["received"] > 0 and stats["lost"] <= j, (stats, j)
@@ -245,7 +247,7 @@ def test_kill_9_loses_at_most_the_last_second(graph, tmp_path, storage):
             theirs = [m.log_time for _, ch, m in make_reader(f).iter_messages() if ch.topic == "/odom"]
         mine = [t for t, _ in bag.messages["/odom"]]
         assert theirs == mine
-    run = report.analyse(tmp_path / "k", path_file=str(TOP / "config/paths/u_path.csv"))
+    run = analysis.analyse(tmp_path / "k", path_file=str(TOP / "config/paths/u_path.csv"))
     assert run.metrics["whole"]["samples"] == bag.count("/odom")
     print(f"kill -9 ({storage}): {len(sent_at) - n} of {len(sent_at)} messages lost, "
           f"the last {lost_s:.2f} s")
@@ -276,7 +278,7 @@ def test_sigint_closes_the_bag(graph, tmp_path):
 
 
 def test_print_ros2_command_and_bad_preset(tmp_path, capsys):
-    assert record.main(["crawler_record", "--print-ros2-command", "-o", "trial"]) == 0
+    assert record_cli.main(["crawler_record", "--print-ros2-command", "-o", "trial"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("ros2 bag record") and "-o trial" in out and "guidance/tracking_error" in out
     assert "--qos-profile-overrides-path record_qos.yaml" in out
@@ -285,7 +287,7 @@ def test_print_ros2_command_and_bad_preset(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text("topics:\n  - {name: odom, type: Odometry, qos: {reliability: maybe}}\n")
     with pytest.raises(ValueError, match="type must look like.*reliability must be one of"):
-        record.load_preset(bad)
+        recording.load_preset(bad)
 
 
 def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
@@ -298,10 +300,10 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
     monkeypatch.setattr(sil_run, "_RUN_IDS", itertools.count(7))
     ns = f"/sil_{os.getpid()}_7"
     preset = tmp_path / "preset.yaml"     # the package preset, with queues for a 7x-real-time run
-    preset.write_text((TOP / record.PRESET).read_text().replace("depth: 100", "depth: 20000"))
+    preset.write_text((TOP / recording.PRESET).read_text().replace("depth: 100", "depth: 20000"))
     ctx = Context()
     rclpy.init(context=ctx, args=["x", "--ros-args", "-r", f"__ns:={ns}", "-r", f"/diagnostics:={ns}/diagnostics"])
-    rec = record.Recorder(context=ctx, parameter_overrides=[
+    rec = recorder_node.Recorder(context=ctx, parameter_overrides=[
         Parameter("output", value=str(tmp_path / "sil")), Parameter("preset", value=str(preset))])
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(rec)
@@ -318,7 +320,7 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
         def heard(t):
             name = f"{ns}/{t}"
             return (name in rec._subs and rec._subs[name][0].get_publisher_count() > 0
-                    and any(i.node_name == record.NAME for i in self.node.get_subscriptions_info_by_topic(name)))
+                    and any(i.node_name == recorder_node.NAME for i in self.node.get_subscriptions_info_by_topic(name)))
         if not (matched(self) and all(heard(t) for t in sil_topics)):
             return False
         # the graph shows an endpoint a moment before the writer has matched it: settle
@@ -353,7 +355,7 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
     np.testing.assert_array_equal(np.array(cmds[:n]).T, [result.topics["track_cmd"]["left"],
                                                         result.topics["track_cmd"]["right"]])
     assert len(cmds) - n <= 1 and all(c == [0.0, 0.0] for c in cmds[n:])
-    run = report.analyse(tmp_path / "sil", path_file=str(result.path_name))
+    run = analysis.analyse(tmp_path / "sil", path_file=str(result.path_name))
     assert run.source == f"{ns}/ground_truth"
     for section in ("whole", "converged"):
         for k in metrics.STAT_KEYS:
@@ -361,25 +363,25 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
     assert run.diagnostics and run.disturbance and run.tracks
     # guidance_node published its path_file on path (latched): the bag alone is reportable
     assert bag.count(f"{ns}/path") == 1
-    alone = report.analyse(tmp_path / "sil")
+    alone = analysis.analyse(tmp_path / "sil")
     assert alone.metrics["whole"] == pytest.approx(run.metrics["whole"], rel=1e-12, abs=1e-15)
 
 
 def test_topic_stats_count_sequence_gaps_and_unwritten():
-    st = record.TopicStats()
+    st = recording.TopicStats()
     for seq in (1, 2, 3, 7, 8):                          # 4, 5, 6 never arrived
         st.received += 1
         st.on_sequence(seq, publishers=1)
     st.written = 4                                       # one delivered but not written
     assert st.seq_gaps == 3 and st.lost == 4
-    two = record.TopicStats()
+    two = recording.TopicStats()
     for seq in (1, 1, 2, 5, 2):                          # two publishers: numbers interleave
         two.on_sequence(seq, publishers=2)
     assert two.seq_gaps == 0                             # not attributable: not counted
 
 
 def test_qos_switch_waits_until_the_new_subscription_delivers_everything():
-    sw = record._Switch()
+    sw = recorder_node._Switch()
     assert not sw.verified(100.0)                        # nothing through the new one yet
     sw.recorded.extend([(10.0, "a"), (10.1, "b")])
     sw.delivered.add("b")                                # "a" went through the old one only

@@ -1,0 +1,447 @@
+"""Field-trial bags analysed: trajectory, errors and the paper's metrics of each run, no ROS.
+
+For each bag (crawler_record's or ``ros2 bag record``'s, MCAP or sqlite3): the trajectory is
+taken from ``ground_truth`` if the bag has it, else from ``odom``; the errors are recomputed
+from it with :func:`metrics.errors_along_path` (the guidance node's own projection and
+reference-point rule) against the reference path (the bag's last ``path`` message, or a path
+file), and summarised by :func:`metrics.tracking_metrics`. Guidance and path parameters come
+from the nodes' parameter file (default: the package's config/params.yaml), overridden by what
+the bag's /parameter_events say guidance_node ran with, overridden by ``v0``. Whatever is wrong
+with a bag (cut short, topics missing, time jumps, duplicates) is said in the run's notes, and
+what can still be reported is. :mod:`.render` turns runs into tables and figures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path as FilePath
+from typing import Sequence
+
+import numpy as np
+import yaml
+
+from crawler_sm_adrc import interfaces as I
+from crawler_sm_adrc.core import metrics, paths
+from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core.guidance import GuidanceParams
+from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
+from crawler_sm_adrc.core.resources import config_path
+from crawler_sm_adrc.trials.bagread import Bag, read_bag
+from crawler_sm_adrc.trials.recording import STATS_FILE
+
+#: The topics the report looks for (relative names: found in any namespace, or --namespace).
+TOPICS = {"path": I.PATH, "odom": I.ODOM, "ground_truth": I.GROUND_TRUTH, "cmd_vel": I.CMD_VEL,
+          "track_cmd": I.TRACK_CMD, "joint_states": I.JOINT_STATES, "wheel_odom": I.WHEEL_ODOM,
+          "tracking_error": I.TRACKING_ERROR, "disturbance": I.DISTURBANCE,
+          "diagnostics": I.DIAGNOSTICS.lstrip("/"),
+          "parameter_events": I.PARAMETER_EVENTS.lstrip("/")}
+#: What is lost without each topic (said in the report when it is missing).
+CONSEQUENCE = {
+    "path": "no reference path in the bag (give --path-file)",
+    "odom": "no measured pose (the errors use ground truth anyway)",
+    "ground_truth": "errors computed from odom (the measured pose), not from ground truth",
+    "joint_states": "no track speeds in the tracks figure",
+    "track_cmd": "no track commands in the tracks figure",
+    "disturbance": "no disturbance figures",
+    "diagnostics": "no diagnostics timeline",
+    "parameter_events": "guidance parameters from the parameter file, not from the run",
+    "cmd_vel": "not needed by the report", "wheel_odom": "not needed by the report",
+    "tracking_error": "not needed by the report (errors are recomputed)",
+}
+LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+GAP = 1.0  # s: a pose gap longer than this (and 20 median periods) is reported
+
+
+class ReportError(ValueError):
+    """A bag gave no metrics; the message says why."""
+
+
+@dataclasses.dataclass
+class Run:
+    """One bag, analysed. Times ``t`` in s of the pose source's clock (header stamps)."""
+
+    name: str
+    bag: Bag
+    source: str                           # topic name the trajectory came from
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    path: Path | None
+    path_source: str
+    errors: dict[str, np.ndarray] | None  # lateral, longitudinal, heading, progress
+    metrics: dict | None
+    tracks: dict[str, np.ndarray]
+    disturbance: dict[str, np.ndarray]
+    diagnostics: list[tuple[float, str, int, str]]
+    command_unit: str
+    notes: list[str]
+    missing: dict[str, str]
+    goal_tolerance: float = GuidanceParams().goal_tolerance   # m, the rule that ended the metrics
+    start_seen: bool = True               # False: the bag starts mid-path or already moving
+
+
+#: A bag whose first pose projects farther along the path than this did not see the run's start
+#: (the paper's start is at the path's start, 20 cm off it; 0.3 m is 0.6 s at 0.5 m/s).
+START_PROGRESS = 0.3   # m
+#: ... nor one whose robot already moves faster than this at the first pose (at rest: 0).
+START_SPEED = 0.05     # m/s
+NOT_SEEN = "start not in the bag"
+
+
+# ---------------------------------------------------------------------------------------------
+# Messages -> arrays
+
+def _stamp(h) -> float:
+    return I.stamp_seconds(h.stamp)
+
+
+def _labelled_rows(rows, topic: str, labels: Sequence[str], notes: list[str]) -> list:
+    """(receive time, values) of the arrays that have ``labels``; the others are counted in
+    ``notes`` with the first reason, not dropped silently."""
+    out, bad, reason = [], 0, ""
+    for tb, msg in rows:
+        try:
+            out.append((tb, I.unpack_array(msg, labels)))
+        except ValueError as exc:
+            bad, reason = bad + 1, reason or str(exc)
+    if bad:
+        notes.append(f"{topic}: {bad} of {len(rows)} message(s) skipped ({reason})")
+    return out
+
+
+class _Clock:
+    """Receive time (bag) -> the pose source's stamp time: piecewise linear through the poses'
+    (receive, stamp) pairs, constant offset beyond them (sim time may run faster than wall)."""
+
+    def __init__(self, t_bag: np.ndarray, t_stamp: np.ndarray):
+        order = np.argsort(t_bag, kind="stable")
+        self.b, self.s = t_bag[order], t_stamp[order]
+
+    def __call__(self, tb) -> np.ndarray:
+        tb = np.asarray(tb, dtype=float)
+        if len(self.b) < 2:
+            return tb - (self.b[0] - self.s[0]) if len(self.b) else tb
+        out = np.interp(tb, self.b, self.s)
+        out = np.where(tb < self.b[0], tb - self.b[0] + self.s[0], out)
+        return np.where(tb > self.b[-1], tb - self.b[-1] + self.s[-1], out)
+
+
+def _monotonic(t: np.ndarray, what: str, notes: list[str]) -> slice:
+    """The longest stretch without a backward time jump (a restarted clock or bag loop)."""
+    back = np.flatnonzero(np.diff(t) < 0.0)
+    if back.size == 0:
+        keep = slice(0, len(t))
+    else:
+        edges = np.concatenate(([0], back + 1, [len(t)]))
+        k = int(np.argmax(np.diff(edges)))
+        keep = slice(int(edges[k]), int(edges[k + 1]))
+        jumps = ", ".join(f"{t[i] - t[i + 1]:.3g} s at t={t[i]:.3f}" for i in back[:3])
+        notes.append(f"{what}: time goes back {back.size} time(s) ({jumps}{' ...' if back.size > 3 else ''}): "
+                     f"restarted clock? Using the longest monotonic stretch, samples "
+                     f"{keep.start}..{keep.stop - 1} of {len(t)}")
+    tt = t[keep]
+    if len(tt) > 2:
+        dt = np.diff(tt)
+        limit = max(GAP, 20.0 * float(np.median(dt)))
+        gaps = np.flatnonzero(dt > limit)
+        if gaps.size:
+            notes.append(f"{what}: {gaps.size} gap(s) in time, longest {dt[gaps].max():.3g} s at "
+                         f"t={tt[gaps[np.argmax(dt[gaps])]]:.3f} (messages lost?)")
+    return keep
+
+
+# ---------------------------------------------------------------------------------------------
+# Parameters
+
+def _guidance_parameters(params_file, bag: Bag, events: str | None, v0: float | None,
+                         notes: list[str]) -> tuple[GuidanceParams, PathParams]:
+    flat = _parameter_file(params_file)
+    from_bag = {}
+    for _, ev in bag.messages.get(events, []) if events else []:
+        if ev.node.rstrip("/").rsplit("/", 1)[-1] != "guidance_node":
+            continue
+        for p in list(ev.new_parameters) + list(ev.changed_parameters):
+            v = p.value
+            value = {1: v.bool_value, 2: v.integer_value, 3: v.double_value,
+                     4: v.string_value}.get(int(v.type))
+            if value is not None:
+                from_bag[p.name] = value
+    if from_bag:
+        flat = {**flat, **from_bag}
+    g_names = {f.name for f in dataclasses.fields(GuidanceParams)}
+    p_names = {f.name for f in dataclasses.fields(PathParams)}
+    g_vals = {k: v for k, v in flat.items() if k in g_names}
+    p_vals = {k[5:]: v for k, v in flat.items() if k.startswith("path.") and k[5:] in p_names}
+    if v0 is not None:
+        g_vals["v0"] = v0
+    g = P.validate(GuidanceParams, g_vals, where="guidance parameters")
+    pp = P.validate(PathParams, p_vals, where="path parameters")
+    used = [k for k in from_bag if k in g_names or (k.startswith("path.") and k[5:] in p_names)]
+    if used:
+        notes.append("guidance parameters from the bag's parameter events: "
+                     + ", ".join(f"{k}={from_bag[k]}" for k in sorted(used)))
+    notes.append(f"reference point speed v0 = {g.v0:g} m/s"
+                 + (" (--v0)" if v0 is not None else ""))
+    return g, pp
+
+
+def resolve_path_file(name) -> FilePath:
+    """:func:`interfaces.resolve_path_file`, its error a ReportError."""
+    try:
+        return I.resolve_path_file(name)
+    except ValueError as exc:
+        raise ReportError(str(exc)) from None
+
+
+# ---------------------------------------------------------------------------------------------
+# One bag
+
+def recorder_notes(bag_path) -> list[str]:
+    """What crawler_record counted (``recorder_stats.yaml``, if the bag has one): a line with
+    the messages lost, per topic; none is written by other recorders."""
+    f = FilePath(bag_path) / STATS_FILE
+    if not f.is_file():
+        return []
+    try:
+        doc = yaml.safe_load(f.read_text()) or {}
+        topics = doc.get("topics") or {}
+        received = sum(int(v.get("received", 0)) for v in topics.values())
+        lost = {n: int(v.get("lost", 0)) for n, v in topics.items() if int(v.get("lost", 0))}
+    except (yaml.YAMLError, AttributeError, TypeError, ValueError) as exc:
+        return [f"recorder_stats.yaml is unreadable ({exc})"]
+    if not lost:
+        return [f"recorder: no message lost ({received} received)"]
+    detail = ", ".join(f"{n} {k}" for n, k in sorted(lost.items()))
+    return [f"recorder: {sum(lost.values())} message(s) LOST ({detail}; {received} received)"]
+
+
+def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=None,
+            v0: float | None = None, namespace: str | None = None,
+            converge_threshold: float = 0.05) -> Run:
+    """Read one bag and compute everything the report shows. ReportError/BagError if it
+    cannot give a trajectory."""
+    bag = read_bag(bag_path)
+    label = name or FilePath(bag_path).name
+    if bag.total == 0:
+        raise ReportError(f"{bag_path}: empty bag (no messages"
+                          + (f"; topics {sorted(bag.types)})" if bag.types else ")"))
+    notes = list(bag.notes) + recorder_notes(bag_path)
+    topic: dict[str, str | None] = {}
+    for key, rel in TOPICS.items():
+        found = [t for t in bag.find(rel, namespace) if bag.count(t)]
+        if len(found) > 1:
+            raise ReportError(f"{bag_path}: several '{rel}' topics {found}: pick one with --namespace")
+        topic[key] = found[0] if found else None
+    missing = {k: CONSEQUENCE[k] for k, v in topic.items() if v is None}
+    if path_file is not None:
+        missing.pop("path", None)
+    # The trajectory: ground truth if recorded, else the measured pose.
+    src = topic["ground_truth"] if topic["ground_truth"] and bag.count(topic["ground_truth"]) >= 2 \
+        else topic["odom"]
+    if src is None or bag.count(src) < 2:
+        raise ReportError(f"{bag_path}: no trajectory: neither ground_truth nor odom has 2 messages "
+                          f"or more (topics: {', '.join(f'{t} {bag.count(t)}' for t in sorted(bag.types))})")
+    rows = bag.messages[src]
+    tb = np.array([t for t, _ in rows], dtype=float) * 1e-9
+    ts = np.array([_stamp(m.header) for _, m in rows])
+    if np.all(ts == 0.0):
+        notes.append(f"{src} has no header stamps: using the bag's receive times")
+        ts = tb.copy()
+    x = np.array([m.pose.pose.position.x for _, m in rows])
+    y = np.array([m.pose.pose.position.y for _, m in rows])
+    th = np.array([I.yaw_from_quaternion(m.pose.pose.orientation) for _, m in rows])
+    keep = _monotonic(ts, src, notes)
+    tb, ts, x, y, th = tb[keep], ts[keep], x[keep], y[keep], th[keep]
+    rows = rows[keep]
+    clock = _Clock(tb, ts)
+    notes.insert(0, f"trajectory from {src} ({len(ts)} poses, {ts[-1] - ts[0]:.2f} s)")
+    # The reference path.
+    g, pp = _guidance_parameters(params_file, bag, topic["parameter_events"], v0, notes)
+    path, path_source = None, "none"
+    if path_file is not None:
+        f = resolve_path_file(path_file)
+        try:
+            path, path_source = Path(load_waypoints(f), spacing=pp.spacing, smooth=pp.smooth), f"file {f}"
+        except ValueError as exc:
+            raise ReportError(f"--path-file '{path_file}': {exc}") from None
+    elif topic["path"]:
+        msgs = bag.messages[topic["path"]]
+        distinct = {tuple((p.pose.position.x, p.pose.position.y) for p in m.poses) for _, m in msgs}
+        t_path, last = msgs[-1]
+        if len(distinct) > 1:
+            notes.append(f"{len(distinct)} different paths on {topic['path']}: using the last one "
+                         f"and the poses after it arrived")
+            start = float(clock(t_path * 1e-9))
+            k0 = int(np.searchsorted(ts, start))
+            if len(ts) - k0 < 2:
+                raise ReportError(f"{bag_path}: fewer than 2 poses after the last path arrived")
+            tb, ts, x, y, th = tb[k0:], ts[k0:], x[k0:], y[k0:], th[k0:]
+            rows = rows[k0:]
+        points = [(p.pose.position.x, p.pose.position.y) for p in last.poses]
+        try:
+            path = Path(points, spacing=pp.spacing, smooth=pp.smooth)
+            path_source = f"topic {topic['path']} ({len(points)} poses)"
+        except ValueError as exc:
+            notes.append(f"the path on {topic['path']} is unusable ({exc})")
+    errors = m = None
+    start_seen = True
+    if path is not None:
+        s0, start_notes = _start_check(path, ts, x, y, rows)
+        notes += start_notes
+        start_seen = not start_notes
+        e = metrics.path_errors(path, ts, x, y, th, params=g, s_hint=s0)
+        errors = {"lateral": e.lateral, "longitudinal": e.longitudinal, "heading": e.heading,
+                  "progress": e.progress}
+        m = metrics.tracking_metrics(ts, e.lateral, e.longitudinal, e.heading,
+                                     converge_threshold=converge_threshold, goal=e.goal)
+        prog = e.progress
+        end = float(np.nanmax(prog)) if np.isfinite(prog).any() else 0.0
+        if e.goal is None:
+            notes.append(f"the run ends {path.length - end:.2f} m before the path's end "
+                         f"({end:.2f} of {path.length:.2f} m): cut short?")
+        elif m["after_goal"] > 0.0:
+            notes.append(f"goal reached at t={m['goal_time']:.2f} s (within goal_tolerance "
+                         f"{g.goal_tolerance:g} m of the path's end); the {m['after_goal']:.2f} s "
+                         f"after it are not in the metrics")
+        if m["converged"] is None:
+            notes.append(f"never converged (|lateral| < {100 * converge_threshold:g} cm)")
+    else:
+        notes.append("no reference path: no metrics (give --path-file); figures without it")
+    run = Run(name=label, bag=bag, source=src, t=ts, x=x, y=y, theta=th, path=path,
+              path_source=path_source, errors=errors, metrics=m, tracks={}, disturbance={},
+              diagnostics=[], command_unit="V", notes=notes, missing=missing, start_seen=start_seen,
+              goal_tolerance=g.goal_tolerance)
+    _side_series(run, topic, clock)
+    return run
+
+
+def _start_check(path: Path, t, x, y, rows) -> tuple[float, list[str]]:
+    """(where to start the path search, warnings): a bag that starts mid-path, or with the robot
+    moving, did not see the start of the run, so its whole-run maxima are unknown."""
+    s0 = paths.locate(path, x[0], y[0])
+    out = []
+    if s0 > START_PROGRESS:
+        out.append(f"WARNING: the bag starts mid-path ({s0:.2f} m along the {path.length:.2f} m "
+                   f"path): the start of the run is not in the bag, so its whole-run statistics "
+                   f"(max lateral ...) are not reported")
+    speed = _first_speed(t, x, y, rows)
+    if speed is not None and speed > START_SPEED:
+        out.append(f"WARNING: the robot is already moving at the bag's first pose ({speed:.2f} m/s): "
+                   f"the start of the run is not in the bag, so its whole-run statistics "
+                   f"(max lateral ...) are not reported")
+    return (s0 if s0 > START_PROGRESS else 0.0), out
+
+
+def _first_speed(t, x, y, rows) -> float | None:
+    """Speed at the first pose: the message's twist if it carries one, else the displacement
+    over the first 0.5 s (None: too few poses to tell)."""
+    twist = getattr(rows[0][1], "twist", None)
+    if twist is not None:
+        speeds = [math.hypot(m.twist.twist.linear.x, m.twist.twist.linear.y) for _, m in rows[:50]]
+        if any(speeds):
+            return speeds[0]
+    k = int(np.searchsorted(t, t[0] + 0.5))
+    if k >= len(t) or t[k] <= t[0]:
+        return None
+    return float(math.hypot(x[k] - x[0], y[k] - y[0]) / (t[k] - t[0]))
+
+
+def _side_series(run: Run, topic: dict, clock: _Clock) -> None:
+    bag = run.bag
+    if topic["joint_states"]:
+        rows = bag.messages[topic["joint_states"]]
+        t, vl, vr = [], [], []
+        for tb, msg in rows:
+            names = list(msg.name)
+            vel = list(msg.velocity)
+            try:
+                il, ir = (names.index(j) for j in I.JOINTS)
+            except ValueError:
+                il, ir = 0, 1
+            if len(vel) > max(il, ir):
+                st = _stamp(msg.header)
+                t.append(st if st else float(clock(tb * 1e-9)))
+                vl.append(vel[il])
+                vr.append(vel[ir])
+        run.tracks.update(t=np.array(t), v_left=np.array(vl), v_right=np.array(vr))
+    if topic["track_cmd"]:
+        rows = _labelled_rows(bag.messages[topic["track_cmd"]], topic["track_cmd"], I.TRACK_LABELS,
+                              run.notes)
+        run.tracks.update(t_cmd=clock(np.array([tb for tb, _ in rows]) * 1e-9),
+                          u_left=np.array([v[0] for _, v in rows]),
+                          u_right=np.array([v[1] for _, v in rows]))
+    if topic["disturbance"]:
+        rows = _labelled_rows(bag.messages[topic["disturbance"]], topic["disturbance"],
+                              I.DISTURBANCE_LABELS, run.notes)
+        if rows:
+            run.disturbance.update(t=clock(np.array([tb for tb, _ in rows]) * 1e-9),
+                                   z3_v=np.array([v[0] for _, v in rows]),
+                                   z3_w=np.array([v[1] for _, v in rows]))
+    if topic["diagnostics"]:
+        for tb, msg in bag.messages[topic["diagnostics"]]:
+            st = float(clock(tb * 1e-9))
+            for s in msg.status:
+                level = s.level if isinstance(s.level, int) else int.from_bytes(bytes(s.level), "little")
+                run.diagnostics.append((st, s.name, int(level), s.message))
+    if topic["parameter_events"]:
+        for _, ev in bag.messages[topic["parameter_events"]]:
+            if ev.node.rstrip("/").rsplit("/", 1)[-1] == "controller_node":
+                for p in list(ev.new_parameters) + list(ev.changed_parameters):
+                    if p.name == "output_mode" and p.value.string_value:
+                        run.command_unit = "m/s" if p.value.string_value == "speed" else "V"
+
+
+def hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``values`` (at ``t_src``) held onto times ``t`` (before the first sample: the first)."""
+    if len(t_src) == 0:
+        return np.full(len(t), np.nan)
+    k = np.searchsorted(t_src, t, side="right") - 1
+    return np.asarray(values)[np.clip(k, 0, None)]
+
+
+# ---------------------------------------------------------------------------------------------
+# Eq. 47
+
+IMPROVED = tuple((k, h) for k, h, _ in metrics.TABLE_COLUMNS) + (("itae", "ITAE"),)
+
+
+def improvements(runs: Sequence[Run], section: str = "whole") -> list[tuple[str, dict[str, float | None]]]:
+    """Eq. 47 of every later run against the first, per column (None: undefined)."""
+    def stats(r):   # a run without its start has no whole-run statistics
+        return r.metrics[section] if r.metrics and (r.start_seen or section != "whole") else None
+
+    base = stats(runs[0]) if runs else None
+    out = []
+    for r in runs[1:]:
+        s = stats(r)
+        row = {}
+        for k, _ in IMPROVED:
+            try:
+                row[k] = None if base is None or s is None else metrics.improvement(base[k], s[k])
+            except ValueError:
+                row[k] = None
+        out.append((r.name, row))
+    return out
+
+
+def reference_path(path_file, params_file=None) -> Path:
+    """The --path-file as a Path (the nodes' path.spacing/smooth); ReportError naming the file
+    when it cannot be one (missing, empty, a single point, ...)."""
+    f = resolve_path_file(path_file)
+    try:
+        pp = P.validate(PathParams, {k[5:]: v for k, v in _parameter_file(params_file).items()
+                                     if k.startswith("path.")}, where="path parameters")
+        return Path(load_waypoints(f), spacing=pp.spacing, smooth=pp.smooth)
+    except ValueError as exc:
+        raise ReportError(f"--path-file '{path_file}': {exc}") from None
+
+
+def _parameter_file(params_file) -> dict:
+    pf = FilePath(params_file) if params_file else config_path("params.yaml")
+    doc = P.load_yaml(pf)          # an unreadable file is an error (ParameterError) ...
+    try:
+        return P.ros_parameters(doc, "guidance_node", where=str(pf))
+    except P.ParameterError:       # ... a file without a guidance_node section is not
+        return {}
