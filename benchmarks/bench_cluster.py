@@ -26,7 +26,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from crawler_sm_adrc.tools.tune import MIN_CHUNK, evaluator, make_problem  # noqa: E402
+from crawler_sm_adrc.tuning.problem import MIN_CHUNK, evaluator, make_problem  # noqa: E402
 from crawler_sm_adrc.tuning import optimise  # noqa: E402
 from crawler_sm_adrc.tuning.cluster import ClusterEvaluator, LocalCluster  # noqa: E402
 

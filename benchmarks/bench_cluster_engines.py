@@ -36,7 +36,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
-from crawler_sm_adrc.tools.tune import make_problem  # noqa: E402
+from crawler_sm_adrc.tuning.problem import make_problem  # noqa: E402
 
 from bench_tuning import machine_speed  # noqa: E402 (this folder's scripts: one speed loop)
 

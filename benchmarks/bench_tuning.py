@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from crawler_sm_adrc.tools.tune import evaluator, make_problem
+from crawler_sm_adrc.tuning.problem import evaluator, make_problem
 from crawler_sm_adrc.tuning import ChunkedPoolEvaluator, optimise
 
 

@@ -21,13 +21,9 @@ from crawler_sm_adrc import cli  # noqa: I001 (first: Ctrl-C and missing package
 
 import argparse
 import datetime
-import math
-import multiprocessing
 import shlex
-import signal
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path as FilePath
 from typing import Sequence
 
@@ -37,15 +33,16 @@ from crawler_sm_adrc.core import metrics
 from crawler_sm_adrc.core.params import ParameterError
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.tools import tune as tune_tool
+from crawler_sm_adrc.tuning import problem as tuning_problem
 from crawler_sm_adrc.tuning.cluster import Cluster, ClusterError
+from crawler_sm_adrc.tuning.comparison import (ALGORITHMS, evaluate_sets, improvements, levels_off,
+                                               summarise, table, tune_path)
 
 PROG = "crawler_compare"
-ALGORITHMS = (("pso", "PSMA"), ("spso", "SPSMA"))
 #: The real run's budget (per tuning run; `repeats` runs per algorithm and path).
 FULL = dict(particles=50, iterations=120, repeats=3, held_out=10, horizon="auto")
 #: --quick: enough to exercise every step in seconds (NOT a comparison: too small a budget).
 QUICK = dict(particles=6, iterations=3, repeats=2, held_out=2, horizon=2.0)
-COLUMNS = metrics.TABLE_COLUMNS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,137 +71,6 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-# ------------------------------------------------------------------------------ evaluation
-
-def _trial(task):
-    """One held-out trial (module level: runs in a worker process)."""
-    from crawler_sm_adrc.core import simulate
-
-    path_arg, presets, linear, angular, seed = task
-    sc = simulate.make_scenario(path_arg, **presets)
-    res = simulate.run(sc, linear, angular, terrain_seed=seed, sensor_seed=seed)
-    s = res.series
-    u_w = 0.5 * (s["u_right"] - s["u_left"])
-    dur = max(float(res.t[-1]), sc.controller.dt)
-    keep = ("t", "x", "y", "lateral", "longitudinal", "heading")
-    return dict(metrics=res.metrics, done=bool(res.done), diverged=bool(res.diverged),
-                tv_w=float(np.sum(np.abs(np.diff(u_w)))) / dur, duration=dur,
-                series={k: (res.t if k == "t" else s[k]) for k in keep})
-
-
-def evaluate_sets(path_arg, presets, sets: dict, seeds: Sequence[int], workers: int,
-                  cluster: str | None = None) -> dict:
-    """{label: [trial per seed]} for every gain set on every held-out seed (one task per trial:
-    over ``workers`` local processes, or on the Dask cluster at ``cluster``; results in order)."""
-    tasks = [(path_arg, presets, lin, ang, s) for (lin, ang) in sets.values() for s in seeds]
-    if cluster is not None:
-        from crawler_sm_adrc.tuning.cluster import Cluster
-
-        with Cluster(cluster) as c:
-            out = c.map(_trial, tasks)
-    elif workers > 1:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as ex:
-            out = list(ex.map(_trial, tasks))
-    else:
-        out = [_trial(t) for t in tasks]
-    n = len(seeds)
-    return {label: out[i * n:(i + 1) * n] for i, label in enumerate(sets)}
-
-
-def summarise(trials: list, section: str = "whole") -> dict:
-    """Mean and std (over seeds) of every table column, the trials reaching the end, TV.
-
-    section 'converged': the samples after the first |lateral| < 5 cm (metrics.tracking_metrics);
-    trials that never converge are left out of the means and counted in 'converged'. Trials
-    that did not finish the path are left out of the means too (a time-out's 9 m error is not
-    a tracking error) and counted in 'done'.
-    """
-    out = {}
-    stats = [tr["metrics"][section] for tr in trials if tr["done"] and tr["metrics"][section] is not None]
-    for key, _, _ in COLUMNS:
-        vals = np.array([st[key] for st in stats]) if stats else np.array([np.nan])
-        out[key] = (float(np.mean(vals)), float(np.std(vals)))
-    out["converged"] = len(stats)
-    out["done"] = sum(tr["done"] for tr in trials)
-    out["diverged"] = sum(tr["diverged"] for tr in trials)
-    out["tv_w"] = (float(np.mean([tr["tv_w"] for tr in trials])), float(np.std([tr["tv_w"] for tr in trials])))
-    return out
-
-
-def table(summaries: dict, n: int) -> str:
-    head = ["Controller"] + [h for _, h, _ in COLUMNS] + [f"converged / reached end (of {n})", "TV u_w (V/s)"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
-    for label, sm in summaries.items():
-        if sm["converged"] == 0:    # no trial to average: say why instead of NaN
-            why = "did not finish" if sm["done"] == 0 else "not converged"
-            cells = [why] + [""] * (len(COLUMNS) - 1)
-        else:
-            cells = [f"{sm[k][0] * sc:.2f} ± {sm[k][1] * sc:.2f}" for k, _, sc in COLUMNS]
-        cells += [f"{sm['converged']} / {sm['done']}", f"{sm['tv_w'][0]:.0f}"]
-        lines.append("| " + " | ".join([label] + cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def improvements(summaries: dict, pairs) -> str:
-    """eq. 47 on the means of each column, for (baseline, new) pairs."""
-    head = ["eq. 47: (N1 - N2) / N1"] + [h for _, h, _ in COLUMNS]
-    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
-    for base, new in pairs:
-        cells = []
-        for key, _, _ in COLUMNS:
-            try:
-                cells.append(f"{metrics.improvement(summaries[base][key][0], summaries[new][key][0]):+.1f} %")
-            except ValueError:   # a baseline of 0, or no converged trial (NaN)
-                cells.append("n/a")
-        lines.append("| " + " | ".join([f"{new} vs {base}"] + cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def levels_off(history: np.ndarray, tol: float = 0.01) -> int:
-    """First iteration (1-based) whose best fitness is within tol (relative) of the final best."""
-    h = np.asarray(history, dtype=float)
-    return int(np.argmax(h <= h[-1] * (1.0 + tol))) + 1
-
-
-# ---------------------------------------------------------------------------------- tuning
-
-def tune_path(problem, budget: dict, seed: int, quiet: bool):
-    """Both algorithms, `repeats` runs each, in lockstep. Returns ({alg: [Result]}, interrupted)."""
-    from crawler_sm_adrc.tuning import StopOnInterrupt
-    from crawler_sm_adrc.tuning.lockstep import optimise_lockstep
-
-    runs, keys = [], []
-    for alg, _ in ALGORITHMS:
-        for r in range(budget["repeats"]):
-            runs.append(dict(bounds=problem.space.bounds, algorithm=alg, particles=budget["particles"],
-                             iterations=budget["iterations"], seed=seed + r, init=problem.init,
-                             penalty=2.0 * problem.fitness.penalty))
-            keys.append(alg)
-    best = {alg: math.inf for alg, _ in ALGORITHMS}
-    bar = None
-    if not quiet:
-        from tqdm import tqdm
-
-        bar = tqdm(total=budget["iterations"], desc=f"tune {problem.path_label}", unit="it", dynamic_ncols=True)
-    evaluate, pool = tune_tool.evaluator(problem, sum(r["particles"] for r in runs))
-    try:
-        with StopOnInterrupt(signals=(signal.SIGINT, signal.SIGTERM)) as stop:
-            def callback(i, state):
-                best[keys[i]] = min(best[keys[i]], state.best_fitness)
-                if bar is not None and i == 0:   # run 0 paces the bar
-                    bar.set_postfix({a.upper(): f"{best[a]:.4g}" for a, _ in ALGORITHMS}, refresh=False)
-                    bar.update(1)
-                return stop.interrupted
-            results = optimise_lockstep(evaluate, runs, callback)
-    finally:
-        if bar is not None:
-            bar.close()
-        if pool is not None:
-            pool.close()
-    grouped = {alg: [res for res, k in zip(results, keys) if k == alg] for alg, _ in ALGORITHMS}
-    return grouped, stop.interrupted
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     return cli.run(PROG, lambda: _main(argv))
 
@@ -223,13 +89,13 @@ def _main(argv) -> int:
     held_out = list(range(args.held_out_start, args.held_out_start + budget["held_out"]))
     presets = dict(plant=args.plant, terrain=args.terrain, sensors=args.sensors)
     command = shlex.join([PROG, *argv])
-    source = tune_tool.source_revision()   # at the start: others may commit while this runs
+    source = tuning_problem.source_revision()   # at the start: others may commit while this runs
     try:
         overlap = sorted(set(held_out) & set(args.terrain_seeds))
         if overlap:
             raise ParameterError(f"held-out seeds {overlap} are also tuning seeds: choose --held-out-start "
                                  f"past {max(args.terrain_seeds)}")
-        problems = {p: tune_tool.make_problem(p, bounds=args.bounds, terrain_seeds=args.terrain_seeds,
+        problems = {p: tuning_problem.make_problem(p, bounds=args.bounds, terrain_seeds=args.terrain_seeds,
                                               horizon=budget["horizon"], workers=args.workers,
                                               cluster=args.cluster, **presets)
                     for p in args.paths}
@@ -272,13 +138,13 @@ def _main(argv) -> int:
             finals = np.array([r.best_fitness for r in runs])
             lines.append(f"| {alg.upper()} | {np.median(finals):.4g} | {finals.min():.4g} - {finals.max():.4g} | "
                          f"{int(np.median([levels_off(r.history) for r in runs]))} | {best.seed} |")
-            head = tune_tool.header(problem, algorithm=alg, seed=best.seed, particles=budget["particles"],
+            head = tuning_problem.header(problem, algorithm=alg, seed=best.seed, particles=budget["particles"],
                                     result=best, command=command,
                                     extra=[f"best of {len(runs)} {alg.upper()} runs (seeds {[r.seed for r in runs]}) "
                                            f"of {PROG}; held-out terrain seeds {held_out[0]}..{held_out[-1]} "
                                            f"(table: {label}_table.md of its output, docs/tuning.md)"],
                                     source=source)
-            tune_tool.write_gains(problem, gains_dir / f"{label}_{method.lower()}_sim.yaml", best.best_position, head)
+            tuning_problem.write_gains(problem, gains_dir / f"{label}_{method.lower()}_sim.yaml", best.best_position, head)
         # held-out evaluation over the whole path
         sets = {"SMA": problem.start, "PSMA": tuned["PSMA"], "SPSMA": tuned["SPSMA"]}
         for method in ("PSMA", "SPSMA"):

@@ -20,6 +20,7 @@ import pytest
 pytest.importorskip("distributed")
 
 from crawler_sm_adrc.core.gainfile import load_gains_file  # noqa: E402
+from crawler_sm_adrc.tuning.problem import make_problem  # noqa: E402
 from crawler_sm_adrc.tools import compare, tune  # noqa: E402
 from crawler_sm_adrc.tuning import optimise  # noqa: E402
 from crawler_sm_adrc.tuning import cluster as cluster_mod  # noqa: E402
@@ -95,7 +96,7 @@ def test_robust_worst_case_over_plants_is_bitwise_the_same_on_the_cluster(local_
 
 
 def test_the_swarm_history_is_bitwise_the_same_on_the_cluster(local_cluster):
-    problem = tune.make_problem("u", terrain_seeds=(1, 2), horizon=0.5, workers=1)
+    problem = make_problem("u", terrain_seeds=(1, 2), horizon=0.5, workers=1)
     run = dict(algorithm="spso", particles=5, iterations=3, seed=2, init=problem.init,
                penalty=2.0 * problem.fitness.penalty)
     here = optimise(problem.fitness, problem.space.bounds, **run)
@@ -107,7 +108,7 @@ def test_the_swarm_history_is_bitwise_the_same_on_the_cluster(local_cluster):
 
 
 def test_scenario_by_chunk_tasks_equal_one_call(local_cluster):
-    problem = tune.make_problem("u", terrain_seeds=(1, 2), horizon=0.5, workers=1)
+    problem = make_problem("u", terrain_seeds=(1, 2), horizon=0.5, workers=1)
     b = problem.space.bounds
     x = b.lower + np.random.default_rng(3).random((7, b.dim)) * b.span
     terms = problem.fitness.terms()

@@ -6,6 +6,7 @@ import pytest
 from crawler_sm_adrc.core import metrics
 from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc.tools import compare
+from crawler_sm_adrc.tuning import comparison
 
 
 @pytest.fixture(scope="module")
@@ -89,24 +90,24 @@ def _trial(lat, done=True):
 def test_summary_improvement_and_levels_off():
     a = [_trial(np.full(101, 0.02)), _trial(np.full(101, 0.04))]
     b = [_trial(np.full(101, 0.01)), _trial(np.full(101, 0.01), done=False)]
-    sa, sb = compare.summarise(a), compare.summarise(b)
+    sa, sb = comparison.summarise(a), comparison.summarise(b)
     assert sa["max_lateral"] == pytest.approx((0.03, 0.01))
     assert sb["done"] == 1 and sa["done"] == 2
-    text = compare.improvements({"SMA": sa, "SPSMA": sb}, [("SMA", "SPSMA")])
+    text = comparison.improvements({"SMA": sa, "SPSMA": sb}, [("SMA", "SPSMA")])
     assert "| SPSMA vs SMA | +66.7 %" in text       # (0.03 - 0.01) / 0.03
-    tab = compare.table({"SMA": sa}, 2)
+    tab = comparison.table({"SMA": sa}, 2)
     assert "| SMA | 3.00 ± 1.00 |" in tab
     never = [_trial(np.full(101, 0.2))]
-    assert compare.summarise(never, "converged")["converged"] == 0
-    assert "| C | not converged |" in compare.table({"C": compare.summarise(never, "converged")}, 1)
+    assert comparison.summarise(never, "converged")["converged"] == 0
+    assert "| C | not converged |" in comparison.table({"C": comparison.summarise(never, "converged")}, 1)
 
 
 def test_trials_that_did_not_finish_are_left_out_and_marked():
     dnf = _trial(np.full(101, 9.18), done=False)             # a time-out: 918 cm
-    mixed = compare.summarise([_trial(np.full(101, 0.01)), dnf])
+    mixed = comparison.summarise([_trial(np.full(101, 0.01)), dnf])
     assert mixed["max_lateral"] == pytest.approx((0.01, 0.0)) and mixed["done"] == 1
-    none = compare.summarise([dnf, dnf])
-    tab = compare.table({"V SPSMA": none}, 2)
+    none = comparison.summarise([dnf, dnf])
+    tab = comparison.table({"V SPSMA": none}, 2)
     assert "| V SPSMA | did not finish |" in tab and "918" not in tab
-    assert "n/a" in compare.improvements({"SMA": mixed, "X": none}, [("SMA", "X")])
-    assert compare.levels_off(np.array([5.0, 3.0, 2.0, 2.01, 2.0])) == 3
+    assert "n/a" in comparison.improvements({"SMA": mixed, "X": none}, [("SMA", "X")])
+    assert comparison.levels_off(np.array([5.0, 3.0, 2.0, 2.01, 2.0])) == 3

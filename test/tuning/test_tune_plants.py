@@ -10,6 +10,7 @@ import pytest
 from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc.core.plant import load_plant_params
 from crawler_sm_adrc.core.resources import config_path
+from crawler_sm_adrc.tuning.problem import make_problem
 from crawler_sm_adrc.tools import tune
 from crawler_sm_adrc.tuning.robust import RobustFitness, RobustPoolEvaluator, plant_set
 
@@ -29,13 +30,13 @@ def identified_preset(tmp_path, name="robot.yaml", **changes):
 
 def test_mean_and_worst_over_plants_equal_the_plants_own_fitness(tmp_path):
     robot = identified_preset(tmp_path, m=130.0, drive_left=0.8)
-    single = [tune.make_problem("u", horizon=0.6, plant=p, terrain_seeds=(1, 2)).fitness
+    single = [make_problem("u", horizon=0.6, plant=p, terrain_seeds=(1, 2)).fitness
               for p in ("default", str(robot))]
     X = np.stack([single[0].space.bounds.lower * 0.5 + single[0].space.bounds.upper * 0.5,
-                  tune.make_problem("u", horizon=0.6).init])
+                  make_problem("u", horizon=0.6).init])
     own = np.stack([f(X) for f in single])
     for mode, expect in (("mean", own.mean(axis=0)), ("worst", own.max(axis=0))):
-        f = tune.make_problem("u", horizon=0.6, plant=["default", str(robot)], terrain_seeds=(1, 2),
+        f = make_problem("u", horizon=0.6, plant=["default", str(robot)], terrain_seeds=(1, 2),
                               plant_fitness=mode).fitness
         assert isinstance(f, RobustFitness)
         assert np.allclose(f(X), expect, rtol=1e-12, atol=0)
@@ -57,7 +58,7 @@ def test_samples_draw_around_the_nominal_within_the_uncertainty(tmp_path):
 
 def test_pool_evaluation_equals_in_process(tmp_path):
     robot = identified_preset(tmp_path, drive_left=0.8)
-    problem = tune.make_problem("u", horizon=0.6, plant=["default", str(robot)], plant_fitness="worst",
+    problem = make_problem("u", horizon=0.6, plant=["default", str(robot)], plant_fitness="worst",
                                 workers=2)
     X = np.tile(problem.init, (4, 1)) * np.linspace(0.9, 1.1, 4)[:, None]
     X = np.clip(X, problem.space.bounds.lower, problem.space.bounds.upper)
