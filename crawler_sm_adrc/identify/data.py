@@ -83,6 +83,23 @@ def _wanted(path, namespace):
     return sorted(out) or None
 
 
+def control_period(t_cmd) -> float:
+    """The control period of commands stamped ``t_cmd`` (s): their mean interval, gaps left out.
+
+    Not the median interval: a command's receive time, mapped onto the speed source's stamps,
+    lands anywhere within its period (it is sent when the controller has run), so single
+    intervals spread over 0.5-1.5 periods and their median is skewed by a percent, and a grid
+    one percent off the true period slips one period every hundred. The mean over a run is the
+    period to a few parts in 10^5; rounded to 0.1 ms.
+    """
+    d = np.diff(np.asarray(t_cmd, dtype=float))
+    d = d[d > 0]
+    if d.size == 0:
+        return 0.01
+    d = d[d < 2.0 * np.median(d)]            # a gap (a stop, a lost message) is not a period
+    return round(float(d.mean()), 4) if d.size else 0.01
+
+
 def noise_std(x) -> float:
     """White-noise std of a sampled smooth signal: the robust spread of its second differences
     (median absolute deviation; a smooth signal's second difference is negligible)."""
@@ -140,9 +157,11 @@ def load_series(path, *, namespace: str | None = None, output_mode: str | None =
     order = np.argsort(t_cmd, kind="stable")
     t_cmd, u = t_cmd[order], u[order]
     if dt is None:
-        dt = float(np.median(np.diff(t_cmd)))
-        dt = round(dt, 4) if dt > 0 else 0.01
-    grid = np.arange(max(t_cmd[0], ts[0]), min(t_cmd[-1], ts[-1]), dt)
+        dt = control_period(t_cmd)
+    # The grid keeps the speed source's phase: its samples are the periods' starts, and every
+    # command received within a period (wherever the mapping puts it in there) acts from it.
+    start = ts[0] + math.ceil((max(t_cmd[0], ts[0]) - ts[0]) / dt - 1e-6) * dt
+    grid = start + dt * np.arange(max(0, int(math.floor((min(t_cmd[-1], ts[-1]) - start) / dt + 1e-6))))
     if len(grid) < 50:
         raise IdentifyError(f"{path}: commands and odometry overlap for {len(grid) * dt:.2f} s only")
     # a command acts from the control period it arrived in: it answers that period's odometry
