@@ -6,7 +6,7 @@ the caller), the body speeds from ``ground_truth`` (when there is one), else ``o
 ``wheel_odom`` (both twists come from the track encoders: then the fit compares encoder speeds
 and the skid cannot be measured),
 ``joint_states`` (track surface speeds, motor currents), ``/diagnostics`` (an ``estop`` value
-marks estop stretches). Everything is put on the control period: commands held as the driver
+marks estop stretches). The long topics are decoded as numpy columns (.bagcolumns). Everything is put on the control period: commands held as the driver
 holds them, speeds interpolated. track_cmd carries no stamp: its receive times are mapped onto
 the speed source's stamps (piecewise linear through that topic's receive/stamp pairs).
 """
@@ -18,35 +18,79 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from ..trials.bagread import iter_connections, read_bag
+from .bagcolumns import read_columns
 from .fit import IdentifyError
 from .segments import Series
 
 SPEED_SOURCES = ("ground_truth", "odom", "wheel_odom")
 
 
-def _stamp(msg) -> float:
-    s = msg.header.stamp
-    return s.sec + s.nanosec * 1e-9
+_STAMP = {"sec": (("header", "stamp", "sec"), "<i4"), "nanosec": (("header", "stamp", "nanosec"), "<u4")}
 
 
-def _labelled(msg, labels=("left", "right")):
-    data = [float(v) for v in msg.data]
-    given = [d.label for d in msg.layout.dim]
-    if len(given) == len(data) and all(given):
-        return [data[given.index(k)] for k in labels] if all(k in given for k in labels) else None
-    return data[:len(labels)] if len(data) >= len(labels) else None
+def _odometry(msg):
+    """nav_msgs/Odometry: the stamp and the twist's v, omega."""
+    return {**_STAMP, "v": (("twist", "twist", "linear", "x"), "<f8"),
+            "omega": (("twist", "twist", "angular", "z"), "<f8")}
 
 
-def _one(bag, name, namespace):
-    found = [t for t in bag.find(name, namespace) if bag.count(t)]
+def _joints(msg):
+    """sensor_msgs/JointState: the stamp, each track's speed and (when there) effort."""
+    names = list(msg.name)
+    il, ir = ((names.index("left_track"), names.index("right_track"))
+              if "left_track" in names and "right_track" in names else (0, 1))
+    if len(msg.velocity) <= max(il, ir):
+        return None
+    f = {**_STAMP, "vl": (("velocity", il), "<f8"), "vr": (("velocity", ir), "<f8")}
+    if len(msg.effort) > max(il, ir):
+        f.update(il=(("effort", il), "<f8"), ir=(("effort", ir), "<f8"))
+    return f
+
+
+def _command(msg, labels=("left", "right")):
+    """track_cmd (Float64MultiArray): its left and right values, by label (unlabelled: the
+    first two); None when the labels do not name both."""
+    n, given = len(msg.data), [d.label for d in msg.layout.dim]
+    if len(given) == n and all(given):
+        if not all(k in given for k in labels):
+            return None
+        idx = [given.index(k) for k in labels]
+    elif n >= len(labels):
+        idx = list(range(len(labels)))
+    else:
+        return None
+    return {k: (("data", i), "<f8") for k, i in zip(labels, idx)}
+
+
+def _select(topic: str, msgtype: str):
+    """What identification reads of a topic (bagcolumns.read_columns)."""
+    rel = topic.rsplit("/", 1)[-1]
+    if msgtype == "nav_msgs/msg/Odometry" and rel in SPEED_SOURCES:
+        return ("sec", "nanosec", "v", "omega"), _odometry
+    if msgtype == "sensor_msgs/msg/JointState" and rel == "joint_states":
+        return ("sec", "nanosec", "vl", "vr", "il", "ir"), _joints
+    if msgtype == "std_msgs/msg/Float64MultiArray" and rel == "track_cmd":
+        return ("left", "right"), _command
+    if topic in ("/diagnostics", "/parameter_events"):
+        return "messages"
+    return None
+
+
+def _stamps(c) -> np.ndarray:
+    """Header stamps (s) of a column set, 0 where a message had none."""
+    t = c.fields["sec"] + c.fields["nanosec"] * 1e-9
+    return np.where(np.isfinite(t), t, 0.0)
+
+
+def _one(bag, cols, name, namespace):
+    found = [t for t in bag.find(name, namespace) if bag.count(t) or len(cols.get(t, ()))]
     if len(found) > 1:
         raise IdentifyError(f"{bag.path}: several '{name}' topics {found}: pick one with --namespace")
     return found[0] if found else None
 
 
 def _output_mode(bag, given):
-    events = _one(bag, "/parameter_events", None)
+    events = _one(bag, {}, "/parameter_events", None)
     mode = None
     if events:
         for _, ev in bag.messages[events]:
@@ -57,30 +101,6 @@ def _output_mode(bag, given):
     if given is not None and mode is not None and given != mode:
         raise IdentifyError(f"{bag.path}: --output-mode {given} but the bag's controller ran in {mode}")
     return given or mode
-
-
-def _wanted(path, namespace):
-    """The topics identification reads (one speed source: the best present); None: all (a bag
-    whose files do not list their connections, after a crash)."""
-    try:
-        names = {c.topic for c in iter_connections(path)}
-    except Exception:   # noqa: BLE001 - an unfinished file: read it all, bagread copes
-        return None
-
-    def matching(rel):
-        if rel.startswith("/"):
-            return {t for t in names if t == rel}
-        return {t for t in names if (t == f"{namespace.rstrip('/')}/{rel}" if namespace
-                                     else t == f"/{rel}" or t.endswith(f"/{rel}"))}
-
-    out = set()
-    for rel in ("track_cmd", "joint_states", "/diagnostics", "/parameter_events"):
-        out |= matching(rel)
-    for rel in SPEED_SOURCES:
-        if matching(rel):
-            out |= matching(rel)
-            break
-    return sorted(out) or None
 
 
 def control_period(t_cmd) -> float:
@@ -113,44 +133,42 @@ def noise_std(x) -> float:
 def load_series(path, *, namespace: str | None = None, output_mode: str | None = None,
                 dt: float | None = None) -> Series:
     """One bag on its control period; IdentifyError when it cannot identify anything."""
-    bag = read_bag(path, topics=_wanted(path, namespace))
+    bag, cols = read_columns(path, _select)
     name = FilePath(path).name
     notes = [f"{name}: {n}" for n in bag.notes]
-    cmd_topic = _one(bag, "track_cmd", namespace)
+    cmd_topic = _one(bag, cols, "track_cmd", namespace)
     if cmd_topic is None:
         raise IdentifyError(f"{path}: no track_cmd messages: no commands, nothing to identify "
                             f"(topics: {', '.join(sorted(bag.types)) or 'none'})")
     src = None
     for key in SPEED_SOURCES:
-        src = _one(bag, key, namespace)
-        if src is not None and bag.count(src) >= 10:
+        src = _one(bag, cols, key, namespace)
+        if src is not None and len(cols[src]) >= 10:
             break
         src = None
     if src is None:
         raise IdentifyError(f"{path}: no odometry: none of {', '.join(SPEED_SOURCES)} has 10 messages "
                             "or more, so the response to the commands is unknown")
     key = src.rsplit("/", 1)[-1]
-    rows = bag.messages[src]
-    tb = np.array([t for t, _ in rows], float) * 1e-9
-    ts = np.array([_stamp(m) for _, m in rows])
+    c = cols[src]
+    tb = c.t * 1e-9
+    ts = _stamps(c)
     if np.all(ts == 0.0):
         ts = tb.copy()
         notes.append(f"{name}: {src} has no stamps: receive times used")
     order = np.argsort(ts, kind="stable")
     tb, ts = tb[order], ts[order]
-    v = np.array([rows[i][1].twist.twist.linear.x for i in order])
-    w = np.array([rows[i][1].twist.twist.angular.z for i in order])
-    cmds = [(t, _labelled(m)) for t, m in bag.messages[cmd_topic]]
-    bad = sum(1 for _, c in cmds if c is None)
-    if bad:
-        notes.append(f"{name}: {bad} track_cmd message(s) without left/right values ignored")
-    cmds = [(t, c) for t, c in cmds if c is not None]
-    if len(cmds) < 10:
+    v, w = c.fields["v"][order], c.fields["omega"][order]
+    c = cols[cmd_topic]
+    u = np.stack([c.fields["left"], c.fields["right"]], axis=1)
+    usable = np.isfinite(u).all(axis=1)
+    if (~usable).any():
+        notes.append(f"{name}: {int((~usable).sum())} track_cmd message(s) without left/right values ignored")
+    if usable.sum() < 10:
         raise IdentifyError(f"{path}: fewer than 10 usable track_cmd messages: no commands")
-    t_cmd = np.interp(np.array([t for t, _ in cmds], float) * 1e-9, tb, ts,
-                      left=np.nan, right=np.nan)
+    t_cmd = np.interp(c.t[usable] * 1e-9, tb, ts, left=np.nan, right=np.nan)
     ok = np.isfinite(t_cmd)
-    u = np.array([c for _, c in cmds])[ok]
+    u = u[usable][ok]
     t_cmd = t_cmd[ok]
     if len(t_cmd) < 10:
         raise IdentifyError(f"{path}: the commands do not overlap the odometry in time")
@@ -175,27 +193,24 @@ def load_series(path, *, namespace: str | None = None, output_mode: str | None =
     vv, ww = np.interp(grid, ts, v), np.interp(grid, ts, w)
     nan = np.full(len(grid), np.nan)
     vt_l, vt_r, i_l, i_r = nan.copy(), nan.copy(), nan.copy(), nan.copy()
-    joints = _one(bag, "joint_states", namespace)
+    joints = _one(bag, cols, "joint_states", namespace)
     if joints:
-        t_j, vel, eff = [], [], []
-        for tr, m in bag.messages[joints]:
-            names = list(m.name)
-            il, ir = (names.index("left_track"), names.index("right_track")) \
-                if "left_track" in names and "right_track" in names else (0, 1)
-            if len(m.velocity) > max(il, ir):
-                t_j.append(_stamp(m) or float(np.interp(tr * 1e-9, tb, ts)))
-                vel.append((m.velocity[il], m.velocity[ir]))
-                eff.append((m.effort[il], m.effort[ir]) if len(m.effort) > max(il, ir) else (math.nan,) * 2)
-        if len(t_j) >= 2:
-            t_j, vel, eff = np.array(t_j), np.array(vel, float), np.array(eff, float)
-            o = np.argsort(t_j, kind="stable")
-            t_j, vel, eff = t_j[o], vel[o], eff[o]
+        c = cols[joints]
+        t_j = _stamps(c)
+        unstamped = t_j == 0.0
+        t_j[unstamped] = np.interp(c.t[unstamped] * 1e-9, tb, ts)
+        have_j = np.isfinite(c.fields["vl"]) & np.isfinite(c.fields["vr"])
+        if have_j.sum() >= 2:
+            o = np.argsort(t_j[have_j], kind="stable")
+            t_j = t_j[have_j][o]
+            vel = np.stack([c.fields["vl"], c.fields["vr"]], axis=1)[have_j][o]
+            eff = np.stack([c.fields["il"], c.fields["ir"]], axis=1)[have_j][o]
             vt_l, vt_r = np.interp(grid, t_j, vel[:, 0]), np.interp(grid, t_j, vel[:, 1])
             i_l, i_r = np.interp(grid, t_j, eff[:, 0]), np.interp(grid, t_j, eff[:, 1])
     else:
         notes.append(f"{name}: no joint_states: no track speeds (skid) nor currents (current limit)")
     estop = np.zeros(len(grid), dtype=bool)
-    diag = _one(bag, "/diagnostics", None)
+    diag = _one(bag, cols, "/diagnostics", None)
     if diag:
         changes = []
         for tr, msg in bag.messages[diag]:

@@ -48,13 +48,14 @@ TURN_RATE = 0.2                                 # rad/s: "turning"
 SPEED = 0.15                                    # m/s: "driving"
 BURN_IN = 0.25                                  # s not scored at a segment's start
 MAX_REL_STD = 0.3                               # a fitted parameter this uncertain is kept
-SPAN = math.log(4.0)
+SPAN = math.log(4.0)                            # a fit moves a parameter at most 4x from base
 GROUND_SPAN = math.log(2.0)                     # a segment's ground resists 1/2 to 2x the mean
 GROUND_PRIOR = np.array([0.3, 1.0, 1.0])        # prior std of a segment's ground values
 GROUND_SLOPE = 0.05                             # ground force unit: a 5 % slope (torque: 5 % of M_mu)
 NUISANCE = 3                                    # per segment: resistance scale, force, yaw torque
 MAX_FIT_SEGMENTS = 40                           # training segments the fit uses at most
-DELAY_SEGMENTS = 12                             # segments the delay search uses at most                            # a fit moves a parameter at most 4x from base
+DELAY_SEGMENTS = 12                             # segments the delay search uses at most
+DELAY_WINDOW = 2.5                              # s of each that it simulates
 _SIGNED = ("a1", "a2")                          # negative: fitted as log(-value)
 
 
@@ -218,6 +219,12 @@ class _Problem:
         return cov[:self.G, :self.G]
 
 
+def _head(s: Segment, n: int) -> Segment:
+    """The first ``n`` samples of a segment."""
+    return dataclasses.replace(s, **{f.name: getattr(s, f.name)[:n] for f in dataclasses.fields(s)
+                                     if isinstance(getattr(s, f.name), np.ndarray)})
+
+
 def _coverage(segments: Sequence[Segment]) -> dict[str, float]:
     v = np.concatenate([s.v for s in segments])
     w = np.concatenate([s.omega for s in segments])
@@ -314,30 +321,30 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
     sv = max(float(np.std(np.concatenate([s.v for s in train]))), 1e-3)
     sw = max(float(np.std(np.concatenate([s.omega for s in train]))), 1e-3)
     nfev = 0
-    # The delay (an integer) trades against the lag: a first fit at the base delay, then a short
-    # refit (two iterations, on at most DELAY_SEGMENTS segments) at every candidate, then the
-    # full fit at the cheapest.
+    # The delay (an integer) trades against the lag. It is searched on a short problem (at most
+    # DELAY_SEGMENTS segments, each cut to its first DELAY_WINDOW s: a simulation costs its
+    # steps, not its robots): a fit to convergence at the base delay, a two-iteration refit at
+    # every candidate, then the full fit at the cheapest from the short fit's plant (and at
+    # the second cheapest too when close: a short refit still leans toward the first delay).
     prob = _Problem(base_fit, names, train, input_mode, (sv, sw), ground_speed)
     d0 = base.delay_steps if delays is None else min(delays, key=lambda d: abs(d - base.delay_steps))
-    sol = prob.solve(prob.x0, d0)
-    nfev += sol.nfev
     G = len(names)
     pick = list(range(0, len(train), max(1, math.ceil(len(train) / DELAY_SEGMENTS))))
-    short = _Problem(base_fit, names, [train[i] for i in pick], input_mode, (sv, sw), ground_speed)
-    x_short = np.concatenate([sol.x[:G], sol.x[G:].reshape(-1, NUISANCE)[pick].ravel()])
+    window = int(round(DELAY_WINDOW / train[0].dt))
+    short = _Problem(base_fit, names, [_head(train[i], window) for i in pick], input_mode, (sv, sw), ground_speed)
+    first = short.solve(short.x0, d0)
+    nfev += first.nfev
     candidates = list(delays) if delays is not None else list(range(0, max(d0, 2) + 7))
     delay_costs = {}
     for d in candidates:
-        trial = short.solve(x_short, d, max_nfev=2)
-        nfev += trial.nfev
+        trial = first if d == d0 else short.solve(first.x, d, max_nfev=2)
+        nfev += 0 if trial is first else trial.nfev
         delay_costs[d] = float(trial.cost)
-    # the cheapest fitted in full, and the second too when close (a short refit still leans
-    # toward the first delay)
     best = None
     ranked = sorted(delay_costs, key=delay_costs.get)
-    for d in ranked[:2] if delay_costs[ranked[1]] < 2.0 * delay_costs[ranked[0]] else ranked[:1]:
-        trial = sol if d == d0 else prob.solve(sol.x, d)
-        nfev += 0 if trial is sol else trial.nfev
+    for d in ranked[:2] if len(ranked) > 1 and delay_costs[ranked[1]] < 2.0 * delay_costs[ranked[0]] else ranked[:1]:
+        trial = prob.solve(prob.with_x(first.x[:G]), d)
+        nfev += trial.nfev
         delay_costs[d] = float(trial.cost)
         if best is None or trial.cost < best.cost:
             best_d, best = d, trial

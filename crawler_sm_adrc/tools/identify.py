@@ -15,6 +15,7 @@ from __future__ import annotations
 from crawler_sm_adrc import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
 
 import argparse
+import os
 import shlex
 import sys
 import time
@@ -22,6 +23,10 @@ from pathlib import Path as FilePath
 from typing import Sequence
 
 PROG = "crawler_identify"
+# One BLAS thread (before numpy loads): the fit's vectors are a few 10^4 long, where threads
+# gain nothing, and on a loaded machine OpenBLAS's spinning threads made each norm in the
+# least-squares solver 10-100x slower. A value the user set is kept.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def _parser() -> argparse.ArgumentParser:
