@@ -178,7 +178,7 @@ def load_series(path, *, namespace: str | None = None, output_mode: str | None =
         dt = control_period(t_cmd)
     # The grid keeps the speed source's phase: its samples are the periods' starts, and every
     # command received within a period (wherever the mapping puts it in there) acts from it.
-    start = ts[0] + math.ceil((max(t_cmd[0], ts[0]) - ts[0]) / dt - 1e-6) * dt
+    start = ts[0] + math.floor((max(t_cmd[0], ts[0]) - ts[0]) / dt + 1e-6) * dt   # the first command's period
     grid = start + dt * np.arange(max(0, int(math.floor((min(t_cmd[-1], ts[-1]) - start) / dt + 1e-6))))
     if len(grid) < 50:
         raise IdentifyError(f"{path}: commands and odometry overlap for {len(grid) * dt:.2f} s only")

@@ -6,14 +6,16 @@ The "robot" is config/plant/field_robot.yaml, a plant no gains were tuned on. Th
 nodes on sim time (sim_node with the robot, controller_node, and excite_node or guidance_node),
 recorded by crawler_record's own Recorder node with its default preset:
 
-1. an excitation run (config/excite.yaml, reference mode) and a U-path trial with the shipped
-   gains (config/gains/u_spsma_sim.yaml);
+1. an excitation run (config/excite.yaml's sequence; open loop in track volts by default) and a
+   U-path trial with the shipped gains (config/gains/u_spsma_sim.yaml);
 2. crawler_identify on the two bags -> identified.yaml; recovered against true parameters
    (what speeds determine: per-mass drive and damping per track, lag, delay...) with a stated
    tolerance each;
-3. crawler_tune on the identified preset (and samples of its uncertainty);
-4. on held-out terrain seeds, on the TRUE robot: the shipped gains against the retuned ones
-   (mean and max lateral error, runs finished).
+3. crawler_tune on the identified preset (and samples of its uncertainty), from the
+   controller's default gains (controller_node's gains_file default);
+4. on held-out terrain seeds, on the TRUE robot: the default gains against the retuned ones
+   (and the shipped U gains, the tuner's usual start): lateral error over the whole run and
+   after first convergence, mean and max, runs finished.
 
 Everything lands in ``--out`` with a summary (field_loop.md). docs/identify.md.
 """
@@ -30,8 +32,11 @@ import uuid
 from pathlib import Path as FilePath
 from typing import Sequence
 
+from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE
+
 ROBOT = "field_robot"      # config/plant/field_robot.yaml
 SHIPPED = "config/gains/u_spsma_sim.yaml"
+DEFAULT = DEFAULT_GAINS_FILE   # controller_node's gains_file default: the gains a robot runs unless told
 #: Tolerance per recovered quantity (relative unless said): the issue's 10 % on drive and damping,
 #: one control period on lag and delay; the total skid to the terrain's skid_var (its mean over
 #: the ground driven on is not the preset's mean); the rest looser (resistance varies ±30 %).
@@ -149,7 +154,9 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
 
 def held_out_trials(plant: str, gains: dict[str, str], seeds: Sequence[int], path: str = "u",
                     terrain: str = "grass") -> dict[str, list[dict]]:
-    """Core trials of each gain file on ``plant``: mean and max lateral error, finished."""
+    """Core trials of each gain file on ``plant``: lateral error over the whole run and after
+    first convergence (core/metrics.py: from the first sample within 5 cm), mean and max, and
+    whether the run finished."""
     from crawler_sm_adrc.core import simulate
     from crawler_sm_adrc.core.gainfile import load_gains_file
 
@@ -160,11 +167,27 @@ def held_out_trials(plant: str, gains: dict[str, str], seeds: Sequence[int], pat
         rows = []
         for s in seeds:
             r = simulate.run(sc, lin, ang, terrain_seed=s, sensor_seed=s)
-            w = r.metrics["whole"]
+            w, c = r.metrics["whole"], r.metrics["converged"]
             rows.append(dict(seed=s, mean_lateral=w["mean_lateral"], max_lateral=w["max_lateral"],
-                             done=bool(r.done)))
+                             conv_mean_lateral=c["mean_lateral"] if c else float("nan"),
+                             conv_max_lateral=c["max_lateral"] if c else float("nan"),
+                             converge_time=r.metrics["converge_time"], done=bool(r.done)))
         out[label] = rows
     return out
+
+
+def trial_stats(rows: Sequence[dict]) -> dict:
+    """Over the held-out runs: means of the per-run means, the worst and the mean of the
+    per-run maxima, for the whole run and after convergence; runs finished."""
+    import numpy as np
+
+    col = lambda k: np.array([r[k] for r in rows], float)  # noqa: E731
+    return dict(mean_lateral=float(col("mean_lateral").mean()), max_lateral=float(col("max_lateral").max()),
+                conv_mean_lateral=float(np.nanmean(col("conv_mean_lateral"))),
+                conv_max_lateral=float(np.nanmax(col("conv_max_lateral"))),
+                conv_max_lateral_mean=float(np.nanmean(col("conv_max_lateral"))),
+                converged=int(np.isfinite(col("conv_mean_lateral")).sum()),
+                finished=sum(r["done"] for r in rows), runs=len(rows))
 
 
 def recovered_table(truth, identified, terrain_skid: float) -> list[dict]:
@@ -201,7 +224,7 @@ def _parser():
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from crawler_sm_adrc.core.plant import load_plant_params
-    from crawler_sm_adrc.core.resources import config_path
+    from crawler_sm_adrc.core.resources import config_path, resolve
     from crawler_sm_adrc.core.terrain import load_terrain_params
     from crawler_sm_adrc.tools import identify as identify_tool
     from crawler_sm_adrc.tools import tune as tune_tool
@@ -234,21 +257,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     table = recovered_table(truth, result.params, load_terrain_params("grass").skid_mean)
     t = time.monotonic()
     tuned = out / "u_retuned.yaml"
+    # from the controller's default gains: the retune can only keep or better them on the
+    # identified plant (the swarm's first particle)
     argv = ["u", "--plant", str(preset), "--plant-samples", str(args.plant_samples), "--terrain-seeds", "1", "2",
-            "--particles", str(args.particles), "--iterations", str(args.iterations), "--output", str(tuned),
-            "--quiet"] + (["--workers", str(args.workers)] if args.workers else [])
+            "--start", DEFAULT, "--particles", str(args.particles), "--iterations", str(args.iterations),
+            "--output", str(tuned), "--quiet"] + (["--workers", str(args.workers)] if args.workers else [])
     if tune_tool.main(argv) != 0:
         print("field loop: crawler_tune failed", file=sys.stderr)
         return 1
     times["retune"] = time.monotonic() - t
-    gains = {"shipped u_spsma_sim": str(config_path("gains", "u_spsma_sim.yaml")),
+    gains = {f"default {FilePath(DEFAULT).stem}": str(resolve(DEFAULT)),
+             "shipped u_spsma_sim": str(config_path("gains", "u_spsma_sim.yaml")),
              "pre-tuning u_sma": str(config_path("gains", "u_sma.yaml")), "retuned": str(tuned)}
     trials = held_out_trials(ROBOT, gains, args.held_out)
-    stats = {}
-    for label, rows in trials.items():
-        stats[label] = dict(mean_lateral=sum(r["mean_lateral"] for r in rows) / len(rows),
-                            max_lateral=max(r["max_lateral"] for r in rows),
-                            finished=sum(r["done"] for r in rows), runs=len(rows))
+    stats = {label: trial_stats(rows) for label, rows in trials.items()}
     times["total"] = time.monotonic() - t0
     md = [f"# Field loop on {ROBOT}", "", "## Recorded (SIL, real nodes, crawler_record)", ""]
     md += [f"- {k}: {v['sim_time']:.0f} s of sim time in {v['wall_time']:.0f} s, "
@@ -260,10 +282,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         err = f"{r['error']:+.1%}" if r["relative"] else f"{r['error']:+.4g}"
         md.append(f"| {r['quantity']} | {r['truth']:.5g} | {r['identified']:.5g} | {err} | {r['tolerance']} | "
                   f"{'yes' if r['ok'] else 'NO'} |")
+    base = stats[next(iter(stats))]
     md += ["", f"## Held-out terrain seeds {args.held_out} on the true robot (U path, grass)", "",
-           "| gains | mean lateral (m) | max lateral (m) | finished |", "|---|---|---|---|"]
+           "Lateral error in cm: whole run (the 20 cm start offset included), and after first "
+           "convergence (from the first sample within 5 cm, core/metrics.py); max after convergence "
+           "as the worst run (the mean of the runs' maxima). Change against the first row.", "",
+           "| gains | whole mean | whole max | converged mean | converged max | finished | "
+           "whole mean vs default | converged mean vs default |", "|---|---|---|---|---|---|---|---|"]
     for label, s in stats.items():
-        md.append(f"| {label} | {s['mean_lateral']:.4f} | {s['max_lateral']:.3f} | {s['finished']}/{s['runs']} |")
+        md.append(f"| {label} | {100 * s['mean_lateral']:.3f} | {100 * s['max_lateral']:.1f} | "
+                  f"{100 * s['conv_mean_lateral']:.3f} | {100 * s['conv_max_lateral']:.2f} "
+                  f"({100 * s['conv_max_lateral_mean']:.2f}) | {s['finished']}/{s['runs']} | "
+                  f"{s['mean_lateral'] / base['mean_lateral'] - 1:+.1%} | "
+                  f"{s['conv_mean_lateral'] / base['conv_mean_lateral'] - 1:+.1%} |")
     md += ["", "## Wall times (s)", ""] + [f"- {k}: {v:.0f}" for k, v in times.items()]
     (out / "field_loop.md").write_text("\n".join(md) + "\n")
     (out / "field_loop.json").write_text(json.dumps(dict(summary=summary, recovered=table, held_out=trials,

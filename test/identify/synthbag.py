@@ -20,8 +20,13 @@ def joints(t, vl, vr, il, ir) -> bytes:
     return TS.serialize_cdr(msg, "sensor_msgs/msg/JointState")
 
 
-def write_bag(path, run, *, t0=50.0, truth=True, odom=True, commands=True, joint=True, every=1):
-    """A bag of an ``open_loop_run`` result; stamps t0 + t, received at the same instant."""
+def write_bag(path, run, *, t0=50.0, truth=True, odom=True, commands=True, joint=True, every=1,
+              cmd_lag=None):
+    """A bag of an ``open_loop_run`` result; stamps t0 + t, received at the same instant.
+
+    ``cmd_lag``: per sample, how far into its period (s) the command of that period is received
+    (default 1 us), as a controller answering odometry on a loaded machine sends it.
+    """
     w = BagWriter(path, "mcap")
     c = {}
 
@@ -45,7 +50,8 @@ def write_bag(path, run, *, t0=50.0, truth=True, odom=True, commands=True, joint
                     joints(tk, run["v_left"][k], run["v_right"][k], run["i_left"][k], run["i_right"][k]))
         if commands:
             # the command of period k is sent just after that period's odometry
-            w.write(topic("/track_cmd", "std_msgs/msg/Float64MultiArray"), ns + 1000,
+            lag = 1000 if cmd_lag is None else int(round(cmd_lag[k] * 1e9))
+            w.write(topic("/track_cmd", "std_msgs/msg/Float64MultiArray"), ns + lag,
                     labelled(("left", "right"), (run["u_left"][k], run["u_right"][k])))
     w.close()
     return Path(path)

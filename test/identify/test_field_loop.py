@@ -27,6 +27,18 @@ def test_quick_field_loop_writes_every_artefact(tmp_path):
     load_gains_file(tmp_path / "u_retuned.yaml")
     data = json.loads((tmp_path / "field_loop.json").read_text())
     assert {r["quantity"] for r in data["recovered"]} >= {"drive_left_per_mass", "tau", "delay_steps"}
-    assert set(data["stats"]) == {"shipped u_spsma_sim", "pre-tuning u_sma", "retuned"}
-    assert all(s["runs"] == 2 for s in data["stats"].values())
+    assert set(data["stats"]) == {"default v_spsma_sim", "shipped u_spsma_sim", "pre-tuning u_sma", "retuned"}
+    assert all(s["runs"] == 2 and s["converged"] <= 2 for s in data["stats"].values())
+    start = (tmp_path / "u_retuned.yaml").read_text().split("start and untuned fields: ")[1].splitlines()[0]
+    assert start.endswith("v_spsma_sim.yaml")          # retuned from the controller's default gains
     assert "Field loop" in (tmp_path / "field_loop.md").read_text()
+
+
+def test_trial_stats_means_and_worst_over_runs():
+    rows = [dict(mean_lateral=0.01, max_lateral=0.2, conv_mean_lateral=0.004, conv_max_lateral=0.05, done=True),
+            dict(mean_lateral=0.03, max_lateral=0.1, conv_mean_lateral=float("nan"),
+                 conv_max_lateral=float("nan"), done=False)]
+    s = field_loop.trial_stats(rows)
+    assert s["mean_lateral"] == 0.02 and s["max_lateral"] == 0.2
+    assert s["conv_mean_lateral"] == 0.004 and s["conv_max_lateral"] == 0.05     # a run never within 5 cm: out
+    assert (s["converged"], s["finished"], s["runs"]) == (1, 1, 2)

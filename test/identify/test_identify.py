@@ -13,6 +13,7 @@ from crawler_sm_adrc.core.plant import CrawlerPlant, PlantParams, load_plant_par
 from crawler_sm_adrc.core.sensors import SensorModel, SensorParams
 from crawler_sm_adrc.identify import IdentifyError, cut_segments, identify
 from crawler_sm_adrc.identify.excitation import Excitation, ExcitationParams
+from crawler_sm_adrc.identify.data import control_period, load_series
 from crawler_sm_adrc.identify.fit import per_mass
 from crawler_sm_adrc.identify.preset import read_uncertainty
 from crawler_sm_adrc.identify.segments import Series
@@ -165,3 +166,29 @@ def test_bags_a_rounding_step_apart_share_one_period_and_far_apart_are_refused(t
     c = write_bag(tmp_path / "c", {k: v[:half] for k, v in bag_run.items()}, every=2, t0=900.0)
     with pytest.raises(IdentifyError, match="different control periods"):
         cli.run([a, c], tmp_path / "ac.yaml", terrain="flat")
+
+
+def test_commands_received_anywhere_in_their_period_keep_the_period_and_the_plant(tmp_path, bag_run):
+    # A controller answering each odometry when it has run: its command reaches the bag 10-90 %
+    # into the period, drifting with the load (here: later and later for a second, then early
+    # again). Single intervals then spread over 0.2-1.8 periods; their median reads 10.1 ms.
+    n = len(bag_run["t"])
+    lag = DT * (0.1 + 0.8 * (np.arange(n) % 100) / 100)
+    assert round(float(np.median(np.diff(np.arange(n) * DT + lag))), 4) == 0.0101
+    assert control_period(np.arange(n) * DT + lag) == DT
+    bag = write_bag(tmp_path / "late", bag_run, cmd_lag=lag)
+    s = load_series(bag)
+    assert s.dt == DT and s.t[0] == pytest.approx(50.0, abs=1e-9)   # the odometry's phase
+    # each period's command is the one that was sent in it
+    k = np.searchsorted(bag_run["t"] + 50.0, s.t[:200] + 1e-9) - 1
+    np.testing.assert_array_equal(s.u_left[:200], bag_run["u_left"][k])
+    segments, notes = cut_segments([s], TRUTH.u_max)
+    r = identify(segments, PlantParams(), notes=notes)
+    truth, got = per_mass(TRUTH), per_mass(r.params)
+    # flat ground and ground-truth speeds: the plant is the truth but for the sensor-free fit's
+    # rounding; tolerances per parameter
+    for key, tol in (("drive_left_per_mass", 0.02), ("drive_right_per_mass", 0.02),
+                     ("damping_left_per_mass", 0.02), ("damping_right_per_mass", 0.02)):
+        assert got[key] == pytest.approx(truth[key], rel=tol), key
+    assert r.params.tau == pytest.approx(TRUTH.tau, abs=0.002)
+    assert r.params.delay_steps == TRUTH.delay_steps
