@@ -210,7 +210,8 @@ def _parser():
     ap = argparse.ArgumentParser(prog="crawler_demo --field-loop", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="out/field_loop", help="output directory (default: out/field_loop)")
     ap.add_argument("--quick", action="store_true",
-                    help="a smoke run: short excitation, tiny swarm, 2 held-out seeds (not a result)")
+                    help="a smoke run: the same recordings and identification, a tiny swarm, 2 held-out "
+                         "seeds (the retune is not a result)")
     ap.add_argument("--particles", type=int, default=30)
     ap.add_argument("--iterations", type=int, default=40)
     ap.add_argument("--plant-samples", type=int, default=4)
@@ -234,7 +235,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.quick:
         args.particles, args.iterations, args.plant_samples, args.held_out = 4, 2, 2, args.held_out[:2]
     times, summary = {}, {}
-    excite = dict(step_time=1.0, chirp_time=4.0, prbs_time=8.0) if args.quick else {}
+    # --quick keeps the whole excitation: a shorter one leaves the U trial (biased: its commands
+    # answer the ground) most of the data, and the identification would not be the loop's
+    excite = {}
     if args.excite_mode == "voltage":
         excite.update(mode="voltage", rate_hz=100.0, uv_amp=4.0, uw_amp=4.0, max_speed=0.8, max_turn_rate=1.5)
     t0 = time.monotonic()

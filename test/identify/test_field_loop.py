@@ -1,6 +1,7 @@
 """The field loop through the real nodes (crawler_demo --field-loop --quick): it runs end to end.
 
-A smoke run (short excitation, tiny swarm): every artefact is written and loads; the numbers
+The loop's own recordings and identification (the recovered plant within its tolerances), then
+a tiny swarm and two held-out seeds: every artefact is written and loads; the retune's numbers
 of the full run are in docs/identify.md.
 """
 
@@ -26,7 +27,15 @@ def test_quick_field_loop_writes_every_artefact(tmp_path):
     assert p.drive_left < p.drive_right                # the weak left track is seen
     load_gains_file(tmp_path / "u_retuned.yaml")
     data = json.loads((tmp_path / "field_loop.json").read_text())
-    assert {r["quantity"] for r in data["recovered"]} >= {"drive_left_per_mass", "tau", "delay_steps"}
+    rec = {r["quantity"]: r for r in data["recovered"]}
+    # the recovered plant within its stated tolerance (field_loop.TOLERANCE): drive and damping
+    # per track 10 %, lag and delay one control period, total skid 0.03, gauge 10 %, J per mass
+    # 20 %. Not the resistances f and mu: the per-segment ground values take up part of them
+    # (docs/identify.md, Measured), they are reported, not asserted.
+    assert field_loop.TOLERANCE["drive_left_per_mass"] == 0.10 and field_loop.TOLERANCE["tau"] == ("abs", 0.01)
+    for q in ("drive_left_per_mass", "drive_right_per_mass", "damping_left_per_mass", "damping_right_per_mass",
+              "tau", "delay_steps", "skid_total", "b", "J_per_mass"):
+        assert rec[q]["ok"], rec[q]
     assert set(data["stats"]) == {"default v_spsma_sim", "shipped u_spsma_sim", "pre-tuning u_sma", "retuned"}
     assert all(s["runs"] == 2 and s["converged"] <= 2 for s in data["stats"].values())
     start = (tmp_path / "u_retuned.yaml").read_text().split("start and untuned fields: ")[1].splitlines()[0]
