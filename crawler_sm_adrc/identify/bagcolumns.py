@@ -3,11 +3,12 @@
 Deserialising a 10-minute bag message by message (rosbags, ~240 000 messages) costs minutes;
 the topics identification reads are long runs of one fixed layout (an odometry, joint states or
 a labelled command array of the same sizes every period), so each field sits at one byte offset
-in every message of the run. :func:`read_columns` finds that offset once per layout (it changes
-the field in one deserialised message, serialises it again and sees which bytes moved), reads
-the field of every message of that length at once, and checks it against messages decoded one
-by one (the first, the last and a spread between): any mismatch, and messages of another
-length, are decoded one by one. The bag itself is read by :mod:`crawler_sm_adrc.trials.bagread`
+in every message of the run. :func:`read_columns` groups a topic's messages by layout (same
+length, same bytes where the message holds no number: sizes, strings, labels, joint names),
+finds each field's offset once per group (it changes the field in one deserialised message,
+serialises it again and sees which bytes moved), reads the field of every message of the group
+at once, and checks it against messages decoded one by one (the first, the last and a spread
+between); a mismatch, or a message it cannot probe, and that group is decoded one by one. The bag itself is read by :mod:`crawler_sm_adrc.trials.bagread`
 (its tolerant record reader); short topics come back as messages, as ``read_bag`` gives them.
 """
 
@@ -16,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 from pathlib import Path as FilePath
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -57,6 +58,50 @@ def _set(msg, path, value):
         setattr(msg, last, value)
 
 
+def _flip(msg, wide: bool):
+    """Change every number of a message in place (each byte of a float or an array element;
+    an integer within its likely width), leaving strings and sizes alone."""
+    for name in msg.__dataclass_fields__:
+        if name.startswith("__"):
+            continue
+        value = getattr(msg, name)
+        if isinstance(value, bool) or isinstance(value, str):
+            continue
+        if isinstance(value, float):
+            setattr(msg, name, float(np.frombuffer(bytes(b ^ 0x5A for b in np.float64(value).tobytes()), "<f8")[0]))
+        elif isinstance(value, int):
+            setattr(msg, name, value ^ (0x15A5A5A5 if wide else 0x5A))
+        elif isinstance(value, np.ndarray):
+            if value.dtype.kind in "fiu" and value.size:
+                value.view(np.uint8)[...] ^= 0x5A
+        elif isinstance(value, list):
+            for item in value:
+                if hasattr(item, "__dataclass_fields__"):
+                    _flip(item, wide)
+        elif hasattr(value, "__dataclass_fields__"):
+            _flip(value, wide)
+
+
+def _structure(ts, raw: bytes, msgtype: str) -> np.ndarray | None:
+    """The bytes of a message that are not numbers (sizes, strings, padding): a bool mask.
+
+    Two messages of one length whose such bytes agree have one layout: every field at the same
+    offset. None if the message cannot be probed (then its topic is decoded one by one)."""
+    import copy
+
+    raw_u8 = np.frombuffer(raw, np.uint8)
+    for wide in (True, False):
+        probe = copy.deepcopy(ts.deserialize_cdr(raw, msgtype))
+        try:
+            _flip(probe, wide)
+            new = np.frombuffer(ts.serialize_cdr(probe, msgtype), np.uint8)
+        except Exception:      # noqa: BLE001 - an integer too narrow for the wide pattern
+            continue
+        if len(new) == len(raw_u8):
+            return new == raw_u8
+    return None
+
+
 def _offsets(ts, raw: bytes, msgtype: str, fields: Mapping[str, Field]):
     """Byte offset of each field in messages of this layout, or None (a field not there)."""
     import copy
@@ -93,9 +138,22 @@ def _decode(ts, msgtype: str, raws: Sequence[bytes], names: Sequence[str], layou
         for name, (path, _) in fields.items():
             out[name][i] = float(_get(m, path))
 
+    groups = []
     for length in np.unique(lengths):
         idx = np.flatnonzero(lengths == length)
-        fields = layout(ts.deserialize_cdr(raws[idx[0]], msgtype))
+        structure = _structure(ts, raws[idx[0]], msgtype)
+        if structure is None:
+            groups.append((idx, False))
+            continue
+        # split by the non-number bytes: one layout per group (a label, a joint name or its
+        # order may change without changing the length)
+        block = np.frombuffer(b"".join(raws[i] for i in idx), np.uint8).reshape(len(idx), length)
+        _, first, which = np.unique(block[:, structure], axis=0, return_index=True, return_inverse=True)
+        for g in np.argsort(first):
+            groups.append((idx[which.ravel() == g], True))
+    for idx, probed in groups:
+        length = lengths[idx[0]]
+        fields = layout(ts.deserialize_cdr(raws[idx[0]], msgtype)) if probed else None
         offsets = _offsets(ts, raws[idx[0]], msgtype, fields) if fields else None
         if offsets is not None:
             block = np.frombuffer(b"".join(raws[i] for i in idx), np.uint8).reshape(len(idx), length)
