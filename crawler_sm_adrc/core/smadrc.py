@@ -19,6 +19,7 @@ from typing import Any, Mapping, NamedTuple, Sequence
 import numpy as np
 
 from . import params, xp as _xp
+from .xp import clip as _clip, every_or_mask as _every_or_mask
 from .params import ParameterError, positive, spec
 
 SCALAR = _xp.SCALAR
@@ -119,6 +120,114 @@ def sfal_inverse(xp, t, a, delta, eps0):
         above = sfal(xp, mid, a, delta, eps0) > target
         lo, hi = xp.where(above, lo, mid), xp.where(above, mid, hi)
     return xp.sign(t) * 0.5 * (lo + hi)
+
+
+# ------------------------------------------------------------ one channel's period, as functions
+# The channel's control flow (fresh start, prefilter, rejection, anti-windup) and the two-track
+# clamp, written once against ``xp`` like the equations above: :class:`Channel` and
+# :class:`VelocityController` call them on floats or arrays, and the compiled swarm
+# (core/compiled.py) calls the same functions on one robot's floats. Flags that are uniform over
+# a swarm come as Python bools so the masks are skipped: ``fresh`` is False (no observer starts),
+# ``have_ref`` True (every robot has a previous reference), ``ok`` True (no robot rejected).
+
+def channel_u0(xp, S, z1, z2, y_ref, ydot_ref, rate, g, order3):
+    """eq. 34 with the gains ``g`` (a tuple in :data:`GAIN_NAMES` order), in the form of the ESO
+    order."""
+    k1, k2, k3, b0, beta1, beta2, beta3, c_s, gamma, alpha1, alpha2, delta, a3, a4, a5, eps0 = g
+    if order3:
+        return nlsef(xp, S, y_ref - z1, ydot_ref - z2, k1, k2, k3, a3, a4, a5, delta, eps0)
+    return nlsef_first_order(xp, S, y_ref - z1, ydot_ref, rate, k1, k2, a3, a4, delta, eps0)
+
+
+def channel_period(xp, z1, z2, z3, I, u_prev, y_prev, y_ref_prev, fresh, have_ref, y, y_ref, g,
+                   n_sub, h, active, order3, ref_a, dt):
+    """One period's equations: the observer's new state (eq. 30), then the command for it
+    (eq. 24, 25, 34, 35). Returns (z1, z2, z3, e, y_ref, ydot_ref, rate, u); changes nothing."""
+    k1, k2, k3, b0, beta1, beta2, beta3, c_s, gamma, alpha1, alpha2, delta, a3, a4, a5, eps0 = g
+    if fresh is not False:                      # start the observer at the measurement: no jump
+        z1, y_prev = xp.where(fresh, y, z1), xp.where(fresh, y, y_prev)
+    bu = b0 * u_prev                            # command held over the period (zero-order hold)
+    if order3:
+        z1, z2, z3 = nleso(xp, z1, z2, z3, y_prev, y, bu, n_sub, h, beta1, beta2, beta3, alpha1,
+                           alpha2, delta, active)
+    else:
+        z1, z3 = eso2(xp, z1, z3, y_prev, y, bu, n_sub, h, beta1, beta2, alpha1, delta, active)
+        z2 = z3 + bu                            # z2: the second-order ESO's model rate
+    # The reference prefilter (ADRC's tracking differentiator in first-order form, not in the
+    # paper) is backward Euler of tau dy_f/dt = y_ref - y_f; the reference's rate is its
+    # difference, 0 on the first step and after a rejection.
+    if ref_a < 1.0:
+        y_f = y_ref_prev + ref_a * (y_ref - y_ref_prev)
+        y_ref = y_f if have_ref is True else xp.where(have_ref, y_f, y_ref)
+    ydot_ref = (y_ref - y_ref_prev) / dt
+    if have_ref is not True:
+        ydot_ref = xp.where(have_ref, ydot_ref, 0.0)
+    e = y - y_ref                                               # eq. 24
+    S = e + I                                                   # eq. 25 (commit integrates I)
+    rate = sliding_rate(xp, e, c_s, gamma)                      # eq. 25
+    u0 = channel_u0(xp, S, z1, z2, y_ref, ydot_ref, rate, g, order3)   # eq. 34
+    return z1, z2, z3, e, y_ref, ydot_ref, rate, control(u0, z3, b0)   # eq. 35
+
+
+def _guarded_period(xp, z1, z2, z3, I, u_prev, y_prev, y_ref_prev, fresh, have_ref, y, y_ref, g,
+                    n_sub, h, active, order3, ref_a, dt):
+    """:func:`channel_period`, or no step (the old observer, a NaN command) where a float
+    overflowed: Python's floats raise; arrays, and compiled floats, give inf instead."""
+    try:
+        return channel_period(xp, z1, z2, z3, I, u_prev, y_prev, y_ref_prev, fresh, have_ref, y,
+                              y_ref, g, n_sub, h, active, order3, ref_a, dt)
+    except ArithmeticError:
+        return z1, z2, z3, 0.0, 0.0, 0.0, 0.0, math.nan
+
+
+def channel_propose(xp, ok, z1, z2, z3, I, u_prev, y_prev, y_ref_prev, fresh, have_ref, y, y_ref,
+                    g, n_sub, h, active, order3, ref_a, dt):
+    """A period proposed: ``ok`` (True, or the robots whose inputs are finite) becomes the robots
+    whose command is finite too; a rejected robot keeps its observer and gets a zero command.
+    Returns (ok, z1, z2, z3, y, e, y_ref, ydot_ref, rate, u): the new observer and a _Period."""
+    if ok is not True:                          # stand-ins for the rejected robots' inputs
+        y, y_ref = xp.where(ok, y, z1), xp.where(ok, y_ref, 0.0)
+    n1, n2, n3, e, y_ref, ydot_ref, rate, u = _guarded_period(
+        xp, z1, z2, z3, I, u_prev, y_prev, y_ref_prev, fresh, have_ref, y, y_ref, g, n_sub, h,
+        active, order3, ref_a, dt)
+    finite = _every_or_mask(xp.isfinite(u))
+    ok = finite if ok is True else xp.logical_and(ok, finite)   # a rejected input stays so
+    if ok is not True:                          # the rejected robots keep their state
+        n1, n2, n3 = xp.where(ok, n1, z1), xp.where(ok, n2, z2), xp.where(ok, n3, z3)
+        u = xp.where(ok, u, 0.0)
+    return ok, n1, n2, n3, y, e, y_ref, ydot_ref, rate, u
+
+
+def channel_commit(xp, ok, y, y_ref, rate, u, applied, I, u_prev, y_prev, y_ref_prev, dt, zero):
+    """The applied command committed: eq. 25's integral, one Euler step, with conditional
+    integration (anti-windup): while the command is clamped, an increment that would push it
+    further past the clamp is dropped (a larger I lowers u, so winding means
+    ``(u - applied) dI < 0``). A rejected robot sent a zero command. Returns
+    (I, u_prev, y_prev, y_ref_prev)."""
+    dI = dt * rate
+    dI = xp.where((u - applied) * dI < zero, zero, dI)
+    if ok is True:
+        return I + dI, applied, y, y_ref
+    return (xp.where(ok, I + dI, I), xp.where(ok, applied, 0.0), xp.where(ok, y, y_prev),
+            xp.where(ok, y_ref, y_ref_prev))
+
+
+def track_commands(xp, u_v, u_w, rejected, U, neg_U):
+    """The two-track clamp and mix: ``|u_v| + |u_w| <= U`` keeps both tracks within ``±U``; the
+    angular share is kept first (steering authority), the linear share gets what is left;
+    ``rejected`` (False: none) get zero. Returns (u_left, u_right, u_v, u_w, saturated)."""
+    u_w_a = _clip(xp, u_w, neg_U, U)                            # angular share first
+    if rejected is not False:
+        u_w_a = xp.where(rejected, 0.0, u_w_a)
+    room = U - xp.abs(u_w_a)
+    u_v_a = _clip(xp, u_v, -room, room)
+    if rejected is not False:
+        u_v_a = xp.where(rejected, 0.0, u_v_a)
+        saturated = xp.logical_and(xp.logical_not(rejected),
+                                   xp.logical_or(u_v_a != u_v, u_w_a != u_w))
+    else:
+        saturated = (u_v_a != u_v) | (u_w_a != u_w)
+    return u_v_a - u_w_a, u_v_a + u_w_a, u_v_a, u_w_a, saturated
 
 
 # ---------------------------------------------------------------------------- parameter sets
@@ -318,6 +427,7 @@ class Channel:
         self._g = g
         for name in GAIN_NAMES:
             setattr(self, "_" + name, g[name])
+        self._gt = tuple(g[name] for name in GAIN_NAMES)     # the functions' gains tuple
         # Euler on eq. 30 is stable and free of ringing of the fast mode for beta1 * h <= 1
         # (Han's discrete rule beta1 = 1/h); take more sub-steps when a tuner picks a larger beta1.
         # Each robot of a batch takes its own count, as it would alone: a particle's fitness must
@@ -415,63 +525,22 @@ class Channel:
     def _propose(self, y, y_ref, ok):
         """propose() on inputs the channel owns; ``ok``: True if all are finite, else the mask."""
         xp = self._xp
-        if ok is not True:                        # stand-ins for the rejected robots' inputs
-            y, y_ref = xp.where(ok, y, self._z1), xp.where(ok, y_ref, 0.0)
-        old = (self._z1, self._z2, self._z3)
-        try:
-            z, e, y_ref, ydot_ref, rate, u = self._period(xp, y, y_ref)
-        except ArithmeticError:                   # a float overflowed (arrays give inf instead)
-            z, e, y_ref, ydot_ref, rate, u = old, 0.0, 0.0, 0.0, 0.0, math.nan
-        finite = _xp.every_or_mask(xp.isfinite(u))
-        ok = finite if ok is True else xp.logical_and(ok, finite)   # a rejected input stays so
+        ok, self._z1, self._z2, self._z3, y, e, y_ref, ydot_ref, rate, u = channel_propose(
+            xp, ok, self._z1, self._z2, self._z3, self._I, self._u_prev, self._y_prev,
+            self._y_ref_prev, self._fresh if self._any_fresh else False,
+            True if self._all_ref else self._have_ref, y, y_ref, self._gt, self._n_sub, self._h,
+            self._sub_active, self._order3, self._k.ref_a, self._k.dt)
         if ok is True:
             self.last_step_rejected = self._none
-        else:                                     # the rejected robots keep their state
-            z = _where(xp, ok, z, old)
-            u = xp.where(ok, u, 0.0)
+        else:
             self.last_step_rejected = xp.logical_not(ok)
             self.rejected_steps = self.rejected_steps + self.last_step_rejected
-        self._z1, self._z2, self._z3 = z
         self._pending = (ok, y, e, y_ref, ydot_ref, rate, u)     # a _Period
         return u
 
-    def _period(self, xp, y, y_ref):
-        """One period's equations: the observer's new state (eq. 30), then the command for it
-        (eq. 24, 25, 34, 35). Returns (z, e, y_ref, ydot_ref, rate, u) and changes nothing."""
-        z1, y_prev = self._z1, self._y_prev
-        if self._any_fresh:                       # start the observer at the measurement: no jump
-            z1, y_prev = xp.where(self._fresh, y, z1), xp.where(self._fresh, y, y_prev)
-        bu = self._b0 * self._u_prev              # command held over the period (zero-order hold)
-        if self._order3:
-            z = nleso(xp, z1, self._z2, self._z3, y_prev, y, bu, self._n_sub, self._h,
-                      self._beta1, self._beta2, self._beta3, self._alpha1, self._alpha2,
-                      self._delta, self._sub_active)
-        else:
-            z1, z3 = eso2(xp, z1, self._z3, y_prev, y, bu, self._n_sub, self._h, self._beta1,
-                          self._beta2, self._alpha1, self._delta, self._sub_active)
-            z = (z1, z3 + bu, z3)                 # z2: the second-order ESO's model rate
-        # The reference prefilter (ADRC's tracking differentiator in first-order form, not in the
-        # paper) is backward Euler of tau dy_f/dt = y_ref - y_f; the reference's rate is its
-        # difference, 0 on the first step and after a rejection.
-        if self._ref_a < 1.0:
-            y_f = self._y_ref_prev + self._k.ref_a * (y_ref - self._y_ref_prev)
-            y_ref = y_f if self._all_ref else xp.where(self._have_ref, y_f, y_ref)
-        ydot_ref = (y_ref - self._y_ref_prev) / self._k.dt
-        if not self._all_ref:
-            ydot_ref = xp.where(self._have_ref, ydot_ref, 0.0)
-        e = y - y_ref                                           # eq. 24
-        S = e + self._I                                         # eq. 25 (commit integrates I)
-        rate = sliding_rate(xp, e, self._c_s, self._gamma)      # eq. 25
-        u0 = self._u0(xp, S, z[0], z[1], y_ref, ydot_ref, rate)  # eq. 34
-        return z, e, y_ref, ydot_ref, rate, control(u0, z[2], self._b0)   # eq. 35
-
     def _u0(self, xp, S, z1, z2, y_ref, ydot_ref, rate):
         """eq. 34 with this channel's gains, in the form of its ESO order."""
-        if self._order3:
-            return nlsef(xp, S, y_ref - z1, ydot_ref - z2, self._k1, self._k2, self._k3,
-                         self._a3, self._a4, self._a5, self._delta, self._eps0)
-        return nlsef_first_order(xp, S, y_ref - z1, ydot_ref, rate, self._k1, self._k2,
-                                 self._a3, self._a4, self._delta, self._eps0)
+        return channel_u0(xp, S, z1, z2, y_ref, ydot_ref, rate, self._gt, self._order3)
 
     def commit(self, applied) -> None:
         """Tell the channel the command really applied (after any external clamp)."""
@@ -479,21 +548,14 @@ class Channel:
             raise ValueError("commit() needs a preceding propose()")
         ok, y, e, y_ref, ydot_ref, rate, u = p = self._pending   # a _Period
         self._pending = None
-        xp, zero = self._xp, self._k.zero
-        # eq. 25's integral, one Euler step; conditional integration (anti-windup): while the
-        # command is clamped, drop an increment that would push it further past the clamp
-        # (a larger I lowers u, so winding means (u - applied) * dI < 0)
-        dI = self._k.dt * rate
-        dI = xp.where((u - applied) * dI < zero, zero, dI)
+        xp = self._xp
         self._I_last = self._I
+        self._I, self._u_prev, self._y_prev, self._y_ref_prev = channel_commit(
+            xp, ok, y, y_ref, rate, u, applied, self._I, self._u_prev, self._y_prev,
+            self._y_ref_prev, self._k.dt, self._k.zero)
         if ok is True:
-            self._I, self._u_prev, self._y_ref_prev, self._y_prev = self._I + dI, applied, y_ref, y
             self._have_ref, self._all_ref = self._every, True
-        else:                                     # a rejected robot sent a zero command
-            self._I = xp.where(ok, self._I + dI, self._I)
-            self._u_prev = xp.where(ok, applied, 0.0)
-            self._y_ref_prev = xp.where(ok, y_ref, self._y_ref_prev)
-            self._y_prev = xp.where(ok, y, self._y_prev)
+        else:
             self._have_ref, self._all_ref = ok, False
         if self._any_fresh:
             self._fresh = xp.logical_and(self._fresh, xp.logical_not(ok))
@@ -580,25 +642,17 @@ class VelocityController:
     def step(self, v, omega, v_d, omega_d):
         """Track commands ``(u_left, u_right)`` for measured and desired velocities; a non-finite
         input (or an overflow in either channel) gives zero on both tracks for that robot."""
-        xp, U = self._xp, self._k.U
+        xp = self._xp
         u_v, u_w, rejected = self._propose(v, omega, v_d, omega_d)
         # without a rejected robot (the common case) the masks are skipped: the same values
         masked = rejected is not self._none
-        u_w_a = _xp.clip(xp, u_w, self._k.neg_U, U)                    # angular share first
+        u_l, u_r, u_v_a, u_w_a, self.last_step_saturated = track_commands(
+            xp, u_v, u_w, rejected if masked else False, self._k.U, self._k.neg_U)
         if masked:
-            u_w_a = xp.where(rejected, 0.0, u_w_a)
-        room = U - xp.abs(u_w_a)
-        u_v_a = _xp.clip(xp, u_v, -room, room)
-        if masked:
-            u_v_a = xp.where(rejected, 0.0, u_v_a)
-            self.last_step_saturated = xp.logical_and(xp.logical_not(rejected),
-                                                      xp.logical_or(u_v_a != u_v, u_w_a != u_w))
             self.rejected_steps = self.rejected_steps + rejected
-        else:
-            self.last_step_saturated = (u_v_a != u_v) | (u_w_a != u_w)
         self.last_step_rejected = rejected
         self._commit(u_v_a, u_w_a)            # anti-windup and observer see the final clamp
-        return u_v_a - u_w_a, u_v_a + u_w_a
+        return u_l, u_r
 
     def _propose(self, v, omega, v_d, omega_d):
         """Both channels' proposals and the robots rejected (``self._none`` if none): a pair of
