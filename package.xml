@@ -44,6 +44,9 @@
   <exec_depend>python3-ruamel.yaml</exec_depend>
   <!-- the cluster option of crawler_tune and crawler_compare (setup.py: the cluster extra): Dask distributed -->
   <exec_depend>python3-distributed</exec_depend>
+  <!-- setup.py's `fast` extra: the tuner's swarm controller compiled (core/compiled.py). The
+       nodes never import it; where it is missing the tuner runs the same equations on numpy. -->
+  <exec_depend>python3-numba</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

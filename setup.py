@@ -52,6 +52,9 @@ console_scripts = [
 # Optional extras. None of them is needed by the nodes; ROS itself (rclpy, messages) is never a
 # pip requirement: on the robot it comes from apt, in the venv from requirements-dev.txt.
 extras_require = {
+    # the tuner's swarm controller compiled (core/compiled.py); without it the same equations run
+    # on numpy (the robot's nodes never use it)
+    "fast": ["numba>=0.61"],
     # offline tools: plots, progress bars, bag reading and writing, plant identification (scipy)
     "tools": ["matplotlib", "tqdm", "rosbags", "ruamel.yaml", "mcap", "mcap-ros2-support", "scipy"],
     # crawler_tune / crawler_compare --cluster: Dask's scheduler, workers and client (docs/cluster.md);

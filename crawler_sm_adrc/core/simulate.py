@@ -185,8 +185,9 @@ def _stack(a, b, out):
 
 
 def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: int, shape,
-          record=None):
-    """The closed loop, once for floats (shape None) and arrays (shape (N,))."""
+          record=None, controller_type=VelocityController):
+    """The closed loop, once for floats (shape None) and arrays (shape (N,)); ``controller_type``:
+    the batched controller's class (VelocityController, or one with its step() and states)."""
     sc, cfg = scenario, scenario.sim
     dt = sc.controller.dt
     keys = _series_keys(record)
@@ -197,8 +198,8 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
     sensors = (SensorModel if shape is None else _CommonNoiseSensors)(sc.sensors, seed=sensor_seed, shape=shape)
     localiser = Localiser(sc.localisation)
     guidance = Guidance(sc.path, sc.guidance)
-    controller = VelocityController(_gains_for(linear, shape), _gains_for(angular, shape),
-                                    sc.controller, shape=shape)
+    controller = controller_type(_gains_for(linear, shape), _gains_for(angular, shape),
+                                 sc.controller, shape=shape)
     n_steps = int(round(cfg.t_max / dt))
     rows = {k: [] for k in keys}
     # Truth projection: a second guidance, used only for its errors of the true pose. In a batch
@@ -298,14 +299,18 @@ def run(scenario: Scenario, linear: ChannelGains | None = None, angular: Channel
 def run_batch(scenario: Scenario, linear: Mapping[str, np.ndarray] | ChannelGains | None,
               angular: Mapping[str, np.ndarray] | ChannelGains | None, n: int, *,
               terrain_seed: int = 0, sensor_seed: int = 0,
-              record: Sequence[str] | None = None) -> SimResult:
+              record: Sequence[str] | None = None,
+              controller_type: type = VelocityController) -> SimResult:
     """N robots at once (arrays (N,)): each with its own gains, all on the same ground.
 
     Gains: a ChannelGains (all robots alike) or a mapping field -> array (N,). Series have
     shape (steps, N); a robot's samples after it finished or diverged are still recorded (it
     holds still, or is ignored by the caller through ``done``/``diverged``). ``record``: the
     names of the series to keep (default all; the tuner needs five), unknown names raise.
+    ``controller_type``: the controller's class, :class:`smadrc.VelocityController` or the same
+    equations compiled (:class:`compiled.CompiledController`).
     """
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ParameterError(f"run_batch: n must be a positive integer, got {n!r}")
-    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),), record)
+    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),), record,
+                 controller_type)

@@ -92,6 +92,10 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
     ap.add_argument("--cluster", default=None, metavar="ADDRESS",
                     help="evaluate on the Dask cluster whose scheduler is at ADDRESS (tcp://HOST:PORT) "
                          "instead of local processes; needs the 'cluster' extra (docs/cluster.md)")
+    ap.add_argument("--engine", choices=("auto", "numpy", "compiled"), default="auto",
+                    help="how the swarm is simulated: guidance, controller and plant compiled by numba "
+                         "(the 'fast' extra), numpy, or auto: compiled where numba is installed "
+                         "(default; docs/compiled.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -171,7 +175,7 @@ def _main(argv) -> int:
                                terrain_seeds=args.terrain_seeds, horizon=args.horizon, plant=args.plant,
                                terrain=args.terrain, sensors=args.sensors, workers=args.workers,
                                plant_samples=args.plant_samples, plant_fitness=args.plant_fitness,
-                               seed=args.seed, cluster=args.cluster)
+                               seed=args.seed, cluster=args.cluster, engine=args.engine)
         output = FilePath(args.output) if args.output else FilePath("out", "tune",
                                                                       f"{problem.path_label}_{args.algorithm}.yaml")
         if output.suffix.lower() not in (".yaml", ".yml"):
@@ -208,6 +212,7 @@ def _main(argv) -> int:
                   result=result, command=command,
                   extra=[f"wall time: {elapsed:.1f} s, "
                          + (evaluated_on(problem, pool))
+                         + f", {problem.fitness.engine} engine"
                          + (f"; INTERRUPTED ({_signal_name(stop.signal)}): best so far" if interrupted else "")])
     write_gains(problem, output, result.best_position, head)
     written = [output, files[1]]

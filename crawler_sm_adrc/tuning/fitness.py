@@ -186,6 +186,29 @@ class FitnessWeights:
                               "is worse); raised automatically above the worst on-path score")
 
 
+ENGINES = ("auto", "numpy", "compiled")
+
+
+def resolve_engine(engine: str) -> str:
+    """'numpy' or 'compiled' for an engine name ('auto': compiled where numba is installed)."""
+    from ..core import compiled
+
+    if engine not in ENGINES:
+        raise ParameterError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
+    if engine == "auto":
+        return "compiled" if compiled.AVAILABLE else "numpy"
+    if engine == "compiled" and not compiled.AVAILABLE:
+        raise ParameterError("engine 'compiled' needs numba: pip install 'crawler_sm_adrc[fast]' "
+                             "(or use --engine numpy)")
+    return engine
+
+
+def _controller_type(engine: str):
+    from ..core import compiled
+
+    return compiled.CompiledController if engine == "compiled" else simulate.VelocityController
+
+
 def turn_horizon(path, v0: float) -> float:
     """Automatic horizon (s): the reference point (moving at v0) leaves the last turn + 2 s,
     but ends before it is ``END_MARGIN`` from the path's end (the whole path if it has no turn)."""
@@ -217,10 +240,13 @@ class GainFitness:
     scenario: a :class:`simulate.Scenario` (its ``sim.t_max`` is replaced by the horizon).
     space: the :class:`GainSpace` of the particles. seeds: terrain seeds (each also the sensor
     seed), the fitness is the mean over them. horizon: seconds, or 'auto' (:func:`turn_horizon`).
+    engine: how the swarm's controller runs, 'numpy', 'compiled' (numba, the ``fast`` extra:
+    :mod:`core.compiled`) or 'auto' (compiled where numba is installed).
     """
 
     def __init__(self, scenario: simulate.Scenario, space: GainSpace, *, seeds: Sequence[int] = (1,),
-                 horizon: float | str = "auto", weights: FitnessWeights | Mapping[str, Any] | None = None):
+                 horizon: float | str = "auto", weights: FitnessWeights | Mapping[str, Any] | None = None,
+                 engine: str = "auto"):
         if not isinstance(scenario, simulate.Scenario):
             raise ValueError(f"scenario must be a simulate.Scenario, got {type(scenario).__name__}")
         if not isinstance(space, GainSpace):
@@ -255,6 +281,7 @@ class GainFitness:
         for ch, g in zip(CHANNELS, space.base):
             if g.beta1 > limit + 1e-9 and (ch, "beta1") not in space.dims:
                 raise ParameterError(f"base {ch}.beta1 {g.beta1:g} exceeds observer_substeps / dt = {limit:g}")
+        self.engine = resolve_engine(engine)
         self.space = space
         self.seeds = tuple(int(s) for s in seeds)
         self.horizon = float(horizon)
@@ -316,9 +343,11 @@ class GainFitness:
         if X.shape[0] == 0:
             return np.zeros(0)
         parts = []
+        controller_type = _controller_type(self.engine)
         for seed in self.seeds:
             res = simulate.run_batch(self.scenario, linear, angular, X.shape[0],
-                                     terrain_seed=seed, sensor_seed=seed, record=SCORED_SERIES)
+                                     terrain_seed=seed, sensor_seed=seed, record=SCORED_SERIES,
+                                     controller_type=controller_type)
             parts.append(self.score(res))
         return _mean_in_order(parts)
 

@@ -28,6 +28,7 @@ PYTHON_DEPENDENCIES = {
     "mcap": ("mcap", "mcap-ros2-support"),
     # --cluster only (tuning/cluster.py): Debian's and Ubuntu's package of Dask's distributed
     "distributed": ("distributed", "python3-distributed"),
+    "numba": ("numba", "python3-numba"),      # the `fast` extra: the tuner's compiled controller
 }
 
 
@@ -51,8 +52,8 @@ def exec_depends() -> set[str]:
 def setup_requirements() -> set[str]:
     text = (REPO / "setup.py").read_text()
     install = re.search(r"install_requires=\[(.*?)\]", text, re.S).group(1)
-    extras = "".join(re.search(rf'"{name}": \[(.*?)\]', text, re.S).group(1) for name in ("tools", "cluster"))
-    return set(re.findall(r'"([^"]+)"', install + extras))
+    extras = "".join(re.search(rf'"{name}": \[(.*?)\]', text, re.S).group(1) for name in ("tools", "cluster", "fast"))
+    return {re.split(r"[<>=!~ ]", r)[0] for r in re.findall(r'"([^"]+)"', install + extras)}
 
 
 def test_every_imported_module_is_declared_in_setup_py_and_package_xml():

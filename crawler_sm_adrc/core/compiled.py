@@ -1,0 +1,319 @@
+"""The core's controller compiled by numba (the optional ``fast`` extra), over a swarm.
+
+Nothing here restates an equation or the controller's control flow: numba compiles the core's
+own functions as they are, with the scalar namespace :data:`xp.SCALAR` as their ``xp``: the
+equations (``smadrc.fal``, ``nleso``, ``eso2``, ``sliding_rate``, ``nlsef``, ``control``), the
+channel's period, rejection and commit (``channel_propose``, ``channel_commit``) and the
+two-track clamp (``track_commands``) that :class:`smadrc.VelocityController` itself calls on
+floats and on arrays. For that the namespace is given a numba type whose methods are the
+namespace's own functions, compiled (``minimum``, ``clip``, ``sign`` ...) or the ``math``
+functions it wraps (``tanh``, ``sin`` ...); numba's ``math`` gives NaN for ``sin(inf)`` where
+Python raises, which is what the namespace's wrapper returns, and its floats overflow to inf as
+numpy's do (so ``smadrc._guarded_period`` compiles to ``channel_period`` itself).
+
+:func:`_controller_step` is the one compiled loop: for each robot, the linear and
+the angular channel's :func:`smadrc.channel_propose`, :func:`smadrc.track_commands`, and each
+channel's :func:`smadrc.channel_commit`, in the order ``VelocityController.step`` calls them.
+:class:`CompiledController` holds its state in arrays. numba is imported here only: without it
+:data:`AVAILABLE` is False and the callers keep the numpy path (the robot's TX2 runs that). The
+nodes never use this module.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import types as pytypes
+from pathlib import Path as FilePath
+
+import numpy as np
+
+from . import smadrc, xp as _xp
+
+try:
+    import numba
+    from numba import types
+    from numba.np.unsafe.ndarray import to_fixed_tuple
+    from numba.core.imputils import lower_constant
+    from numba.extending import (NativeValue, models, overload_attribute, overload_method,
+                                 register_model, typeof_impl, unbox)
+except ImportError:          # the `fast` extra is not installed: numpy only
+    numba = None
+
+AVAILABLE = numba is not None
+
+def _drop_stale_cache(cache: FilePath | None = None) -> None:
+    """numba checks a cached function against its own source file only, but the functions here
+    inline functions of smadrc.py and xp.py: when any of the three files changes, their cached
+    machine code (``__pycache__/{compiled,smadrc,xp}.*.nbi/nbc``) is dropped and compiled anew."""
+    cache = cache if cache is not None else FilePath(__file__).resolve().parent / "__pycache__"
+    sources = [FilePath(m.__file__).read_bytes() for m in (smadrc, _xp)]
+    stamp = hashlib.sha256(b"".join(sources) + FilePath(__file__).read_bytes()).hexdigest()
+    mark = cache / "compiled.sources"
+    try:
+        if mark.read_text() == stamp:
+            return
+    except OSError:
+        pass
+    try:
+        for name in ("compiled", "smadrc", "xp"):
+            for f in cache.glob(f"{name}.*.nb[ic]"):
+                f.unlink(missing_ok=True)
+        cache.mkdir(exist_ok=True)
+        mark.write_text(stamp)
+    except OSError:          # a read-only install: numba then caches in the user's directory
+        pass
+
+
+def _require():
+    if not AVAILABLE:
+        raise RuntimeError("the compiled path needs numba: pip install 'crawler_sm_adrc[fast]'")
+
+
+if AVAILABLE:
+    _drop_stale_cache()
+
+    # ------------------------------------------------------------- the scalar namespace as a type
+    class _ScalarNamespaceType(types.Type):
+        def __init__(self):
+            super().__init__(name="crawler_sm_adrc.ScalarNamespace")
+
+    SCALAR_TYPE = _ScalarNamespaceType()
+
+    @typeof_impl.register(type(_xp.SCALAR))
+    def _typeof_scalar(value, context):
+        return SCALAR_TYPE
+
+    register_model(_ScalarNamespaceType)(models.OpaqueModel)
+
+    @unbox(_ScalarNamespaceType)
+    def _unbox_scalar(typ, obj, c):
+        return NativeValue(c.context.get_dummy_value())
+
+    @lower_constant(_ScalarNamespaceType)
+    def _constant_scalar(context, builder, ty, pyval):
+        return context.get_dummy_value()
+
+    def _method(name, impl, arity):
+        """``xp.<name>(...)`` in compiled code calls ``impl`` (a compiled function)."""
+        if arity == 1:
+            def _overload(self, a):
+                return lambda self, a: impl(a)
+        elif arity == 2:
+            def _overload(self, a, b):
+                return lambda self, a, b: impl(a, b)
+        else:
+            def _overload(self, a, b, c):
+                return lambda self, a, b, c: impl(a, b, c)
+        overload_method(_ScalarNamespaceType, name, inline="always")(_overload)
+
+    _ns = vars(type(_xp.SCALAR))
+    # the namespace's own pure-Python functions, compiled as written
+    for _name in ("minimum", "maximum", "clip", "sign", "where", "zeros_like", "logical_and",
+                  "logical_or", "logical_not"):
+        _fn = _ns[_name].__func__
+        _method(_name, numba.njit(_fn, cache=True), _fn.__code__.co_argcount)
+
+    # the math functions it wraps (numba's give NaN where Python's raise, as the wrapper does)
+    @numba.njit(cache=True)
+    def _abs(x):
+        return abs(x)
+
+    @numba.njit(cache=True)
+    def _tanh(x):
+        return math.tanh(x)
+
+    @numba.njit(cache=True)
+    def _atan(x):
+        return math.atan(x)
+
+    @numba.njit(cache=True)
+    def _isfinite(x):
+        return math.isfinite(x)
+
+    @numba.njit(cache=True)
+    def _sin(x):
+        return math.sin(x)
+
+    @numba.njit(cache=True)
+    def _cos(x):
+        return math.cos(x)
+
+    @numba.njit(cache=True)
+    def _ceil(x):
+        return np.ceil(x)       # a float, -0.0 for ceil(-0.5), NaN and +-inf their own: as SCALAR
+
+    for _name, _impl in (("abs", _abs), ("tanh", _tanh), ("arctan", _atan), ("isfinite", _isfinite),
+                         ("sin", _sin), ("cos", _cos), ("ceil", _ceil)):
+        _method(_name, _impl, 1)
+
+    @overload_attribute(_ScalarNamespaceType, "pi")
+    def _pi(self):
+        return lambda self: math.pi
+
+
+    # ------------------------------------------------------------------ the core's functions
+    _compiled = {}   # name -> compiled function, seen by the functions compiled after it
+
+    def _compile(fn, *aliases):
+        """numba's compilation of ``fn`` itself: its own code object, run with its own module's
+        globals except that the core functions it calls are their compiled versions (under its
+        name and the ``aliases`` other modules import it by)."""
+        scope = dict(fn.__globals__, **_compiled)
+        same_code = pytypes.FunctionType(fn.__code__, scope, fn.__name__, fn.__defaults__,
+                                         fn.__closure__)
+        same_code.__qualname__, same_code.__module__ = fn.__qualname__, fn.__module__
+        jitted = numba.njit(same_code, cache=True)
+        for name in (fn.__name__,) + aliases:
+            _compiled[name] = jitted
+        return jitted
+
+    # xp's mask helpers on one robot's bool: every_or_mask(b) is bool(b), all/any_true(b) is b
+    @numba.njit(cache=True)
+    def _bool(mask):
+        return bool(mask)
+
+    for _name in ("all_true", "any_true", "every_or_mask", "_every_or_mask"):
+        _compiled[_name] = _bool
+    clip = _compile(_xp.clip, "_clip")
+    wrap_angle = _compile(_xp.wrap_angle)
+    fal = _compile(smadrc.fal)
+    smooth_sign = _compile(smadrc.smooth_sign)
+    sfal = _compile(smadrc.sfal)
+    _where = _compile(smadrc._where)
+    nleso = _compile(smadrc.nleso)
+    eso2 = _compile(smadrc.eso2)
+    sliding_rate = _compile(smadrc.sliding_rate)
+    nlsef = _compile(smadrc.nlsef)
+    nlsef_first_order = _compile(smadrc.nlsef_first_order)
+    control = _compile(smadrc.control)
+    channel_u0 = _compile(smadrc.channel_u0)
+    channel_period = _compile(smadrc.channel_period, "_guarded_period")   # floats give inf here
+    channel_propose = _compile(smadrc.channel_propose)
+    channel_commit = _compile(smadrc.channel_commit)
+    track_commands = _compile(smadrc.track_commands)
+
+    SCALAR = _xp.SCALAR
+    _NG = len(smadrc.GAIN_NAMES)
+
+    @numba.njit(cache=True)
+    def _propose_row(ok, g, sub, s, y, y_ref, order3, ref_a, dt):
+        """:func:`smadrc.channel_propose` on one channel row: gains ``g``, (n_sub, h) ``sub``,
+        state ``s`` (its observer updated in place). Returns the _Period (ok, y, e, y_ref,
+        ydot_ref, rate, u)."""
+        ok, s[0], s[1], s[2], y, e, y_ref, ydot_ref, rate, u = channel_propose(
+            SCALAR, ok, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7] != 0.0, s[8] != 0.0, y,
+            y_ref, to_fixed_tuple(g, _NG), sub[0], sub[1], None, order3, ref_a, dt)
+        return ok, y, e, y_ref, ydot_ref, rate, u
+
+    @numba.njit(cache=True)
+    def _commit_row(s, ok, y, y_ref, rate, u, applied, dt):
+        """:func:`smadrc.channel_commit` on one channel row; then the flags as Channel.commit
+        sets them (a reference from now on where accepted; the fresh start done)."""
+        s[3], s[4], s[5], s[6] = channel_commit(SCALAR, ok, y, y_ref, rate, u, applied, s[3],
+                                                s[4], s[5], s[6], dt, 0.0)
+        s[8] = 1.0 if ok else 0.0
+        s[7] = 1.0 if (s[7] != 0.0 and not ok) else 0.0
+
+    @numba.njit(cache=True)
+    def _controller_step(order3, G, SUB, S, inp, U, ref_a, dt, out):
+        """``VelocityController.step`` for every robot: G (2N, gains), SUB (2N, 2), S (2N,
+        state: STATE), inp (4, N): v, omega, v_d, omega_d. Writes out (4, N): u_left, u_right,
+        saturated, rejected."""
+        n = inp.shape[1]
+        for i in range(n):      # prange over robots: measured slower here (docs/compiled.md)
+            v, w, v_d, w_d = inp[0, i], inp[1, i], inp[2, i], inp[3, i]
+            ok = (math.isfinite(v) and math.isfinite(w) and math.isfinite(v_d)
+                  and math.isfinite(w_d))                    # both channels reject together
+            ok_v, y_v, e_v, yr_v, ydr_v, rate_v, u_v = _propose_row(
+                ok, G[i], SUB[i], S[i], v, v_d, order3, ref_a, dt)
+            ok_w, y_w, e_w, yr_w, ydr_w, rate_w, u_w = _propose_row(
+                ok, G[i + n], SUB[i + n], S[i + n], w, w_d, order3, ref_a, dt)
+            rejected = not (ok_v and ok_w)
+            u_l, u_r, u_v_a, u_w_a, saturated = track_commands(SCALAR, u_v, u_w, rejected, U, -U)
+            _commit_row(S[i], ok_v, y_v, yr_v, rate_v, u_v, u_v_a, dt)
+            _commit_row(S[i + n], ok_w, y_w, yr_w, rate_w, u_w, u_w_a, dt)
+            out[0, i], out[1, i] = u_l, u_r
+            out[2, i] = 1.0 if saturated else 0.0
+            out[3, i] = 1.0 if rejected else 0.0
+
+#: The state columns of one channel row in :class:`CompiledController`'s array.
+STATE = ("z1", "z2", "z3", "I", "u_prev", "y_prev", "y_ref_prev", "fresh", "have_ref")
+
+
+class _Half:
+    """The linear or angular rows of a :class:`CompiledController` (read-only views)."""
+
+    def __init__(self, state: np.ndarray, rows: slice):
+        self._s, self._rows = state, rows
+
+    disturbance = property(lambda self: self._s[self._rows, 2].copy(),
+                           doc="the ESO's total-disturbance estimate (z3)")
+    z1 = property(lambda self: self._s[self._rows, 0].copy(), doc="NLESO estimate of y")
+    z2 = property(lambda self: self._s[self._rows, 1].copy(), doc="NLESO estimate of dy/dt")
+    z3 = disturbance
+    sliding_integral = property(lambda self: self._s[self._rows, 3].copy(),
+                                doc="the integral term of S (eq. 25)")
+
+
+class CompiledController:
+    """The batched :class:`smadrc.VelocityController`, one compiled call per period.
+
+    Built from a VelocityController of the same arguments (so the gains are validated and the
+    sub-step counts chosen by the same code); ``step`` gives the same track commands, and
+    ``linear``/``angular`` the same observer and integrator states. No live gain change: the
+    tuner's runs keep their gains; the nodes use :class:`smadrc.VelocityController`.
+    """
+
+    def __init__(self, linear=None, angular=None, config: smadrc.ControllerConfig | None = None,
+                 shape=None):
+        _require()
+        if shape is None:
+            raise ValueError("CompiledController is batched: pass shape=(N,)")
+        ref = smadrc.VelocityController(linear, angular, config, shape=shape)
+        ch = ref._stacked
+        self.config, self.shape, self.limit = ref.config, ref.shape, float(ref.limit)
+        n2 = 2 * self.shape[0]
+        self._G = np.ascontiguousarray(np.stack(
+            [np.broadcast_to(np.asarray(ch._g[k], dtype=float), (n2,)) for k in smadrc.GAIN_NAMES],
+            axis=1))
+        self._SUB = np.ascontiguousarray(np.stack(
+            [np.broadcast_to(np.asarray(ch._n_sub, dtype=float), (n2,)),
+             np.broadcast_to(np.asarray(ch._h, dtype=float), (n2,))], axis=1))
+        self._order3 = self.config.eso_order == 3
+        self._ref_a, self._dt = float(ch._ref_a), float(ch.dt)
+        self._state = np.zeros((n2, len(STATE)))
+        self._in = np.empty((4, self.shape[0]))
+        self._out = np.empty((4, self.shape[0]))
+        self.linear = _Half(self._state, slice(0, self.shape[0]))
+        self.angular = _Half(self._state, slice(self.shape[0], n2))
+        self.rejected_steps = np.zeros(self.shape, dtype=int)
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero both channels' observers and integrators (z1 restarts at the next measurement)."""
+        self._state[:] = 0.0
+        self._state[:, STATE.index("fresh")] = 1.0
+        self.last_step_saturated = np.zeros(self.shape, dtype=bool)
+        self.last_step_rejected = np.zeros(self.shape, dtype=bool)
+
+    @property
+    def disturbance(self):
+        """``(z3_v, z3_w)``: the two ESOs' total-disturbance estimates."""
+        return self.linear.disturbance, self.angular.disturbance
+
+    def step(self, v, omega, v_d, omega_d):
+        """Track commands ``(u_left, u_right)`` for measured and desired velocities (arrays (N,)
+        or floats); a robot with a non-finite input gets zero on both tracks."""
+        try:
+            self._in[0], self._in[1], self._in[2], self._in[3] = v, omega, v_d, omega_d
+        except ValueError:
+            raise ValueError(f"v, omega, v_d, omega_d must be floats or arrays of shape "
+                             f"{self.shape}") from None
+        out = self._out
+        _controller_step(self._order3, self._G, self._SUB, self._state, self._in, self.limit,
+                     self._ref_a, self._dt, out)
+        self.last_step_saturated = out[2] != 0.0
+        self.last_step_rejected = out[3] != 0.0
+        self.rejected_steps = self.rejected_steps + self.last_step_rejected
+        return out[0].copy(), out[1].copy()
