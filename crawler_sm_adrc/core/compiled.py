@@ -32,8 +32,7 @@ from . import smadrc, xp as _xp
 
 try:
     import numba
-    from numba import types
-    from numba.np.unsafe.ndarray import to_fixed_tuple
+    from numba import prange, types
     from numba.core.imputils import lower_constant
     from numba.extending import (NativeValue, models, overload_attribute, overload_method,
                                  register_model, typeof_impl, unbox)
@@ -194,26 +193,34 @@ if AVAILABLE:
     track_commands = _compile(smadrc.track_commands)
 
     SCALAR = _xp.SCALAR
-    _NG = len(smadrc.GAIN_NAMES)
+    assert len(smadrc.GAIN_NAMES) == 16       # _gains_of below
 
     @numba.njit(cache=True)
-    def _propose_row(ok, g, sub, s, y, y_ref, order3, ref_a, dt):
-        """:func:`smadrc.channel_propose` on one channel row: gains ``g``, (n_sub, h) ``sub``,
-        state ``s`` (its observer updated in place). Returns the _Period (ok, y, e, y_ref,
-        ydot_ref, rate, u)."""
-        ok, s[0], s[1], s[2], y, e, y_ref, ydot_ref, rate, u = channel_propose(
-            SCALAR, ok, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7] != 0.0, s[8] != 0.0, y,
-            y_ref, to_fixed_tuple(g, _NG), sub[0], sub[1], None, order3, ref_a, dt)
+    def _gains_of(G, r):
+        """Row r of the gain table as the tuple the channel functions take (GAIN_NAMES order);
+        element by element: a row view would cost a reference count per call."""
+        return (G[r, 0], G[r, 1], G[r, 2], G[r, 3], G[r, 4], G[r, 5], G[r, 6], G[r, 7], G[r, 8],
+                G[r, 9], G[r, 10], G[r, 11], G[r, 12], G[r, 13], G[r, 14], G[r, 15])
+
+    @numba.njit(cache=True)
+    def _propose_row(ok, G, SUB, S, r, y, y_ref, order3, ref_a, dt):
+        """:func:`smadrc.channel_propose` on channel row r: gains G[r], (n_sub, h) SUB[r], state
+        S[r] (its observer updated in place). Returns the _Period (ok, y, e, y_ref, ydot_ref,
+        rate, u)."""
+        ok, S[r, 0], S[r, 1], S[r, 2], y, e, y_ref, ydot_ref, rate, u = channel_propose(
+            SCALAR, ok, S[r, 0], S[r, 1], S[r, 2], S[r, 3], S[r, 4], S[r, 5], S[r, 6],
+            S[r, 7] != 0.0, S[r, 8] != 0.0, y, y_ref, _gains_of(G, r), SUB[r, 0], SUB[r, 1],
+            None, order3, ref_a, dt)
         return ok, y, e, y_ref, ydot_ref, rate, u
 
     @numba.njit(cache=True)
-    def _commit_row(s, ok, y, y_ref, rate, u, applied, dt):
-        """:func:`smadrc.channel_commit` on one channel row; then the flags as Channel.commit
-        sets them (a reference from now on where accepted; the fresh start done)."""
-        s[3], s[4], s[5], s[6] = channel_commit(SCALAR, ok, y, y_ref, rate, u, applied, s[3],
-                                                s[4], s[5], s[6], dt, 0.0)
-        s[8] = 1.0 if ok else 0.0
-        s[7] = 1.0 if (s[7] != 0.0 and not ok) else 0.0
+    def _commit_row(S, r, ok, y, y_ref, rate, u, applied, dt):
+        """:func:`smadrc.channel_commit` on channel row r; then the flags as Channel.commit sets
+        them (a reference from now on where accepted; the fresh start done)."""
+        S[r, 3], S[r, 4], S[r, 5], S[r, 6] = channel_commit(
+            SCALAR, ok, y, y_ref, rate, u, applied, S[r, 3], S[r, 4], S[r, 5], S[r, 6], dt, 0.0)
+        S[r, 8] = 1.0 if ok else 0.0
+        S[r, 7] = 1.0 if (S[r, 7] != 0.0 and not ok) else 0.0
 
     @numba.njit(cache=True)
     def _controller_step(order3, G, SUB, S, inp, U, ref_a, dt, out):
@@ -221,18 +228,18 @@ if AVAILABLE:
         state: STATE), inp (4, N): v, omega, v_d, omega_d. Writes out (4, N): u_left, u_right,
         saturated, rejected."""
         n = inp.shape[1]
-        for i in range(n):      # prange over robots: measured slower here (docs/compiled.md)
+        for i in prange(n):     # one thread here (prange is range); bench_compiled times parallel=True
             v, w, v_d, w_d = inp[0, i], inp[1, i], inp[2, i], inp[3, i]
             ok = (math.isfinite(v) and math.isfinite(w) and math.isfinite(v_d)
                   and math.isfinite(w_d))                    # both channels reject together
             ok_v, y_v, e_v, yr_v, ydr_v, rate_v, u_v = _propose_row(
-                ok, G[i], SUB[i], S[i], v, v_d, order3, ref_a, dt)
+                ok, G, SUB, S, i, v, v_d, order3, ref_a, dt)
             ok_w, y_w, e_w, yr_w, ydr_w, rate_w, u_w = _propose_row(
-                ok, G[i + n], SUB[i + n], S[i + n], w, w_d, order3, ref_a, dt)
+                ok, G, SUB, S, i + n, w, w_d, order3, ref_a, dt)
             rejected = not (ok_v and ok_w)
             u_l, u_r, u_v_a, u_w_a, saturated = track_commands(SCALAR, u_v, u_w, rejected, U, -U)
-            _commit_row(S[i], ok_v, y_v, yr_v, rate_v, u_v, u_v_a, dt)
-            _commit_row(S[i + n], ok_w, y_w, yr_w, rate_w, u_w, u_w_a, dt)
+            _commit_row(S, i, ok_v, y_v, yr_v, rate_v, u_v, u_v_a, dt)
+            _commit_row(S, i + n, ok_w, y_w, yr_w, rate_w, u_w, u_w_a, dt)
             out[0, i], out[1, i] = u_l, u_r
             out[2, i] = 1.0 if saturated else 0.0
             out[3, i] = 1.0 if rejected else 0.0

@@ -1,0 +1,205 @@
+"""The compiled path (numba, core/compiled.py) against the numpy path, in the same process.
+
+Prints, with the machine-speed loop beside each figure (the machine's speed drifts 3x; the two
+engines are timed interleaved, A B A B, and the medians compared):
+  - numba's compile time of a cold first run (empty cache) and of a cached one, in fresh processes;
+  - the batched controller step (100 robots), numpy vs compiled, and the compiled loop's
+    variants (numba's prange over the robots on the cores, fastmath) beside the one it uses;
+  - one paper-size swarm evaluation (100 particles, U path, automatic horizon), numpy vs
+    compiled, extrapolated to 200 iterations (said so), and to the 16-scenario robust run
+    (16 such evaluations per iteration);
+  - the same evaluation particle by particle (single-robot runs), and the batched/single ratio;
+  - the node's single-robot control step (guidance + both channels, floats: the path the node
+    runs; the compiled path does not serve it);
+  - with --full, a real 100 x 200 tuning run end to end on each engine, one after the other.
+
+    PYTHONPATH=benchmarks python benchmarks/bench_compiled.py [--repeats 3] [--full]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from bench_tuning import machine_speed, swarm   # this folder's scripts: the same speed loop
+
+from crawler_sm_adrc.core import compiled, simulate
+from crawler_sm_adrc.core.gainfile import load_gains_file
+from crawler_sm_adrc.core.guidance import Guidance
+from crawler_sm_adrc.core.resources import config_path
+from crawler_sm_adrc.core.smadrc import VelocityController, stack_gains
+from crawler_sm_adrc.tools.tune import evaluator, make_problem
+from crawler_sm_adrc.tuning import optimise
+
+_COMPILE = """
+import time, numpy as np
+t0 = time.perf_counter()
+from crawler_sm_adrc.core import compiled
+for order in (2, 3):
+    from crawler_sm_adrc.core.smadrc import ControllerConfig
+    c = compiled.CompiledController(None, None, ControllerConfig(eso_order=order), shape=(2,))
+    c.step(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
+print(time.perf_counter() - t0)
+"""
+
+
+def compile_times() -> tuple[float, float]:
+    """(cold, cached) seconds from import to the first compiled step of both ESO orders, each in
+    a fresh process with its own numba cache directory (cold: empty; cached: the cold run's)."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = [float(subprocess.run([sys.executable, "-c", _COMPILE], env=env, check=True,
+                                    capture_output=True, text=True).stdout) for _ in range(2)]
+    return out[0], out[1]
+
+
+def ab(fns: dict, repeats: int) -> dict:
+    """Median seconds of each callable, timed interleaved (A B A B ...)."""
+    times = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
+def controller_steps(n: int = 100, steps: int = 1000, repeats: int = 5) -> dict:
+    lin, ang = load_gains_file(config_path("gains", "u_sma.yaml"))
+    gl, ga = stack_gains([lin] * n), stack_gains([ang] * n)
+    rng = np.random.default_rng(0)
+    inputs = [tuple(0.1 * rng.normal(size=n) + c for c in (0.5, 0.0, 0.5, 0.1)) for _ in range(steps)]
+    ctrls = {"numpy": VelocityController(gl, ga, shape=(n,)),
+             "compiled": compiled.CompiledController(gl, ga, shape=(n,))}
+
+    def run(c):
+        def go():
+            for u in inputs:
+                c.step(*u)
+        return go
+    t = ab({k: run(c) for k, c in ctrls.items()}, repeats)
+    return {k: v / steps for k, v in t.items()}
+
+
+def kernel_variants(n: int = 100, steps: int = 300, repeats: int = 5) -> dict:
+    """Seconds per controller step of the compiled loop as used (serial, IEEE arithmetic) and of
+    the same loop compiled with prange over the robots (numba's threads) and with fastmath."""
+    import numba
+
+    fn = compiled._controller_step.py_func
+    variants = {"serial (used)": compiled._controller_step,
+                "prange, parallel=True": numba.njit(fn, parallel=True),
+                "fastmath=True": numba.njit(fn, fastmath=True)}
+    c = compiled.CompiledController(shape=(n,))
+    rng = np.random.default_rng(1)
+    inputs = [np.stack([0.1 * rng.normal(size=n) + m for m in (0.5, 0.0, 0.5, 0.1)]) for _ in range(steps)]
+
+    def run(kernel):
+        def go():
+            c.reset()
+            for u in inputs:
+                kernel(c._order3, c._G, c._SUB, c._state, u, c.limit, c._ref_a, c._dt, c._out)
+        return go
+    for k in variants.values():
+        run(k)()                                        # compile outside the timing
+    t = ab({name: run(k) for name, k in variants.items()}, repeats)
+    return {k: v / steps for k, v in t.items()}
+
+
+def node_step() -> float:
+    """Median microseconds of the node's step (guidance + both channels, floats)."""
+    lin, ang = load_gains_file(config_path("gains", "u_sma.yaml"))
+    sc = simulate.make_scenario("u")
+    rec = simulate.run(sc, lin, ang, terrain_seed=1, sensor_seed=1)
+    s = rec.series
+    xs, ys, ths, vs, ws = (s[k].tolist() for k in ("x_meas", "y_meas", "theta_meas", "v_meas", "omega_meas"))
+    guidance, ctrl = Guidance(sc.path, sc.guidance), VelocityController(lin, ang, sc.controller)
+    per = []
+    for _ in range(3):
+        guidance.reset()
+        ctrl.reset()
+        for k in range(len(xs)):
+            t0 = time.perf_counter_ns()
+            g = guidance.step(xs[k], ys[k], ths[k], vs[k], sc.controller.dt)
+            ctrl.step(vs[k], ws[k], g.v_d, g.omega_d)
+            per.append(time.perf_counter_ns() - t0)
+    return float(np.median(per)) / 1e3
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=3, help="swarm evaluations timed per engine")
+    ap.add_argument("--single", type=int, default=2, help="particles timed one by one (extrapolated)")
+    ap.add_argument("--full", action="store_true", help="also run the real 100 x 200 tuning on each engine")
+    args = ap.parse_args(argv)
+    if not compiled.AVAILABLE:
+        print("numba is not installed (pip install '.[fast]'): nothing to compare")
+        return
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; "
+          f"machine speed {machine_speed():.3f} s (fixed Python loop; 0.15 s quiet)")
+
+    cold, cached = compile_times()
+    print(f"\ncompile, import to first step of both ESO orders: cold {cold:.1f} s, cached {cached:.1f} s "
+          f"(machine speed {machine_speed():.3f} s)")
+
+    c = controller_steps()
+    print(f"controller step, 100 robots: numpy {c['numpy'] * 1e6:.0f} us, compiled "
+          f"{c['compiled'] * 1e6:.0f} us ({c['numpy'] / c['compiled']:.1f}x; machine speed "
+          f"{machine_speed():.3f} s)")
+
+    kv = kernel_variants()
+    print("compiled controller loop, 100 robots, variants timed interleaved: " + ", ".join(
+        f"{k} {v * 1e6:.0f} us" for k, v in kv.items()) + f" (machine speed {machine_speed():.3f} s)")
+
+    problems = {e: make_problem("u", engine=e) for e in ("numpy", "compiled")}
+    f = problems["numpy"].fitness
+    steps = round(f.horizon / f.scenario.controller.dt)
+    x = swarm(problems["numpy"], 100)
+    for p in problems.values():
+        p.fitness(x[:2])                  # warm: terrain grid, imports, compilation
+    t = ab({e: (lambda p=p: p.fitness(x)) for e, p in problems.items()}, args.repeats)
+    speed = machine_speed()
+    ts = {}
+    for e, p in problems.items():
+        t0 = time.perf_counter()
+        for i in range(args.single):
+            p.fitness.single(x[i])
+        ts[e] = (time.perf_counter() - t0) / args.single * 100
+    print(f"\nU path, 14 gains, 100 particles, horizon {f.horizon:.2f} s ({steps} steps); median of "
+          f"{args.repeats} swarm evaluations per engine, interleaved; particle by particle: "
+          f"{args.single} single runs x 100; all extrapolated to 200 iterations; machine speed "
+          f"{speed:.3f} s\n")
+    print("| engine | s / evaluation | us / robot-step | paper size, 200 it. (extrap.) "
+          "| 16 scenarios (extrap.) | batched vs particle by particle |")
+    print("|---|---|---|---|---|---|")
+    for e in problems:
+        print(f"| {e} | {t[e]:.2f} | {t[e] / steps / 100 * 1e6:.2f} | {t[e] * 200:.0f} s "
+              f"| {t[e] * 200 * 16 / 60:.1f} min | {ts['numpy'] / t[e]:.1f}x |")
+    print(f"| particle by particle (floats) | {ts['numpy']:.2f} | "
+          f"{ts['numpy'] / steps / 100 * 1e6:.2f} | {ts['numpy'] * 200:.0f} s | | 1x |")
+    print(f"\ncompiled vs numpy, same process: {t['numpy'] / t['compiled']:.2f}x")
+
+    print(f"\nthe node's step (guidance + both channels, floats; not compiled): median "
+          f"{node_step():.1f} us (machine speed {machine_speed():.3f} s)")
+
+    if args.full:             # as crawler_tune runs it, in one process, one engine after the other
+        for engine in ("numpy", "compiled"):
+            p = make_problem("u", engine=engine, workers=1)
+            evaluate, _ = evaluator(p, 100)
+            speed = machine_speed()
+            t0 = time.perf_counter()
+            res = optimise(None, p.space.bounds, evaluate=evaluate, algorithm="spso", particles=100,
+                           iterations=200, seed=1, init=p.init)
+            el = time.perf_counter() - t0
+            print(f"full run, {engine}, one process: SPSO 100 x 200 in {el:.0f} s, best fitness "
+                  f"{res.best_fitness:.6g}; machine speed before {speed:.3f} s, after "
+                  f"{machine_speed():.3f} s")
+
+if __name__ == "__main__":
+    main()
