@@ -132,16 +132,70 @@ _EPS, _ZERO = np.array(1e-12), np.array(0.0)   # 0-d: see xp.step_constants
 
 def _phi1(xp, z):
     """(1 - exp(-z)) / z, 1 at z = 0: the exponential-Euler factor of a decay z = h lambda."""
-    if xp is _xp.SCALAR:
-        return -math.expm1(-z) / z if z > 1e-12 else 1.0
-    return (_EPS - np.expm1(-z)) / (z + _EPS)
+    if xp is np:
+        return (_EPS - np.expm1(-z)) / (z + _EPS)
+    return -math.expm1(-z) / z if z > 1e-12 else 1.0
 
 
 def _soft_threshold(xp, free, impulse):
     """Backward Euler of a Coulomb term: move ``free`` toward 0 by ``impulse``, never past it."""
-    if xp is _xp.SCALAR:
-        return math.copysign(max(abs(free) - impulse, 0.0), free)
-    return np.copysign(np.maximum(np.abs(free) - impulse, _ZERO), free)
+    if xp is np:
+        return np.copysign(np.maximum(np.abs(free) - impulse, _ZERO), free)
+    return math.copysign(max(abs(free) - impulse, 0.0), free)
+
+
+# ------------------------------------------------------------- one sub-step, as plain functions
+# Written once against ``xp`` for one track (floats) or both stacked ((2, N) arrays), one robot
+# or a swarm: CrawlerPlant calls them, and the compiled swarm (core/compiled.py) calls the same
+# functions on one robot's floats.
+
+def driver_lag(cmd, lag, kappa, one_m_alpha):
+    """The driver's first-order lag over one sub-step, exact for a held command: (the mean output
+    over the sub-step, the lag state at its end)."""
+    err = cmd - lag
+    return cmd - kappa * err, cmd - one_m_alpha * err
+
+
+def track_voltage(xp, u, vg, factor, Gu, De, Fmax, neg_Fmax, visc):
+    """Voltage mode (eq. 7, 9) at ground speed ``vg`` and skid ``factor`` (None: none): (force N,
+    slope -dF/d(ground speed), K_F i)."""
+    vt = vg if factor is None else vg * factor            # track surface speed
+    raw = Gu * u - De * vt                                # K_F (u - K_e v_t) / Ra, eq. 9
+    Fi = xp.minimum(xp.maximum(raw, neg_Fmax), Fmax)      # driver current limit
+    D = De * (xp.abs(raw) < Fmax)                         # limited: no back-EMF slope
+    F = Fi
+    if visc:
+        F, D = Fi - visc * vt, D + visc
+    if factor is not None:
+        D = D * factor
+    return F, D, Fi
+
+
+def body_rates(xp, F_L, F_R, D_sum, F_c, M_c, hm, hJ, hJd, hJdd, d):
+    """eq. 5 over one sub-step (times h / m_e, h / J_e), and the exponential-Euler factors of the
+    two tracks' back-EMF damping: (dv, dw, q_v, q_w)."""
+    if F_c is None:
+        dv = (F_L + F_R) * hm
+        dw = (F_R - F_L) * hJd
+    else:
+        dv = (F_L + F_R - F_c) * hm
+        dw = ((F_R - F_L) * d - M_c) * hJ
+    # Exponential Euler on the back-EMF damping of both tracks: exact for a linear system under
+    # a held input, stable at any step.
+    return dv, dw, _phi1(xp, hm * D_sum), _phi1(xp, hJdd * D_sum)
+
+
+def body_step(xp, x, y, theta, v, omega, dv, dw, q_v, q_w, imp_v, imp_w, phi, half_h):
+    """The body over one sub-step: eq. 6's Coulomb resistances by backward Euler (no chattering;
+    exact sticking), then eq. 1 by the midpoint rule. Returns (x, y, theta, v, omega)."""
+    v_new = _soft_threshold(xp, v + dv * q_v, imp_v * q_v)
+    w_new = _soft_threshold(xp, omega + dw * q_w, imp_w * q_w)
+    theta_new = theta + half_h * (omega + w_new)
+    course = 0.5 * (theta + theta_new)
+    if phi is not None:
+        course = course + phi
+    step_len = half_h * (v + v_new)
+    return x + step_len * xp.cos(course), y + step_len * xp.sin(course), theta_new, v_new, w_new
 
 
 class CrawlerPlant:
@@ -373,13 +427,11 @@ class CrawlerPlant:
         for _ in range(p.substeps):
             # Driver lag, exact for the held command; u is its mean output over the sub-step.
             if batched:
-                err = cmd - self._lag
-                u = cmd - kappa * err
-                self._lag = cmd - one_m_alpha * err
+                u, self._lag = driver_lag(cmd, self._lag, kappa, one_m_alpha)
             else:
-                err = (cmd[0] - self._lag[0], cmd[1] - self._lag[1])
-                u = (cmd[0] - kappa * err[0], cmd[1] - kappa * err[1])
-                self._lag = (cmd[0] - one_m_alpha * err[0], cmd[1] - one_m_alpha * err[1])
+                (u_l, lag_l), (u_r, lag_r) = (driver_lag(cmd[0], self._lag[0], kappa, one_m_alpha),
+                                              driver_lag(cmd[1], self._lag[1], kappa, one_m_alpha))
+                u, self._lag = (u_l, u_r), (lag_l, lag_r)
             if p.model == "motor":
                 if batched:
                     vg = v + self._dcol * omega                           # eq. 3, (2, N)
@@ -396,17 +448,8 @@ class CrawlerPlant:
                         F, D = (F[0] * s_l, F[1] * s_r), (D[0] * s_l, D[1] * s_r)
                         self._Fi = (self._Fi[0] * s_l, self._Fi[1] * s_r)
                 self._F = F
-                F_L, F_R, D_sum = F[0], F[1], D[0] + D[1]
-                if F_c is None:                                           # eq. 5, times h / m_e
-                    dv = (F_L + F_R) * k.hm
-                    dw = (F_R - F_L) * k.hJd
-                else:
-                    dv = (F_L + F_R - F_c) * k.hm
-                    dw = ((F_R - F_L) * d - M_c) * k.hJ
-                # Exponential Euler on the back-EMF damping of both tracks: exact for a linear
-                # system under a held input, stable at any step.
-                q_v = _phi1(xp, k.hm * D_sum)
-                q_w = _phi1(xp, k.hJdd * D_sum)
+                dv, dw, q_v, q_w = body_rates(xp, F[0], F[1], D[0] + D[1], F_c, M_c, k.hm, k.hJ,
+                                              k.hJd, k.hJdd, d)           # eq. 5
             else:
                 u_v, u_w = 0.5 * (u[1] + u[0]), 0.5 * (u[1] - u[0])         # eq. 10
                 dv = h * (p.a1 * v + p.b1 * u_v)                           # eq. 11
@@ -416,18 +459,8 @@ class CrawlerPlant:
                     dw = dw - M_c * self._hJ
                 q_v, q_w = self._q_first_order
                 self._u = u
-            # eq. 6: Coulomb resistances by backward Euler (no chattering; exact sticking).
-            v_new = _soft_threshold(xp, v + dv * q_v, imp_v * q_v)
-            w_new = _soft_threshold(xp, omega + dw * q_w, imp_w * q_w)
-            # eq. 1 by the midpoint rule.
-            theta_new = theta + k.half_h * (omega + w_new)
-            course = 0.5 * (theta + theta_new)
-            if phi is not None:
-                course = course + phi
-            step_len = k.half_h * (v + v_new)
-            x = x + step_len * xp.cos(course)
-            y = y + step_len * xp.sin(course)
-            v, omega, theta = v_new, w_new, theta_new
+            x, y, theta, v, omega = body_step(xp, x, y, theta, v, omega, dv, dw, q_v, q_w,
+                                              imp_v, imp_w, phi, k.half_h)   # eq. 6, eq. 1
         self.x, self.y, self.theta, self.v, self.omega = x, y, theta, v, omega
         if batched:
             vt = v + self._dcol * omega
@@ -442,15 +475,8 @@ class CrawlerPlant:
     def _track_voltage(self, xp, u, vg, factor, integ):
         """Voltage mode (eq. 7, 9): (force N, slope -dF/d(ground speed), K_F i, u, integ)."""
         k = self._k
-        vt = vg if factor is None else vg * factor            # track surface speed
-        raw = k.Gu * u - k.De * vt                            # K_F (u - K_e v_t) / Ra, eq. 9
-        Fi = xp.minimum(xp.maximum(raw, k.neg_Fmax), k.Fmax)  # driver current limit
-        D = k.De * (xp.abs(raw) < k.Fmax)                     # limited: no back-EMF slope
-        F = Fi
-        if self._visc:
-            F, D = Fi - k.visc * vt, D + k.visc
-        if factor is not None:
-            D = D * factor
+        F, D, Fi = track_voltage(xp, u, vg, factor, k.Gu, k.De, k.Fmax, k.neg_Fmax,
+                                 k.visc if self._visc else 0.0)
         return F, D, Fi, u, integ
 
     def _track_speed(self, xp, sp, vg, factor, integ):
