@@ -204,6 +204,51 @@ def _build(params: TerrainParams, seed: int):
     return table, z, n, (gx, gy)
 
 
+# ------------------------------------------------- one robot's lookup and effects, as functions
+# CrawlerPlant's one-robot path calls them through Terrain; the compiled swarm (core/compiled.py)
+# calls the same functions on one robot's floats.
+
+def _bilinear(table, ch, k, tx, ty):
+    """Channel ``ch`` of the cell table at cell k, position (tx, ty) inside it."""
+    return table[0, ch, k] + tx * table[1, ch, k] + ty * (table[2, ch, k] + tx * table[3, ch, k])
+
+
+def fields_at(table, cells, inv_cell, offset, top, x, y):
+    """The four complex fields (see :func:`_build`) at one position (floats), bilinear in the
+    grid cell under it (a position beyond the grid reads the edge cell)."""
+    fx = min(max(x * inv_cell + offset, 0.0), top)
+    fy = min(max(y * inv_cell + offset, 0.0), top)
+    ix, iy = int(fx), int(fy)
+    k, tx, ty = iy * cells + ix, fx - ix, fy - iy
+    return (_bilinear(table, 0, k, tx, ty), _bilinear(table, 1, k, tx, ty),
+            _bilinear(table, 2, k, tx, ty), _bilinear(table, 3, k, tx, ty))
+
+
+def effects_of(xp, grad, soft_grad, scales, theta, v, omega, inv_v_eps, mg, soft_yaw, slope_yaw,
+               slip_slope, slip_lateral, skid_spread, lo, hi):
+    """The ground's action on one robot (floats) from its fields there: (F_c, M_c, resist_scale,
+    phi, (skid factor left, right))."""
+    turn = complex(xp.cos(theta), -xp.sin(theta))
+    g_body, s_body = grad * turn, soft_grad * turn     # gradients into the body frame
+    grade, cross = g_body.real, g_body.imag            # dz/ds ahead, dz/dl to the left
+    soft_left = s_body.imag                            # dσ/dl: softness change toward the left
+    sign_v = xp.tanh(v * inv_v_eps)                    # which way the tracks roll over the ground
+    F_c = mg * grade                                   # eq. 5: climbing, m g sin(pitch)
+    # eq. 5 M_c: softer ground under the right track (soft_r - soft_l = -2 d dσ/dl) holds it
+    # back; on a side slope the downhill track (the right one if cross > 0) carries more and
+    # lags. Both resist in the direction of travel.
+    M_c = sign_v * (soft_yaw * soft_left + slope_yaw * cross)
+    # eq. 1 slip angle: the lateral velocity V sin(phi) points downhill and out of the turn,
+    # whichever way the robot drives.
+    phi = sign_v * (slip_slope * cross + slip_lateral * v * omega)
+    # Each track's skid: the centre's plus the softness gradient across the body (the left
+    # track sits at +d), kept within the range the softness field itself gives.
+    base = scales.imag
+    spread = skid_spread * soft_left
+    return (F_c, M_c, scales.real, phi,
+            (min(max(base + spread, lo), hi), min(max(base - spread, lo), hi)))
+
+
 class Terrain:
     """Seeded ground: ``Terrain(params, seed)``; lookups take floats or numpy arrays of positions."""
 
@@ -233,35 +278,30 @@ class Terrain:
 
     # ---- lookups --------------------------------------------------------------------------------
     def _cell(self, x, y):
-        """(cell index, tx, ty): the grid cell under (x, y) and the position inside it."""
-        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-            if np.shape(x) != np.shape(y):
-                x, y = np.broadcast_arrays(x, y)
-            # (2, ...) filled in place rather than np.stack([x, y]) * ...: np.stack's Python
-            # wrapper costs more than the arithmetic on a swarm; same operations, same values
-            f = np.empty((2,) + np.shape(x))
-            f[0], f[1] = x, y
-            k = self._k
-            f *= k.inv_cell
-            f += k.offset
-            f = np.minimum(np.maximum(f, k.zero), k.top)
-            i = f.astype(np.intp)
-            t = f - i
-            return i[1] * self._cells + i[0], t[0], t[1]
-        fx = min(max(x * self._inv_cell + self._offset, 0.0), self._top)
-        fy = min(max(y * self._inv_cell + self._offset, 0.0), self._top)
-        ix, iy = int(fx), int(fy)
-        return iy * self._cells + ix, fx - ix, fy - iy
+        """(cell index, tx, ty) arrays: the grid cells under positions (x, y) and the positions
+        inside them (as :func:`fields_at` for one)."""
+        if np.shape(x) != np.shape(y):
+            x, y = np.broadcast_arrays(x, y)
+        # (2, ...) filled in place rather than np.stack([x, y]) * ...: np.stack's Python
+        # wrapper costs more than the arithmetic on a swarm; same operations, same values
+        f = np.empty((2,) + np.shape(x))
+        f[0], f[1] = x, y
+        k = self._k
+        f *= k.inv_cell
+        f += k.offset
+        f = np.minimum(np.maximum(f, k.zero), k.top)
+        i = f.astype(np.intp)
+        t = f - i
+        return i[1] * self._cells + i[0], t[0], t[1]
 
     def _fields(self, x, y):
         """Bilinear (height gradient, softness gradient, softness), complex: floats or (3, ...)."""
+        if not (isinstance(x, np.ndarray) or isinstance(y, np.ndarray)):
+            return fields_at(self._table, self._cells, self._inv_cell, self._offset, self._top,
+                             x, y)
         k, tx, ty = self._cell(x, y)
-        if isinstance(k, np.ndarray):
-            c = self._table.take(k, axis=2)                   # (4, 3, ...)
-            return c[0] + tx * c[1] + ty * (c[2] + tx * c[3])
-        item = self._table.item
-        return tuple(item(0, ch, k) + tx * item(1, ch, k) + ty * (item(2, ch, k) + tx * item(3, ch, k))
-                     for ch in range(_CHANNELS))
+        c = self._table.take(k, axis=2)                       # (4, 3, ...)
+        return c[0] + tx * c[1] + ty * (c[2] + tx * c[3])
 
     def height(self, x, y):
         """Ground height z (m) at (x, y): bumps, pits and the global slope."""
@@ -328,34 +368,31 @@ class Terrain:
             factor = (one, one) if xp is _xp.SCALAR else np.ones((2,) + np.shape(zero))
             return Effects(zero, zero, one, zero, factor)
         fields = self._fields(x, y)
-        if isinstance(fields, np.ndarray):
-            xp = np
-            turned = fields[:2] * np.exp(-1j * theta)    # gradients into the body frame
-            g_body, s_body, scales = turned[0], turned[1], fields[2]
-        else:
-            xp = _xp.SCALAR
-            turn = complex(math.cos(theta), -math.sin(theta))
-            g_body, s_body, scales = fields[0] * turn, fields[1] * turn, fields[2]
+        if not isinstance(fields, np.ndarray):
+            return Effects(*effects_of(_xp.SCALAR, fields[0], fields[1], fields[2], theta, v,
+                                       omega, *self.effect_constants(body)))
+        xp = np
+        turned = fields[:2] * np.exp(-1j * theta)    # gradients into the body frame
+        g_body, s_body, scales = turned[0], turned[1], fields[2]
         grade, cross = g_body.real, g_body.imag         # dz/ds ahead, dz/dl to the left
         soft_left = s_body.imag                         # dσ/dl: softness change toward the left
-        k = self._effect_constants(body, xp is np)
+        k = self._effect_constants(body, True)
         sign_v = xp.tanh(v * k.inv_v_eps)               # which way the tracks roll over the ground
-        F_c = k.mg * grade                              # eq. 5: climbing, m g sin(pitch)
-        # eq. 5 M_c: softer ground under the right track (soft_r - soft_l = -2 d dσ/dl) holds it
-        # back; on a side slope the downhill track (the right one if cross > 0) carries more and
-        # lags. Both resist in the direction of travel.
+        F_c = k.mg * grade                              # eq. 5 (as effects_of)
         M_c = sign_v * (k.soft_yaw * soft_left + k.slope_yaw * cross)
-        # eq. 1 slip angle: the lateral velocity V sin(phi) points downhill and out of the turn,
-        # whichever way the robot drives.
-        phi = sign_v * (k.slip_slope * cross + k.slip_lateral * v * omega)
-        # Each track's skid: the centre's plus the softness gradient across the body (the left
-        # track sits at +d), kept within the range the softness field itself gives.
+        phi = sign_v * (k.slip_slope * cross + k.slip_lateral * v * omega)   # eq. 1
         base = scales.imag
         spread = k.skid_spread * soft_left
-        lo, hi = k.lo, k.hi
-        if xp is np:
-            factor = base + np.multiply.outer(self._sides, spread)
-            factor = np.minimum(np.maximum(factor, lo), hi)
-        else:
-            factor = (min(max(base + spread, lo), hi), min(max(base - spread, lo), hi))
+        factor = base + np.multiply.outer(self._sides, spread)
+        factor = np.minimum(np.maximum(factor, k.lo), k.hi)
         return Effects(F_c, M_c, scales.real, phi, factor)
+
+    def effect_constants(self, body: Body) -> tuple:
+        """The constants :func:`effects_of` takes after the robot's state, as floats."""
+        k = self._effect_constants(body, False)
+        return (k.inv_v_eps, k.mg, k.soft_yaw, k.slope_yaw, k.slip_slope, k.slip_lateral,
+                k.skid_spread, k.lo, k.hi)
+
+    def lookup_constants(self) -> tuple:
+        """(table, cells, inv_cell, offset, top): what :func:`fields_at` takes after the table."""
+        return self._table, self._cells, self._inv_cell, self._offset, self._top
