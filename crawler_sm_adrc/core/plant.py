@@ -198,6 +198,57 @@ def body_step(xp, x, y, theta, v, omega, dv, dw, q_v, q_w, imp_v, imp_w, phi, ha
     return x + step_len * xp.cos(course), y + step_len * xp.sin(course), theta_new, v_new, w_new
 
 
+
+def robot_substeps(xp, n, cmd_l, cmd_r, lag_l, lag_r, x, y, theta, v, omega, k_l, k_r, F_c, M_c,
+                   phi, imp_v, imp_w, s_l, s_r, c):
+    """``n`` sub-steps of one robot (floats), motor model in voltage mode, under the held command
+    (cmd_l, cmd_r): each track's driver lag, force (eq. 3, 7, 9; skid factors k_l, k_r or None,
+    drive scales s_l, s_r), then the body (eq. 1, 5, 6). ``c``: (kappa, 1 - alpha, d, h/2,
+    h/m_e, h/J_e, h d/J_e, h d²/J_e, Gu, De, F_max, -F_max, visc). Returns (x, y, theta, v,
+    omega, lag_l, lag_r, F_l, F_r, Fi_l, Fi_r, u_l, u_r)."""
+    kappa, one_m_alpha, d, half_h, hm, hJ, hJd, hJdd, Gu, De, Fmax, neg_Fmax, visc = c
+    F_l = F_r = Fi_l = Fi_r = u_l = u_r = 0.0
+    for _ in range(n):
+        u_l, lag_l = driver_lag(cmd_l, lag_l, kappa, one_m_alpha)
+        u_r, lag_r = driver_lag(cmd_r, lag_r, kappa, one_m_alpha)
+        F_l, D_l, Fi_l = track_voltage(xp, u_l, v - omega * d, k_l, Gu, De, Fmax, neg_Fmax, visc)
+        F_r, D_r, Fi_r = track_voltage(xp, u_r, v + omega * d, k_r, Gu, De, Fmax, neg_Fmax, visc)
+        if s_l != 1.0 or s_r != 1.0:                                  # eq. 7, per track
+            F_l, D_l, Fi_l = F_l * s_l, D_l * s_l, Fi_l * s_l
+            F_r, D_r, Fi_r = F_r * s_r, D_r * s_r, Fi_r * s_r
+        dv, dw, q_v, q_w = body_rates(xp, F_l, F_r, D_l + D_r, F_c, M_c, hm, hJ, hJd, hJdd, d)
+        x, y, theta, v, omega = body_step(xp, x, y, theta, v, omega, dv, dw, q_v, q_w, imp_v,
+                                          imp_w, phi, half_h)
+    return x, y, theta, v, omega, lag_l, lag_r, F_l, F_r, Fi_l, Fi_r, u_l, u_r
+
+
+def clean_command(ul, ur, cmax):
+    """One robot's command: a non-finite part replaced by 0, both clamped to ±cmax:
+    (ul, ur, whether a part was non-finite)."""
+    bad = not (math.isfinite(ul) and math.isfinite(ur))
+    if bad:
+        ul = ul if math.isfinite(ul) else 0.0
+        ur = ur if math.isfinite(ur) else 0.0
+    return min(max(ul, -cmax), cmax), min(max(ur, -cmax), cmax), bad
+
+
+def robot_ground(resist, k_l, k_r, imp_v, imp_w, skid):
+    """One robot's terrain terms: the resistance scale on eq. 6's impulses, the robot's own skid
+    on the terrain's: (imp_v, imp_w, k_l, k_r)."""
+    imp_v, imp_w = imp_v * resist, imp_w * resist
+    if skid:
+        k_l, k_r = k_l + skid, k_r + skid
+    return imp_v, imp_w, k_l, k_r
+
+
+def track_speeds(v, omega, d, k_l, k_r):
+    """One robot's track surface speeds: eq. 3's ground speeds times the skid factors (None:
+    none), what the encoders see."""
+    vt_l, vt_r = v - omega * d, v + omega * d
+    if k_l is None:
+        return vt_l, vt_r
+    return vt_l * k_l, vt_r * k_r
+
 class CrawlerPlant:
     """One crawler (``shape=None``: floats) or a swarm (``shape=N``: arrays of shape (N,)).
 
@@ -266,6 +317,10 @@ class CrawlerPlant:
             imp_w=self._imp_w, Gu=self._Gu, De=self._De, Fmax=self._Fmax, neg_Fmax=-self._Fmax,
             visc=self._visc, cmax=self._cmd_max, neg_cmax=-self._cmd_max)
         self._body = Body(p.m, d, p.g, c["F_f"], p.v_eps)
+        #: robot_substeps' constants (one robot, motor model, voltage mode; else None)
+        self._one_robot = None if (self._batched or p.model != "motor" or input_mode != "voltage") else (
+            self._kappa, 1.0 - self._alpha, d, 0.5 * h, self._hm, self._hJ, self._hJd, self._hJdd,
+            self._Gu, self._De, self._Fmax, -self._Fmax, self._visc)
         # (2, 1, ...): track ground speeds (2, *shape) = v + (∓d) omega, eq. 3.
         self._dcol = np.array([-d, d]).reshape((2,) + (1,) * len(shape or ()))
         self._track = {"voltage": self._track_voltage, "speed": self._track_speed}[input_mode]
@@ -374,12 +429,10 @@ class CrawlerPlant:
         """Clean a command (non-finite -> 0, counted; clamp), run it through the delay."""
         cmax = self._cmd_max
         if not self._batched:
-            ul, ur = float(u_left), float(u_right)
-            if not (math.isfinite(ul) and math.isfinite(ur)):
+            ul, ur, bad = clean_command(float(u_left), float(u_right), cmax)
+            if bad:
                 self.nonfinite_commands += 1
-                ul = ul if math.isfinite(ul) else 0.0
-                ur = ur if math.isfinite(ur) else 0.0
-            cmd = (min(max(ul, -cmax), cmax), min(max(ur, -cmax), cmax))
+            cmd = (ul, ur)
         else:
             cmd = np.empty((2,) + self.shape)
             cmd[0], cmd[1] = u_left, u_right
@@ -404,10 +457,15 @@ class CrawlerPlant:
         batched = self._batched
         xp = np if batched else _xp.SCALAR
         k = self._k          # the constants below, as floats or 0-d arrays
+        skid = self._skid    # the robot's own skid on top of the terrain's (below)
         if self.terrain is not None:
             e = self.terrain.effects(x, y, theta, v, omega, self._body)
             F_c, M_c, phi, factor = e.F_c, e.M_c, e.phi, e.skid_factor
-            imp_v, imp_w = k.imp_v * e.resist_scale, k.imp_w * e.resist_scale
+            if batched:
+                imp_v, imp_w = k.imp_v * e.resist_scale, k.imp_w * e.resist_scale
+            else:
+                imp_v, imp_w, k_l, k_r = robot_ground(e.resist_scale, *factor, k.imp_v, k.imp_w, skid)
+                factor, skid = (k_l, k_r), 0.0      # added
             self.F_c, self.M_c, self.phi, self._factor = F_c, M_c, phi, factor
         else:
             F_c = M_c = phi = factor = None
@@ -417,13 +475,21 @@ class CrawlerPlant:
         if self.external is not None:        # more force and torque from the ground, eq. 5
             F_x, M_x = self.external
             F_c, M_c = (F_x, M_x) if F_c is None else (F_c + F_x, M_c + M_x)
-        if self._skid:       # the robot's own skid on top of the terrain's
-            if factor is None:
-                factor = self._skid_factor
-            else:
-                factor = factor + self._skid if batched else (factor[0] + self._skid, factor[1] + self._skid)
+        if skid:
+            factor = self._skid_factor if factor is None else factor + skid   # batched: (2, N)
             self._factor = factor
         kappa, one_m_alpha, h, d, p = k.kappa, k.one_m_alpha, self._h, k.d, self.params
+        if not batched and self._one_robot is not None:      # motor model, voltage mode
+            k_l, k_r = factor if factor is not None else (None, None)
+            (x, y, theta, v, omega, lag_l, lag_r, F_l, F_r, Fi_l, Fi_r, u_l, u_r) = robot_substeps(
+                xp, p.substeps, cmd[0], cmd[1], self._lag[0], self._lag[1], x, y, theta, v, omega,
+                k_l, k_r, F_c, M_c, phi, imp_v, imp_w, *self._scale, self._one_robot)
+            self._lag, self._F, self._Fi, self._u = (lag_l, lag_r), (F_l, F_r), (Fi_l, Fi_r), (u_l, u_r)
+            self.x, self.y, self.theta, self.v, self.omega = x, y, theta, v, omega
+            self._vt_end = track_speeds(v, omega, d, k_l, k_r)
+            self.steps += 1
+            self.t = self.steps * self.dt
+            return
         for _ in range(p.substeps):
             # Driver lag, exact for the held command; u is its mean output over the sub-step.
             if batched:
