@@ -28,7 +28,7 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from . import smadrc, xp as _xp
+from . import plant as _plant, smadrc, terrain as _terrain, xp as _xp
 
 try:
     import numba
@@ -192,6 +192,20 @@ if AVAILABLE:
     channel_commit = _compile(smadrc.channel_commit)
     track_commands = _compile(smadrc.track_commands)
 
+    _phi1 = _compile(_plant._phi1)
+    _soft_threshold = _compile(_plant._soft_threshold)
+    driver_lag = _compile(_plant.driver_lag)
+    track_voltage = _compile(_plant.track_voltage)
+    body_rates = _compile(_plant.body_rates)
+    body_step = _compile(_plant.body_step)
+    robot_substeps = _compile(_plant.robot_substeps)
+    clean_command = _compile(_plant.clean_command)
+    robot_ground = _compile(_plant.robot_ground)
+    track_speeds = _compile(_plant.track_speeds)
+    _bilinear = _compile(_terrain._bilinear)
+    fields_at = _compile(_terrain.fields_at)
+    effects_of = _compile(_terrain.effects_of)
+
     SCALAR = _xp.SCALAR
     assert len(smadrc.GAIN_NAMES) == 16       # _gains_of below
 
@@ -243,6 +257,32 @@ if AVAILABLE:
             out[0, i], out[1, i] = u_l, u_r
             out[2, i] = 1.0 if saturated else 0.0
             out[3, i] = 1.0 if rejected else 0.0
+
+    @numba.njit(cache=True)
+    def _plant_step(P, ring, pos, cmd, lookup, effect, imp, skid, scale, n_sub, c, cmax, d):
+        """``CrawlerPlant.step`` for every robot (motor model, voltage mode, on terrain): P (N,
+        PLANT_STATE), ring (N, delay, 2) of the delayed commands (the oldest at ``pos``), cmd
+        (2, N); the terrain's ``lookup`` (table, cells, inv_cell, offset, top) and ``effect``
+        constants; ``imp``: eq. 6's impulses before the terrain's scale."""
+        table, cells, inv_cell, offset, top = lookup
+        for i in range(P.shape[0]):
+            ul, ur, bad = clean_command(cmd[0, i], cmd[1, i], cmax)
+            if bad:
+                P[i, 21] += 1.0
+            if ring.shape[1]:                    # the command of delay periods ago takes effect
+                ul, ur, ring[i, pos, 0], ring[i, pos, 1] = ring[i, pos, 0], ring[i, pos, 1], ul, ur
+            x, y, theta, v, omega = P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4]
+            f = fields_at(table, cells, inv_cell, offset, top, x, y)
+            F_c, M_c, resist, phi, k = effects_of(SCALAR, f[0], f[1], f[2], theta, v, omega, *effect)
+            imp_v, imp_w, k_l, k_r = robot_ground(resist, k[0], k[1], imp[0], imp[1], skid)
+            (x, y, theta, v, omega, lag_l, lag_r, F_l, F_r, Fi_l, Fi_r, u_l, u_r) = robot_substeps(
+                SCALAR, n_sub, ul, ur, P[i, 5], P[i, 6], x, y, theta, v, omega, k_l, k_r, F_c,
+                M_c, phi, imp_v, imp_w, scale[0], scale[1], c)
+            vt_l, vt_r = track_speeds(v, omega, d, k_l, k_r)
+            P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5], P[i, 6] = x, y, theta, v, omega, lag_l, lag_r
+            P[i, 7], P[i, 8], P[i, 9], P[i, 10], P[i, 11] = vt_l, vt_r, F_c, M_c, phi
+            P[i, 12], P[i, 13], P[i, 14], P[i, 15], P[i, 16] = k_l, k_r, F_l, F_r, Fi_l
+            P[i, 17], P[i, 18], P[i, 19] = Fi_r, u_l, u_r
 
 #: The state columns of one channel row in :class:`CompiledController`'s array.
 STATE = ("z1", "z2", "z3", "I", "u_prev", "y_prev", "y_ref_prev", "fresh", "have_ref")
@@ -324,3 +364,96 @@ class CompiledController:
         self.last_step_rejected = out[3] != 0.0
         self.rejected_steps = self.rejected_steps + self.last_step_rejected
         return out[0].copy(), out[1].copy()
+
+
+#: The state columns of one robot in :class:`CompiledPlant`'s array.
+PLANT_STATE = ("x", "y", "theta", "v", "omega", "lag_left", "lag_right", "v_left", "v_right", "F_c",
+               "M_c", "phi", "factor_left", "factor_right", "F_left", "F_right", "Fi_left",
+               "Fi_right", "u_left", "u_right", "unused", "nonfinite_commands")
+
+
+def plant_supported(plant: "_plant.CrawlerPlant") -> str | None:
+    """None if :class:`CompiledPlant` runs this (batched) plant's configuration, else why not."""
+    if plant.params.model != "motor" or plant.input_mode != "voltage":
+        return "the motor model in voltage mode only"
+    if plant.terrain is None:
+        return "a terrain that is not flat only"
+    return None
+
+
+class CompiledPlant:
+    """The batched :class:`plant.CrawlerPlant` (motor model, voltage mode, on a terrain), one
+    compiled call per period: the plant's and the terrain's own one-robot functions for each
+    robot. Built from a CrawlerPlant of the same arguments (parameters, constants and the reset
+    state come from it); reads as it does (``x ... omega``, ``v_left``, ``v_right``, ``phi``,
+    ``u_left`` ...). No ``resist_scale`` or ``external`` (the tuner sets neither)."""
+
+    def __init__(self, params=None, terrain=None, dt: float = 0.01, shape=None,
+                 input_mode: str = "voltage"):
+        _require()
+        if shape is None:
+            raise ValueError("CompiledPlant is batched: pass shape=(N,)")
+        ref = _plant.CrawlerPlant(params, terrain, dt, shape=shape, input_mode=input_mode)
+        why = plant_supported(ref)
+        if why is not None:
+            raise ValueError(f"CompiledPlant: {why}")
+        self._ref, self.params, self.shape, self.dt = ref, ref.params, ref.shape, ref.dt
+        self.terrain, self.input_mode = ref.terrain, input_mode
+        k = ref._k
+        self._imp = (float(k.imp_v), float(k.imp_w))
+        self._c = ref._one_robot_constants()
+        self._lookup = ref.terrain.lookup_constants()
+        self._effect = ref.terrain.effect_constants(ref._body)
+        self._scale = tuple(float(s) for s in ref._scale)
+        self._skid, self._cmax, self._d = float(ref._skid), float(ref._cmd_max), float(ref._d)
+        self._P = np.zeros((self.shape[0], len(PLANT_STATE)))
+        self._ring = np.zeros((self.shape[0], ref.params.delay_steps, 2))
+        self._cmd = np.empty((2, self.shape[0]))
+        self.resist_scale = self.external = None
+        self.reset(0.0, 0.0, 0.0)
+
+    def reset(self, x, y, theta, v=0.0, omega=0.0):
+        """As :meth:`plant.CrawlerPlant.reset` (which computes the state)."""
+        r = self._ref
+        r.reset(x, y, theta, v, omega)
+        P = self._P
+        P[:] = 0.0
+        for name, value in (("x", r.x), ("y", r.y), ("theta", r.theta), ("v", r.v),
+                            ("omega", r.omega), ("lag_left", r._lag[0]), ("lag_right", r._lag[1]),
+                            ("v_left", r.v_left), ("v_right", r.v_right), ("F_left", r._F[0]),
+                            ("F_right", r._F[1]), ("Fi_left", r._Fi[0]), ("Fi_right", r._Fi[1]),
+                            ("u_left", r._u[0]), ("u_right", r._u[1])):
+            P[:, PLANT_STATE.index(name)] = value
+        for j, cmd in enumerate(r._buffer):
+            self._ring[:, j, 0], self._ring[:, j, 1] = cmd[0], cmd[1]
+        self._pos = 0
+        self.t, self.steps = 0.0, 0
+
+    def _column(name):
+        j = PLANT_STATE.index(name)
+        return property(lambda self: self._P[:, j].copy(), doc=f"{name} of each robot")
+
+    x, y, theta, v, omega = _column("x"), _column("y"), _column("theta"), _column("v"), _column("omega")
+    v_left, v_right, phi = _column("v_left"), _column("v_right"), _column("phi")
+    F_c, M_c = _column("F_c"), _column("M_c")
+    u_left, u_right = _column("u_left"), _column("u_right")
+    F_left, F_right = _column("F_left"), _column("F_right")
+    del _column
+
+    @property
+    def nonfinite_commands(self):
+        """Per robot: steps whose command had a NaN/inf, replaced by 0."""
+        return self._P[:, PLANT_STATE.index("nonfinite_commands")].astype(np.int64)
+
+    def step(self, u_left, u_right):
+        """Advance one control period under the command ``(u_left, u_right)`` (volts)."""
+        if self.resist_scale is not None or self.external is not None:
+            raise ValueError("CompiledPlant: no resist_scale or external (use CrawlerPlant)")
+        self._cmd[0], self._cmd[1] = u_left, u_right
+        _plant_step(self._P, self._ring, self._pos, self._cmd, self._lookup, self._effect,
+                    self._imp, self._skid, self._scale, self.params.substeps, self._c,
+                    self._cmax, self._d)
+        if self._ring.shape[1]:
+            self._pos = (self._pos + 1) % self._ring.shape[1]
+        self.steps += 1
+        self.t = self.steps * self.dt

@@ -318,9 +318,8 @@ class CrawlerPlant:
             visc=self._visc, cmax=self._cmd_max, neg_cmax=-self._cmd_max)
         self._body = Body(p.m, d, p.g, c["F_f"], p.v_eps)
         #: robot_substeps' constants (one robot, motor model, voltage mode; else None)
-        self._one_robot = None if (self._batched or p.model != "motor" or input_mode != "voltage") else (
-            self._kappa, 1.0 - self._alpha, d, 0.5 * h, self._hm, self._hJ, self._hJd, self._hJdd,
-            self._Gu, self._De, self._Fmax, -self._Fmax, self._visc)
+        self._one_robot = None if (self._batched or p.model != "motor" or input_mode != "voltage") \
+            else self._one_robot_constants()
         # (2, 1, ...): track ground speeds (2, *shape) = v + (∓d) omega, eq. 3.
         self._dcol = np.array([-d, d]).reshape((2,) + (1,) * len(shape or ()))
         self._track = {"voltage": self._track_voltage, "speed": self._track_speed}[input_mode]
@@ -332,6 +331,11 @@ class CrawlerPlant:
         #: force and yaw torque the model does not know (identification fits one per segment).
         self.external = None
         self.reset(0.0, 0.0, 0.0)
+
+    def _one_robot_constants(self) -> tuple:
+        """The constants :func:`robot_substeps` takes, as floats."""
+        return (self._kappa, 1.0 - self._alpha, self._d, 0.5 * self._h, self._hm, self._hJ,
+                self._hJd, self._hJdd, self._Gu, self._De, self._Fmax, -self._Fmax, self._visc)
 
     # ---- state ---------------------------------------------------------------------------------
     def _full(self, value, what):

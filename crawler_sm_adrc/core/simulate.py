@@ -185,14 +185,23 @@ def _stack(a, b, out):
 
 
 def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: int, shape,
-          record=None, controller_type=VelocityController):
-    """The closed loop, once for floats (shape None) and arrays (shape (N,)); ``controller_type``:
-    the batched controller's class (VelocityController, or one with its step() and states)."""
+          record=None, engine="numpy"):
+    """The closed loop, once for floats (shape None) and arrays (shape (N,)); ``engine``: how a
+    batch runs its controller and plant, 'numpy' or 'compiled' (:mod:`.compiled`)."""
     sc, cfg = scenario, scenario.sim
     dt = sc.controller.dt
     keys = _series_keys(record)
     terrain = Terrain(sc.terrain, seed=terrain_seed)
     plant = CrawlerPlant(sc.plant, terrain, dt, shape=shape, input_mode=sc.controller.output_mode)
+    controller_type = VelocityController
+    if engine == "compiled" and shape is not None:
+        from . import compiled            # numba: the `fast` extra
+        controller_type = compiled.CompiledController
+        if compiled.plant_supported(plant) is None:     # else the numpy plant, as the same equations
+            plant = compiled.CompiledPlant(sc.plant, terrain, dt, shape=shape,
+                                           input_mode=sc.controller.output_mode)
+    elif engine not in ("numpy", "compiled"):
+        raise ValueError(f"engine must be 'numpy' or 'compiled', got {engine!r}")
     x0, y0, th0 = start_pose(sc)
     plant.reset(x0, y0, th0, v=cfg.initial_speed)
     sensors = (SensorModel if shape is None else _CommonNoiseSensors)(sc.sensors, seed=sensor_seed, shape=shape)
@@ -300,17 +309,17 @@ def run_batch(scenario: Scenario, linear: Mapping[str, np.ndarray] | ChannelGain
               angular: Mapping[str, np.ndarray] | ChannelGains | None, n: int, *,
               terrain_seed: int = 0, sensor_seed: int = 0,
               record: Sequence[str] | None = None,
-              controller_type: type = VelocityController) -> SimResult:
+              engine: str = "numpy") -> SimResult:
     """N robots at once (arrays (N,)): each with its own gains, all on the same ground.
 
     Gains: a ChannelGains (all robots alike) or a mapping field -> array (N,). Series have
     shape (steps, N); a robot's samples after it finished or diverged are still recorded (it
     holds still, or is ignored by the caller through ``done``/``diverged``). ``record``: the
     names of the series to keep (default all; the tuner needs five), unknown names raise.
-    ``controller_type``: the controller's class, :class:`smadrc.VelocityController` or the same
-    equations compiled (:class:`compiled.CompiledController`).
+    ``engine``: 'numpy', or 'compiled': the controller and (motor model, voltage mode, on a
+    terrain) the plant as the same functions compiled by numba (:mod:`.compiled`, the ``fast``
+    extra), equal to the numpy batch to rounding (docs/compiled.md).
     """
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ParameterError(f"run_batch: n must be a positive integer, got {n!r}")
-    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),), record,
-                 controller_type)
+    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),), record, engine)

@@ -203,12 +203,6 @@ def resolve_engine(engine: str) -> str:
     return engine
 
 
-def _controller_type(engine: str):
-    from ..core import compiled
-
-    return compiled.CompiledController if engine == "compiled" else simulate.VelocityController
-
-
 def turn_horizon(path, v0: float) -> float:
     """Automatic horizon (s): the reference point (moving at v0) leaves the last turn + 2 s,
     but ends before it is ``END_MARGIN`` from the path's end (the whole path if it has no turn)."""
@@ -343,11 +337,10 @@ class GainFitness:
         if X.shape[0] == 0:
             return np.zeros(0)
         parts = []
-        controller_type = _controller_type(self.engine)
         for seed in self.seeds:
             res = simulate.run_batch(self.scenario, linear, angular, X.shape[0],
                                      terrain_seed=seed, sensor_seed=seed, record=SCORED_SERIES,
-                                     controller_type=controller_type)
+                                     engine=self.engine)
             parts.append(self.score(res))
         return _mean_in_order(parts)
 

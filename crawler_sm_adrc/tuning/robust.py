@@ -69,7 +69,7 @@ class RobustFitness:
         self.fitnesses, self.labels, self.combine_mode = tuple(fitnesses), tuple(labels), combine
         first = fitnesses[0]
         self.space, self.seeds, self.horizon = first.space, first.seeds, first.horizon
-        self.scenario, self.weights = first.scenario, first.weights
+        self.scenario, self.weights, self.engine = first.scenario, first.weights, first.engine
         self.penalty = max(f.penalty for f in fitnesses)
 
     def terms(self) -> list[GainFitness]:

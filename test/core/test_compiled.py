@@ -245,22 +245,67 @@ def test_the_compiled_controller_refuses_what_the_numpy_one_refuses():
 
 @pytest.mark.parametrize("path", ["u", "v"])
 @pytest.mark.parametrize("order", [2, 3])
-def test_a_swarm_simulation_gives_the_numpy_swarms_fitness(path, order):
+def test_a_compiled_swarm_simulation_gives_single_runs_and_the_numpy_swarms_fitness(path, order):
     from crawler_sm_adrc.tuning.fitness import GainFitness, load_bounds, default_bounds_file
 
     scenario = simulate.make_scenario(path, controller=dict(eso_order=order))
     space = load_bounds(default_bounds_file())
     rng = np.random.default_rng(7)
     X = space.bounds.lower + rng.random((6, space.bounds.dim)) * space.bounds.span
-    # order 2: 1e-15 relative at 4 s; order 3 is chaotic on this plant (measured: 1e-15 at 1 s,
-    # 3e-10 at 2 s, 1e-3 at 4 s), so it is held to a 2 s horizon
-    horizon, rtol = (4.0, 1e-9) if order == 2 else (2.0, 1e-6)
+    # Against the numpy swarm, whose SIMD pow/tanh/sin round differently in the last bits:
+    # order 2 measured 5e-12 relative at 4 s; order 3 is chaotic on this plant (measured 6e-10 at
+    # 1 s, 2e-6 at 1.5 s, 8e-4 at 2 s; the numpy swarm differs as much from single runs), so it
+    # is held to 1 s.
+    horizon, rtol = (4.0, 1e-9) if order == 2 else (1.0, 1e-8)
     J_numpy = GainFitness(scenario, space, horizon=horizon, engine="numpy")(X)
     fast = GainFitness(scenario, space, horizon=horizon, engine="compiled")
     J_fast = fast(X)
     assert np.allclose(J_fast, J_numpy, rtol=rtol, atol=0.0)
-    # and one particle of the batch is its own single-robot run
-    assert math.isclose(J_fast[1], fast.single(X[1]), rel_tol=rtol)
+    # Against single-robot runs (floats, libm: the controller and plant bit for bit; guidance,
+    # localisation and sensors stay numpy), measured within 3e-15 even at 2 s of order 3
+    long = GainFitness(scenario, space, horizon=2.0, engine="compiled")
+    for i in (1, 4):
+        assert math.isclose(long(X[i:i + 1])[0], long.single(X[i]), rel_tol=1e-12)
+
+
+def test_the_compiled_plant_equals_one_robot_plants_bitwise():
+    from crawler_sm_adrc.core.plant import CrawlerPlant, PlantParams
+    from crawler_sm_adrc.core.terrain import Terrain, TerrainParams
+
+    n, rng = 5, np.random.default_rng(3)
+    params = PlantParams(drive_left=0.9, skid=0.1, Be=0.01, substeps=2, delay_steps=3)
+    ground = Terrain(TerrainParams(), 4)
+    fast = compiled.CompiledPlant(params, ground, 0.01, shape=(n,))
+    ones = [CrawlerPlant(params, ground, 0.01) for _ in range(n)]
+    x0 = np.linspace(-1.0, 1.0, n)
+    fast.reset(x0, 0.3, 0.1, v=0.2)
+    for i, p in enumerate(ones):
+        p.reset(x0[i], 0.3, 0.1, v=0.2)
+    for k in range(300):
+        u_l, u_r = rng.normal(5, 3, n), rng.normal(6, 3, n)
+        if k == 30:
+            u_l[2] = np.nan
+        fast.step(u_l, u_r)
+        for i, p in enumerate(ones):
+            p.step(u_l[i], u_r[i])
+        for name in ("x", "y", "theta", "v", "omega", "v_left", "v_right", "phi", "u_left", "F_right"):
+            assert np.array_equal(getattr(fast, name), [getattr(p, name) for p in ones]), (k, name)
+    assert list(fast.nonfinite_commands) == [p.nonfinite_commands for p in ones] == [0, 0, 1, 0, 0]
+
+
+def test_the_compiled_plant_refuses_what_it_does_not_run():
+    from crawler_sm_adrc.core.plant import PlantParams
+    from crawler_sm_adrc.core.terrain import Terrain, TerrainParams
+
+    ground = Terrain(TerrainParams(), 1)
+    with pytest.raises(ValueError, match="voltage mode"):
+        compiled.CompiledPlant(PlantParams(model="first_order"), ground, shape=(2,))
+    with pytest.raises(ValueError, match="flat"):
+        compiled.CompiledPlant(PlantParams(), None, shape=(2,))
+    fast = compiled.CompiledPlant(PlantParams(), ground, shape=(2,))
+    fast.external = (np.zeros(2), np.zeros(2))
+    with pytest.raises(ValueError, match="external"):
+        fast.step(0.0, 0.0)
 
 
 def test_cached_machine_code_is_dropped_when_an_equation_file_changes(tmp_path):

@@ -1,5 +1,6 @@
 """Which engine runs the swarm's controller: numpy everywhere, compiled where numba is."""
 
+import numpy as np
 import pytest
 
 from crawler_sm_adrc.core import compiled, simulate
@@ -28,9 +29,12 @@ def test_an_unknown_engine_is_refused():
         fitness.resolve_engine("gpu")
 
 
-def test_numpy_forced_from_the_command_line_reaches_the_fitness(monkeypatch):
+def test_the_engine_chosen_on_the_command_line_reaches_the_simulation(monkeypatch):
     args = tune.build_parser().parse_args(["u", "--engine", "numpy"])
     assert args.engine == "numpy"
-    problem = tune.make_problem("u", engine=args.engine)
+    problem = tune.make_problem("u", engine=args.engine, horizon=1.0)
     assert problem.fitness.engine == "numpy"
-    assert fitness._controller_type(problem.fitness.engine) is simulate.VelocityController
+    seen, real = [], simulate.run_batch
+    monkeypatch.setattr(simulate, "run_batch", lambda *a, **k: seen.append(k["engine"]) or real(*a, **k))
+    problem.fitness(np.tile(problem.init, (2, 1)))
+    assert seen == ["numpy"]
