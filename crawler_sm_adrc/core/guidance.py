@@ -25,13 +25,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from . import xp as _xp
+from .xp import clip as _clip, true_like as _true_like, wrap_angle as _wrap_angle
 from .params import as_dict, positive, spec, validate
-from .paths import Path, _arrays, _project, window_size
+from .paths import Path, _arrays, _project, project_one, window_size
 
 
 @dataclasses.dataclass(frozen=True)
@@ -155,22 +156,13 @@ class Guidance:
         try:
             x, y, theta, v, dt, phi = float(x), float(y), float(theta), float(v), float(dt), float(phi)
         except (TypeError, ValueError):
-            return self._invalid_scalar(0.0)
-        fin = math.isfinite
-        if not (fin(dt) and dt >= 0.0):
-            return self._invalid_scalar(0.0)
-        if not (fin(x) and fin(y) and fin(theta) and fin(v) and fin(phi)):
-            return self._invalid_scalar(dt)
-        out, self.s_ref = _equations(_xp.SCALAR, self._k(False), self.path, self._window, x, y, theta, v, dt,
-                                     phi, self.s_hint, self.s_ref, self.started, self.done)
-        self.s_hint, self.started, self.done = out.progress, True, out.done
+            x = dt = math.nan                     # refused as non-finite, as numbers that are
+        path = self.path
+        out, self.s_ref, self.started = guidance_one(
+            self._k(False), path.x, path.y, path._rows, self._window, x, y, theta, v, dt, phi,
+            self.s_hint, self.s_ref, self.started, self.done)
+        self.s_hint, self.done = out.progress, out.done
         return out
-
-    def _invalid_scalar(self, dt: float) -> GuidanceOutput:
-        if self.started:  # the reference point moves with time, whatever the pose
-            self.s_ref = min(self.s_ref + self._params.v0 * dt, self.path.length)
-        nan = math.nan
-        return GuidanceOutput(0.0, 0.0, nan, nan, nan, nan, self.s_hint, self.done, False)
 
     def _step_batch(self, x, y, theta, v, dt, phi) -> GuidanceOutput:
         x, y, theta, v, phi = _arrays(x, y, theta, v, phi)
@@ -190,8 +182,8 @@ class Guidance:
         if (math.isfinite(dt) and dt >= 0.0
                 and _xp.all_true(np.isfinite(x + y + theta + v + phi))):  # no masking needed
             ok = _xp.true_like(np, x)
-            out, self.s_ref = _equations(np, self._k(True), self.path, self._window, x, y, theta, v, dt, phi,
-                                         self.s_hint, self.s_ref, self.started, self.done)
+            out, self.s_ref = _equations_batch(self._k(True), self.path, self._window, x, y, theta, v,
+                                               dt, phi, self.s_hint, self.s_ref, self.started, self.done)
             self.started = ok
             self.s_hint, self.done = out.progress, out.done
             return out
@@ -203,8 +195,8 @@ class Guidance:
         sx, sy = self.path.point_at(self.s_hint)
         x, y, theta, v, phi = (np.where(ok, a, b) for a, b in ((x, sx), (y, sy), (theta, 0.0), (v, 0.0),
                                                                 (phi, 0.0)))
-        out, s_ref = _equations(np, self._k(True), self.path, self._window, x, y, theta, v, dt, phi,
-                                self.s_hint, self.s_ref, self.started, self.done)
+        out, s_ref = _equations_batch(self._k(True), self.path, self._window, x, y, theta, v, dt, phi,
+                                      self.s_hint, self.s_ref, self.started, self.done)
         nan = np.nan
         res = GuidanceOutput(
             v_d=np.where(ok, out.v_d, 0.0), omega_d=np.where(ok, out.omega_d, 0.0),
@@ -231,31 +223,73 @@ def effective_lambda1(p: GuidanceParams, position_noise: float) -> float:
     return p.lambda1
 
 
-def _constants(p: GuidanceParams, path: Path, batched: bool, position_noise: float = 0.0):
+class Constants(NamedTuple):
+    """The constants of :func:`_equations`: floats, or 0-d arrays (see xp.step_constants)."""
+
+    search_back: Any
+    v0: Any
+    length: Any
+    lambda12: Any
+    lambda2: Any
+    one: Any
+    zero: Any
+    done_at: Any
+    k_s: Any
+    v_max: Any
+    k_theta: Any
+    omega_max: Any
+    neg_omega_max: Any
+    spacing: Any
+
+
+def _constants(p: GuidanceParams, path: Path, batched: bool, position_noise: float = 0.0) -> Constants:
     """The constants of :func:`_equations` (floats, or 0-d arrays: see xp.step_constants)."""
-    return _xp.step_constants(
+    return Constants(**vars(_xp.step_constants(
         batched, search_back=p.search_back, v0=p.v0, length=path.length,
         lambda12=effective_lambda1(p, position_noise) * p.lambda2, lambda2=p.lambda2, one=1.0, zero=0.0,
         done_at=path.length - p.goal_tolerance, k_s=p.k_s, v_max=p.v_max, k_theta=p.k_theta,
-        omega_max=p.omega_max, neg_omega_max=-p.omega_max)
+        omega_max=p.omega_max, neg_omega_max=-p.omega_max, spacing=path.spacing)))
 
 
-def _equations(xp, k, path: Path, window: int, x, y, theta, v, dt, phi,
-               s_hint, s_ref, started, done):
-    """Eq. 18, 19, 23 and the along-track reference, once for floats and arrays; ``k``: the
-    parameters as :func:`_constants` gives them."""
+def guidance_one(k: Constants, px, py, rows, window: int, x, y, theta, v, dt, phi, s_hint, s_ref,
+                 started, done):
+    """One robot's guidance step (floats) on the path's samples ``px``, ``py`` and chord table
+    ``rows``. A non-finite input gives a zero command, NaN errors and no change but the
+    reference point's motion (a started robot's moves with time, whatever its pose).
+    Returns (GuidanceOutput, s_ref, started)."""
+    if not (math.isfinite(dt) and dt >= 0.0):
+        dt = 0.0
+    elif (math.isfinite(x) and math.isfinite(y) and math.isfinite(theta) and math.isfinite(v)
+          and math.isfinite(phi)):
+        P = project_one(px, py, rows, k.spacing, k.length, x, y, s_hint, k.search_back, window)
+        out, s_ref = _equations(_xp.SCALAR, k, P, x, y, theta, v, dt, phi, s_ref, started, done)
+        return out, s_ref, True
+    if started:
+        s_ref = min(s_ref + k.v0 * dt, k.length)
+    nan = math.nan
+    return GuidanceOutput(0.0, 0.0, nan, nan, nan, nan, s_hint, done, False), s_ref, started
+
+
+def _equations_batch(k, path: Path, window: int, x, y, theta, v, dt, phi, s_hint, s_ref, started, done):
+    """:func:`_equations` for a swarm, its projection searched first."""
     P = _project(path, x, y, s_hint, float(k.search_back), window)
+    return _equations(np, k, P, x, y, theta, v, dt, phi, s_ref, started, done)
+
+
+def _equations(xp, k, P, x, y, theta, v, dt, phi, s_ref, started, done):
+    """Eq. 18, 19, 23 and the along-track reference at the projection P, once for floats and
+    arrays; ``k``: the parameters as :func:`_constants` gives them."""
     # Reference point: the robot's projection on the first step, then v0 along the path.
     s_ref = xp.where(started, xp.minimum(s_ref + float(k.v0) * dt, k.length), P.s)
     e_lon = s_ref - P.s
     y_e = P.y_e
     delta_d = P.alpha - xp.arctan(k.lambda12 * y_e / (k.one + k.lambda2 * xp.abs(y_e)))  # eq. 18
-    theta_d = _xp.wrap_angle(xp, delta_d - phi)  # eq. 19
+    theta_d = _wrap_angle(xp, delta_d - phi)  # eq. 19
     done = xp.logical_or(done, P.s >= k.done_at)
     go = k.one - done  # zero command once done (latched)
-    v_d = go * _xp.clip(xp, k.v0 * xp.cos(theta - P.alpha + phi) + k.k_s * e_lon, k.zero, k.v_max)  # eq. 23
-    omega_d = go * _xp.clip(xp, P.kappa * v + k.k_theta * _xp.wrap_angle(xp, theta_d - theta),  # eq. 23
-                           k.neg_omega_max, k.omega_max)
-    heading = _xp.wrap_angle(xp, theta - P.alpha)
-    valid = _xp.true_like(xp, x)
+    v_d = go * _clip(xp, k.v0 * xp.cos(theta - P.alpha + phi) + k.k_s * e_lon, k.zero, k.v_max)  # eq. 23
+    omega_d = go * _clip(xp, P.kappa * v + k.k_theta * _wrap_angle(xp, theta_d - theta),  # eq. 23
+                         k.neg_omega_max, k.omega_max)
+    heading = _wrap_angle(xp, theta - P.alpha)
+    valid = _true_like(xp, x)
     return GuidanceOutput(v_d, omega_d, theta_d, y_e, e_lon, heading, P.s, done, valid), s_ref

@@ -25,6 +25,7 @@ import numpy as np
 import yaml
 
 from . import xp as _xp
+from .xp import clip as _clip
 from .params import positive, validate
 
 # Waypoints closer than this to the previous kept one are the same point (duplicates).
@@ -258,12 +259,21 @@ def _nearest_index(path: Path, x, y, s_hint, back: float, w: int):
         c = first + k * _nearest_in(path._windows(w, k), first, x, y)
         lo = _xp.clip(np, c - k, first, first + (w - fine))
         return lo + _nearest_in(path._windows(fine), lo, x, y)
+    return nearest_index_one(path.x, path.y, h, x, y, s_hint, back, w)
+
+
+def nearest_index_one(px, py, h, x, y, s_hint, back, w):
+    """:func:`_nearest_index` for one robot (floats) on the samples ``px``, ``py`` of spacing h."""
+    w = min(w, len(px))
+    last_first = len(px) - w
+    k = COARSE_STRIDE
+    fine = 2 * k + 1
     first = min(max(math.floor((s_hint - back) / h), 0), last_first)
     if w <= 2 * fine:
-        return first + _nearest_in_slice(path, first, w, 1, x, y)
-    c = first + k * _nearest_in_slice(path, first, w, k, x, y)
+        return first + _nearest_in_slice(px, py, first, w, 1, x, y)
+    c = first + k * _nearest_in_slice(px, py, first, w, k, x, y)
     lo = min(max(c - k, first), first + (w - fine))
-    return lo + _nearest_in_slice(path, lo, fine, 1, x, y)
+    return lo + _nearest_in_slice(px, py, lo, fine, 1, x, y)
 
 
 def _nearest_in(windows, rows, x, y):
@@ -284,10 +294,10 @@ def _nearest_in(windows, rows, x, y):
     return dx.argmin(axis=-1)
 
 
-def _nearest_in_slice(path: Path, start: int, w: int, stride: int, x: float, y: float) -> int:
+def _nearest_in_slice(px, py, start: int, w: int, stride: int, x: float, y: float) -> int:
     """:func:`_nearest_in` for one robot: samples start, start + stride, ... below start + w."""
-    dx = path.x[start:start + w:stride] - x
-    dy = path.y[start:start + w:stride] - y
+    dx = px[start:start + w:stride] - x
+    dy = py[start:start + w:stride] - y
     return int((dx * dx + dy * dy).argmin())
 
 
@@ -299,23 +309,35 @@ def _chords(path: Path, i):
             both = path._chord_pairs.take(c - 1, axis=0).T
             return c, both[:9], both[9:]
         return c, np.moveaxis(path._rows[c - 1], -1, 0), np.moveaxis(path._rows[c], -1, 0)
-    c = min(max(i, 1), len(path) - 2)
-    before, after = path._rows[c - 1:c + 1].tolist()
+    return chords_one(path._rows, i)
+
+
+def chords_one(rows, i):
+    """:func:`_chords` for one robot: (c, row c - 1, row c) of the chord table ``rows``."""
+    c = min(max(i, 1), len(rows) - 1)
+    before, after = _two_rows(rows, c - 1)
     return c, before, after
+
+
+def _two_rows(rows, j):
+    """Rows j and j + 1 of the chord table as sequences of floats."""
+    return rows[j:j + 2].tolist()
 
 
 def _refine(xp, path: Path, i, x, y) -> Projection:
     """From the nearest sample i to the nearest point on the chord before or after it."""
     c, before, after = _chords(path, i)
-    ahead = (x - after[0]) * after[2] + (y - after[1]) * after[3] >= 0.0  # past sample c along chord c
-    if xp is np:
-        xj, yj, dxj, dyj, inv, aj, daj, kj, dkj = np.where(ahead, after, before)
-    else:
-        xj, yj, dxj, dyj, inv, aj, daj, kj, dkj = after if ahead else before
-    j = xp.where(ahead, c, c - 1)
     k = path._k if xp is np else path._k_scalar
-    u = _xp.clip(xp, ((x - xj) * dxj + (y - yj) * dyj) * inv, k.zero, k.one)
-    s = xp.minimum((j + u) * k.spacing, k.length)
+    return chord_projection(xp, i, c, before, after, x, y, k.zero, k.one, k.spacing, k.length)
+
+
+def chord_projection(xp, i, c, before, after, x, y, zero, one, spacing, length) -> Projection:
+    """The nearest point on chord c - 1 (``before``) or c (``after``) of nearest sample i."""
+    ahead = (x - after[0]) * after[2] + (y - after[1]) * after[3] >= 0.0  # past sample c along chord c
+    xj, yj, dxj, dyj, inv, aj, daj, kj, dkj = xp.where(ahead, after, before)
+    j = xp.where(ahead, c, c - 1)
+    u = _clip(xp, ((x - xj) * dxj + (y - yj) * dyj) * inv, zero, one)
+    s = xp.minimum((j + u) * spacing, length)
     x_p = xj + u * dxj
     y_p = yj + u * dyj
     alpha = aj + u * daj
@@ -347,7 +369,15 @@ def _project(path: Path, x, y, s_hint, back: float, w: int) -> Projection:
         x, y, s_hint = _arrays(x, y, s_hint)
         return _refine(np, path, _nearest_index(path, x, y, s_hint, back, w), x, y)
     x, y = float(x), float(y)
-    return _refine(_xp.SCALAR, path, _nearest_index(path, x, y, float(s_hint), back, w), x, y)
+    return project_one(path.x, path.y, path._rows, path._k_scalar.spacing, path._k_scalar.length,
+                       x, y, float(s_hint), back, w)
+
+
+def project_one(px, py, rows, spacing, length, x, y, s_hint, back, w) -> Projection:
+    """:func:`project` for one robot (floats), on the path's samples and chord table."""
+    i = nearest_index_one(px, py, spacing, x, y, s_hint, back, w)
+    c, before, after = chords_one(rows, i)
+    return chord_projection(_xp.SCALAR, i, c, before, after, x, y, 0.0, 1.0, spacing, length)
 
 
 def locate(path: Path, x: float, y: float) -> float:
