@@ -28,7 +28,7 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from . import plant as _plant, smadrc, terrain as _terrain, xp as _xp
+from . import guidance as _guidance, paths as _paths, plant as _plant, smadrc, terrain as _terrain, xp as _xp
 
 try:
     import numba
@@ -175,7 +175,7 @@ if AVAILABLE:
     for _name in ("all_true", "any_true", "every_or_mask", "_every_or_mask"):
         _compiled[_name] = _bool
     clip = _compile(_xp.clip, "_clip")
-    wrap_angle = _compile(_xp.wrap_angle)
+    wrap_angle = _compile(_xp.wrap_angle, "_wrap_angle")
     fal = _compile(smadrc.fal)
     smooth_sign = _compile(smadrc.smooth_sign)
     sfal = _compile(smadrc.sfal)
@@ -205,6 +205,26 @@ if AVAILABLE:
     _bilinear = _compile(_terrain._bilinear)
     fields_at = _compile(_terrain.fields_at)
     effects_of = _compile(_terrain.effects_of)
+
+    # the path's chord rows as tuples of floats (its float path: lists from tolist())
+    @numba.njit(cache=True)
+    def _two_rows(rows, j):
+        a, b = rows[j], rows[j + 1]
+        return ((a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8]),
+                (b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]))
+
+    @numba.njit(cache=True)
+    def _true(xp, x):            # xp.true_like on one robot
+        return True
+
+    _compiled["_two_rows"], _compiled["_true_like"] = _two_rows, _true
+    _nearest_in_slice = _compile(_paths._nearest_in_slice)
+    nearest_index_one = _compile(_paths.nearest_index_one)
+    chords_one = _compile(_paths.chords_one)
+    chord_projection = _compile(_paths.chord_projection)
+    project_one = _compile(_paths.project_one)
+    _equations = _compile(_guidance._equations)
+    guidance_one = _compile(_guidance.guidance_one)
 
     SCALAR = _xp.SCALAR
     assert len(smadrc.GAIN_NAMES) == 16       # _gains_of below
@@ -283,6 +303,19 @@ if AVAILABLE:
             P[i, 7], P[i, 8], P[i, 9], P[i, 10], P[i, 11] = vt_l, vt_r, F_c, M_c, phi
             P[i, 12], P[i, 13], P[i, 14], P[i, 15], P[i, 16] = k_l, k_r, F_l, F_r, Fi_l
             P[i, 17], P[i, 18], P[i, 19] = Fi_r, u_l, u_r
+
+    @numba.njit(cache=True)
+    def _guidance_step(k, px, py, rows, window, X, dt, G, out):
+        """``Guidance.step`` for every robot: X (5, M) x, y, theta, v, phi; G (4, M) state:
+        s_hint, s_ref, started, done; out (9, M): the GuidanceOutput's fields."""
+        for i in range(X.shape[1]):
+            o, s_ref, started = guidance_one(k, px, py, rows, window, X[0, i], X[1, i], X[2, i],
+                                             X[3, i], dt, X[4, i], G[0, i], G[1, i],
+                                             G[2, i] != 0.0, G[3, i] != 0.0)
+            G[0, i], G[1, i], G[2, i], G[3, i] = o.progress, s_ref, started, o.done
+            out[0, i], out[1, i], out[2, i], out[3, i], out[4, i] = (o.v_d, o.omega_d, o.theta_d,
+                                                                     o.lateral, o.longitudinal)
+            out[5, i], out[6, i], out[7, i], out[8, i] = o.heading, o.progress, o.done, o.valid
 
 #: The state columns of one channel row in :class:`CompiledController`'s array.
 STATE = ("z1", "z2", "z3", "I", "u_prev", "y_prev", "y_ref_prev", "fresh", "have_ref")
@@ -457,3 +490,48 @@ class CompiledPlant:
             self._pos = (self._pos + 1) % self._ring.shape[1]
         self.steps += 1
         self.t = self.steps * self.dt
+
+
+class CompiledGuidance:
+    """The batched :class:`guidance.Guidance` along one path, one compiled call per step: the
+    guidance's own one-robot step for each robot. Built around a Guidance of the same
+    arguments (parameters, the noise-aware lambda1 and the constants come from it)."""
+
+    def __init__(self, path, params=None):
+        _require()
+        self._ref = _guidance.Guidance(path, params)
+        self.path = path
+        self._G = np.zeros((4, 0))
+        self._X = self._out = None
+
+    @property
+    def position_noise(self) -> float:
+        return self._ref.position_noise
+
+    @position_noise.setter
+    def position_noise(self, sigma: float) -> None:
+        self._ref.position_noise = sigma
+
+    def reset(self, s_hint) -> None:
+        """Restart a swarm: each robot searches from its ``s_hint`` (array (M,)), not done."""
+        self._ref.reset(np.asarray(s_hint, dtype=float))
+        m = self._ref.s_hint.shape[0]
+        self._G = np.zeros((4, m))
+        self._G[0], self._G[1] = self._ref.s_hint, self._ref.s_ref
+        self._X, self._out = np.empty((5, m)), np.empty((9, m))
+
+    def step(self, x, y, theta, v, dt, phi=0.0) -> "_guidance.GuidanceOutput":
+        """One guidance step of every robot (arrays (M,); dt a float), as Guidance.step."""
+        X = self._X
+        X[0], X[1], X[2], X[3], X[4] = x, y, theta, v, phi
+        try:
+            dt = float(dt)
+        except (TypeError, ValueError):
+            dt = math.nan
+        ref = self._ref
+        _guidance_step(ref._k(False), self.path.x, self.path.y, self.path._rows, ref._window, X,
+                       dt, self._G, self._out)
+        o = self._out
+        return _guidance.GuidanceOutput(o[0].copy(), o[1].copy(), o[2].copy(), o[3].copy(),
+                                        o[4].copy(), o[5].copy(), o[6].copy(), o[7] != 0.0,
+                                        o[8] != 0.0)

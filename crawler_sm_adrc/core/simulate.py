@@ -187,7 +187,7 @@ def _stack(a, b, out):
 def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: int, shape,
           record=None, engine="numpy"):
     """The closed loop, once for floats (shape None) and arrays (shape (N,)); ``engine``: how a
-    batch runs its controller and plant, 'numpy' or 'compiled' (:mod:`.compiled`)."""
+    batch runs its guidance, controller and plant, 'numpy' or 'compiled' (:mod:`.compiled`)."""
     sc, cfg = scenario, scenario.sim
     dt = sc.controller.dt
     keys = _series_keys(record)
@@ -206,7 +206,8 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
     plant.reset(x0, y0, th0, v=cfg.initial_speed)
     sensors = (SensorModel if shape is None else _CommonNoiseSensors)(sc.sensors, seed=sensor_seed, shape=shape)
     localiser = Localiser(sc.localisation)
-    guidance = Guidance(sc.path, sc.guidance)
+    guidance = (compiled.CompiledGuidance if controller_type is not VelocityController
+                else Guidance)(sc.path, sc.guidance)
     controller = controller_type(_gains_for(linear, shape), _gains_for(angular, shape),
                                  sc.controller, shape=shape)
     n_steps = int(round(cfg.t_max / dt))
@@ -316,8 +317,8 @@ def run_batch(scenario: Scenario, linear: Mapping[str, np.ndarray] | ChannelGain
     shape (steps, N); a robot's samples after it finished or diverged are still recorded (it
     holds still, or is ignored by the caller through ``done``/``diverged``). ``record``: the
     names of the series to keep (default all; the tuner needs five), unknown names raise.
-    ``engine``: 'numpy', or 'compiled': the controller and (motor model, voltage mode, on a
-    terrain) the plant as the same functions compiled by numba (:mod:`.compiled`, the ``fast``
+    ``engine``: 'numpy', or 'compiled': guidance, the controller and (motor model, voltage mode,
+    on a terrain) the plant as the same functions compiled by numba (:mod:`.compiled`, the ``fast``
     extra), equal to the numpy batch to rounding (docs/compiled.md).
     """
     if not isinstance(n, (int, np.integer)) or n < 1:

@@ -333,3 +333,30 @@ def test_no_node_module_imports_the_compiler():
             "             or k == 'crawler_sm_adrc.core.compiled'))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_the_compiled_guidance_equals_one_robot_guidance_bitwise():
+    from crawler_sm_adrc.core.guidance import Guidance
+    from crawler_sm_adrc.core.paths import u_path
+
+    path, m, rng = u_path(), 7, np.random.default_rng(5)
+    fast, ones = compiled.CompiledGuidance(path), [Guidance(path) for _ in range(m)]
+    fast.reset(np.zeros(m))
+    x, y, theta = rng.normal(0, 0.2, m), rng.normal(0.2, 0.1, m), rng.normal(0, 0.2, m)
+    for k in range(400):
+        xk = x.copy()
+        if k == 50:
+            xk[3] = np.nan                    # refused: zero command, NaN errors, state held
+        noise = 0.02 if k > 10 else 0.0      # the noise-aware lambda1 changes the constants
+        fast.position_noise = noise
+        for g in ones:
+            g.position_noise = noise
+        dt = 0.0 if k == 0 else 0.02
+        out = fast.step(xk, y, theta, np.full(m, 0.5), dt, np.full(m, 0.01))
+        single = [g.step(xk[i], y[i], theta[i], 0.5, dt, 0.01) for i, g in enumerate(ones)]
+        for f, name in enumerate(out._fields):
+            assert np.array_equal(np.asarray(out[f], dtype=float),
+                                  np.array([s[f] for s in single], dtype=float), equal_nan=True), (k, name)
+        x = x + 0.01 * np.cos(theta)
+        y = y + 0.003 * np.sin(theta)
+        theta = theta + 0.02 * out.omega_d
