@@ -1,14 +1,18 @@
-"""The compiled path (numba, core/compiled.py) against the numpy path, in the same process.
+"""The compiled engine (numba, core/compiled.py) against the numpy path, in the same process.
 
 Prints, with the machine-speed loop beside each figure (the machine's speed drifts 3x; the two
 engines are timed interleaved, A B A B, and the medians compared):
-  - numba's compile time of a cold first run (empty cache) and of a cached one, in fresh processes;
+  - numba's compile time of a cold first run (empty cache) and of a cached one, in fresh
+    processes: import to the first compiled swarm step (guidance, controller, plant) of both ESO
+    orders;
   - the batched controller step (100 robots), numpy vs compiled, and the compiled loop's
     variants (numba's prange over the robots on the cores, fastmath) beside the one it uses;
   - one paper-size swarm evaluation (100 particles, U path, automatic horizon), numpy vs
     compiled, extrapolated to 200 iterations (said so), and to the 16-scenario robust run
     (16 such evaluations per iteration);
   - the same evaluation particle by particle (single-robot runs), and the batched/single ratio;
+  - where a compiled evaluation's time goes (cProfile, own time by function);
+  - the compiled evaluation on a pool of 2 local worker processes (crawler_tune --workers 2);
   - the node's single-robot control step (guidance + both channels, floats: the path the node
     runs; the compiled path does not serve it);
   - with --full, a real 100 x 200 tuning run end to end on each engine, one after the other.
@@ -19,7 +23,9 @@ engines are timed interleaved, A B A B, and the medians compared):
 from __future__ import annotations
 
 import argparse
+import cProfile
 import os
+import pstats
 import subprocess
 import sys
 import tempfile
@@ -35,22 +41,21 @@ from crawler_sm_adrc.core.guidance import Guidance
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.core.smadrc import VelocityController, stack_gains
 from crawler_sm_adrc.tools.tune import evaluator, make_problem
-from crawler_sm_adrc.tuning import optimise
+from crawler_sm_adrc.tuning import ChunkedPoolEvaluator, optimise
 
 _COMPILE = """
-import time, numpy as np
+import time
 t0 = time.perf_counter()
-from crawler_sm_adrc.core import compiled
+from crawler_sm_adrc.core import compiled, simulate
 for order in (2, 3):
-    from crawler_sm_adrc.core.smadrc import ControllerConfig
-    c = compiled.CompiledController(None, None, ControllerConfig(eso_order=order), shape=(2,))
-    c.step(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
+    sc = simulate.make_scenario("u", controller=dict(eso_order=order), sim=dict(t_max=0.03))
+    simulate.run_batch(sc, None, None, 2, engine="compiled")
 print(time.perf_counter() - t0)
 """
 
 
 def compile_times() -> tuple[float, float]:
-    """(cold, cached) seconds from import to the first compiled step of both ESO orders, each in
+    """(cold, cached) seconds from import to the first compiled swarm step of both ESO orders, each in
     a fresh process with its own numba cache directory (cold: empty; cached: the cold run's)."""
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
@@ -145,7 +150,7 @@ def main(argv=None):
           f"machine speed {machine_speed():.3f} s (fixed Python loop; 0.15 s quiet)")
 
     cold, cached = compile_times()
-    print(f"\ncompile, import to first step of both ESO orders: cold {cold:.1f} s, cached {cached:.1f} s "
+    print(f"\ncompile, import to the first compiled swarm step of both ESO orders: cold {cold:.1f} s, cached {cached:.1f} s "
           f"(machine speed {machine_speed():.3f} s)")
 
     c = controller_steps()
@@ -184,6 +189,26 @@ def main(argv=None):
     print(f"| particle by particle (floats) | {ts['numpy']:.2f} | "
           f"{ts['numpy'] / steps / 100 * 1e6:.2f} | {ts['numpy'] * 200:.0f} s | | 1x |")
     print(f"\ncompiled vs numpy, same process: {t['numpy'] / t['compiled']:.2f}x")
+
+    prof = cProfile.Profile()
+    prof.enable()
+    problems["compiled"].fitness(x)
+    prof.disable()
+    st = pstats.Stats(prof)
+    total = max(st.total_tt, 1e-12)
+    top = sorted(((tt, f"{file.split('crawler_sm_adrc/')[-1]}:{name}")
+                  for (file, _l, name), (_c, _n, tt, _ct, _cl) in st.stats.items()), reverse=True)[:10]
+    print(f"\nprofile of one compiled evaluation ({total:.2f} s under cProfile), own time:")
+    for tt, name in top:
+        print(f"  {100 * tt / total:5.1f} %  {name}")
+
+    with ChunkedPoolEvaluator(problems["compiled"].fitness.terms(), workers=2, chunk_size=50) as pool:
+        pool(x)                           # start the workers (each loads the compiled cache)
+        tp = ab({"pool": lambda: pool(x)}, args.repeats)["pool"]
+    print(f"\ncompiled on a pool of 2 local worker processes (2 chunks of 50): "
+          f"{tp:.2f} s per evaluation, {tp / steps / 100 * 1e6:.2f} us per robot-step, paper size "
+          f"{tp * 200:.0f} s (extrapolated), 16 scenarios {tp * 200 * 16 / 60:.1f} min (extrapolated); "
+          f"machine speed {machine_speed():.3f} s")
 
     print(f"\nthe node's step (guidance + both channels, floats; not compiled): median "
           f"{node_step():.1f} us (machine speed {machine_speed():.3f} s)")
