@@ -40,7 +40,7 @@ from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc.core.guidance import Guidance
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.core.smadrc import VelocityController, stack_gains
-from crawler_sm_adrc.tools.tune import evaluator, make_problem
+from crawler_sm_adrc.tuning.problem import evaluator, make_problem
 from crawler_sm_adrc.tuning import ChunkedPoolEvaluator, optimise
 
 _COMPILE = """

@@ -1,4 +1,4 @@
-"""Which engine runs the swarm's controller: numpy everywhere, compiled where numba is."""
+"""Which engine simulates the swarm: numpy everywhere, compiled where numba is."""
 
 import numpy as np
 import pytest
@@ -6,6 +6,7 @@ import pytest
 from crawler_sm_adrc.core import compiled, simulate
 from crawler_sm_adrc.core.params import ParameterError
 from crawler_sm_adrc.tools import tune
+from crawler_sm_adrc.tuning.problem import make_problem
 from crawler_sm_adrc.tuning import fitness
 
 
@@ -32,7 +33,7 @@ def test_an_unknown_engine_is_refused():
 def test_the_engine_chosen_on_the_command_line_reaches_the_simulation(monkeypatch):
     args = tune.build_parser().parse_args(["u", "--engine", "numpy"])
     assert args.engine == "numpy"
-    problem = tune.make_problem("u", engine=args.engine, horizon=1.0)
+    problem = make_problem("u", engine=args.engine, horizon=1.0)
     assert problem.fitness.engine == "numpy"
     seen, real = [], simulate.run_batch
     monkeypatch.setattr(simulate, "run_batch", lambda *a, **k: seen.append(k["engine"]) or real(*a, **k))
