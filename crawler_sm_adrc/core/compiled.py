@@ -28,7 +28,7 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from . import guidance as _guidance, paths as _paths, plant as _plant, smadrc, terrain as _terrain, xp as _xp
+from . import guidance as _guidance, kinematics as _kinematics, paths as _paths, plant as _plant, smadrc, terrain as _terrain, xp as _xp
 
 try:
     import numba
@@ -226,6 +226,8 @@ if AVAILABLE:
     _equations = _compile(_guidance._equations)
     guidance_one = _compile(_guidance.guidance_one)
 
+    unicycle_one = _compile(_kinematics.unicycle_one)
+
     SCALAR = _xp.SCALAR
     assert len(smadrc.GAIN_NAMES) == 16       # _gains_of below
 
@@ -317,6 +319,11 @@ if AVAILABLE:
                                                                      o.lateral, o.longitudinal)
             out[5, i], out[6, i], out[7, i], out[8, i] = o.heading, o.progress, o.done, o.valid
 
+    @numba.njit(cache=True)
+    def _unicycle_many(x, y, theta, v, omega, h, out):
+        for i in range(x.shape[0]):
+            out[0, i], out[1, i], out[2, i] = unicycle_one(x[i], y[i], theta[i], v[i], omega[i], h)
+
 #: The state columns of one channel row in :class:`CompiledController`'s array.
 STATE = ("z1", "z2", "z3", "I", "u_prev", "y_prev", "y_ref_prev", "fresh", "have_ref")
 
@@ -364,7 +371,6 @@ class CompiledController:
         self._ref_a, self._dt = float(ch._ref_a), float(ch.dt)
         self._state = np.zeros((n2, len(STATE)))
         self._in = np.empty((4, self.shape[0]))
-        self._out = np.empty((4, self.shape[0]))
         self.linear = _Half(self._state, slice(0, self.shape[0]))
         self.angular = _Half(self._state, slice(self.shape[0], n2))
         self.rejected_steps = np.zeros(self.shape, dtype=int)
@@ -390,13 +396,13 @@ class CompiledController:
         except ValueError:
             raise ValueError(f"v, omega, v_d, omega_d must be floats or arrays of shape "
                              f"{self.shape}") from None
-        out = self._out
+        out = np.empty((4, self.shape[0]))     # new each period: the commands are its rows
         _controller_step(self._order3, self._G, self._SUB, self._state, self._in, self.limit,
-                     self._ref_a, self._dt, out)
+                         self._ref_a, self._dt, out)
         self.last_step_saturated = out[2] != 0.0
         self.last_step_rejected = out[3] != 0.0
         self.rejected_steps = self.rejected_steps + self.last_step_rejected
-        return out[0].copy(), out[1].copy()
+        return out[0], out[1]
 
 
 #: The state columns of one robot in :class:`CompiledPlant`'s array.
@@ -502,7 +508,7 @@ class CompiledGuidance:
         self._ref = _guidance.Guidance(path, params)
         self.path = path
         self._G = np.zeros((4, 0))
-        self._X = self._out = None
+        self._X = None
 
     @property
     def position_noise(self) -> float:
@@ -518,7 +524,7 @@ class CompiledGuidance:
         m = self._ref.s_hint.shape[0]
         self._G = np.zeros((4, m))
         self._G[0], self._G[1] = self._ref.s_hint, self._ref.s_ref
-        self._X, self._out = np.empty((5, m)), np.empty((9, m))
+        self._X = np.empty((5, m))
 
     def step(self, x, y, theta, v, dt, phi=0.0) -> "_guidance.GuidanceOutput":
         """One guidance step of every robot (arrays (M,); dt a float), as Guidance.step."""
@@ -529,9 +535,19 @@ class CompiledGuidance:
         except (TypeError, ValueError):
             dt = math.nan
         ref = self._ref
+        o = np.empty((9, X.shape[1]))          # new each step: the output's fields are its rows
         _guidance_step(ref._k(False), self.path.x, self.path.y, self.path._rows, ref._window, X,
-                       dt, self._G, self._out)
-        o = self._out
-        return _guidance.GuidanceOutput(o[0].copy(), o[1].copy(), o[2].copy(), o[3].copy(),
-                                        o[4].copy(), o[5].copy(), o[6].copy(), o[7] != 0.0,
+                       dt, self._G, o)
+        return _guidance.GuidanceOutput(o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7] != 0.0,
                                         o[8] != 0.0)
+
+
+def unicycle_many(x, y, theta, v, omega, h):
+    """:func:`kinematics.unicycle_step` for a swarm (arrays (N,), h a float), each robot by
+    the one-robot function compiled: the localisation filter's prediction in a compiled run."""
+    _require()
+    x, y, theta, v, omega = (np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float), np.shape(x)))
+                             for a in (x, y, theta, v, omega))
+    out = np.empty((3, x.shape[0]))
+    _unicycle_many(x, y, theta, v, omega, float(h), out)
+    return out[0], out[1], out[2]

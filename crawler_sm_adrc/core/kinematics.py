@@ -24,5 +24,12 @@ def unicycle_step(x, y, theta, v, omega, h):
     if isinstance(course, np.ndarray) or isinstance(v, np.ndarray):
         chord = v * h * np.sinc(half / np.pi)          # numpy's sinc(x) = sin(pi x) / (pi x)
         return x + chord * np.cos(course), y + chord * np.sin(course), theta + 2.0 * half
+    return unicycle_one(x, y, theta, v, omega, h)
+
+
+def unicycle_one(x, y, theta, v, omega, h):
+    """:func:`unicycle_step` for one robot (floats)."""
+    half = 0.5 * omega * h
+    course = theta + half
     chord = v * h * (math.sin(half) / half if abs(half) > 1e-4 else 1.0 - half * half / 6.0)
     return x + chord * math.cos(course), y + chord * math.sin(course), theta + 2.0 * half

@@ -85,8 +85,11 @@ class Localiser:
     screens a swarm's.
     """
 
-    def __init__(self, params: LocalisationParams | None = None):
+    def __init__(self, params: LocalisationParams | None = None, motion=unicycle_step):
         self.params = params if params is not None else LocalisationParams()
+        #: the prediction's motion, :func:`kinematics.unicycle_step` (or the same compiled over
+        #: a swarm: core/compiled.py)
+        self.motion = motion
         self.reset()
 
     @property
@@ -181,7 +184,7 @@ class Localiser:
         if not dt > 0.0:
             return
         p = self._params
-        self.x = unicycle_step(*self.x, *self.twist, dt)        # x = f(x, u)
+        self.x = self.motion(*self.x, *self.twist, dt)          # x = f(x, u)
         self.P_along += _sq(p.drift_along) * dt                 # P = F P F' + Q, F = I
         self.P_cross += _sq(p.drift_cross) * dt
         self.P_theta += _sq(p.heading_drift) * dt

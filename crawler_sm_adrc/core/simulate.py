@@ -187,7 +187,8 @@ def _stack(a, b, out):
 def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: int, shape,
           record=None, engine="numpy"):
     """The closed loop, once for floats (shape None) and arrays (shape (N,)); ``engine``: how a
-    batch runs its guidance, controller and plant, 'numpy' or 'compiled' (:mod:`.compiled`)."""
+    batch runs its guidance, controller, plant and the localisation filter's prediction, 'numpy'
+    or 'compiled' (:mod:`.compiled`)."""
     sc, cfg = scenario, scenario.sim
     dt = sc.controller.dt
     keys = _series_keys(record)
@@ -205,7 +206,8 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
     x0, y0, th0 = start_pose(sc)
     plant.reset(x0, y0, th0, v=cfg.initial_speed)
     sensors = (SensorModel if shape is None else _CommonNoiseSensors)(sc.sensors, seed=sensor_seed, shape=shape)
-    localiser = Localiser(sc.localisation)
+    localiser = (Localiser(sc.localisation) if controller_type is VelocityController
+                 else Localiser(sc.localisation, motion=compiled.unicycle_many))
     guidance = (compiled.CompiledGuidance if controller_type is not VelocityController
                 else Guidance)(sc.path, sc.guidance)
     controller = controller_type(_gains_for(linear, shape), _gains_for(angular, shape),
