@@ -360,3 +360,14 @@ def test_the_compiled_guidance_equals_one_robot_guidance_bitwise():
         x = x + 0.01 * np.cos(theta)
         y = y + 0.003 * np.sin(theta)
         theta = theta + 0.02 * out.omega_d
+
+
+@settings(max_examples=100, deadline=None)
+@given(pose=st.tuples(finite, finite, finite), twist=st.tuples(finite, st.floats(-10, 10)),
+       h=st.floats(0.0, 0.5))
+def test_the_compiled_prediction_equals_one_robots_bitwise(pose, twist, h):
+    from crawler_sm_adrc.core.kinematics import unicycle_step
+
+    arrays = [np.array([a, a]) for a in (*pose, *twist)]
+    fast = compiled.unicycle_many(*arrays, h)
+    assert same(tuple(float(f[1]) for f in fast), unicycle_step(*pose, *twist, h))
