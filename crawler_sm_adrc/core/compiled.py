@@ -1,22 +1,24 @@
-"""The core's controller compiled by numba (the optional ``fast`` extra), over a swarm.
+"""The swarm simulation's per-robot work compiled by numba (the optional ``fast`` extra).
 
-Nothing here restates an equation or the controller's control flow: numba compiles the core's
-own functions as they are, with the scalar namespace :data:`xp.SCALAR` as their ``xp``: the
-equations (``smadrc.fal``, ``nleso``, ``eso2``, ``sliding_rate``, ``nlsef``, ``control``), the
-channel's period, rejection and commit (``channel_propose``, ``channel_commit``) and the
-two-track clamp (``track_commands``) that :class:`smadrc.VelocityController` itself calls on
-floats and on arrays. For that the namespace is given a numba type whose methods are the
-namespace's own functions, compiled (``minimum``, ``clip``, ``sign`` ...) or the ``math``
+Nothing here restates an equation or a control flow: numba compiles the core's own functions as
+they are, with the scalar namespace :data:`xp.SCALAR` as their ``xp``: the SM-ADRC equations and
+the channel's period, rejection and commit (``smadrc.channel_propose``, ``channel_commit``) and
+the two-track clamp (``track_commands``); the plant's and terrain's one-robot period
+(``plant.robot_substeps`` and what it calls, ``terrain.fields_at``, ``effects_of``); guidance
+with its nearest-point search (``guidance.guidance_one``, ``paths.project_one``); the
+localisation filter's prediction (``kinematics.unicycle_one``). The numpy classes call the same
+functions on floats and on arrays. For that the namespace is given a numba type whose methods are
+the namespace's own functions, compiled (``minimum``, ``clip``, ``sign`` ...) or the ``math``
 functions it wraps (``tanh``, ``sin`` ...); numba's ``math`` gives NaN for ``sin(inf)`` where
 Python raises, which is what the namespace's wrapper returns, and its floats overflow to inf as
 numpy's do (so ``smadrc._guarded_period`` compiles to ``channel_period`` itself).
 
-:func:`_controller_step` is the one compiled loop: for each robot, the linear and
-the angular channel's :func:`smadrc.channel_propose`, :func:`smadrc.track_commands`, and each
-channel's :func:`smadrc.channel_commit`, in the order ``VelocityController.step`` calls them.
-:class:`CompiledController` holds its state in arrays. numba is imported here only: without it
-:data:`AVAILABLE` is False and the callers keep the numpy path (the robot's TX2 runs that). The
-nodes never use this module.
+One compiled loop per part runs those functions for each robot: :func:`_controller_step` (both
+channels' propose, the clamp, both commits, in the order ``VelocityController.step`` calls them),
+:func:`_plant_step`, :func:`_guidance_step`, :func:`_unicycle_many`; :class:`CompiledController`,
+:class:`CompiledPlant`, :class:`CompiledGuidance` hold their state in arrays and read as the numpy
+classes do. numba is imported here only: without it :data:`AVAILABLE` is False and the callers
+keep the numpy path (the robot's TX2 runs that). The nodes never use this module.
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from . import guidance as _guidance, kinematics as _kinematics, paths as _paths, plant as _plant, smadrc, terrain as _terrain, xp as _xp
+from . import guidance as _guidance, kinematics as _kinematics, paths as _paths, plant as _plant
+from . import smadrc, terrain as _terrain, xp as _xp
 
 try:
     import numba
@@ -41,12 +44,17 @@ except ImportError:          # the `fast` extra is not installed: numpy only
 
 AVAILABLE = numba is not None
 
+#: The modules whose functions are compiled here (their machine code is cached beside them).
+_SOURCES = (smadrc, _xp, _plant, _terrain, _guidance, _paths, _kinematics)
+
+
 def _drop_stale_cache(cache: FilePath | None = None) -> None:
-    """numba checks a cached function against its own source file only, but the functions here
-    inline functions of smadrc.py and xp.py: when any of the three files changes, their cached
-    machine code (``__pycache__/{compiled,smadrc,xp}.*.nbi/nbc``) is dropped and compiled anew."""
+    """numba checks a cached function against its own source file only, but a compiled function
+    inlines the functions it calls from other files (the loops here call the core's modules,
+    guidance calls paths and xp): when any of these files changes, all their cached machine code
+    (``__pycache__/<module>.*.nbi/nbc``) is dropped and compiled anew."""
     cache = cache if cache is not None else FilePath(__file__).resolve().parent / "__pycache__"
-    sources = [FilePath(m.__file__).read_bytes() for m in (smadrc, _xp)]
+    sources = [FilePath(m.__file__).read_bytes() for m in _SOURCES]
     stamp = hashlib.sha256(b"".join(sources) + FilePath(__file__).read_bytes()).hexdigest()
     mark = cache / "compiled.sources"
     try:
@@ -55,7 +63,7 @@ def _drop_stale_cache(cache: FilePath | None = None) -> None:
     except OSError:
         pass
     try:
-        for name in ("compiled", "smadrc", "xp"):
+        for name in ("compiled",) + tuple(m.__name__.rsplit(".", 1)[-1] for m in _SOURCES):
             for f in cache.glob(f"{name}.*.nb[ic]"):
                 f.unlink(missing_ok=True)
         cache.mkdir(exist_ok=True)
@@ -283,14 +291,14 @@ if AVAILABLE:
     @numba.njit(cache=True)
     def _plant_step(P, ring, pos, cmd, lookup, effect, imp, skid, scale, n_sub, c, cmax, d):
         """``CrawlerPlant.step`` for every robot (motor model, voltage mode, on terrain): P (N,
-        PLANT_STATE), ring (N, delay, 2) of the delayed commands (the oldest at ``pos``), cmd
+        PLANT_STATE, in that order), ring (N, delay, 2) of the delayed commands (the oldest at ``pos``), cmd
         (2, N); the terrain's ``lookup`` (table, cells, inv_cell, offset, top) and ``effect``
         constants; ``imp``: eq. 6's impulses before the terrain's scale."""
         table, cells, inv_cell, offset, top = lookup
         for i in range(P.shape[0]):
             ul, ur, bad = clean_command(cmd[0, i], cmd[1, i], cmax)
             if bad:
-                P[i, 21] += 1.0
+                P[i, 20] += 1.0                  # PLANT_STATE's nonfinite_commands
             if ring.shape[1]:                    # the command of delay periods ago takes effect
                 ul, ur, ring[i, pos, 0], ring[i, pos, 1] = ring[i, pos, 0], ring[i, pos, 1], ul, ur
             x, y, theta, v, omega = P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4]
@@ -301,7 +309,8 @@ if AVAILABLE:
                 SCALAR, n_sub, ul, ur, P[i, 5], P[i, 6], x, y, theta, v, omega, k_l, k_r, F_c,
                 M_c, phi, imp_v, imp_w, scale[0], scale[1], c)
             vt_l, vt_r = track_speeds(v, omega, d, k_l, k_r)
-            P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4], P[i, 5], P[i, 6] = x, y, theta, v, omega, lag_l, lag_r
+            P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4] = x, y, theta, v, omega
+            P[i, 5], P[i, 6] = lag_l, lag_r
             P[i, 7], P[i, 8], P[i, 9], P[i, 10], P[i, 11] = vt_l, vt_r, F_c, M_c, phi
             P[i, 12], P[i, 13], P[i, 14], P[i, 15], P[i, 16] = k_l, k_r, F_l, F_r, Fi_l
             P[i, 17], P[i, 18], P[i, 19] = Fi_r, u_l, u_r
@@ -408,7 +417,7 @@ class CompiledController:
 #: The state columns of one robot in :class:`CompiledPlant`'s array.
 PLANT_STATE = ("x", "y", "theta", "v", "omega", "lag_left", "lag_right", "v_left", "v_right", "F_c",
                "M_c", "phi", "factor_left", "factor_right", "F_left", "F_right", "Fi_left",
-               "Fi_right", "u_left", "u_right", "unused", "nonfinite_commands")
+               "Fi_right", "u_left", "u_right", "nonfinite_commands")
 
 
 def plant_supported(plant: "_plant.CrawlerPlant") -> str | None:
