@@ -105,11 +105,13 @@ def kernel_variants(n: int = 100, steps: int = 300, repeats: int = 5) -> dict:
     rng = np.random.default_rng(1)
     inputs = [np.stack([0.1 * rng.normal(size=n) + m for m in (0.5, 0.0, 0.5, 0.1)]) for _ in range(steps)]
 
+    out = np.empty((4, n))
+
     def run(kernel):
         def go():
             c.reset()
             for u in inputs:
-                kernel(c._order3, c._G, c._SUB, c._state, u, c.limit, c._ref_a, c._dt, c._out)
+                kernel(c._order3, c._G, c._SUB, c._state, u, c.limit, c._ref_a, c._dt, out)
         return go
     for k in variants.values():
         run(k)()                                        # compile outside the timing

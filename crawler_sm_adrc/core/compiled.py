@@ -555,8 +555,9 @@ def unicycle_many(x, y, theta, v, omega, h):
     """:func:`kinematics.unicycle_step` for a swarm (arrays (N,), h a float), each robot by
     the one-robot function compiled: the localisation filter's prediction in a compiled run."""
     _require()
-    x, y, theta, v, omega = (np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float), np.shape(x)))
-                             for a in (x, y, theta, v, omega))
-    out = np.empty((3, x.shape[0]))
-    _unicycle_many(x, y, theta, v, omega, float(h), out)
+    n = np.shape(x)[0]
+    args = [a if isinstance(a, np.ndarray) and a.dtype == np.float64 else np.full(n, a, dtype=float)
+            for a in (x, y, theta, v, omega)]
+    out = np.empty((3, n))
+    _unicycle_many(*args, float(h), out)
     return out[0], out[1], out[2]
