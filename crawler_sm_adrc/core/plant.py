@@ -198,7 +198,6 @@ def body_step(xp, x, y, theta, v, omega, dv, dw, q_v, q_w, imp_v, imp_w, phi, ha
     return x + step_len * xp.cos(course), y + step_len * xp.sin(course), theta_new, v_new, w_new
 
 
-
 def robot_substeps(xp, n, cmd_l, cmd_r, lag_l, lag_r, x, y, theta, v, omega, k_l, k_r, F_c, M_c,
                    phi, imp_v, imp_w, s_l, s_r, c):
     """``n`` sub-steps of one robot (floats), motor model in voltage mode, under the held command
