@@ -132,17 +132,121 @@ _EPS, _ZERO = np.array(1e-12), np.array(0.0)   # 0-d: see xp.step_constants
 
 def _phi1(xp, z):
     """(1 - exp(-z)) / z, 1 at z = 0: the exponential-Euler factor of a decay z = h lambda."""
-    if xp is _xp.SCALAR:
-        return -math.expm1(-z) / z if z > 1e-12 else 1.0
-    return (_EPS - np.expm1(-z)) / (z + _EPS)
+    if xp is np:
+        return (_EPS - np.expm1(-z)) / (z + _EPS)
+    return -math.expm1(-z) / z if z > 1e-12 else 1.0
 
 
 def _soft_threshold(xp, free, impulse):
     """Backward Euler of a Coulomb term: move ``free`` toward 0 by ``impulse``, never past it."""
-    if xp is _xp.SCALAR:
-        return math.copysign(max(abs(free) - impulse, 0.0), free)
-    return np.copysign(np.maximum(np.abs(free) - impulse, _ZERO), free)
+    if xp is np:
+        return np.copysign(np.maximum(np.abs(free) - impulse, _ZERO), free)
+    return math.copysign(max(abs(free) - impulse, 0.0), free)
 
+
+# ------------------------------------------------------------- one sub-step, as plain functions
+# Written once against ``xp`` for one track (floats) or both stacked ((2, N) arrays), one robot
+# or a swarm: CrawlerPlant calls them, and the compiled swarm (core/compiled.py) calls the same
+# functions on one robot's floats.
+
+def driver_lag(cmd, lag, kappa, one_m_alpha):
+    """The driver's first-order lag over one sub-step, exact for a held command: (the mean output
+    over the sub-step, the lag state at its end)."""
+    err = cmd - lag
+    return cmd - kappa * err, cmd - one_m_alpha * err
+
+
+def track_voltage(xp, u, vg, factor, Gu, De, Fmax, neg_Fmax, visc):
+    """Voltage mode (eq. 7, 9) at ground speed ``vg`` and skid ``factor`` (None: none): (force N,
+    slope -dF/d(ground speed), K_F i)."""
+    vt = vg if factor is None else vg * factor            # track surface speed
+    raw = Gu * u - De * vt                                # K_F (u - K_e v_t) / Ra, eq. 9
+    Fi = xp.minimum(xp.maximum(raw, neg_Fmax), Fmax)      # driver current limit
+    D = De * (xp.abs(raw) < Fmax)                         # limited: no back-EMF slope
+    F = Fi
+    if visc:
+        F, D = Fi - visc * vt, D + visc
+    if factor is not None:
+        D = D * factor
+    return F, D, Fi
+
+
+def body_rates(xp, F_L, F_R, D_sum, F_c, M_c, hm, hJ, hJd, hJdd, d):
+    """eq. 5 over one sub-step (times h / m_e, h / J_e), and the exponential-Euler factors of the
+    two tracks' back-EMF damping: (dv, dw, q_v, q_w)."""
+    if F_c is None:
+        dv = (F_L + F_R) * hm
+        dw = (F_R - F_L) * hJd
+    else:
+        dv = (F_L + F_R - F_c) * hm
+        dw = ((F_R - F_L) * d - M_c) * hJ
+    # Exponential Euler on the back-EMF damping of both tracks: exact for a linear system under
+    # a held input, stable at any step.
+    return dv, dw, _phi1(xp, hm * D_sum), _phi1(xp, hJdd * D_sum)
+
+
+def body_step(xp, x, y, theta, v, omega, dv, dw, q_v, q_w, imp_v, imp_w, phi, half_h):
+    """The body over one sub-step: eq. 6's Coulomb resistances by backward Euler (no chattering;
+    exact sticking), then eq. 1 by the midpoint rule. Returns (x, y, theta, v, omega)."""
+    v_new = _soft_threshold(xp, v + dv * q_v, imp_v * q_v)
+    w_new = _soft_threshold(xp, omega + dw * q_w, imp_w * q_w)
+    theta_new = theta + half_h * (omega + w_new)
+    course = 0.5 * (theta + theta_new)
+    if phi is not None:
+        course = course + phi
+    step_len = half_h * (v + v_new)
+    return x + step_len * xp.cos(course), y + step_len * xp.sin(course), theta_new, v_new, w_new
+
+
+def robot_substeps(xp, n, cmd_l, cmd_r, lag_l, lag_r, x, y, theta, v, omega, k_l, k_r, F_c, M_c,
+                   phi, imp_v, imp_w, s_l, s_r, c):
+    """``n`` sub-steps of one robot (floats), motor model in voltage mode, under the held command
+    (cmd_l, cmd_r): each track's driver lag, force (eq. 3, 7, 9; skid factors k_l, k_r or None,
+    drive scales s_l, s_r), then the body (eq. 1, 5, 6). ``c``: (kappa, 1 - alpha, d, h/2,
+    h/m_e, h/J_e, h d/J_e, h d²/J_e, Gu, De, F_max, -F_max, visc). Returns (x, y, theta, v,
+    omega, lag_l, lag_r, F_l, F_r, Fi_l, Fi_r, u_l, u_r)."""
+    kappa, one_m_alpha, d, half_h, hm, hJ, hJd, hJdd, Gu, De, Fmax, neg_Fmax, visc = c
+    F_l = F_r = Fi_l = Fi_r = u_l = u_r = 0.0
+    for _ in range(n):
+        u_l, lag_l = driver_lag(cmd_l, lag_l, kappa, one_m_alpha)
+        u_r, lag_r = driver_lag(cmd_r, lag_r, kappa, one_m_alpha)
+        F_l, D_l, Fi_l = track_voltage(xp, u_l, v - omega * d, k_l, Gu, De, Fmax, neg_Fmax, visc)
+        F_r, D_r, Fi_r = track_voltage(xp, u_r, v + omega * d, k_r, Gu, De, Fmax, neg_Fmax, visc)
+        if s_l != 1.0 or s_r != 1.0:                                  # eq. 7, per track
+            F_l, D_l, Fi_l = F_l * s_l, D_l * s_l, Fi_l * s_l
+            F_r, D_r, Fi_r = F_r * s_r, D_r * s_r, Fi_r * s_r
+        dv, dw, q_v, q_w = body_rates(xp, F_l, F_r, D_l + D_r, F_c, M_c, hm, hJ, hJd, hJdd, d)
+        x, y, theta, v, omega = body_step(xp, x, y, theta, v, omega, dv, dw, q_v, q_w, imp_v,
+                                          imp_w, phi, half_h)
+    return x, y, theta, v, omega, lag_l, lag_r, F_l, F_r, Fi_l, Fi_r, u_l, u_r
+
+
+def clean_command(ul, ur, cmax):
+    """One robot's command: a non-finite part replaced by 0, both clamped to ±cmax:
+    (ul, ur, whether a part was non-finite)."""
+    bad = not (math.isfinite(ul) and math.isfinite(ur))
+    if bad:
+        ul = ul if math.isfinite(ul) else 0.0
+        ur = ur if math.isfinite(ur) else 0.0
+    return min(max(ul, -cmax), cmax), min(max(ur, -cmax), cmax), bad
+
+
+def robot_ground(resist, k_l, k_r, imp_v, imp_w, skid):
+    """One robot's terrain terms: the resistance scale on eq. 6's impulses, the robot's own skid
+    on the terrain's: (imp_v, imp_w, k_l, k_r)."""
+    imp_v, imp_w = imp_v * resist, imp_w * resist
+    if skid:
+        k_l, k_r = k_l + skid, k_r + skid
+    return imp_v, imp_w, k_l, k_r
+
+
+def track_speeds(v, omega, d, k_l, k_r):
+    """One robot's track surface speeds: eq. 3's ground speeds times the skid factors (None:
+    none), what the encoders see."""
+    vt_l, vt_r = v - omega * d, v + omega * d
+    if k_l is None:
+        return vt_l, vt_r
+    return vt_l * k_l, vt_r * k_r
 
 class CrawlerPlant:
     """One crawler (``shape=None``: floats) or a swarm (``shape=N``: arrays of shape (N,)).
@@ -212,6 +316,9 @@ class CrawlerPlant:
             imp_w=self._imp_w, Gu=self._Gu, De=self._De, Fmax=self._Fmax, neg_Fmax=-self._Fmax,
             visc=self._visc, cmax=self._cmd_max, neg_cmax=-self._cmd_max)
         self._body = Body(p.m, d, p.g, c["F_f"], p.v_eps)
+        #: robot_substeps' constants (one robot, motor model, voltage mode; else None)
+        self._one_robot = None if (self._batched or p.model != "motor" or input_mode != "voltage") \
+            else self._one_robot_constants()
         # (2, 1, ...): track ground speeds (2, *shape) = v + (∓d) omega, eq. 3.
         self._dcol = np.array([-d, d]).reshape((2,) + (1,) * len(shape or ()))
         self._track = {"voltage": self._track_voltage, "speed": self._track_speed}[input_mode]
@@ -223,6 +330,11 @@ class CrawlerPlant:
         #: force and yaw torque the model does not know (identification fits one per segment).
         self.external = None
         self.reset(0.0, 0.0, 0.0)
+
+    def _one_robot_constants(self) -> tuple:
+        """The constants :func:`robot_substeps` takes, as floats."""
+        return (self._kappa, 1.0 - self._alpha, self._d, 0.5 * self._h, self._hm, self._hJ,
+                self._hJd, self._hJdd, self._Gu, self._De, self._Fmax, -self._Fmax, self._visc)
 
     # ---- state ---------------------------------------------------------------------------------
     def _full(self, value, what):
@@ -320,12 +432,10 @@ class CrawlerPlant:
         """Clean a command (non-finite -> 0, counted; clamp), run it through the delay."""
         cmax = self._cmd_max
         if not self._batched:
-            ul, ur = float(u_left), float(u_right)
-            if not (math.isfinite(ul) and math.isfinite(ur)):
+            ul, ur, bad = clean_command(float(u_left), float(u_right), cmax)
+            if bad:
                 self.nonfinite_commands += 1
-                ul = ul if math.isfinite(ul) else 0.0
-                ur = ur if math.isfinite(ur) else 0.0
-            cmd = (min(max(ul, -cmax), cmax), min(max(ur, -cmax), cmax))
+            cmd = (ul, ur)
         else:
             cmd = np.empty((2,) + self.shape)
             cmd[0], cmd[1] = u_left, u_right
@@ -350,10 +460,15 @@ class CrawlerPlant:
         batched = self._batched
         xp = np if batched else _xp.SCALAR
         k = self._k          # the constants below, as floats or 0-d arrays
+        skid = self._skid    # the robot's own skid on top of the terrain's (below)
         if self.terrain is not None:
             e = self.terrain.effects(x, y, theta, v, omega, self._body)
             F_c, M_c, phi, factor = e.F_c, e.M_c, e.phi, e.skid_factor
-            imp_v, imp_w = k.imp_v * e.resist_scale, k.imp_w * e.resist_scale
+            if batched:
+                imp_v, imp_w = k.imp_v * e.resist_scale, k.imp_w * e.resist_scale
+            else:
+                imp_v, imp_w, k_l, k_r = robot_ground(e.resist_scale, *factor, k.imp_v, k.imp_w, skid)
+                factor, skid = (k_l, k_r), 0.0      # added
             self.F_c, self.M_c, self.phi, self._factor = F_c, M_c, phi, factor
         else:
             F_c = M_c = phi = factor = None
@@ -363,23 +478,29 @@ class CrawlerPlant:
         if self.external is not None:        # more force and torque from the ground, eq. 5
             F_x, M_x = self.external
             F_c, M_c = (F_x, M_x) if F_c is None else (F_c + F_x, M_c + M_x)
-        if self._skid:       # the robot's own skid on top of the terrain's
-            if factor is None:
-                factor = self._skid_factor
-            else:
-                factor = factor + self._skid if batched else (factor[0] + self._skid, factor[1] + self._skid)
+        if skid:
+            factor = self._skid_factor if factor is None else factor + skid   # batched: (2, N)
             self._factor = factor
         kappa, one_m_alpha, h, d, p = k.kappa, k.one_m_alpha, self._h, k.d, self.params
+        if not batched and self._one_robot is not None:      # motor model, voltage mode
+            k_l, k_r = factor if factor is not None else (None, None)
+            (x, y, theta, v, omega, lag_l, lag_r, F_l, F_r, Fi_l, Fi_r, u_l, u_r) = robot_substeps(
+                xp, p.substeps, cmd[0], cmd[1], self._lag[0], self._lag[1], x, y, theta, v, omega,
+                k_l, k_r, F_c, M_c, phi, imp_v, imp_w, *self._scale, self._one_robot)
+            self._lag, self._F, self._Fi, self._u = (lag_l, lag_r), (F_l, F_r), (Fi_l, Fi_r), (u_l, u_r)
+            self.x, self.y, self.theta, self.v, self.omega = x, y, theta, v, omega
+            self._vt_end = track_speeds(v, omega, d, k_l, k_r)
+            self.steps += 1
+            self.t = self.steps * self.dt
+            return
         for _ in range(p.substeps):
             # Driver lag, exact for the held command; u is its mean output over the sub-step.
             if batched:
-                err = cmd - self._lag
-                u = cmd - kappa * err
-                self._lag = cmd - one_m_alpha * err
+                u, self._lag = driver_lag(cmd, self._lag, kappa, one_m_alpha)
             else:
-                err = (cmd[0] - self._lag[0], cmd[1] - self._lag[1])
-                u = (cmd[0] - kappa * err[0], cmd[1] - kappa * err[1])
-                self._lag = (cmd[0] - one_m_alpha * err[0], cmd[1] - one_m_alpha * err[1])
+                (u_l, lag_l), (u_r, lag_r) = (driver_lag(cmd[0], self._lag[0], kappa, one_m_alpha),
+                                              driver_lag(cmd[1], self._lag[1], kappa, one_m_alpha))
+                u, self._lag = (u_l, u_r), (lag_l, lag_r)
             if p.model == "motor":
                 if batched:
                     vg = v + self._dcol * omega                           # eq. 3, (2, N)
@@ -396,17 +517,8 @@ class CrawlerPlant:
                         F, D = (F[0] * s_l, F[1] * s_r), (D[0] * s_l, D[1] * s_r)
                         self._Fi = (self._Fi[0] * s_l, self._Fi[1] * s_r)
                 self._F = F
-                F_L, F_R, D_sum = F[0], F[1], D[0] + D[1]
-                if F_c is None:                                           # eq. 5, times h / m_e
-                    dv = (F_L + F_R) * k.hm
-                    dw = (F_R - F_L) * k.hJd
-                else:
-                    dv = (F_L + F_R - F_c) * k.hm
-                    dw = ((F_R - F_L) * d - M_c) * k.hJ
-                # Exponential Euler on the back-EMF damping of both tracks: exact for a linear
-                # system under a held input, stable at any step.
-                q_v = _phi1(xp, k.hm * D_sum)
-                q_w = _phi1(xp, k.hJdd * D_sum)
+                dv, dw, q_v, q_w = body_rates(xp, F[0], F[1], D[0] + D[1], F_c, M_c, k.hm, k.hJ,
+                                              k.hJd, k.hJdd, d)           # eq. 5
             else:
                 u_v, u_w = 0.5 * (u[1] + u[0]), 0.5 * (u[1] - u[0])         # eq. 10
                 dv = h * (p.a1 * v + p.b1 * u_v)                           # eq. 11
@@ -416,18 +528,8 @@ class CrawlerPlant:
                     dw = dw - M_c * self._hJ
                 q_v, q_w = self._q_first_order
                 self._u = u
-            # eq. 6: Coulomb resistances by backward Euler (no chattering; exact sticking).
-            v_new = _soft_threshold(xp, v + dv * q_v, imp_v * q_v)
-            w_new = _soft_threshold(xp, omega + dw * q_w, imp_w * q_w)
-            # eq. 1 by the midpoint rule.
-            theta_new = theta + k.half_h * (omega + w_new)
-            course = 0.5 * (theta + theta_new)
-            if phi is not None:
-                course = course + phi
-            step_len = k.half_h * (v + v_new)
-            x = x + step_len * xp.cos(course)
-            y = y + step_len * xp.sin(course)
-            v, omega, theta = v_new, w_new, theta_new
+            x, y, theta, v, omega = body_step(xp, x, y, theta, v, omega, dv, dw, q_v, q_w,
+                                              imp_v, imp_w, phi, k.half_h)   # eq. 6, eq. 1
         self.x, self.y, self.theta, self.v, self.omega = x, y, theta, v, omega
         if batched:
             vt = v + self._dcol * omega
@@ -442,15 +544,8 @@ class CrawlerPlant:
     def _track_voltage(self, xp, u, vg, factor, integ):
         """Voltage mode (eq. 7, 9): (force N, slope -dF/d(ground speed), K_F i, u, integ)."""
         k = self._k
-        vt = vg if factor is None else vg * factor            # track surface speed
-        raw = k.Gu * u - k.De * vt                            # K_F (u - K_e v_t) / Ra, eq. 9
-        Fi = xp.minimum(xp.maximum(raw, k.neg_Fmax), k.Fmax)  # driver current limit
-        D = k.De * (xp.abs(raw) < k.Fmax)                     # limited: no back-EMF slope
-        F = Fi
-        if self._visc:
-            F, D = Fi - k.visc * vt, D + k.visc
-        if factor is not None:
-            D = D * factor
+        F, D, Fi = track_voltage(xp, u, vg, factor, k.Gu, k.De, k.Fmax, k.neg_Fmax,
+                                 k.visc if self._visc else 0.0)
         return F, D, Fi, u, integ
 
     def _track_speed(self, xp, sp, vg, factor, integ):

@@ -185,20 +185,33 @@ def _stack(a, b, out):
 
 
 def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: int, shape,
-          record=None):
-    """The closed loop, once for floats (shape None) and arrays (shape (N,))."""
+          record=None, engine="numpy"):
+    """The closed loop, once for floats (shape None) and arrays (shape (N,)); ``engine``: how a
+    batch runs its guidance, controller, plant and the localisation filter's prediction, 'numpy'
+    or 'compiled' (:mod:`.compiled`)."""
     sc, cfg = scenario, scenario.sim
     dt = sc.controller.dt
     keys = _series_keys(record)
     terrain = Terrain(sc.terrain, seed=terrain_seed)
     plant = CrawlerPlant(sc.plant, terrain, dt, shape=shape, input_mode=sc.controller.output_mode)
+    controller_type = VelocityController
+    if engine == "compiled" and shape is not None:
+        from . import compiled            # numba: the `fast` extra
+        controller_type = compiled.CompiledController
+        if compiled.plant_supported(plant) is None:     # else the numpy plant, as the same equations
+            plant = compiled.CompiledPlant(sc.plant, terrain, dt, shape=shape,
+                                           input_mode=sc.controller.output_mode)
+    elif engine not in ("numpy", "compiled"):
+        raise ValueError(f"engine must be 'numpy' or 'compiled', got {engine!r}")
     x0, y0, th0 = start_pose(sc)
     plant.reset(x0, y0, th0, v=cfg.initial_speed)
     sensors = (SensorModel if shape is None else _CommonNoiseSensors)(sc.sensors, seed=sensor_seed, shape=shape)
-    localiser = Localiser(sc.localisation)
-    guidance = Guidance(sc.path, sc.guidance)
-    controller = VelocityController(_gains_for(linear, shape), _gains_for(angular, shape),
-                                    sc.controller, shape=shape)
+    localiser = (Localiser(sc.localisation) if controller_type is VelocityController
+                 else Localiser(sc.localisation, motion=compiled.unicycle_many))
+    guidance = (compiled.CompiledGuidance if controller_type is not VelocityController
+                else Guidance)(sc.path, sc.guidance)
+    controller = controller_type(_gains_for(linear, shape), _gains_for(angular, shape),
+                                 sc.controller, shape=shape)
     n_steps = int(round(cfg.t_max / dt))
     rows = {k: [] for k in keys}
     # Truth projection: a second guidance, used only for its errors of the true pose. In a batch
@@ -298,14 +311,18 @@ def run(scenario: Scenario, linear: ChannelGains | None = None, angular: Channel
 def run_batch(scenario: Scenario, linear: Mapping[str, np.ndarray] | ChannelGains | None,
               angular: Mapping[str, np.ndarray] | ChannelGains | None, n: int, *,
               terrain_seed: int = 0, sensor_seed: int = 0,
-              record: Sequence[str] | None = None) -> SimResult:
+              record: Sequence[str] | None = None,
+              engine: str = "numpy") -> SimResult:
     """N robots at once (arrays (N,)): each with its own gains, all on the same ground.
 
     Gains: a ChannelGains (all robots alike) or a mapping field -> array (N,). Series have
     shape (steps, N); a robot's samples after it finished or diverged are still recorded (it
     holds still, or is ignored by the caller through ``done``/``diverged``). ``record``: the
     names of the series to keep (default all; the tuner needs five), unknown names raise.
+    ``engine``: 'numpy', or 'compiled': guidance, the controller and (motor model, voltage mode,
+    on a terrain) the plant as the same functions compiled by numba (:mod:`.compiled`, the ``fast``
+    extra), equal to the numpy batch to rounding (docs/compiled.md).
     """
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ParameterError(f"run_batch: n must be a positive integer, got {n!r}")
-    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),), record)
+    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),), record, engine)

@@ -186,6 +186,23 @@ class FitnessWeights:
                               "is worse); raised automatically above the worst on-path score")
 
 
+ENGINES = ("auto", "numpy", "compiled")
+
+
+def resolve_engine(engine: str) -> str:
+    """'numpy' or 'compiled' for an engine name ('auto': compiled where numba is installed)."""
+    from ..core import compiled
+
+    if engine not in ENGINES:
+        raise ParameterError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
+    if engine == "auto":
+        return "compiled" if compiled.AVAILABLE else "numpy"
+    if engine == "compiled" and not compiled.AVAILABLE:
+        raise ParameterError("engine 'compiled' needs numba: pip install 'crawler_sm_adrc[fast]' "
+                             "(or use --engine numpy)")
+    return engine
+
+
 def turn_horizon(path, v0: float) -> float:
     """Automatic horizon (s): the reference point (moving at v0) leaves the last turn + 2 s,
     but ends before it is ``END_MARGIN`` from the path's end (the whole path if it has no turn)."""
@@ -217,10 +234,13 @@ class GainFitness:
     scenario: a :class:`simulate.Scenario` (its ``sim.t_max`` is replaced by the horizon).
     space: the :class:`GainSpace` of the particles. seeds: terrain seeds (each also the sensor
     seed), the fitness is the mean over them. horizon: seconds, or 'auto' (:func:`turn_horizon`).
+    engine: how the swarm's controller runs, 'numpy', 'compiled' (numba, the ``fast`` extra:
+    :mod:`core.compiled`) or 'auto' (compiled where numba is installed).
     """
 
     def __init__(self, scenario: simulate.Scenario, space: GainSpace, *, seeds: Sequence[int] = (1,),
-                 horizon: float | str = "auto", weights: FitnessWeights | Mapping[str, Any] | None = None):
+                 horizon: float | str = "auto", weights: FitnessWeights | Mapping[str, Any] | None = None,
+                 engine: str = "auto"):
         if not isinstance(scenario, simulate.Scenario):
             raise ValueError(f"scenario must be a simulate.Scenario, got {type(scenario).__name__}")
         if not isinstance(space, GainSpace):
@@ -255,6 +275,7 @@ class GainFitness:
         for ch, g in zip(CHANNELS, space.base):
             if g.beta1 > limit + 1e-9 and (ch, "beta1") not in space.dims:
                 raise ParameterError(f"base {ch}.beta1 {g.beta1:g} exceeds observer_substeps / dt = {limit:g}")
+        self.engine = resolve_engine(engine)
         self.space = space
         self.seeds = tuple(int(s) for s in seeds)
         self.horizon = float(horizon)
@@ -318,7 +339,8 @@ class GainFitness:
         parts = []
         for seed in self.seeds:
             res = simulate.run_batch(self.scenario, linear, angular, X.shape[0],
-                                     terrain_seed=seed, sensor_seed=seed, record=SCORED_SERIES)
+                                     terrain_seed=seed, sensor_seed=seed, record=SCORED_SERIES,
+                                     engine=self.engine)
             parts.append(self.score(res))
         return _mean_in_order(parts)
 
