@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import io
 import math
 from pathlib import Path as _FsPath
@@ -166,6 +167,12 @@ class Path:
         consts = dict(zero=0.0, one=1.0, spacing=self.spacing, length=self.length)
         self._k, self._k_scalar = _xp.step_constants(True, **consts), _xp.step_constants(False, **consts)
 
+    @functools.cached_property
+    def sample_lists(self) -> tuple[list, list]:
+        """x and y as lists of floats, for one robot's nearest-sample search (made at its first
+        search: 64 bytes a sample)."""
+        return self.x.tolist(), self.y.tolist()
+
     def _windows(self, w: int, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Read-only views of x and y: row k holds the samples k, k + stride, ... of the window
         of ``w`` samples starting at k (rows 0 .. n - w)."""
@@ -259,7 +266,7 @@ def _nearest_index(path: Path, x, y, s_hint, back: float, w: int):
         c = first + k * _nearest_in(path._windows(w, k), first, x, y)
         lo = _xp.clip(np, c - k, first, first + (w - fine))
         return lo + _nearest_in(path._windows(fine), lo, x, y)
-    return nearest_index_one(path.x, path.y, h, x, y, s_hint, back, w)
+    return nearest_index_one(*path.sample_lists, h, x, y, s_hint, back, w)
 
 
 def nearest_index_one(px, py, h, x, y, s_hint, back, w):
@@ -295,10 +302,19 @@ def _nearest_in(windows, rows, x, y):
 
 
 def _nearest_in_slice(px, py, start: int, w: int, stride: int, x: float, y: float) -> int:
-    """:func:`_nearest_in` for one robot: samples start, start + stride, ... below start + w."""
-    dx = px[start:start + w:stride] - x
-    dy = py[start:start + w:stride] - y
-    return int((dx * dx + dy * dy).argmin())
+    """:func:`_nearest_in` for one robot: samples start, start + stride, ... below start + w.
+
+    Sample by sample on lists of floats (:attr:`Path.sample_lists`; compiled: on the arrays), at
+    half the cost of numpy's calls on a slice of twenty; the first smallest, as argmin. No NaN
+    can occur (finite inputs: a distance overflows to inf at most)."""
+    dx, dy = px[start] - x, py[start] - y
+    best, at = dx * dx + dy * dy, start
+    for j in range(start + stride, start + w, stride):
+        dx, dy = px[j] - x, py[j] - y
+        d = dx * dx + dy * dy
+        if d < best:
+            best, at = d, j
+    return (at - start) // stride
 
 
 def _chords(path: Path, i):
@@ -369,7 +385,7 @@ def _project(path: Path, x, y, s_hint, back: float, w: int) -> Projection:
         x, y, s_hint = _arrays(x, y, s_hint)
         return _refine(np, path, _nearest_index(path, x, y, s_hint, back, w), x, y)
     x, y = float(x), float(y)
-    return project_one(path.x, path.y, path._rows, path._k_scalar.spacing, path._k_scalar.length,
+    return project_one(*path.sample_lists, path._rows, path._k_scalar.spacing, path._k_scalar.length,
                        x, y, float(s_hint), back, w)
 
 
