@@ -159,7 +159,7 @@ class Guidance:
             x = dt = math.nan                     # refused as non-finite, as numbers that are
         path = self.path
         out, self.s_ref, self.started = guidance_one(
-            self._k(False), *path.sample_lists, path._rows, self._window, x, y, theta, v, dt, phi,
+            self._k(False), *path.float_tables, self._window, x, y, theta, v, dt, phi,
             self.s_hint, self.s_ref, self.started, self.done)
         self.s_hint, self.done = out.progress, out.done
         return out

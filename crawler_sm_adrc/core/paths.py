@@ -99,6 +99,26 @@ def _moving_average(values: np.ndarray, width: int) -> np.ndarray:
     return (c[hi] - c[lo]) / (hi - lo)
 
 
+#: The chord table of a path of up to this many samples (1.3 km at 1 cm) is listed as tuples of
+#: floats for one robot's step (Path.float_tables: 45 MB at most).
+_LISTED_ROWS = 1 << 17
+
+
+class _RowsAsFloats:
+    """A long path's chord table, read as floats row by row (what a list of tuples gives)."""
+
+    __slots__ = ("_rows",)
+
+    def __init__(self, rows: np.ndarray):
+        self._rows = rows
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def __getitem__(self, index):
+        return self._rows[index].tolist()
+
+
 #: Window tables up to this many samples are kept as contiguous copies (8 MB each), longer ones
 #: as views of the path (a 10^6-sample path would need 150 MB per table).
 _CONTIGUOUS_WINDOWS = 1 << 20
@@ -168,10 +188,14 @@ class Path:
         self._k, self._k_scalar = _xp.step_constants(True, **consts), _xp.step_constants(False, **consts)
 
     @functools.cached_property
-    def sample_lists(self) -> tuple[list, list]:
-        """x and y as lists of floats, for one robot's nearest-sample search (made at its first
-        search: 64 bytes a sample)."""
-        return self.x.tolist(), self.y.tolist()
+    def float_tables(self) -> tuple[list, list, "list | _RowsAsFloats"]:
+        """x, y and the chord table as Python floats, the tables of one robot's step (made at its
+        first step): element by element, a list is read at a tenth of the cost of an array. About
+        400 bytes a sample; a path longer than ``_LISTED_ROWS`` samples keeps its chord table as
+        an array, read as floats row by row."""
+        rows = (list(map(tuple, self._rows.tolist())) if len(self._rows) <= _LISTED_ROWS
+                else _RowsAsFloats(self._rows))
+        return self.x.tolist(), self.y.tolist(), rows
 
     def _windows(self, w: int, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Read-only views of x and y: row k holds the samples k, k + stride, ... of the window
@@ -266,7 +290,8 @@ def _nearest_index(path: Path, x, y, s_hint, back: float, w: int):
         c = first + k * _nearest_in(path._windows(w, k), first, x, y)
         lo = _xp.clip(np, c - k, first, first + (w - fine))
         return lo + _nearest_in(path._windows(fine), lo, x, y)
-    return nearest_index_one(*path.sample_lists, h, x, y, s_hint, back, w)
+    px, py, _ = path.float_tables
+    return nearest_index_one(px, py, h, x, y, s_hint, back, w)
 
 
 def nearest_index_one(px, py, h, x, y, s_hint, back, w):
@@ -304,7 +329,7 @@ def _nearest_in(windows, rows, x, y):
 def _nearest_in_slice(px, py, start: int, w: int, stride: int, x: float, y: float) -> int:
     """:func:`_nearest_in` for one robot: samples start, start + stride, ... below start + w.
 
-    Sample by sample on lists of floats (:attr:`Path.sample_lists`; compiled: on the arrays), at
+    Sample by sample on lists of floats (:attr:`Path.float_tables`; compiled: on the arrays), at
     half the cost of numpy's calls on a slice of twenty; the first smallest, as argmin. No NaN
     can occur (finite inputs: a distance overflows to inf at most)."""
     dx, dy = px[start] - x, py[start] - y
@@ -325,7 +350,7 @@ def _chords(path: Path, i):
             both = path._chord_pairs.take(c - 1, axis=0).T
             return c, both[:9], both[9:]
         return c, np.moveaxis(path._rows[c - 1], -1, 0), np.moveaxis(path._rows[c], -1, 0)
-    return chords_one(path._rows, i)
+    return chords_one(path.float_tables[2], i)
 
 
 def chords_one(rows, i):
@@ -336,8 +361,8 @@ def chords_one(rows, i):
 
 
 def _two_rows(rows, j):
-    """Rows j and j + 1 of the chord table as sequences of floats."""
-    return rows[j:j + 2].tolist()
+    """Rows j and j + 1 of the chord table (:attr:`Path.float_tables`) as sequences of floats."""
+    return rows[j:j + 2]
 
 
 def _refine(xp, path: Path, i, x, y) -> Projection:
@@ -385,7 +410,7 @@ def _project(path: Path, x, y, s_hint, back: float, w: int) -> Projection:
         x, y, s_hint = _arrays(x, y, s_hint)
         return _refine(np, path, _nearest_index(path, x, y, s_hint, back, w), x, y)
     x, y = float(x), float(y)
-    return project_one(*path.sample_lists, path._rows, path._k_scalar.spacing, path._k_scalar.length,
+    return project_one(*path.float_tables, path._k_scalar.spacing, path._k_scalar.length,
                        x, y, float(s_hint), back, w)
 
 

@@ -270,6 +270,28 @@ def test_two_pass_search_finds_the_nearest_sample_of_the_window(s, off, lead, ah
     assert got == want or d[0] <= d[1] + 1e-12
 
 
+def test_a_long_paths_chord_table_read_row_by_row_gives_the_same_projection(monkeypatch):
+    """One robot reads its path as Python floats (Path.float_tables): a listed chord table, or a
+    long path's array read row by row; the same values and types, and the swarm's samples."""
+    from crawler_sm_adrc.core import paths
+    listed = v_path()
+    assert isinstance(listed.float_tables[2], list)        # made at the first use
+    monkeypatch.setattr(paths, "_LISTED_ROWS", 10)
+    unlisted = v_path()
+    assert isinstance(unlisted.float_tables[2], paths._RowsAsFloats)
+    assert len(unlisted.float_tables[2]) == len(listed.float_tables[2]) == len(listed) - 1
+    rng = np.random.default_rng(3)
+    s_hint = rng.uniform(0.0, listed.length, 40)
+    hx, hy = listed.point_at(s_hint)
+    x, y = hx + rng.normal(0, 0.3, 40), hy + rng.normal(0, 0.3, 40)
+    batch = project(listed, x, y, s_hint, 0.5, 1.0)
+    for k in range(40):
+        a = project(listed, float(x[k]), float(y[k]), float(s_hint[k]), 0.5, 1.0)
+        b = project(unlisted, float(x[k]), float(y[k]), float(s_hint[k]), 0.5, 1.0)
+        assert repr(a) == repr(b) and all(type(v) is float for v in a[2:])
+        assert a.index == batch.index[k]
+
+
 def test_window_cost_does_not_depend_on_path_length():
     short, long_ = Path([(0, 0), (10, 0)]), Path([(0, 0), (10000, 0)])
     assert window_size(short, 0.5, 1.0) == window_size(long_, 0.5, 1.0) == 151
