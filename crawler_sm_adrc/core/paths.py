@@ -331,14 +331,18 @@ def _nearest_in_slice(px, py, start: int, w: int, stride: int, x: float, y: floa
 
     Sample by sample on lists of floats (:attr:`Path.float_tables`; compiled: on the arrays), at
     half the cost of numpy's calls on a slice of twenty; the first smallest, as argmin. No NaN
-    can occur (finite inputs: a distance overflows to inf at most)."""
+    can occur (finite inputs: a distance overflows to inf at most). A sample whose dx*dx alone
+    is not below the best is passed over: adding dy*dy >= 0 cannot round below it."""
     dx, dy = px[start] - x, py[start] - y
     best, at = dx * dx + dy * dy, start
     for j in range(start + stride, start + w, stride):
-        dx, dy = px[j] - x, py[j] - y
-        d = dx * dx + dy * dy
+        dx = px[j] - x
+        d = dx * dx
         if d < best:
-            best, at = d, j
+            dy = py[j] - y
+            d = d + dy * dy
+            if d < best:
+                best, at = d, j
     return (at - start) // stride
 
 
