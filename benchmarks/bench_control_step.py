@@ -44,6 +44,18 @@ def main() -> None:
     print(f"one robot, guidance + both channels: median {np.median(us):.1f} us, "
           f"p99 {np.percentile(us, 99):.1f} us, max {us.max():.1f} us over {len(us)} steps "
           f"(target median < 50 us)")
+    split = ([], [])                  # the two parts, in a pass of their own (one more clock read)
+    guidance.reset()
+    ctrl.reset()
+    for k in range(n):
+        t0 = time.perf_counter_ns()
+        g = guidance.step(xs[k], ys[k], ths[k], vs[k], dt)
+        t1 = time.perf_counter_ns()
+        ctrl.step(vs[k], ws[k], g.v_d, g.omega_d)
+        split[0].append(t1 - t0)
+        split[1].append(time.perf_counter_ns() - t1)
+    print(f"  of which guidance (nearest point included) median {np.median(split[0]) / 1e3:.1f} us, "
+          f"both channels {np.median(split[1]) / 1e3:.1f} us")
 
     N = 100
     gl, ga = stack_gains([lin] * N), stack_gains([ang] * N)
