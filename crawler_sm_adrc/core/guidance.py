@@ -157,9 +157,9 @@ class Guidance:
             x, y, theta, v, dt, phi = float(x), float(y), float(theta), float(v), float(dt), float(phi)
         except (TypeError, ValueError):
             x = dt = math.nan                     # refused as non-finite, as numbers that are
-        path = self.path
+        px, py, rows = self.path.float_tables   # unpacked: a call with *args costs 3x
         out, self.s_ref, self.started = guidance_one(
-            self._k(False), *path.float_tables, self._window, x, y, theta, v, dt, phi,
+            self._k(False), px, py, rows, self._window, x, y, theta, v, dt, phi,
             self.s_hint, self.s_ref, self.started, self.done)
         self.s_hint, self.done = out.progress, out.done
         return out

@@ -414,7 +414,8 @@ def _project(path: Path, x, y, s_hint, back: float, w: int) -> Projection:
         x, y, s_hint = _arrays(x, y, s_hint)
         return _refine(np, path, _nearest_index(path, x, y, s_hint, back, w), x, y)
     x, y = float(x), float(y)
-    return project_one(*path.float_tables, path._k_scalar.spacing, path._k_scalar.length,
+    px, py, rows = path.float_tables
+    return project_one(px, py, rows, path._k_scalar.spacing, path._k_scalar.length,
                        x, y, float(s_hint), back, w)
 
 
