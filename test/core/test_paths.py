@@ -270,6 +270,25 @@ def test_two_pass_search_finds_the_nearest_sample_of_the_window(s, off, lead, ah
     assert got == want or d[0] <= d[1] + 1e-12
 
 
+@settings(max_examples=300, deadline=None)
+@given(x=st.floats(-2.0, 8.0), y=st.floats(-1.0, 3.0), start=st.integers(0, 1100),
+       w=st.integers(1, 160), stride=st.sampled_from([1, 2, 8]), grid=st.booleans())
+def test_one_robots_search_picks_the_first_smallest_squared_distance_as_argmin(x, y, start, w,
+                                                                             stride, grid):
+    """The one-robot search (sample by sample, passing over a sample whose dx*dx is not below
+    the best) picks numpy's argmin of dx*dx + dy*dy on the same samples, ties included (on a
+    grid robot, many samples are equally near)."""
+    from crawler_sm_adrc.core.paths import _nearest_in_slice
+    p = u_path() if not grid else Path([(0.0, 0.0), (12.0, 0.0)], spacing=0.25)
+    if grid:                      # on the line, halfway between samples: two equal distances
+        x, y = (round(x * 4.0) + 0.5) / 4.0, 0.0
+    start = start % len(p) if not grid else max(0, min(start % 48, int(x * 4.0)))  # tie in window
+    w = min(w, len(p) - start)
+    px, py, _ = p.float_tables
+    dx, dy = p.x[start:start + w:stride] - x, p.y[start:start + w:stride] - y
+    assert _nearest_in_slice(px, py, start, w, stride, x, y) == int((dx * dx + dy * dy).argmin())
+
+
 def test_a_long_paths_chord_table_read_row_by_row_gives_the_same_projection(monkeypatch):
     """One robot reads its path as Python floats (Path.float_tables): a listed chord table, or a
     long path's array read row by row; the same values and types, and the swarm's samples."""
