@@ -214,7 +214,7 @@ if AVAILABLE:
     fields_at = _compile(_terrain.fields_at)
     effects_of = _compile(_terrain.effects_of)
 
-    # the path's chord rows as tuples of floats (its float path: lists from tolist())
+    # the path's chord rows as tuples of floats (its float path: Path.float_tables' tuples)
     @numba.njit(cache=True)
     def _two_rows(rows, j):
         a, b = rows[j], rows[j + 1]
