@@ -213,6 +213,7 @@ class BridgeCore:
         self._status: tuple[StatusFrame, float] | None = None
         self._odom = DeadReckoning(params.track_gauge)
         self._odom_time: float | None = None
+        self._fb_time: dict[str, float | None] = {s: None for s in SIDES}   # integration times
         self.odom_paused = 0.0            # s of feedback gaps over which odometry did not move
         self._travel = {s: 0.0 for s in SIDES}
         self._snapshot = (now, 0, 0, 0, 0, 0)   # t, tx, rx, dropped, unknown, error frames
@@ -383,8 +384,10 @@ class BridgeCore:
         elif isinstance(event, FeedbackFrame):
             self.counters.rx += 1
             stamp = getattr(msg, "timestamp", 0.0) if self.frame_time else 0.0
-            self._integrate(now, stamp if stamp and stamp > 0.0 else None)
+            t = stamp if stamp and stamp > 0.0 else now
+            self._integrate(t)
             self._fb[event.side] = (event, now)
+            self._fb_time[event.side] = t
         elif isinstance(event, StatusFrame):
             self.counters.rx += 1
             self._status = (event, now)
@@ -395,15 +398,18 @@ class BridgeCore:
         fb = self._fb[side]
         return fb is not None and now - fb[1] <= self.params.feedback_timeout
 
-    def _integrate(self, now: float, stamp: float | None = None) -> None:
-        """Dead-reckon from the last update to this frame (its ``stamp``, else ``now``) with the
-        speeds held since then."""
-        t = now if stamp is None else stamp
+    def _integrate(self, t: float) -> None:
+        """Dead-reckon from the last update to this frame's time ``t`` (its receive stamp, else
+        the clock at decoding) with the speeds held since then. Both sides' speeds must be fresh
+        on that same timeline: a burst decoded late (a starved receive thread) is judged by its
+        stamps, not by how long ago the previous frame was decoded."""
         t0, self._odom_time = self._odom_time, t
         if t0 is None:
             return
         dt = t - t0
-        if not (0.0 < dt <= self.params.feedback_timeout and all(self._fresh(s, now) for s in SIDES)):
+        timeout = self.params.feedback_timeout
+        fresh = all(ft is not None and t - ft <= timeout for ft in self._fb_time.values())
+        if not (0.0 < dt <= timeout and fresh):
             if 0.0 < dt < 1e6:
                 self.odom_paused += dt   # a feedback gap: no motion is made up for it
             return

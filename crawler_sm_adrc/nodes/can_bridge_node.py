@@ -151,8 +151,12 @@ class CanBridgeNode(CrawlerNode):
         codec = M8Codec(self.p.dbc_file, self.p.mapping_file)   # a bad mapping stops the start here
 
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        # Dead reckoning over the frames' receive stamps: the kernel's on a real bus (wall time);
+        # on sim time only with the simulated board, whose frames carry the sim time of the
+        # encoder reading they encode (the Notifier thread may decode them late under load).
         self.core = _NodeBridgeCore(codec, self.p, clock=self._ros_seconds if self.sim_time
-                                    else time.monotonic, frame_time=not self.sim_time)
+                                    else time.monotonic,
+                                    frame_time=not self.sim_time or self.node_p.sim_board)
         self.supervisor = BusSupervisor.from_params(self.core, self.p, clock=time.monotonic)
         if open_bus is not None:
             self.supervisor.open_fn = open_bus

@@ -42,7 +42,9 @@ class LockstepBoard:
         self._lock = threading.Lock()
         self.motor_pub = node.create_publisher(Float64MultiArray, I.BOARD_MOTOR_INPUT, COMMAND_QOS)
         node.create_subscription(JointState, I.BOARD_ENCODERS, self._on_encoders, STATE_PUB_QOS)
-        self.bus = can.Bus(interface="virtual", channel=channel)
+        # Frames keep the stamp set here (the reading's sim time): the bridge's dead reckoning
+        # integrates over it, as over socketcan's kernel stamps on the robot.
+        self.bus = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
         self.notifier = can.Notifier(self.bus, [self._on_frame], timeout=0.05)
 
     def _on_frame(self, msg: can.Message) -> None:
@@ -68,6 +70,7 @@ class LockstepBoard:
                       for side in TRACK_LABELS]
         except (KeyError, TypeError, ValueError):
             return
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         with self._lock:
             frames = [self.codec.encode_feedback(side, v, i if math.isfinite(i) else 0.0, 0, self._next(side))
                       for side, v, i in values]
@@ -77,6 +80,7 @@ class LockstepBoard:
                                                        self.flags, self._next("status")))
             self.readings += 1
             for frame in frames:
+                frame.timestamp = stamp
                 try:
                     self.bus.send(frame)
                     self.sent += 1

@@ -269,6 +269,31 @@ def test_odometry_pauses_while_feedback_is_stale(rig):
     assert rig.core.odometry().x == pytest.approx(x, abs=1e-12)
 
 
+def test_a_burst_decoded_late_integrates_over_its_receive_stamps():
+    """A receive thread starved past feedback_timeout decodes the frames queued meanwhile in one
+    burst: they are judged fresh and integrated by their own stamps (10 ms apart), so the pose
+    is the one decoded on time, and nothing is counted as a pause."""
+    def run(stall: float):
+        clock = FakeClock()
+        core = BridgeCore(M8Codec(DBC, MAPPING), BridgeParams(), clock, frame_time=True)
+        sender = M8Codec(DBC, MAPPING)
+        for k in range(60):
+            if k == 20:
+                clock.advance(stall)              # the thread wakes late, behind a queue
+            for side, v in (("left", 0.4), ("right", 0.6)):
+                msg = sender.encode_feedback(side, v, 1.0, 0, k)
+                msg.timestamp = 500.0 + 0.01 * k  # received on time, 10 ms apart
+                core.on_frame(msg)
+            if k < 20 or k == 59:
+                clock.advance(0.01)
+        return core.odometry(), core.odom_paused
+
+    (on_time, paused0), (late, paused1) = run(0.0), run(0.5)
+    assert paused0 == paused1 == 0.0
+    assert on_time.x > 0.2 and on_time.theta > 0.2
+    assert (late.x, late.y, late.theta) == pytest.approx((on_time.x, on_time.y, on_time.theta), abs=1e-12)
+
+
 def test_joint_state(rig):
     assert rig.core.joint_state() is None
     for _ in range(101):

@@ -77,7 +77,11 @@ def test_the_u_run_through_can_follows_the_direct_sil_run():
     wo, so = r.topics["wheel_odom"], r.topics["sim_wheel_odom"]
     k = min(len(wo["t"]), len(so["t"]))
     drift = np.hypot(wo["x"][:k] - so["x"][:k], wo["y"][:k] - so["y"][:k])
-    assert drift.max() < 0.05, drift.max()        # both integrate the same encoder readings
+    # Both integrate the same encoder readings over the same sim times (the board stamps each
+    # frame with its reading's time, and the bridge integrates over those stamps however late
+    # its receive thread decodes them): what differs is the DBC's speed resolution, 3.7 mm here
+    # loaded or not. Over decode times, a busy CPU made this 20 cm.
+    assert drift.max() < 0.01, drift.max()
 
 
 def test_can_runs_repeat_exactly():
