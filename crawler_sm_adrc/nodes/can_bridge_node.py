@@ -191,6 +191,7 @@ class CanBridgeNode(CrawlerNode):
         self._wake = threading.Event()
         self._tx_lock = threading.Lock()  # one sender at a time: alive counter in order
         self._next_tx: float | None = None
+        self.tx_periods_skipped = 0       # grid periods given up after a stall (never a burst)
         self._tx_thread = threading.Thread(target=self._tx_loop, name="can_bridge-tx", daemon=True)
         self._zero_frames_sent: int | None = None
         self._tx_thread.start()
@@ -254,19 +255,22 @@ class CanBridgeNode(CrawlerNode):
         return response
 
     # ------------------------------------------------------------------ TX thread
-    def _send_now(self) -> None:
+    def _send_now(self) -> bool:
         """A frame at once from the caller's thread (a track_cmd or estop callback): no thread
         hand-off, which under the GIL costs more than the frame. If the TX thread holds the bus
-        (sending, or reopening it), it is woken to send instead."""
+        (sending, or reopening it), it is woken to send instead. True if the frame went out
+        here, before this returned."""
         if self._stop.is_set():
-            return
+            return False
         if self._tx_lock.acquire(blocking=False):
             try:
+                sent = self.core.counters.tx
                 self._send_if_due(wake=True)
+                return self.core.counters.tx > sent
             finally:
                 self._tx_lock.release()
-        else:
-            self._wake.set()
+        self._wake.set()
+        return False
 
     def _send_if_due(self, wake: bool) -> float:
         """Send the frame due now (``wake``: at once); call with ``_tx_lock`` held. Returns now."""
@@ -318,8 +322,10 @@ class CanBridgeNode(CrawlerNode):
         if now < self._next_tx:
             return False
         self._next_tx += period
-        if now - self._next_tx >= 2 * period:
-            self._next_tx = now + period
+        if now - self._next_tx >= 2 * period:       # hopelessly late: skip ahead, counted
+            passed = int((now - self._next_tx) / period + 1e-9) + 1
+            self.tx_periods_skipped += passed
+            self._next_tx += passed * period
         return True
 
     def _sleep(self, now: float) -> float:
@@ -406,6 +412,7 @@ class CanBridgeNode(CrawlerNode):
         values.update({"supervisor": sup.state, "bus_opens": sup.opens,
                        "tx_rate_setting_hz": self.p.tx_rate_hz, "output_mode": self.p.output_mode,
                        "send_on_track_cmd": self.node_p.send_on_track_cmd,
+                       "tx_periods_skipped": self.tx_periods_skipped,
                        "ignored_track_cmd": self.rejects.counts.get("track_cmd", 0)})
         if not self._tx_thread.is_alive() and not self._stop.is_set():
             level, message = Diagnostics.ERROR, "TX thread died: no frames are sent"

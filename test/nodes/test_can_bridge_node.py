@@ -170,30 +170,92 @@ def values(status: DiagnosticStatus) -> dict[str, str]:
     return {kv.key: kv.value for kv in status.values}
 
 
+class Decisions:
+    """The node's own account of its command frames, in the order sent, on its own clock: the
+    core clock when each frame was made, the TX grid's next point and the periods skipped so far
+    right after it, and the frame; and each accepted track_cmd's arrival on that clock. Nothing
+    here depends on how fast the machine is: it is what the node decided and when, by its clock."""
+
+    def __init__(self, node):
+        core = node.core
+        self.frames: list[tuple[float, float | None, int, CommandFrame]] = []
+        self.arrivals: list[float] = []
+        codec = M8Codec(DBC, MAPPING)
+        next_command, on_track_cmd = core.next_command, core.on_track_cmd
+
+        def record_frame(now=None):
+            now = core.clock() if now is None else now
+            msg = next_command(now)
+            self.frames.append((now, node._next_tx, node.tx_periods_skipped, codec.decode(msg)))
+            return msg
+
+        def record_arrival(values, now=None):
+            now = core.clock() if now is None else now
+            ok = on_track_cmd(values, now)
+            if ok:
+                self.arrivals.append(now)
+            return ok
+
+        with node._tx_lock:                   # between two frames: the log starts at a frame
+            self.offset = core.counters.tx    # frames sent before the log (bus index of frame 0)
+            core.next_command, core.on_track_cmd = record_frame, record_arrival
+
+
+def assert_on_the_grid(frames) -> None:
+    """Consecutive frames sent on the TX grid: each one period after the last, or after the
+    periods counted as skipped; none made before it was due, none more than the two catch-up
+    periods after its own point (later than that, the grid skips ahead instead)."""
+    for (t0, n0, k0, _), (t1, n1, k1, _) in zip(frames, frames[1:]):
+        assert n1 - n0 == pytest.approx(PERIOD * (1 + k1 - k0), abs=1e-9), (t0, n0, t1, n1)
+        assert n0 - 1e-9 <= t1 < n1 + 2 * PERIOD, (n0, t1, n1)
+
+
 def test_steady_rate_and_watchdog_on_the_bus(harness, channel, observer):
     rig = Rig(harness, channel, observer)
-    harness.spin_for(0.6)                     # no track_cmd yet: zero frames at tx_rate_hz
-    idle = [at for at, f in observer.frames if is_zero(f)]
-    gaps = [b - a for a, b in zip(idle[5:], idle[6:])]
-    assert len(idle) >= 20 and statistics.median(gaps) == pytest.approx(PERIOD, abs=0.002)
+    log = Decisions(rig.node)
+    assert harness.spin_until(lambda: len(log.frames) >= 20, 10.0)   # no track_cmd yet
+    idle = list(log.frames)
+    assert all(is_zero(f) for *_, f in idle)
+    assert_on_the_grid(idle)                  # zero frames at tx_rate_hz on the node's own clock
+    # A track_cmd is sent on arrival, not at the next grid tick: by the callback that received
+    # it, before it returns, or (the TX thread holding the bus just then) by the TX thread it
+    # woke, as its next frame.
+    sent = []
+    send_now = rig.node._send_now
+    rig.node._send_now = lambda: sent.append((send_now(), rig.node.core.counters.tx))
     t0 = time.monotonic()
     rig.send()
-    assert harness.spin_until(lambda: rig.obs.live(t0), 1.0)
-    latency = next(at for at, f in observer.frames if at >= t0 and f.enable) - t0
-    assert latency < 0.05                     # sent on arrival, not at the next grid tick
-    last = rig.feed(0.5)
-    harness.spin_for(CMD_TIMEOUT + 0.3)
-    after = [(at, f) for at, f in observer.frames if at > last]
-    first_zero = next(at for at, f in after if is_zero(f))
-    assert CMD_TIMEOUT - 0.01 <= first_zero - last <= CMD_TIMEOUT + PERIOD + SLACK
-    assert all(f.enable for at, f in after if at < first_zero)        # live until the watchdog
-    assert all(is_zero(f) for at, f in after if at >= first_zero)     # zero from then on
-    zeros = [at for at, f in after if at >= first_zero]
-    assert len(zeros) == pytest.approx((zeros[-1] - zeros[0]) * TX_HZ + 1, abs=3)   # still steady
+    assert harness.spin_until(lambda: sent and rig.obs.live(t0), 10.0)
+    here, tx_after = sent[0]
+    first_live = next(i for i, (*_, f) in enumerate(log.frames) if f.enable)
+    assert log.frames[first_live][0] >= log.arrivals[0] - 1e-3
+    assert first_live <= tx_after - log.offset - (1 if here else -1), (here, first_live, tx_after)
+    # The watchdog, on the node's clock: after the last track_cmd, every frame is live until
+    # cmd_timeout has passed since it arrived, and zero from then on, still on the grid.
+    rig.feed(0.5)
+    n_fed = len(log.arrivals)
+
+    def zeros_after_timeout():
+        a = log.arrivals[-1]
+        return len([1 for t, *_ in log.frames if t - a > CMD_TIMEOUT]) >= 10
+    assert harness.spin_until(zeros_after_timeout, 10.0)
+    assert len(log.arrivals) == n_fed         # no track_cmd since
+    last = log.arrivals[-1]
+    after = [fr for fr in log.frames if fr[0] >= last + PERIOD]
+    assert any(f.enable for *_, f in after)                            # live until the watchdog
+    for t, _, _, f in after:
+        assert f.enable == (t - last <= CMD_TIMEOUT) and (f.enable or is_zero(f)), (t - last, f)
+    zeros = [fr for fr in after if not fr[3].enable]
+    assert_on_the_grid(zeros[1:])             # zero from then on, still steady
+    # the bus carried exactly what the node decided, in order, none lost
+    assert harness.spin_until(lambda: len(observer.frames) >= log.offset + len(log.frames), 10.0)
+    seen = [f for _, f in observer.frames][log.offset:log.offset + len(log.frames)]
+    assert [(f.counter, f.enable) for f in seen] == [(f.counter, f.enable) for *_, f in log.frames]
     counters = [f.counter for _, f in observer.frames]
     assert all((b - a) % 16 == 1 for a, b in zip(counters, counters[1:]))   # none lost or reordered
     s = rig.wait_status(DiagnosticStatus.STALE, "no feedback from the board yet")
     assert "watchdog: no track_cmd" in values(s)["command"]
+    assert 0 <= int(values(s)["tx_periods_skipped"]) <= rig.node.tx_periods_skipped   # counted
 
 
 def test_estop_latches_zero_and_release_waits_for_a_fresh_track_cmd(harness, channel, observer):
