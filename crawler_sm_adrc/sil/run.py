@@ -194,11 +194,20 @@ class SilStack:
                          and self.bridge.supervisor.state == "connected")
         return ok
 
-    def spin_until(self, done: Callable[[], bool], deadline: float, period: float) -> bool:
-        """Spin until ``done()``; False if the wall-clock ``deadline`` came first."""
+    def spin_until(self, done: Callable[[], bool], deadline: float | None, period: float,
+                   stall: float | None = None) -> bool:
+        """Spin until ``done()``; False if the wall-clock ``deadline`` came first, or ``stall``
+        wall seconds passed without a sim step (a hang, told apart from a slow machine)."""
+        steps, stall_end = None, None
         while not done():
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if deadline is not None and now > deadline:
                 return False
+            if stall is not None:
+                if self.sim.steps != steps:
+                    steps, stall_end = self.sim.steps, now + stall
+                elif now > stall_end:
+                    return False
             self.executor.spin_once(timeout_sec=period)
         return True
 
@@ -234,9 +243,10 @@ class SilStack:
 
 def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
             gains_file: str | os.PathLike | None = None, seed: int | None = None,
-            timeout: float = 120.0, *, terrain: str | None = None, sensors: str | None = None,
+            timeout: float | None = 120.0, *, terrain: str | None = None, sensors: str | None = None,
             sim_config=None, node_overrides: Mapping[str, Mapping[str, Any]] | None = None,
-            executor: str = "events", instrument=None, can: bool = False) -> SilResult:
+            executor: str = "events", instrument=None, can: bool = False,
+            stall_timeout: float | None = None) -> SilResult:
     """One trial through the real nodes over DDS: path 'u', 'v' or a waypoint file.
 
     ``params_file``: the nodes' YAML (default: the package's config/params.yaml);
@@ -244,7 +254,10 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
     terrain and sensor seeds (default: the file's); ``terrain``, ``sensors``: sim_node's presets
     (guidance_node's localisation follows the sensors: :func:`~crawler_sm_adrc.sil.config.load_config`);
     ``sim_config``: a core ``simulate.SimConfig`` (start offset, end and divergence rules);
-    ``node_overrides``: {node name: {parameter: value}} applied last; ``timeout``: wall seconds;
+    ``node_overrides``: {node name: {parameter: value}} applied last; ``timeout``: wall seconds
+    for the whole run (None: no limit); ``stall_timeout``: wall seconds without a sim step, or
+    without the nodes discovering each other, before the run ends as timed out (None: off): the
+    guard against a hang that a slow or busy machine does not trip;
     ``executor``: one of :data:`EXECUTORS`; ``instrument``: called with {'sim', 'guidance',
     'controller', 'recorder': node} once they exist, before the run starts (benchmarks wrap
     their callbacks there; 'can_bridge' too in CAN mode); ``can``: commands go through
@@ -254,24 +267,30 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
     exactly one frame per track_cmd in lock-step, which keeps a run deterministic).
     """
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    if not (isinstance(timeout, (int, float)) and timeout > 0):
-        raise ValueError(f"timeout must be a positive number of seconds, got {timeout!r}")
+    for name, value in (("timeout", timeout), ("stall_timeout", stall_timeout)):
+        if value is not None and not (isinstance(value, (int, float)) and value > 0):
+            raise ValueError(f"{name} must be a positive number of seconds or None, got {value!r}")
+    if timeout is None and stall_timeout is None:
+        raise ValueError("timeout and stall_timeout are both None: nothing would end a hung run")
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
     cfg = load_config(path, params_file, gains_file, seed, terrain, sensors)
     sc = sim_config if sim_config is not None else simulate.SimConfig()
     per_node = node_parameters(cfg, sc, can, node_overrides)
     wall0 = time.monotonic()
-    deadline = wall0 + timeout
+    deadline = None if timeout is None else wall0 + timeout
     stack = SilStack(cfg, sc, per_node, can=can, executor=executor)
     try:
         if instrument is not None:
             instrument(stack.named_nodes())
-        if not stack.spin_until(stack.connected, deadline, 0.01):
-            raise TimeoutError(f"SIL nodes did not discover each other within {timeout:g} s")
+        found = deadline if stall_timeout is None else wall0 + stall_timeout
+        if deadline is not None and found is not None:
+            found = min(found, deadline)
+        if not stack.spin_until(stack.connected, found, 0.01):
+            raise TimeoutError(f"SIL nodes did not discover each other within {found - wall0:g} s")
         sim, recorder = stack.sim, stack.recorder
         sim.start()
-        timed_out = not stack.spin_until(lambda: recorder.finished, deadline, 0.05)
+        timed_out = not stack.spin_until(lambda: recorder.finished, deadline, 0.05, stall_timeout)
         sim.stop()
         stack.drain()
         wall = time.monotonic() - wall0
@@ -301,15 +320,18 @@ def _result(path_name: str, cfg: SilConfig, topics, **run) -> SilResult:
 
 
 def run_demo_trial(path_name: str, *, gains_file=None, seed: int | None = None,
-                   terrain: str | None = None, params_file=None, timeout: float = 120.0,
-                   sim_config=None, can: bool = False) -> dict:
+                   terrain: str | None = None, params_file=None, timeout: float | None = None,
+                   stall_timeout: float | None = 60.0, sim_config=None, can: bool = False) -> dict:
     """One SIL trial in the form crawler_demo plots: series on the ground truth's time base
     (the keys of :func:`~crawler_sm_adrc.sil.reference.core_trial`).
 
     ``can``: the commands go through can_bridge_node, a python-can virtual bus and the
-    simulated M8 board (the whole chain), as :func:`run_sil`'s CAN mode."""
+    simulated M8 board (the whole chain), as :func:`run_sil`'s CAN mode. A trial may take as
+    long as the machine needs (``timeout`` None); it ends as timed out only after
+    ``stall_timeout`` wall seconds without a sim step."""
     r = run_sil(path_name, params_file=params_file, gains_file=gains_file, seed=seed,
-                timeout=timeout, terrain=terrain, sim_config=sim_config, can=can)
+                timeout=timeout, stall_timeout=stall_timeout, terrain=terrain,
+                sim_config=sim_config, can=can)
     gt = r.topics["ground_truth"]
     hold = r.on_truth_time
     return dict(t=r.t, x=gt["x"], y=gt["y"], lateral=r.lateral, longitudinal=r.longitudinal,

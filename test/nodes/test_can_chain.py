@@ -34,6 +34,8 @@ GAINS = config_path("gains", "u_psma.yaml")
 # Lock-step waits this long (wall) for the controller before stepping on: a busy machine can
 # stall one process past sim_node's 0.5 s default, and these runs must repeat exactly.
 PATIENT = {"sim_node": {"lockstep_timeout": 30.0}}
+# The hang guard: timed out after this long without a sim step (no cap on the whole run).
+STALL = dict(timeout=None, stall_timeout=60.0)
 SHORT = simulate.SimConfig(t_max=3.0)
 
 # Stated tolerance of the CAN chain against the direct SIL run (same YAML, seeds, gains): the
@@ -47,8 +49,8 @@ DIST_KEYS = ("max_lateral", "mean_lateral", "max_longitudinal", "mean_longitudin
 
 
 def test_the_u_run_through_can_follows_the_direct_sil_run():
-    r = run_sil("u", gains_file=GAINS, seed=1, timeout=100.0, can=True, node_overrides=PATIENT)
-    d = run_sil("u", gains_file=GAINS, seed=1, timeout=100.0, node_overrides=PATIENT)
+    r = run_sil("u", gains_file=GAINS, seed=1, **STALL, can=True, node_overrides=PATIENT)
+    d = run_sil("u", gains_file=GAINS, seed=1, **STALL, node_overrides=PATIENT)
     assert r.done and d.done and not r.timed_out and r.lockstep_timeouts == 0
     assert r.progress[-1] > r.path.length - 0.1
     n = min(len(r.t), len(d.t))
@@ -85,9 +87,9 @@ def test_the_u_run_through_can_follows_the_direct_sil_run():
 
 
 def test_can_runs_repeat_exactly():
-    a = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT, can=True,
+    a = run_sil("v", gains_file=GAINS, seed=4, **STALL, sim_config=SHORT, can=True,
                 node_overrides=PATIENT)
-    b = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT, can=True,
+    b = run_sil("v", gains_file=GAINS, seed=4, **STALL, sim_config=SHORT, can=True,
                 node_overrides=PATIENT)
     assert a.can["channel"] != b.can["channel"]          # a private bus per run
     n = min(len(a.t), len(b.t))
@@ -131,7 +133,7 @@ class Sniffer:
         self.bus.shutdown()
 
 
-def _stop(proc, sig=signal.SIGTERM, timeout=10.0):
+def _stop(proc, sig=signal.SIGTERM, timeout=60.0):
     if proc.poll() is None:
         proc.send_signal(sig)
         try:
@@ -162,18 +164,25 @@ def test_bridge_and_board_as_separate_processes_frames_both_ways(harness, can_re
         harness.node.create_timer(0.02, lambda: pub.publish(labelled_array(("left", "right"), (8.0, 4.0))))
         # the board's plant turns (left faster), its feedback comes back as joint_states
         live = lambda: [f for f in sniffer.commands if f.enable]   # noqa: E731
-        assert harness.spin_until(lambda: joints and joints[-1].velocity[0] > 0.3 and len(live()) > 20,
-                                  40.0), \
-            node.stdout.read1().decode() if node.poll() is not None else "no joint_states"
+        # The sniffer is a third client of the server: its frames come when its own thread gets
+        # them, so it is waited for (what it must see), never read at an instant.
+        assert harness.spin_until(lambda: joints and joints[-1].velocity[0] > 0.3 and len(live()) > 20
+                                  and sniffer.feedback > 40 and sniffer.status > 2, 120.0), \
+            node.stdout.read1().decode() if node.poll() is not None else \
+            f"joint_states {len(joints)}, sniffer {len(live())} live, {sniffer.feedback} feedback, " \
+            f"{sniffer.status} status"
         js = joints[-1]
         assert js.velocity[0] > js.velocity[1] > 0.0 and js.effort[0] > 0.0
         last = live()[-1]
         assert (round(last.left, 3), round(last.right, 3)) == (8.0, 4.0)
-        assert sniffer.feedback > 40 and sniffer.status > 2
         assert _stop(node, sig) == 0
-        time.sleep(0.3)
+        # the bridge has exited: its last frames (3 zeros) are on their way to the sniffer
+        zero = lambda f: (f.left, f.right, f.enable) == (0.0, 0.0, False)   # noqa: E731
+        deadline = time.monotonic() + 60.0
+        while not all(zero(f) for f in sniffer.commands[-3:]) and time.monotonic() < deadline:
+            time.sleep(0.05)
         last = sniffer.commands[-3:]
-        assert all((f.left, f.right, f.enable) == (0.0, 0.0, False) for f in last), last
+        assert len(last) == 3 and all(zero(f) for f in last), last
         assert "bus closed after 3 zero command frames" in node.stdout.read().decode()
         assert _stop(board) == 0
         summary = json.loads(board.stdout.read().decode().strip().splitlines()[-1])
@@ -203,7 +212,7 @@ def test_crawler_bringup_runs_the_can_chain_with_remaps(harness):
         env=env, cwd="/", stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
         assert harness.spin_until(lambda: truth and truth[-1].pose.pose.position.x > 0.5 and len(joints) > 50,
-                                  40.0), proc.stdout.read1().decode() if proc.poll() is not None else "stalled"
+                                  120.0), proc.stdout.read1().decode() if proc.poll() is not None else "stalled"
         info = harness.node.get_publishers_info_by_topic("/joint_states")
         assert [i.node_name for i in info] == ["can_bridge_node"]       # sim_node's went to the board
         assert max(j.velocity[0] for j in joints) > 0.2

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,9 @@ GAINS = config_path("gains", "u_psma.yaml")   # a gain set that finishes the U p
 # Lock-step waits this long (wall) for the controller before stepping on: a busy machine can
 # stall one process past sim_node's 0.5 s default, and these runs must repeat exactly.
 PATIENT = {"sim_node": {"lockstep_timeout": 30.0}}
+# The hang guard: a run ends as timed out after this long without a sim step, however long a
+# slow or busy machine takes over the whole run (no wall-clock cap on it).
+STALL = dict(timeout=None, stall_timeout=60.0)
 SHORT = simulate.SimConfig(t_max=3.0)
 
 # Stated tolerance of a SIL run against the core alone (same YAML, seeds, gains; docs/sil.md):
@@ -31,7 +36,7 @@ DIST_KEYS = ("max_lateral", "mean_lateral", "max_longitudinal", "mean_longitudin
 
 
 def test_a_u_run_through_the_nodes_reaches_the_end_and_matches_the_core():
-    r = run_sil("u", gains_file=GAINS, seed=1, timeout=100.0, node_overrides=PATIENT)
+    r = run_sil("u", gains_file=GAINS, seed=1, **STALL, node_overrides=PATIENT)
     c = run_core("u", gains_file=GAINS, seed=1)
     assert r.done and c.done and not r.diverged and not r.timed_out
     assert r.lockstep_timeouts == 0                     # the controller ran at every tick
@@ -52,7 +57,7 @@ def test_on_the_rtk_sensors_the_nodes_localise_and_track_as_the_core():
     """10 Hz fixes, 50 ms late, odom at 50 Hz with the pose held between fixes."""
     cfg = load_config("v", sensors="rtk")
     assert cfg.localisation.fix_latency == 0.05 and cfg.localisation.mode == "filter"
-    r = run_sil("v", gains_file=GAINS, seed=1, timeout=100.0, sensors="rtk")
+    r = run_sil("v", gains_file=GAINS, seed=1, **STALL, sensors="rtk")
     c = run_core("v", gains_file=GAINS, seed=1, sensors="rtk")
     assert r.done and c.done and not r.diverged and r.lockstep_timeouts == 0
     assert len(r.topics["odom"]["t"]) / r.sim_time == pytest.approx(50.0, rel=0.05)
@@ -63,7 +68,7 @@ def test_on_the_rtk_sensors_the_nodes_localise_and_track_as_the_core():
 
 
 def test_messages_flow_end_to_end_at_the_nodes_rates():
-    r = run_sil("u", gains_file=GAINS, seed=2, timeout=60.0, sim_config=SHORT)
+    r = run_sil("u", gains_file=GAINS, seed=2, **STALL, sim_config=SHORT)
     assert not r.done and r.sim_time == pytest.approx(3.0, abs=0.05)   # stopped at t_max
     per_s = {k: len(v["t"]) / r.sim_time for k, v in r.topics.items()}
     for topic, rate in (("ground_truth", 100), ("odom", 100), ("joint_states", 100),
@@ -83,9 +88,9 @@ def test_messages_flow_end_to_end_at_the_nodes_rates():
 
 
 def test_a_run_is_deterministic():
-    a = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT,
+    a = run_sil("v", gains_file=GAINS, seed=4, **STALL, sim_config=SHORT,
                 node_overrides=PATIENT)
-    b = run_sil("v", gains_file=GAINS, seed=4, timeout=60.0, sim_config=SHORT,
+    b = run_sil("v", gains_file=GAINS, seed=4, **STALL, sim_config=SHORT,
                 node_overrides=PATIENT)
     n = min(len(a.t), len(b.t))
     assert n > 250
@@ -95,7 +100,7 @@ def test_a_run_is_deterministic():
 
 
 def test_demo_trial_series_share_the_truth_time_base():
-    d = run_demo_trial("u", gains_file=GAINS, seed=1, sim_config=SHORT, timeout=60.0)
+    d = run_demo_trial("u", gains_file=GAINS, seed=1, sim_config=SHORT, **STALL)
     n = len(d["t"])
     for k in ("x", "y", "lateral", "longitudinal", "heading", "v_left", "v_right", "u_left",
               "u_right", "z3_v", "z3_w"):
@@ -108,8 +113,29 @@ def test_demo_trial_series_share_the_truth_time_base():
     (dict(gains_file="/no/such/gains.yaml"), "not found"),
     (dict(seed=-1), "seed must be a non-negative integer"),
     (dict(timeout=0), "timeout must be a positive"),
+    (dict(stall_timeout=-1.0), "stall_timeout must be a positive"),
+    (dict(timeout=None), "nothing would end a hung run"),
     (dict(node_overrides={"planner": {}}), "unknown node 'planner'"),
 ])
 def test_bad_arguments_are_refused_before_any_node_starts(kwargs, message):
     with pytest.raises(ValueError, match=message):
         run_sil(**kwargs)
+
+
+def test_a_run_that_stops_stepping_ends_as_timed_out_after_the_stall_timeout():
+    """The hang guard counts wall time without a sim step, not the run's length: a controller
+    that stops answering holds sim_node (lock-step, patient) and the run ends timed out."""
+    def mute_after_100(nodes):
+        pub = nodes["controller"].track_pub
+        publish, sent = pub.publish, []
+
+        def publish_100(msg):
+            if len(sent) < 100:
+                sent.append(1)
+                publish(msg)
+        pub.publish = publish_100
+    t0 = time.monotonic()
+    r = run_sil("u", gains_file=GAINS, seed=1, timeout=None, stall_timeout=3.0,
+                node_overrides=PATIENT, instrument=mute_after_100)
+    assert r.timed_out and not r.done and 90 <= r.steps <= 101, r.steps
+    assert time.monotonic() - t0 >= 3.0
