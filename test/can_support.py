@@ -17,6 +17,7 @@ from typing import Callable
 
 import can
 import yaml
+from machine_speed import guard
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 DBC = CONFIG / "m8.dbc"
@@ -159,7 +160,7 @@ def can_remote_server():
     cmd = [sys.executable, "-m", "can_remote", "--interface", "virtual",
            "--channel", f"remote-{uuid.uuid4().hex}", "--host", "127.0.0.1", "--port", str(port)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 20.0
+    deadline = time.monotonic() + guard(20.0)
     while True:
         if proc.poll() is not None:
             raise RuntimeError(f"can_remote server exited with {proc.returncode}: {' '.join(cmd)}")

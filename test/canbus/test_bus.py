@@ -13,10 +13,11 @@ from crawler_sm_adrc.canbus.bus import (Backoff, BusSupervisor, BusUnavailable, 
                                         parse_bus_options, run_tx_loop)
 from crawler_sm_adrc.canbus.codec import CommandFrame, M8Codec
 from crawler_sm_adrc.core.params import ParameterError, validate
+from machine_speed import guard
 
 
 def wait_until(predicate, timeout=5.0, what="condition"):
-    end = time.monotonic() + timeout
+    end = time.monotonic() + guard(timeout)
     while not predicate():
         if time.monotonic() > end:
             raise AssertionError(f"timed out waiting for {what}")
@@ -80,7 +81,7 @@ def chain(channel):
     yield dict(adapter=adapter, core=core, sup=sup, observer=observer, feeder=feeder, stop=stop,
                tx=tx, result=result)
     stop.set()
-    tx.join(5)
+    tx.join(guard(5))
     feeder.close()
     observer.close()
 
@@ -127,7 +128,7 @@ def test_survives_every_fault_reports_error_recovers_and_resumes(chain):
     assert not obs.rejected, obs.rejected[:3]   # every frame the board saw was valid
     # shutdown: the last frames on the bus are zero commands
     chain["stop"].set()
-    chain["tx"].join(5)
+    chain["tx"].join(guard(5))
     assert chain["result"]["zeros"] == core.params.shutdown_zero_frames
     wait_until(lambda: not obs.frames[-1].enable, what="final zero frames")
     assert all((f.left, f.right, f.enable) == (0.0, 0.0, False) for f in obs.frames[-3:])
@@ -258,7 +259,7 @@ def test_supervisor_captures_tx_and_rx(channel, tmp_path):
     board.send(M8Codec(DBC, MAPPING).encode_feedback("left", 0.2))
     wait_until(lambda: core.counters.rx >= 1, what="feedback received")
     stop.set()
-    tx.join(5)
+    tx.join(guard(5))
     board.shutdown()
     got = list(can.LogReader(str(path)))
     ids = [m.arbitration_id for m in got]

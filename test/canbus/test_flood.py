@@ -22,6 +22,7 @@ from crawler_sm_adrc.canbus.bridge import BridgeCore, BridgeParams
 from crawler_sm_adrc.canbus.bus import BusSupervisor, run_tx_loop
 from crawler_sm_adrc.canbus.codec import M8Codec
 from crawler_sm_adrc.core.params import validate
+from machine_speed import guard
 
 
 class RestOfTheBus(VirtualBus):
@@ -136,7 +137,7 @@ def flood(channel, seconds, rate=10_000, trace=True):
     stop = threading.Event()
     tx = threading.Thread(target=run_tx_loop, args=(core, sup, stop))
     tx.start()
-    deadline = time.monotonic() + 5.0
+    deadline = time.monotonic() + guard(5.0)
     while not core.bus_ok and time.monotonic() < deadline:
         time.sleep(0.005)
     board.start()
@@ -170,12 +171,12 @@ def flood(channel, seconds, rate=10_000, trace=True):
         if trace:
             tracemalloc.stop()
         board.close()
-        deadline = time.monotonic() + 5.0
+        deadline = time.monotonic() + guard(5.0)
         while core.counters.rx < board.sent and time.monotonic() < deadline:
             time.sleep(0.01)
         stop.set()
-        tx.join(5)
-        deadline = time.monotonic() + 5.0
+        tx.join(guard(5))
+        deadline = time.monotonic() + guard(5.0)
         while rest.tx_seen < core.counters.tx and time.monotonic() < deadline:
             time.sleep(0.01)                                      # the observer drains its queue
         rest.close()

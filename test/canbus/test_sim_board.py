@@ -18,6 +18,7 @@ from crawler_sm_adrc.canbus.bus import BusSupervisor, run_tx_loop
 from crawler_sm_adrc.canbus.codec import M8Codec
 from crawler_sm_adrc.canbus.sim_board import BoardFaults, SimBoard
 from crawler_sm_adrc.core.params import validate
+from machine_speed import guard
 
 
 class Loop:
@@ -176,7 +177,7 @@ def test_board_thread_and_bridge_threads_in_real_time(channel):
         assert x - lag - 0.03 <= core.odometry().x <= x + 0.03, (fb["left"].age, core.odom_paused)
     finally:
         stop.set()
-        tx.join(5)
+        tx.join(guard(5))
         time.sleep(0.05)
         board.stop()
         board_bus.shutdown()
@@ -194,7 +195,7 @@ def test_board_and_bridge_in_two_processes_via_can_remote(can_remote_server):
     tx.start()
     proc = None
     try:
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + guard(10)
         while not core.bus_ok:
             assert time.monotonic() < deadline, core.bus_error
             time.sleep(0.01)
@@ -207,13 +208,13 @@ def test_board_and_bridge_in_two_processes_via_can_remote(can_remote_server):
         while proc.poll() is None:
             core.on_track_cmd([5.0, 5.0])
             time.sleep(0.02)
-        out, err = proc.communicate(timeout=10)
+        out, err = proc.communicate(timeout=guard(10))
         assert proc.returncode == 0, err
         board = json.loads(out.strip().splitlines()[-1])
         time.sleep(0.3)                   # frames still on their way through the server
     finally:
         stop.set()
-        tx.join(5)
+        tx.join(guard(5))
         if proc is not None and proc.poll() is None:
             proc.kill()
     c = core.counters

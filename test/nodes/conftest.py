@@ -20,6 +20,8 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
+from machine_speed import guard  # noqa: E402
+
 
 class Harness:
     """A context, an executor and a helper node for publishers, subscribers and clients."""
@@ -41,7 +43,9 @@ class Harness:
         self.nodes.remove(node)
 
     def spin_until(self, predicate, timeout: float = 5.0, step: float = 0.005) -> bool:
-        end = time.monotonic() + timeout
+        """Spin until ``predicate()``; False after ``timeout`` s of a quiet machine, stretched by
+        this machine's slowness just now (a hang guard, never a deadline under test)."""
+        end = time.monotonic() + guard(timeout)
         while time.monotonic() < end:
             if predicate():
                 return True

@@ -16,6 +16,7 @@ from std_msgs.msg import Float64MultiArray
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.nodes.base import labelled_array
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS
+from machine_speed import guard
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -51,7 +52,7 @@ def test_run_node_calls_on_shutdown_before_destroying(harness, sig):
         assert harness.spin_until(lambda: any(m.data == "alive" for m in got), 20.0)
         proc.send_signal(sig)
         assert harness.spin_until(lambda: any(m.data == "bye" for m in got), 5.0)
-        assert proc.wait(10) == 0, proc.stdout.read().decode()
+        assert proc.wait(guard(10)) == 0, proc.stdout.read().decode()
     finally:
         if proc.poll() is None:
             proc.kill()

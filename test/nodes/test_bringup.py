@@ -17,6 +17,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
 from crawler_sm_adrc.tools import bringup
+from machine_speed import guard
 
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCH = sorted((ROOT / "launch").glob("*.launch.py"))
@@ -67,7 +68,7 @@ def test_sil_bringup_drives_then_stops_cleanly_with_a_final_zero_command(harness
         assert truth and truth[-1].header.frame_id == "field"
         assert truth[-1].twist.twist.linear.x > 0.05
         proc.send_signal(sig)
-        assert proc.wait(15) == 0
+        assert proc.wait(guard(15)) == 0
         harness.spin_for(0.3)
         out = proc.stdout.read().decode()
         assert list(track[-1].data) == [0.0, 0.0], out
@@ -87,7 +88,7 @@ def test_a_node_that_cannot_start_fails_the_bringup_with_its_reason(tmp_path):
     f = tmp_path / "bad.yaml"
     f.write_text("sim_node:\n  ros__parameters:\n    plant: no_such_plant\n")
     proc = _bringup("--nodes", "sim,controller", "--params-file", str(f))
-    assert proc.wait(30) == 1
+    assert proc.wait(guard(30)) == 1
     assert "no_such_plant" in proc.stdout.read().decode()
 
 
@@ -98,7 +99,7 @@ def test_a_node_that_cannot_start_fails_the_bringup_with_its_reason(tmp_path):
 ])
 def test_a_bad_command_line_exits_2_with_a_message(args, message):
     proc = _bringup(*args)
-    assert proc.wait(30) == 2
+    assert proc.wait(guard(30)) == 2
     assert message in proc.stdout.read().decode()
 
 

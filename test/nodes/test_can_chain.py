@@ -27,6 +27,7 @@ from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.nodes.base import labelled_array
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, STATE_PUB_QOS
 from crawler_sm_adrc.sil.run import run_sil
+from machine_speed import guard
 
 ROOT = Path(__file__).resolve().parents[2]
 DBC, MAPPING = ROOT / "config" / "m8.dbc", ROOT / "config" / "m8_mapping.yaml"
@@ -137,7 +138,7 @@ def _stop(proc, sig=signal.SIGTERM, timeout=60.0):
     if proc.poll() is None:
         proc.send_signal(sig)
         try:
-            proc.wait(timeout)
+            proc.wait(guard(timeout))
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
@@ -178,7 +179,7 @@ def test_bridge_and_board_as_separate_processes_frames_both_ways(harness, can_re
         assert _stop(node, sig) == 0
         # the bridge has exited: its last frames (3 zeros) are on their way to the sniffer
         zero = lambda f: (f.left, f.right, f.enable) == (0.0, 0.0, False)   # noqa: E731
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + guard(60.0)
         while not all(zero(f) for f in sniffer.commands[-3:]) and time.monotonic() < deadline:
             time.sleep(0.05)
         last = sniffer.commands[-3:]

@@ -25,6 +25,7 @@ from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, STATE_PUB_QOS
 from crawler_sm_adrc.nodes.controller_node import ControllerNode
 from crawler_sm_adrc.core.gainfile import dump_gains, load_gains_file
+from machine_speed import guard
 
 ROOT = Path(__file__).resolve().parents[2]
 GAINS = ROOT / "config" / "gains"
@@ -201,7 +202,7 @@ def test_a_gains_file_that_cannot_be_read_refuses_to_start(tmp_path):
         [sys.executable, "-m", "crawler_sm_adrc.nodes.controller_node", "--ros-args",
          "--params-file", str(ROOT / "config" / "params.yaml"),
          "-p", f"gains_file:={tmp_path / 'u_mine.yaml'}"],
-        env=env, cwd="/", capture_output=True, text=True, timeout=60)
+        env=env, cwd="/", capture_output=True, text=True, timeout=guard(60))
     assert out.returncode == 1
     assert "cannot start" in out.stderr and "u_mine.yaml" in out.stderr and "cannot read" in out.stderr
 
@@ -239,7 +240,7 @@ def test_the_documented_tuned_gains_command_runs_those_gains_and_says_so(harness
         assert values[0].string_value == str(mine) and values[1].double_value == 90.0
         proc.send_signal(signal.SIGINT)
         out.append(proc.stdout.read())
-        assert proc.wait(10) == 0
+        assert proc.wait(guard(10)) == 0
         assert f"gains from {mine} (gains_file '{mine}')" in "".join(out)
     finally:
         if proc.poll() is None:
@@ -257,7 +258,7 @@ def test_a_plain_p_shadowed_by_the_nodes_own_section_is_warned(tmp_path):
         assert "-p controller_node:cmd_timeout:=" in text
     finally:
         proc.send_signal(signal.SIGINT)
-        proc.wait(10)
+        proc.wait(guard(10))
 
 
 def test_a_broken_gains_file_at_start_refuses_to_start(harness, tmp_path):
@@ -456,7 +457,7 @@ def test_sigint_sends_a_final_zero_command_and_exits_0(harness):
     try:
         assert harness.spin_until(lambda: sum(1 for m in got if any(m.data)) > 20, 30.0)
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(10) == 0
+        assert proc.wait(guard(10)) == 0
         harness.spin_for(0.2)
         assert list(got[-1].data) == [0.0, 0.0]
         assert "final zero track_cmd sent" in proc.stdout.read().decode()

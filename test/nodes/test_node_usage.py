@@ -16,6 +16,7 @@ from crawler_sm_adrc.nodes.excite_node import ExciteNode
 from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
 from crawler_sm_adrc.nodes.parameters import StartupParams, parameter_rows
 from crawler_sm_adrc.nodes.sim_node import SimNode
+from machine_speed import guard
 
 ROOT = Path(__file__).resolve().parents[2]
 NODES = {"guidance_node": GuidanceNode, "controller_node": ControllerNode, "sim_node": SimNode,
@@ -25,7 +26,7 @@ NODES = {"guidance_node": GuidanceNode, "controller_node": ControllerNode, "sim_
 def _run(module: str, *args: str):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.run([sys.executable, "-m", f"crawler_sm_adrc.nodes.{module}", *args],
-                          env=env, cwd="/", capture_output=True, text=True, timeout=60)
+                          env=env, cwd="/", capture_output=True, text=True, timeout=guard(60))
 
 
 @pytest.mark.parametrize("name", sorted(NODES))

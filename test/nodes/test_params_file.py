@@ -20,6 +20,7 @@ from crawler_sm_adrc.core.smadrc import GAIN_NAMES
 from crawler_sm_adrc.nodes.controller_node import ControllerNode
 from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
 from crawler_sm_adrc.nodes.parameters import StartupArguments, shadowed_overrides
+from machine_speed import guard
 
 ROOT = Path(__file__).resolve().parents[2]
 PARAMS = ROOT / "config" / "params.yaml"
@@ -102,7 +103,7 @@ def _start(args, timeout=60):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.run([sys.executable, "-m", "crawler_sm_adrc.nodes.controller_node",
                            "--ros-args", *args], env=env, cwd="/", capture_output=True,
-                          text=True, timeout=timeout)
+                          text=True, timeout=guard(timeout))
 
 
 def test_a_typo_in_the_nodes_own_section_refuses_to_start(tmp_path):

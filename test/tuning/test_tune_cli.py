@@ -15,6 +15,7 @@ import yaml
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc.tools import tune
+from machine_speed import guard
 
 REPO = Path(__file__).resolve().parents[2]
 TINY = ["--particles", "3", "--iterations", "2", "--horizon", "0.5", "--workers", "1", "--quiet"]
@@ -145,7 +146,7 @@ def test_ctrl_c_writes_the_best_gains_so_far(tmp_path, signum, shown):
                              "--output", str(out)], cwd=tmp_path, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + guard(60)
         while time.monotonic() < deadline:
             if csv_file.exists() and len(csv_file.read_text().splitlines()) >= 3:   # 2 iterations done
                 break
@@ -154,7 +155,7 @@ def test_ctrl_c_writes_the_best_gains_so_far(tmp_path, signum, shown):
         else:
             pytest.fail("no iteration finished within 60 s")
         proc.send_signal(signum)
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=guard(60))
     finally:
         if proc.poll() is None:
             proc.kill()
