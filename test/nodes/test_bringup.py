@@ -69,9 +69,9 @@ def test_sil_bringup_drives_then_stops_cleanly_with_a_final_zero_command(harness
         assert truth[-1].twist.twist.linear.x > 0.05
         proc.send_signal(sig)
         assert proc.wait(guard(15)) == 0
-        harness.spin_for(0.3)
         out = proc.stdout.read().decode()
-        assert list(track[-1].data) == [0.0, 0.0], out
+        # its last messages arrive when this process gets to them: waited for, not read at once
+        assert harness.spin_until(lambda: list(track[-1].data) == [0.0, 0.0], 10.0), out
         assert "final zero track_cmd sent" in out and "all nodes shut down" in out
         # the default: sim_node publishes from its stepping thread, so single, not events
         kind = {"multi": "MultiThreaded", "single": "SingleThreaded", "events": "Events",

@@ -311,7 +311,11 @@ def test_feedback_becomes_joint_states_wheel_odom_and_diagnostics(harness, chann
     try:
         rig.feed(2.0, value=(6.0, 6.0))              # the 1 Hz diagnostics go out meanwhile
         board.stop()                                  # the board goes silent, the plant stops
-        harness.spin_for(0.3)                         # its last frames reach ROS, however late
+        # its last frames reach ROS, however late: decoded by the bridge, then published
+        assert harness.spin_until(lambda: rig.node.core.counters.rx >= board.sent, 10.0)
+        assert harness.spin_until(lambda: rig.joints and rig.node.core.joint_state() is not None
+                                  and tuple(rig.joints[-1].velocity)
+                                  == tuple(rig.node.core.joint_state().velocity), 10.0)
         assert rig.joints and rig.odom
         js = rig.joints[-1]
         assert list(js.name) == ["left_track", "right_track"]

@@ -458,8 +458,8 @@ def test_sigint_sends_a_final_zero_command_and_exits_0(harness):
         assert harness.spin_until(lambda: sum(1 for m in got if any(m.data)) > 20, 30.0)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(guard(10)) == 0
-        harness.spin_for(0.2)
-        assert list(got[-1].data) == [0.0, 0.0]
+        # its last messages arrive when this process gets to them: waited for, not read at once
+        assert harness.spin_until(lambda: list(got[-1].data) == [0.0, 0.0], 10.0), got[-1].data
         assert "final zero track_cmd sent" in proc.stdout.read().decode()
     finally:
         if proc.poll() is None:
