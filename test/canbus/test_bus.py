@@ -267,3 +267,37 @@ def test_supervisor_captures_tx_and_rx(channel, tmp_path):
     rx = [m for m in got if m.arbitration_id == 0x281]
     sent = [m for m in got if m.arbitration_id == 0x200]
     assert rx[0].is_rx and not any(m.is_rx for m in sent)   # the capture keeps the direction
+
+
+def test_the_documented_can_filters_pass_the_boards_frames_and_drop_foreign_ones():
+    """docs/realtime.md's ``bus_options`` (the setting against a flood on a shared bus): through
+    parse_bus_options and open_bus as the bridge opens its bus, the board's feedback and status
+    and another commander's frames pass; foreign ids do not reach the bridge at all."""
+    import re
+    import textwrap
+    from pathlib import Path
+
+    import yaml
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "realtime.md").read_text()
+    block = re.search(r"```yaml\n(\s*bus_options: .*?)```", doc, re.S).group(1)
+    options = parse_bus_options(yaml.safe_load(textwrap.dedent(block))["bus_options"])
+    channel = f"filters-{time.monotonic_ns()}"
+    bridge = open_bus("virtual", channel, **options)
+    board = can.Bus(interface="virtual", channel=channel)
+    codec = M8Codec(DBC, MAPPING)
+    try:
+        wanted = [codec.encode_feedback("left", 0.1, 1.0, 0, 0), codec.encode_feedback("right", 0.1, 1.0, 0, 0),
+                  codec.encode_status(48.0, 0, 0), codec.encode_command(1.0, 1.0, "voltage", True, 0)]
+        foreign = [can.Message(arbitration_id=i, data=b"\x00" * 8, is_extended_id=False)
+                   for i in (0x100, 0x280, 0x283, 0x291, 0x7FF)]
+        foreign.append(can.Message(arbitration_id=0x281, data=b"\x00" * 8, is_extended_id=True))
+        for m in foreign[:3] + wanted[:2] + foreign[3:] + wanted[2:]:
+            board.send(m)
+        got = []
+        while (m := bridge.recv(timeout=0.2)) is not None:
+            got.append(m)
+        assert [(m.arbitration_id, m.is_extended_id) for m in got] == \
+            [(m.arbitration_id, False) for m in wanted]
+    finally:
+        bridge.shutdown()
+        board.shutdown()
