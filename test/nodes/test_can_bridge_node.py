@@ -35,8 +35,6 @@ ROOT = Path(__file__).resolve().parents[2]
 DBC, MAPPING = ROOT / "config" / "m8.dbc", ROOT / "config" / "m8_mapping.yaml"
 TX_HZ, CMD_TIMEOUT = 50.0, 0.2
 PERIOD = 1.0 / TX_HZ
-# Scheduling allowance of this shared 2-core machine (load 3-5) on top of a stated deadline.
-SLACK = 0.015
 
 
 class Observer:
@@ -273,7 +271,7 @@ def test_estop_latches_zero_and_release_waits_for_a_fresh_track_cmd(harness, cha
     r = rig.estop(False)
     t_release = time.monotonic()          # last track_cmd < 0.1 s ago: the watchdog is not it
     assert r.success and r.message == "estop released: zero command until a fresh track_cmd arrives"
-    harness.spin_for(0.2)
+    assert harness.spin_until(lambda: len(observer.since(t_release)) >= 8, 5.0)
     held = observer.since(t_release)
     assert len(held) >= 8 and all(is_zero(f) for f in held)
     assert rig.estop(False).message == "estop was not latched"
@@ -287,13 +285,16 @@ def test_estop_latches_zero_and_release_waits_for_a_fresh_track_cmd(harness, cha
 ])
 def test_bad_track_cmd_is_ignored_counted_and_does_not_feed_the_watchdog(harness, channel, observer, bad):
     rig = Rig(harness, channel, observer)
+    log = Decisions(rig.node)
     rig.feed(0.1)
-    t0 = time.monotonic()
     for _ in range(3):
         rig.send(**{"left": 3.0, "right": 4.0, **bad})
         harness.spin_for(0.1)
-    harness.spin_for(0.1)
-    late = observer.since(t0 + CMD_TIMEOUT + PERIOD + SLACK)
+    # on the node's clock: every frame made cmd_timeout after the last good track_cmd is zero
+    last = log.arrivals[-1]
+    assert harness.spin_until(lambda: len([1 for t, *_ in log.frames if t - last > CMD_TIMEOUT]) >= 5, 10.0)
+    assert log.arrivals[-1] == last                   # the bad ones were not taken
+    late = [f for t, *_, f in log.frames if t - last > CMD_TIMEOUT]
     assert late and all(is_zero(f) for f in late)
     assert rig.node.core.counters.cmd_ignored == 3
     v = values(rig.wait_status(DiagnosticStatus.STALE))
@@ -393,7 +394,7 @@ def test_bus_faults_error_then_recovery_with_zero_until_fresh(harness, channel, 
             adapter.unplugged = False
         assert harness.spin_until(lambda: rig.node.core.bus_ok, 5.0)
         t_up = time.monotonic()
-        harness.spin_for(0.15)
+        assert harness.spin_until(lambda: len(observer.since(t_up)) >= 2, 5.0)
         held = observer.since(t_up)
         assert len(held) >= 2 and all(is_zero(f) for f in held), fault
         # zero because the command from before the fault is not fresh, however long the
