@@ -34,6 +34,7 @@ from crawler_sm_adrc.nodes import recorder_node  # noqa: E402
 from crawler_sm_adrc.tools import record as record_cli  # noqa: E402
 from crawler_sm_adrc.trials import analysis, recording  # noqa: E402
 from crawler_sm_adrc.trials.bagread import iter_connections, read_bag  # noqa: E402
+from machine_speed import guard  # noqa: E402
 
 pytestmark = pytest.mark.ros
 TOP = Path(recorder_node.__file__).resolve().parents[2]
@@ -55,7 +56,7 @@ def graph():
 
 
 def spin_until(ex, cond, timeout=10.0):
-    end = time.monotonic() + timeout
+    end = time.monotonic() + guard(timeout)
     while not cond():
         if time.monotonic() > end:
             raise TimeoutError("condition not met")
@@ -265,7 +266,12 @@ def test_sigint_closes_the_bag(graph, tmp_path):
             pub.publish(_odom(k))
             extra.publish(Float64MultiArray(data=[float(k)]))
             ex.spin_once(timeout_sec=0.01)
-        time.sleep(0.3)
+
+        def all_received():     # the stats file the recorder rewrites (at most 1 s old)
+            f = tmp_path / "c" / recording.STATS_FILE
+            topics = (yaml.safe_load(f.read_text()) or {}).get("topics", {}) if f.is_file() else {}
+            return all(topics.get(t, {}).get("received", 0) >= 120 for t in ("/odom", "/extra_topic"))
+        spin_until(ex, all_received, timeout=20.0)      # however long this machine takes
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=10) == 0
     finally:
@@ -331,8 +337,16 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
 
     monkeypatch.setattr(SilRecorder, "matched", both_matched)
     try:
-        result = sil_run.run_sil("u", timeout=60.0, sim_config=simulate.SimConfig(t_max=10.0))
-        time.sleep(0.5)
+        result = sil_run.run_sil("u", timeout=None, stall_timeout=60.0,
+                                 sim_config=simulate.SimConfig(t_max=10.0))
+        # the recorder takes the run's last messages when its thread gets to them: waited for
+        want = {f"{ns}/{t}": len(result.topics[k]["t"]) for t, k in (
+            ("ground_truth", "ground_truth"), ("odom", "odom"), ("joint_states", "joint_states"),
+            ("controller/disturbance", "disturbance"), ("guidance/tracking_error", "tracking_error"))}
+        deadline = time.monotonic() + guard(30.0)
+        while time.monotonic() < deadline and not all(
+                name in rec.stats and rec.stats[name].received >= n for name, n in want.items()):
+            time.sleep(0.05)
     finally:
         stop.set()
         spinner.join()
