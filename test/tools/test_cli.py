@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from crawler_sm_adrc import cli
+from machine_speed import guard
 
 REPO = Path(__file__).resolve().parents[2]
 #: tool -> (module, a prefix of one of its long options)
@@ -32,7 +33,7 @@ def _run(args, code=None, timeout=60):
     env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
     cmd = [sys.executable, "-c", code] if code else [sys.executable, "-m", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout, stdin=subprocess.DEVNULL)
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=guard(timeout), stdin=subprocess.DEVNULL)
 
 
 @pytest.mark.parametrize("tool", TOOLS)

@@ -22,6 +22,7 @@ from crawler_sm_adrc.core.resources import resolve
 from crawler_sm_adrc.tools import report
 from crawler_sm_adrc.trials import analysis
 from crawler_sm_adrc.trials.bagwrite import BagWriter, qos
+from machine_speed import guard
 
 U_FILE = resolve("config/paths/u_path.csv")
 T0 = 100.0
@@ -224,7 +225,7 @@ def _cli(*args):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(report.__file__).parents[2]),
                                                         os.environ.get("PYTHONPATH", "")])}
     return subprocess.run([sys.executable, "-m", "crawler_sm_adrc.tools.report", *args],
-                          capture_output=True, text=True, env=env, timeout=60)
+                          capture_output=True, text=True, env=env, timeout=guard(60))
 
 
 def test_bad_input_clear_error_no_traceback(tmp_path):
@@ -252,7 +253,7 @@ def test_report_and_bag_reading_need_no_ros():
             "crawler_sm_adrc.trials.analysis, crawler_sm_adrc.trials.render, "
             "crawler_sm_adrc.trials.recording, crawler_sm_adrc.trials.plots, "
             "crawler_sm_adrc.trials.bagwrite; assert 'rclpy' not in sys.modules, 'rclpy imported'")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=guard(60),
                        env={**os.environ, "PYTHONPATH": str(Path(report.__file__).parents[2])})
     assert r.returncode == 0, r.stderr
 
