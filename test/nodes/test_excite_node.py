@@ -97,7 +97,8 @@ def test_voltage_mode_publishes_clipped_track_volts_and_stale_odom_ends_the_run(
     for _ in range(20):            # no odom for 0.4 s of sim time
         clock.advance(0.02)
         harness.spin_for(0.01)
-    assert node.state == "done" and node.stop_reason == "odom stale"
+    assert harness.spin_until(lambda: node.state == "done", 5.0)   # its last /clock, however late
+    assert node.stop_reason == "odom stale"
 
 
 def test_bad_parameters_are_refused_and_excite_yaml_documents_every_parameter(harness):
