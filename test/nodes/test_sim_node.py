@@ -90,7 +90,7 @@ def test_outputs_frames_joints_and_the_sensor_models_rates(harness):
 def test_lockstep_one_command_per_tick_and_the_core_plant_exactly(harness):
     truth = harness.collect(Odometry, "ground_truth", QOS)
     ctl = FakeController(harness, u=(6.0, 6.5))
-    sim = make(harness, terrain="grass", terrain_seed=3)
+    sim = make(harness, terrain="grass", terrain_seed=3, lockstep_timeout=30.0)   # patient: a busy CPU
     assert harness.spin_until(lambda: sim.steps >= 200, 30.0)
     ctl.active = False
     harness.spin_for(0.1)

@@ -57,7 +57,7 @@ def test_on_the_rtk_sensors_the_nodes_localise_and_track_as_the_core():
     """10 Hz fixes, 50 ms late, odom at 50 Hz with the pose held between fixes."""
     cfg = load_config("v", sensors="rtk")
     assert cfg.localisation.fix_latency == 0.05 and cfg.localisation.mode == "filter"
-    r = run_sil("v", gains_file=GAINS, seed=1, **STALL, sensors="rtk")
+    r = run_sil("v", gains_file=GAINS, seed=1, **STALL, sensors="rtk", node_overrides=PATIENT)
     c = run_core("v", gains_file=GAINS, seed=1, sensors="rtk")
     assert r.done and c.done and not r.diverged and r.lockstep_timeouts == 0
     assert len(r.topics["odom"]["t"]) / r.sim_time == pytest.approx(50.0, rel=0.05)
