@@ -97,7 +97,8 @@ def _main(argv) -> int:
                                  f"past {max(args.terrain_seeds)}")
         problems = {p: tuning_problem.make_problem(p, bounds=args.bounds, terrain_seeds=args.terrain_seeds,
                                                    horizon=budget["horizon"], workers=args.workers,
-                                                   cluster=args.cluster, engine=args.engine, **presets)
+                                                   cluster=args.cluster, engine=args.engine,
+                                                   objective=args.objective, **presets)
                     for p in args.paths}
         for p in problems.values():
             if p.path_label not in ("u", "v"):

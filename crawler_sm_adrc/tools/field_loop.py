@@ -12,7 +12,8 @@ recorded by crawler_record's own Recorder node with its default preset:
    (what speeds determine: per-mass drive and damping per track, lag, delay...) with a stated
    tolerance each;
 3. crawler_tune on the identified preset (and samples of its uncertainty), from the
-   controller's default gains (controller_node's gains_file default);
+   controller's default gains (controller_node's gains_file default), for the lateral
+   (cross-track) error by default (``--objective``: what the check below measures);
 4. on held-out terrain seeds, on the TRUE robot: the default gains against the retuned ones
    (and the shipped U gains, the tuner's usual start): lateral error over the whole run and
    after first convergence, mean and max, runs finished.
@@ -33,6 +34,7 @@ from pathlib import Path as FilePath
 from typing import Sequence
 
 from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE
+from crawler_sm_adrc.tuning.fitness import OBJECTIVES
 
 ROBOT = "field_robot"      # config/plant/field_robot.yaml
 SHIPPED = "config/gains/u_spsma_sim.yaml"
@@ -217,6 +219,9 @@ def _parser():
     ap.add_argument("--plant-samples", type=int, default=4)
     ap.add_argument("--held-out", type=int, nargs="+", default=list(range(101, 111)), metavar="SEED")
     ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--objective", choices=OBJECTIVES, default="lateral",
+                    help="the error the retune's fitness integrates: lateral (cross-track, what the "
+                         "held-out check measures; default) or position (the paper's)")
     ap.add_argument("--excite-mode", choices=("voltage", "reference"), default="voltage",
                     help="excitation open loop (track volts, default) or closed loop (speed references)")
     return ap
@@ -262,13 +267,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     tuned = out / "u_retuned.yaml"
     # from the controller's default gains: the retune can only keep or better them on the
     # identified plant (the swarm's first particle)
-    argv = ["u", "--plant", str(preset), "--plant-samples", str(args.plant_samples), "--terrain-seeds", "1", "2",
-            "--start", DEFAULT, "--particles", str(args.particles), "--iterations", str(args.iterations),
-            "--output", str(tuned), "--quiet"] + (["--workers", str(args.workers)] if args.workers else [])
-    if tune_tool.main(argv) != 0:
+    tune_argv = ["u", "--plant", str(preset), "--plant-samples", str(args.plant_samples),
+                 "--terrain-seeds", "1", "2", "--start", DEFAULT, "--particles", str(args.particles),
+                 "--iterations", str(args.iterations), "--objective", args.objective,
+                 "--output", str(tuned), "--quiet"] + (["--workers", str(args.workers)] if args.workers else [])
+    if tune_tool.main(tune_argv) != 0:
         print("field loop: crawler_tune failed", file=sys.stderr)
         return 1
     times["retune"] = time.monotonic() - t
+    print(f"field loop: retuned for the {args.objective} error ({args.particles} particles x "
+          f"{args.iterations} iterations) -> {tuned}", file=sys.stderr)
     gains = {f"default {FilePath(DEFAULT).stem}": str(resolve(DEFAULT)),
              "shipped u_spsma_sim": str(config_path("gains", "u_spsma_sim.yaml")),
              "pre-tuning u_sma": str(config_path("gains", "u_sma.yaml")), "retuned": str(tuned)}
@@ -286,6 +294,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         md.append(f"| {r['quantity']} | {r['truth']:.5g} | {r['identified']:.5g} | {err} | {r['tolerance']} | "
                   f"{'yes' if r['ok'] else 'NO'} |")
     base = stats[next(iter(stats))]
+    md += ["", f"## Retuned ({tuned.name}): crawler_tune {' '.join(tune_argv)}", "",
+           f"The fitness: ITAE of the {args.objective} error (crawler_tune --objective {args.objective})."]
     md += ["", f"## Held-out terrain seeds {args.held_out} on the true robot (U path, grass)", "",
            "Lateral error in cm: whole run (the 20 cm start offset included), and after first "
            "convergence (from the first sample within 5 cm, core/metrics.py); max after convergence "

@@ -29,6 +29,7 @@ import numpy as np
 from crawler_sm_adrc.core.metrics import csv_number
 from crawler_sm_adrc.core.params import ParameterError
 from crawler_sm_adrc.tuning.cluster import ClusterError
+from crawler_sm_adrc.tuning.fitness import OBJECTIVES, FitnessWeights
 from crawler_sm_adrc.tuning.problem import (evaluated_on, evaluator, header, make_problem, output_files,
                                             write_gains)
 
@@ -92,6 +93,10 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
     ap.add_argument("--cluster", default=None, metavar="ADDRESS",
                     help="evaluate on the Dask cluster whose scheduler is at ADDRESS (tcp://HOST:PORT) "
                          "instead of local processes; needs the 'cluster' extra (docs/cluster.md)")
+    ap.add_argument("--objective", choices=OBJECTIVES, default=FitnessWeights().objective,
+                    help="the tracking error whose ITAE is the fitness: position, hypot(lateral, "
+                         "longitudinal) (the paper's, default), or lateral, the cross-track error alone "
+                         "(docs/tuning.md)")
     ap.add_argument("--engine", choices=("auto", "numpy", "compiled"), default="auto",
                     help="how the swarm is simulated: guidance, controller and plant compiled by numba "
                          "(the 'fast' extra), numpy, or auto: compiled where numba is installed "
@@ -175,7 +180,8 @@ def _main(argv) -> int:
                                terrain_seeds=args.terrain_seeds, horizon=args.horizon, plant=args.plant,
                                terrain=args.terrain, sensors=args.sensors, workers=args.workers,
                                plant_samples=args.plant_samples, plant_fitness=args.plant_fitness,
-                               seed=args.seed, cluster=args.cluster, engine=args.engine)
+                               seed=args.seed, cluster=args.cluster, engine=args.engine,
+                               objective=args.objective)
         output = FilePath(args.output) if args.output else FilePath("out", "tune",
                                                                       f"{problem.path_label}_{args.algorithm}.yaml")
         if output.suffix.lower() not in (".yaml", ".yml"):

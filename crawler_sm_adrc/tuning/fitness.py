@@ -5,9 +5,12 @@ dimension is; the gains it does not tune come from a base pair of ``ChannelGains
 (lower is better), over a fixed horizon ``T`` from the paper's start (at rest, 20 cm left of the
 path), on the true pose, is::
 
-    J = ∫ t |e_pos| dt  +  w_θ ∫ t |e_θ| dt  +  w_u (TV(u_v) + TV(u_ω))        (ITAE, paper §4)
+    J = ∫ t |e| dt  +  w_θ ∫ t |e_θ| dt  +  w_u (TV(u_v) + TV(u_ω))        (ITAE, paper §4)
 
-    e_pos = hypot(lateral, longitudinal)   (the paper's "position error", Tables 4/6)
+    e     = e_pos = hypot(lateral, longitudinal)   (objective 'position', the default: the
+            paper's "position error", Tables 4/6), or e = lateral (objective 'lateral': the
+            cross-track error alone, what keeps a field robot on its line; the along-track
+            error then counts only through the heading and command terms)
     e_θ   = heading error;  TV(u) = Σ_k |u_k − u_{k−1}|, the total variation of each channel's
             command (u_v = (u_r + u_l)/2, u_ω = (u_r − u_l)/2), which penalises chattering
 
@@ -172,10 +175,17 @@ def load_bounds(path: str | FilePath | None = None,
 
 # ---------------------------------------------------------------------------------- fitness
 
+#: The tracking errors a fitness can integrate (:attr:`FitnessWeights.objective`).
+OBJECTIVES = ("position", "lateral")
+
+
 @dataclasses.dataclass(frozen=True)
 class FitnessWeights:
-    """Weights of the fitness terms next to the ITAE of the position error (m·s²)."""
+    """The tracking error the fitness integrates, and the weights of the terms beside its ITAE (m·s²)."""
 
+    objective: str = spec("position", choices=OBJECTIVES, doc="the error whose ITAE is the fitness: "
+                          "position, hypot(lateral, longitudinal) (the paper's), or lateral, the "
+                          "cross-track error alone")
     heading: float = spec(0.1, unit="m/rad", lo=0.0, doc="weight of the heading error's ITAE: "
                           "0.1 counts a 0.1 rad heading error like a 1 cm position error")
     control_tv: float = spec(2e-4, unit="m*s^2/V", lo=0.0, doc="weight of the total variation of "
@@ -287,12 +297,13 @@ class GainFitness:
         """An upper bound of J for a run that stays on the path over the horizon."""
         sc, T, w = self.scenario, self.horizon, self.weights
         steps = round(T / sc.controller.dt)
-        e_max = math.hypot(sc.sim.diverge_distance, sc.guidance.v0 * T + sc.sim.initial_offset)
+        e_max = (sc.sim.diverge_distance if w.objective == "lateral"
+                 else math.hypot(sc.sim.diverge_distance, sc.guidance.v0 * T + sc.sim.initial_offset))
         return 0.5 * T * T * (e_max + w.heading * math.pi) + w.control_tv * 4.0 * sc.controller.limit * steps
 
     def describe(self) -> str:
         w = self.weights
-        return (f"J = ITAE(position error) + {w.heading:g} m/rad * ITAE(heading error) + "
+        return (f"J = ITAE({w.objective} error) + {w.heading:g} m/rad * ITAE(heading error) + "
                 f"{w.control_tv:g} * (TV(u_v) + TV(u_w)), true pose, horizon {self.horizon:.2f} s, "
                 f"mean over terrain seeds {list(self.seeds)}; off the path: {self.penalty:.3g} * (2 - t/T)")
 
@@ -326,7 +337,8 @@ class GainFitness:
             if len(t) >= 2:
                 u_v, u_w = 0.5 * (u_r + u_l), 0.5 * (u_r - u_l)        # eq. 10
                 tv = np.sum(np.abs(np.diff(u_v, axis=0)), axis=0) + np.sum(np.abs(np.diff(u_w, axis=0)), axis=0)
-                J = (_trapezoid_itae(t, np.hypot(lat, lon)) + w.heading * _trapezoid_itae(t, hdg)
+                e = lat if w.objective == "lateral" else np.hypot(lat, lon)
+                J = (_trapezoid_itae(t, e) + w.heading * _trapezoid_itae(t, hdg)
                      + w.control_tv * tv)
             out = np.where(diverged | off.any(axis=0), self.penalty * (2.0 - t_div / self.horizon), J)
         return np.where(np.isfinite(out), out, 2.0 * self.penalty)

@@ -57,17 +57,22 @@ def check_path(path_arg: str) -> None:
 def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), horizon="auto",
                  plant="default", terrain="grass", sensors="default", workers=None,
                  plant_samples: int = 0, plant_fitness: str = "mean", seed: int = 1,
-                 cluster=None, engine="auto") -> Problem:
+                 cluster=None, engine="auto", objective=None) -> Problem:
     """Build and check everything (raises ParameterError / ValueError before any work).
 
     ``plant``: a preset, or a list of them: several (or ``plant_samples``) make the fitness a
     :class:`~crawler_sm_adrc.tuning.robust.RobustFitness` (``plant_fitness``: mean or worst).
     ``engine``: how the swarm is simulated (:func:`~crawler_sm_adrc.tuning.fitness.resolve_engine`).
+    ``objective``: the error the fitness integrates, 'position' or 'lateral'
+    (:attr:`~crawler_sm_adrc.tuning.fitness.FitnessWeights.objective`; None: its default).
     """
     from crawler_sm_adrc.core import simulate
     from crawler_sm_adrc.core.gainfile import load_gains_file
-    from crawler_sm_adrc.tuning.fitness import GainFitness, default_bounds_file, load_bounds
+    from crawler_sm_adrc.core.params import validate
+    from crawler_sm_adrc.tuning.fitness import FitnessWeights, GainFitness, default_bounds_file, load_bounds
 
+    weights = validate(FitnessWeights, {} if objective is None else {"objective": objective},
+                       where="fitness")
     check_path(path_arg)
     label = path_label(path_arg)
     if start is None:
@@ -80,14 +85,16 @@ def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), 
     if len(plants) == 1 and not plant_samples:
         plant = plants[0]
         scenario = simulate.make_scenario(path_arg, plant=plant, terrain=terrain, sensors=sensors)
-        fitness = GainFitness(scenario, space, seeds=terrain_seeds, horizon=horizon, engine=engine)
+        fitness = GainFitness(scenario, space, seeds=terrain_seeds, horizon=horizon, weights=weights,
+                              engine=engine)
     else:
         from crawler_sm_adrc.tuning.robust import RobustFitness, plant_set
 
         labelled = plant_set(plants, plant_samples, seed)
         fitness = RobustFitness(
             [GainFitness(simulate.make_scenario(path_arg, plant=p, terrain=terrain, sensors=sensors), space,
-                         seeds=terrain_seeds, horizon=horizon, engine=engine) for _, p in labelled],
+                         seeds=terrain_seeds, horizon=horizon, weights=weights, engine=engine)
+             for _, p in labelled],
             [label for label, _ in labelled], plant_fitness)
         plant = ", ".join(str(p) for p in plants) + (f" ({plant_samples} samples each)" if plant_samples else "")
     init = np.clip(space.vector(*start_gains), space.bounds.lower, space.bounds.upper)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
-from crawler_sm_adrc.core import simulate
+from crawler_sm_adrc.core import compiled, simulate
 from crawler_sm_adrc.core.params import ParameterError
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.core.paths import Path
@@ -240,4 +240,62 @@ def test_weights_validated():
     with pytest.raises(ParameterError, match="control_tv"):
         GainFitness(simulate.make_scenario("u"), GainSpace({"angular": {"k1": [1.0, 2.0]}}),
                     weights={"control_tv": -1.0})
-    assert dataclasses.asdict(FitnessWeights()) == {"heading": 0.1, "control_tv": 2e-4, "penalty": 1e4}
+    assert dataclasses.asdict(FitnessWeights()) == {"objective": "position", "heading": 0.1, "control_tv": 2e-4,
+                                                   "penalty": 1e4}
+
+
+# --- the objective: position (the paper's) or lateral ------------------------------------------
+
+def _known_run(lateral, longitudinal, t_end=2.0, steps=201):
+    """A result whose errors are constant: ITAE of a constant e over [0, T] is |e| T^2 / 2,
+    exactly by the trapezoid rule (t |e| is linear)."""
+    t = np.linspace(0.0, t_end, steps)
+    full = lambda v: np.full((steps, 1), float(v))  # noqa: E731
+    series = dict(lateral=full(lateral), longitudinal=full(longitudinal), heading=full(0.0),
+                  u_left=full(0.0), u_right=full(0.0))
+    return simulate.SimResult(t=t, series=series, done=np.zeros(1, bool), diverged=np.zeros(1, bool))
+
+
+def test_lateral_objective_scores_the_cross_track_error_alone(space, scenario):
+    res = _known_run(lateral=-0.03, longitudinal=0.4)
+    lateral = GainFitness(scenario, space, horizon=2.0, weights={"objective": "lateral"})
+    position = GainFitness(scenario, space, horizon=2.0)
+    assert lateral.score(res)[0] == pytest.approx(0.03 * 2.0 ** 2 / 2, rel=1e-12)
+    assert position.score(res)[0] == pytest.approx(np.hypot(0.03, 0.4) * 2.0 ** 2 / 2, rel=1e-12)
+    assert "ITAE(lateral error)" in lateral.describe() and "ITAE(position error)" in position.describe()
+    # still above every on-path run when off the path
+    assert lateral.penalty > lateral.worst_on_path() > 0
+
+
+@pytest.mark.parametrize("engine", ["numpy", pytest.param("compiled", marks=pytest.mark.skipif(
+    not compiled.AVAILABLE, reason="numba (the fast extra) not installed"))])
+def test_default_objective_is_the_position_error_unchanged(space, scenario, engine):
+    """The default scores exactly as before the objective existed: bitwise the ITAE of
+    hypot(lateral, longitudinal) plus the weighted terms, on either engine (the scoring reads
+    the simulation's series, whichever engine made them)."""
+    from crawler_sm_adrc.tuning.fitness import SCORED_SERIES, _trapezoid_itae
+
+    x = particles(space, 3, seed=7)
+    make = lambda **w: GainFitness(scenario, space, seeds=(2,), horizon=2.0, engine=engine, **w)  # noqa: E731
+    default, named, lat = make(), make(weights={"objective": "position"}), make(weights={"objective": "lateral"})
+    assert FitnessWeights().objective == "position" and default.penalty == named.penalty
+    lin, ang = space.arrays(x)
+    res = simulate.run_batch(default.scenario, lin, ang, 3, terrain_seed=2, sensor_seed=2, record=SCORED_SERIES,
+                             engine=engine)
+    s, t = res.series, res.t
+    u_v, u_w = 0.5 * (s["u_right"] + s["u_left"]), 0.5 * (s["u_right"] - s["u_left"])
+    tv = np.sum(np.abs(np.diff(u_v, axis=0)), axis=0) + np.sum(np.abs(np.diff(u_w, axis=0)), axis=0)
+    w = FitnessWeights()
+    before = (_trapezoid_itae(t, np.hypot(s["lateral"], s["longitudinal"]))
+              + w.heading * _trapezoid_itae(t, s["heading"]) + w.control_tv * tv)
+    np.testing.assert_array_equal(default(x), before)
+    np.testing.assert_array_equal(named(x), before)
+    cross_track = (_trapezoid_itae(t, s["lateral"]) + w.heading * _trapezoid_itae(t, s["heading"])
+                   + w.control_tv * tv)
+    np.testing.assert_allclose(lat(x), cross_track, rtol=1e-12)
+    assert np.all(lat(x) < default(x))    # |lateral| <= the position error, and the 0.5 m/s start
+
+
+def test_unknown_objective_is_refused_naming_the_choices(space, scenario):
+    with pytest.raises(ParameterError, match=r"'objective' must be one of \['position', 'lateral'\], got 'along'"):
+        GainFitness(scenario, space, weights={"objective": "along"})

@@ -32,6 +32,7 @@ def read_csv(path):
     (["u", "--iterations", "-3", "--output", "OUT"], "--iterations: must be a positive integer"),
     (["u", "--terrain-seeds", "-1", "--output", "OUT"], "--terrain-seeds: must be a non-negative"),
     (["u", "--algorithm", "ga", "--output", "OUT"], "invalid choice: 'ga'"),
+    (["u", "--objective", "along", "--output", "OUT"], "--objective: invalid choice: 'along' (choose from"),
     (["u", "--horizon", "500", "--output", "OUT"], "horizon 500 s must be between"),
     (["u", "--output", "OUT.txt"], "--output must be a .yaml file"),
 ])
@@ -182,3 +183,11 @@ def test_sensors_preset_is_tuned_for_and_named_in_the_header(tmp_path):
     best = {s: float(f.read_text().split("best fitness: ")[1].split("\n")[0]) for s, f in files.items()}
     assert best["rtk"] != best["default"]     # the particles ran on the rtk sensors
     load_gains_file(files["rtk"])
+
+
+def test_lateral_objective_is_tuned_for_and_named_in_the_header(tmp_path):
+    out = tmp_path / "g.yaml"
+    assert tune.main(["u", "--objective", "lateral", "--output", str(out), *TINY]) == 0
+    text = out.read_text()
+    assert "fitness: J = ITAE(lateral error)" in text and "--objective lateral" in text
+    load_gains_file(out)
