@@ -40,7 +40,7 @@ def test_quick_field_loop_writes_every_artefact(tmp_path):
     assert all(s["runs"] == 2 and s["converged"] <= 2 for s in data["stats"].values())
     start = (tmp_path / "u_retuned.yaml").read_text().split("start and untuned fields: ")[1].splitlines()[0]
     assert start.endswith("v_spsma_sim.yaml")          # retuned from the controller's default gains
-    assert "fitness: J = ITAE(lateral error)" in (tmp_path / "u_retuned.yaml").read_text()   # for cross-track
+    assert "J = ITAE(lateral error)" in (tmp_path / "u_retuned.yaml").read_text()   # tuned for cross-track
     assert "Field loop" in (tmp_path / "field_loop.md").read_text()
 
 
