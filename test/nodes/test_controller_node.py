@@ -258,7 +258,11 @@ def test_a_plain_p_shadowed_by_the_nodes_own_section_is_warned(tmp_path):
         assert "-p controller_node:cmd_timeout:=" in text
     finally:
         proc.send_signal(signal.SIGINT)
-        proc.wait(guard(10))
+        try:
+            proc.wait(guard(10))
+        except subprocess.TimeoutExpired:   # never left running beside the next test
+            proc.kill()
+            proc.wait()
 
 
 def test_a_broken_gains_file_at_start_refuses_to_start(harness, tmp_path):
