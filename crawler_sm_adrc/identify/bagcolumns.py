@@ -9,7 +9,7 @@ finds each field's offset once per group (it changes the field in one deserialis
 serialises it again and sees which bytes moved), reads the field of every message of the group
 at once, and checks it against messages decoded one by one (the first, the last and a spread
 between); a mismatch, or a message it cannot probe, and that group is decoded one by one. The bag itself is read by :mod:`crawler_sm_adrc.trials.bagread`
-(its tolerant record reader); short topics come back as messages, as ``read_bag`` gives them.
+(its tolerant record reader, ``raw_records``); short topics come back as messages, as ``read_bag`` gives them.
 """
 
 from __future__ import annotations
@@ -189,13 +189,13 @@ def read_columns(path, select: Callable[[str, str], object]) -> tuple[Bag, dict[
     if not path.exists():
         raise BagError(f"{path}: no such file or directory")
     notes: list[str] = []
-    files = [path] if path.is_file() else bagread._storage_files(path)
+    files = [path] if path.is_file() else bagread.storage_files(path)
     if not files:
         raise BagError(f"{path}: not a rosbag2 bag (no .mcap/.db3 file)")
     choice: dict[tuple[str, str], object] = {}
     rows = []
     for f in files:
-        for r in bagread._records(f, notes):
+        for r in bagread.raw_records(f, notes):
             key = (r[0], r[1])
             if key not in choice:
                 choice[key] = select(*key)
@@ -204,7 +204,7 @@ def read_columns(path, select: Callable[[str, str], object]) -> tuple[Bag, dict[
     types: dict[str, str] = {}
     for topic, msgtype, _, _, _ in rows:
         types.setdefault(topic, msgtype)
-    ts = bagread._typestore({(r[1], r[2]) for r in rows}, notes)
+    ts = bagread.typestore_for({(r[1], r[2]) for r in rows}, notes)
     by_topic: dict[str, list] = {t: [] for t in types}
     for r in sorted(rows, key=lambda r: r[3]):
         if r[1] == types[r[0]] and r[1] in ts.fielddefs:

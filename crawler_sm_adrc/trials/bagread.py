@@ -65,7 +65,8 @@ class Bag:
         return sorted(t for t in self.types if t == "/" + name or t.endswith("/" + name))
 
 
-def _storage_files(path: FilePath) -> list[FilePath]:
+def storage_files(path: FilePath) -> list[FilePath]:
+    """The storage files of a bag directory, in split order (metadata.yaml not consulted)."""
     return sorted((p for p in path.iterdir() if p.is_file() and p.suffix in STORAGE_SUFFIXES),
                   key=lambda p: _split_index(p))
 
@@ -140,7 +141,7 @@ def _scan_mcap(file: FilePath, notes: list[str], why: str):
                          f"full; read {n} messages up to the last complete chunk")
 
 
-def _records(file: FilePath, notes: list[str]):
+def raw_records(file: FilePath, notes: list[str]):
     """(topic, type, definition, t, raw) of one storage file, the tolerant way if needed."""
     try:
         return list(_rosbags_reader(file))
@@ -156,7 +157,9 @@ def _records(file: FilePath, notes: list[str]):
         return list(_scan_mcap(file, notes, str(exc).rstrip(".")))
 
 
-def _typestore(definitions: Iterable[tuple[str, str]], notes: list[str]):
+def typestore_for(definitions: Iterable[tuple[str, str]], notes: list[str]):
+    """Jazzy's typestore plus the (type, definition) pairs a bag carries that it lacks; a
+    definition it cannot parse is said in ``notes`` and its topics skipped."""
     ts = get_typestore(Stores.ROS2_JAZZY)
     extra = {}
     for msgtype, text in definitions:
@@ -187,7 +190,7 @@ def read_bag(path, topics: Iterable[str] | None = None) -> Bag:
         files, listed, counts = [path], [], None
     else:
         listed, counts = _listed(path, notes)
-        files = _storage_files(path)
+        files = storage_files(path)
         if not files:
             unreadable = next((n for n in notes if n.startswith("metadata.yaml is unreadable")), None)
             what = ("metadata.yaml but no .mcap/.db3 file" if counts is not None else
@@ -206,7 +209,7 @@ def read_bag(path, topics: Iterable[str] | None = None) -> Bag:
     wanted = None if topics is None else set(topics)
     rows = []
     for f in files:
-        rows.extend(r for r in _records(f, notes) if wanted is None or r[0] in wanted)
+        rows.extend(r for r in raw_records(f, notes) if wanted is None or r[0] in wanted)
     suffixes = {f.suffix for f in files}
     storage = "mixed" if len(suffixes) > 1 else {".mcap": "mcap", ".db3": "sqlite3"}[suffixes.pop()]
     types: dict[str, str] = {}
@@ -214,7 +217,7 @@ def read_bag(path, topics: Iterable[str] | None = None) -> Bag:
         if types.setdefault(topic, msgtype) != msgtype:
             notes.append(f"topic {topic} has two types ({types[topic]}, {msgtype}); "
                          f"only {types[topic]} is read")
-    ts = _typestore({(r[1], r[2]) for r in rows}, notes)
+    ts = typestore_for({(r[1], r[2]) for r in rows}, notes)
     messages: dict[str, list[tuple[int, object]]] = {t: [] for t in types}
     seen: dict[str, set] = {t: set() for t in types}
     duplicates: dict[str, int] = {}
@@ -253,7 +256,7 @@ def read_bag(path, topics: Iterable[str] | None = None) -> Bag:
 
 def iter_connections(path) -> Iterator[Connection]:
     """The connections (topic, type, QoS) of each storage file of a closed bag (for tests)."""
-    for f in _storage_files(FilePath(path)):
+    for f in storage_files(FilePath(path)):
         reader = (McapReader if f.suffix == ".mcap" else Sqlite3Reader)(f)
         reader.open()
         try:
