@@ -49,6 +49,10 @@ SPEED = 0.15                                    # m/s: "driving"
 BURN_IN = 0.25                                  # s not scored at a segment's start
 MAX_REL_STD = 0.3                               # a fitted parameter this uncertain is kept
 SPAN = math.log(4.0)                            # a fit moves a parameter at most 4x from base
+#: Absolute search ranges (s) where the base's value says little about the robot's: a driver's
+#: lag is not in the paper (the base's 20 ms is a guess) and a slow motor board's is 100 ms or more
+RANGE = {"tau": (0.002, 0.5), "speed_tau": (0.005, 1.0)}
+AT_BOUND = 1e-3                                 # log distance from a bound that counts as on it
 GROUND_SPAN = math.log(2.0)                     # a segment's ground resists 1/2 to 2x the mean
 GROUND_PRIOR = np.array([0.3, 1.0, 1.0])        # prior std of a segment's ground values
 GROUND_SLOPE = 0.05                             # ground force unit: a 5 % slope (torque: 5 % of M_mu)
@@ -68,7 +72,8 @@ class FitResult:
     rel_std: dict[str, float]             # fitted parameter -> relative standard deviation
     kept: dict[str, str]                  # base parameter kept -> why
     measured: dict[str, float]            # parameters measured directly (skid, i_max)
-    delay_costs: dict[int, float]         # delay_steps -> training cost
+    delay_costs: dict[int, float]         # delay_steps -> training cost (short problem, or full fit)
+    delay_full_fits: list[int]            # the delays fitted on the full problem
     fit_train: dict[str, float]           # NRMSE fit in % per channel
     fit_held_out: dict[str, float]        # each held-out segment's ground resistance fitted to it
     fit_held_out_mean_ground: dict[str, float]   # ... and on the mean ground
@@ -188,7 +193,7 @@ class _Problem:
         lo, hi = [], []
         for n, x0 in zip(self.names, self.x0):
             top = PlantParams.__dataclass_fields__[n].metadata.get("hi")
-            a, b = x0 - SPAN, x0 + SPAN
+            a, b = (math.log(RANGE[n][0]), math.log(RANGE[n][1])) if n in RANGE else (x0 - SPAN, x0 + SPAN)
             if top is not None and n not in _SIGNED:
                 b = min(b, math.log(top))
             lo.append(a)
@@ -217,6 +222,16 @@ class _Problem:
         bread = np.linalg.pinv((J.T @ J).toarray())
         cov = bread @ (scores.T @ scores) @ bread
         return cov[:self.G, :self.G]
+
+
+_RANGE_ADVICE = "the robot's value may lie beyond it; a --base preset nearer the robot moves the range"
+
+
+def _pinned(prob: _Problem, x) -> dict[str, str]:
+    """The fitted parameters that ended on a bound of their search range: name -> 'top'/'bottom'."""
+    lo, hi = prob.bounds()
+    return {n: "top" if x[i] >= hi[i] - AT_BOUND else "bottom" for i, n in enumerate(prob.names)
+            if x[i] >= hi[i] - AT_BOUND or x[i] <= lo[i] + AT_BOUND}
 
 
 def _head(s: Segment, n: int) -> Segment:
@@ -340,22 +355,40 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
         trial = first if d == d0 else short.solve(first.x, d, max_nfev=2)
         nfev += 0 if trial is first else trial.nfev
         delay_costs[d] = float(trial.cost)
-    best = None
+    best, full = None, {}
     ranked = sorted(delay_costs, key=delay_costs.get)
     for d in ranked[:2] if len(ranked) > 1 and delay_costs[ranked[1]] < 2.0 * delay_costs[ranked[0]] else ranked[:1]:
         trial = prob.solve(prob.with_x(first.x[:G]), d)
         nfev += trial.nfev
-        delay_costs[d] = float(trial.cost)
+        full[d] = float(trial.cost)
         if best is None or trial.cost < best.cost:
             best_d, best = d, trial
+    # Then full fits at the neighbours of the best, warm from it, while one is cheaper: two
+    # iterations from the base's delay misrank a delay far from it (a slow board's 5 periods
+    # against the base's 1), where the lag and the drive first have to move a long way.
+    while True:
+        step = [d for d in (best_d - 1, best_d + 1) if d in delay_costs and d not in full]
+        if not step:
+            break
+        for d in step:
+            trial = prob.solve(best.x, d)
+            nfev += trial.nfev
+            full[d] = float(trial.cost)
+            if trial.cost < best.cost:
+                best_d, best = d, trial
+        if best_d not in step:
+            break
+    delay_costs.update(full)
     while True:
         cov_x = prob.covariance(best)
         rel = {n: float(math.sqrt(max(cov_x[i, i], 0.0))) for i, n in enumerate(names)}
         loose = [n for n in names if not rel[n] < MAX_REL_STD]
         if not loose:
             break
+        pinned = _pinned(prob, best.x)
         for n in loose:
-            kept[n] = f"poorly determined by these bags (relative std {rel[n]:.0%} > {MAX_REL_STD:.0%})"
+            kept[n] = f"poorly determined by these bags (relative std {rel[n]:.0%} > {MAX_REL_STD:.0%})" + (
+                f", stopped at the {pinned[n]} of its search range: {_RANGE_ADVICE}" if n in pinned else "")
         if len(loose) == len(names):
             raise IdentifyError("no parameter is determined by these bags: " +
                                 "; ".join(f"{n}: {kept[n]}" for n in loose))
@@ -409,6 +442,12 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
     for n, r in rel.items():
         if n != "delay_steps" and r > 0.1:
             limits.append(f"{n} is determined to ±{r:.0%} only")
+    for n, side in _pinned(prob, best.x).items():     # the robot's value may lie beyond the range
+        span = f"{RANGE[n][0]:g} to {RANGE[n][1]:g} s" if n in RANGE else "the base preset's value times or divided by 4"
+        limits.append(f"{n} = {estimated[n]:.4g} is at the {side} of its search range ({span}): {_RANGE_ADVICE}")
+    if delays is None and best_d == max(candidates):
+        limits.append(f"the delay is at the top of the searched range ({best_d} periods): the "
+                      "robot's may be longer; a --base preset with a longer delay moves the range")
     g = scales
     if g.max() / g.min() > 1.3:
         limits.append(f"the ground's resistance varies between segments ({g.min():.2f} to {g.max():.2f} "
@@ -421,7 +460,8 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
     if not limits:
         limits.append("residuals are at the level of the terrain's disturbance and the sensor noise")
     return FitResult(params=params_out, estimated=estimated, rel_std=rel, kept=kept, measured=measured,
-                     delay_costs=dict(sorted(delay_costs.items())), fit_train=fits["train"],
+                     delay_costs=dict(sorted(delay_costs.items())), delay_full_fits=sorted(full),
+                     fit_train=fits["train"],
                      fit_held_out=fits["held_out"], fit_held_out_mean_ground=fits["held_out_mean_ground"],
                      residual_std=resid, segments=list(segments),
                      sim=sim, limits=limits, notes=notes, nfev=nfev, input_mode=input_mode)

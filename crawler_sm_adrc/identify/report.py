@@ -81,8 +81,10 @@ def markdown(result: FitResult, *, base: PlantParams, base_name: str, bags: Sequ
         lines.append(f"| {n} | {getattr(base, n):.6g} | {v:.6g} | {std} |")
     for n, v in result.measured.items():
         lines.append(f"| {n} (measured) | {getattr(base, n):.6g} | {v:.6g} | - |")
-    lines += ["", f"Delay search (training cost per delay_steps): "
-              + ", ".join(f"{d}: {c:.4g}" for d, c in result.delay_costs.items()), "",
+    lines += ["", "Delay search (training cost per delay_steps; * a fit on all training segments, the "
+              "others two iterations on their first seconds): "
+              + ", ".join(f"{d}{'*' if d in result.delay_full_fits else ''}: {c:.4g}"
+                          for d, c in result.delay_costs.items()), "",
               "## Per-mass dynamics (what the speeds determine)", "", "| quantity | base | identified |",
               "|---|---|---|"]
     a, b = per_mass(base, terrain_skid), per_mass(result.params, terrain_skid)

@@ -15,7 +15,6 @@ charge of the tracks). config/excite.yaml; docs/identify.md.
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 
 from geometry_msgs.msg import TwistStamped

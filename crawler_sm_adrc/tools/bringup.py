@@ -23,7 +23,6 @@ from __future__ import annotations
 from crawler_sm_adrc import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
 
 import argparse
-import io
 import importlib
 import os
 import sys

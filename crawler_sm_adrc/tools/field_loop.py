@@ -2,7 +2,8 @@
 
     crawler_demo --field-loop [--out out/field_loop] [--quick]
 
-The "robot" is config/plant/field_robot.yaml, a plant no gains were tuned on. Through the real
+The "robot" (``--robot``) is config/plant/field_robot_slow.yaml by default, a plant no gains
+were tuned on, with a slow motor board (``--robot field_robot``: a milder one). Through the real
 nodes on sim time (sim_node with the robot, controller_node, and excite_node or guidance_node),
 recorded by crawler_record's own Recorder node with its default preset:
 
@@ -24,7 +25,6 @@ Everything lands in ``--out`` with a summary (field_loop.md). docs/identify.md.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
@@ -36,7 +36,7 @@ from typing import Sequence
 from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE
 from crawler_sm_adrc.tuning.fitness import OBJECTIVES
 
-ROBOT = "field_robot"      # config/plant/field_robot.yaml
+ROBOT = "field_robot_slow"      # config/plant/field_robot_slow.yaml
 SHIPPED = "config/gains/u_spsma_sim.yaml"
 DEFAULT = DEFAULT_GAINS_FILE   # controller_node's gains_file default: the gains a robot runs unless told
 #: Tolerance per recovered quantity (relative unless said): the issue's 10 % on drive and damping,
@@ -211,11 +211,14 @@ def recovered_table(truth, identified, terrain_skid: float) -> list[dict]:
 def _parser():
     ap = argparse.ArgumentParser(prog="crawler_demo --field-loop", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="out/field_loop", help="output directory (default: out/field_loop)")
+    ap.add_argument("--robot", default=ROBOT,
+                    help=f"the plant preset standing in for the robot: a name under config/plant/ or a "
+                         f"YAML file (default: {ROBOT}); never a tuning target, only the truth")
     ap.add_argument("--quick", action="store_true",
                     help="a smoke run: the same recordings and identification, a tiny swarm, 2 held-out "
                          "seeds (the retune is not a result)")
-    ap.add_argument("--particles", type=int, default=30)
-    ap.add_argument("--iterations", type=int, default=40)
+    ap.add_argument("--particles", type=int, default=100, help="the retune's swarm (default 100)")
+    ap.add_argument("--iterations", type=int, default=100, help="the retune's iterations (default 100)")
     ap.add_argument("--plant-samples", type=int, default=4)
     ap.add_argument("--held-out", type=int, nargs="+", default=list(range(101, 111)), metavar="SEED")
     ap.add_argument("--workers", type=int, default=None)
@@ -253,7 +256,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             import shutil
 
             shutil.rmtree(bag)
-        summary[name] = sil_record(bag, driver, excite_overrides=excite)
+        summary[name] = sil_record(bag, driver, plant=args.robot, excite_overrides=excite)
         bags.append(str(bag))
         times[f"record {name}"] = summary[name]["wall_time"]
         print(f"field loop: recorded {bag} ({summary[name]['sim_time']:.0f} s sim, "
@@ -261,7 +264,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     t = time.monotonic()
     result, preset, report = identify_tool.run(bags, out / "identified.yaml", report=out / "identify_report")
     times["identify"] = time.monotonic() - t
-    truth = load_plant_params(ROBOT)
+    truth = load_plant_params(args.robot)
     table = recovered_table(truth, result.params, load_terrain_params("grass").skid_mean)
     t = time.monotonic()
     tuned = out / "u_retuned.yaml"
@@ -280,10 +283,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     gains = {f"default {FilePath(DEFAULT).stem}": str(resolve(DEFAULT)),
              "shipped u_spsma_sim": str(config_path("gains", "u_spsma_sim.yaml")),
              "pre-tuning u_sma": str(config_path("gains", "u_sma.yaml")), "retuned": str(tuned)}
-    trials = held_out_trials(ROBOT, gains, args.held_out)
+    trials = held_out_trials(args.robot, gains, args.held_out)
     stats = {label: trial_stats(rows) for label, rows in trials.items()}
     times["total"] = time.monotonic() - t0
-    md = [f"# Field loop on {ROBOT}", "", "## Recorded (SIL, real nodes, crawler_record)", ""]
+    md = [f"# Field loop on {args.robot}", "", "## Recorded (SIL, real nodes, crawler_record)", ""]
     md += [f"- {k}: {v['sim_time']:.0f} s of sim time in {v['wall_time']:.0f} s, "
            f"{v['received']} messages{'; ' + v['stop_reason'] if v['stop_reason'] else ''}" for k, v in summary.items()]
     md += ["", f"## Identified ({preset.name}): held-out fit v {result.fit_held_out['v']:.1f} %, "

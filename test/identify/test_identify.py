@@ -10,7 +10,7 @@ import pytest
 
 from synthbag import write_bag
 from crawler_sm_adrc.core.plant import CrawlerPlant, PlantParams, load_plant_params
-from crawler_sm_adrc.core.sensors import SensorModel, SensorParams
+from crawler_sm_adrc.core.sensors import SensorParams
 from crawler_sm_adrc.identify import IdentifyError, cut_segments, identify
 from crawler_sm_adrc.identify.excitation import Excitation, ExcitationParams
 from crawler_sm_adrc.identify.data import control_period, load_series
@@ -30,7 +30,6 @@ SHORT = ExcitationParams(mode="voltage", step_time=1.5, chirp_time=8.0, prbs_tim
 def _series(run, noise=(0.0, 0.0), name="synthetic"):
     rng = np.random.default_rng(7)
     n = len(run["t"])
-    nan = np.full(n, np.nan)
     return Series(name, DT, run["t"], run["u_left"], run["u_right"],
                   run["v"] + noise[0] * rng.standard_normal(n), run["omega"] + noise[1] * rng.standard_normal(n),
                   run["v_left"], run["v_right"], run["i_left"], run["i_right"])
@@ -73,6 +72,34 @@ def test_recovers_known_parameters_under_noise_delay_and_saturation():
     assert r.fit_held_out["v"] > 90 and r.fit_held_out["omega"] > 90
     assert "m" in r.kept and r.params.m == PlantParams().m      # mass: the base's, and said why
     assert all(0 <= r.rel_std[n] < 0.3 for n in r.estimated)
+
+
+def _open_loop_series(truth, seed=3):
+    return _series(open_loop_run(truth, SHORT, seed=seed), noise=(0.005, 0.01))
+
+
+def test_a_slow_motor_board_far_from_the_base_is_recovered():
+    """A driver lag 6x the base's (whose 4x range once capped it at 80 ms, and the fit then took
+    a period of delay off and a third off the drives) behind 5 periods of delay (the base: 1)."""
+    truth = dataclasses.replace(TRUTH, tau=0.12, delay_steps=5)
+    segments, notes = cut_segments([_open_loop_series(truth)], truth.u_max)
+    r = identify(segments, PlantParams(), notes=notes)
+    assert abs(r.params.tau - truth.tau) <= DT
+    assert r.params.delay_steps == truth.delay_steps
+    a, b = per_mass(truth), per_mass(r.params)
+    for key in ("drive_left_per_mass", "drive_right_per_mass", "damping_left_per_mass", "damping_right_per_mass"):
+        assert b[key] == pytest.approx(a[key], rel=0.10), key
+    assert set(r.delay_full_fits) >= {4, 5, 6}          # the neighbours of the best were fitted fully
+    assert not any("search range" in x for x in r.limits)
+
+
+def test_an_estimate_pressed_against_its_search_range_is_said():
+    """A base far from the robot (J 6.4 kg m² from a base of 1): the value can move only 4x, and
+    the report says it stopped at the range's edge rather than passing it off as found."""
+    segments, notes = cut_segments([_open_loop_series(TRUTH)], TRUTH.u_max)
+    r = identify(segments, dataclasses.replace(PlantParams(), J=1.0), notes=notes, delays=[TRUTH.delay_steps])
+    assert r.params.J == pytest.approx(4.0, rel=1e-3)
+    assert any(x.startswith("J = 4 is at the top of its search range") for x in r.limits), r.limits
 
 
 def test_refuses_constant_speed_and_no_driving():

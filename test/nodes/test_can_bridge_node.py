@@ -5,7 +5,6 @@ wrapper, an absent interface, parameters, a mapping the DBC refutes, shutdown ze
 
 from __future__ import annotations
 
-import statistics
 import threading
 import time
 import uuid

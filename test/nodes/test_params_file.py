@@ -11,7 +11,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 from rclpy.parameter_client import AsyncParameterClient
 
 from crawler_sm_adrc.core import params as P
