@@ -11,7 +11,9 @@ engines are timed interleaved, A B A B, and the medians compared):
     compiled, extrapolated to 200 iterations (said so), and to the 16-scenario robust run
     (16 such evaluations per iteration);
   - the same evaluation particle by particle (single-robot runs), and the batched/single ratio;
-  - where a compiled evaluation's time goes (cProfile, own time by function);
+  - where a compiled evaluation's time goes (cProfile, own time by function), and the time
+    inside the compiled loops alone: the floor that compiling the whole horizon as one call
+    could reach, beside the cost of one compiled pow + tanh (libm, one value at a time);
   - the compiled evaluation on a pool of 2 local worker processes (crawler_tune --workers 2);
   - the node's single-robot control step (guidance + both channels, floats: the path the node
     runs; the compiled path does not serve it);
@@ -29,6 +31,7 @@ import pstats
 import subprocess
 import sys
 import tempfile
+import math
 import time
 
 import numpy as np
@@ -42,6 +45,9 @@ from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.core.smadrc import VelocityController, stack_gains
 from crawler_sm_adrc.tuning.problem import evaluator, make_problem
 from crawler_sm_adrc.tuning import ChunkedPoolEvaluator, optimise
+
+if compiled.AVAILABLE:
+    import numba
 
 _COMPILE = """
 import time
@@ -117,6 +123,54 @@ def kernel_variants(n: int = 100, steps: int = 300, repeats: int = 5) -> dict:
         run(k)()                                        # compile outside the timing
     t = ab({name: run(k) for name, k in variants.items()}, repeats)
     return {k: v / steps for k, v in t.items()}
+
+
+#: The compiled loops one swarm period calls (core/compiled.py), timed by kernel_floor.
+KERNELS = ("_guidance_step", "_controller_step", "_plant_step", "_unicycle_many")
+
+
+def kernel_floor(problem, x) -> tuple[float, dict]:
+    """(s per evaluation, {loop: s}) of one compiled swarm evaluation, with the time inside each
+    compiled loop: their sum is what a horizon compiled as one call could not go below (the
+    equations' arithmetic and libm, without the Python loop, the sensors, the localisation
+    filter's update or the hand-over)."""
+    spent = dict.fromkeys(KERNELS, 0.0)
+    originals = {k: getattr(compiled, k) for k in KERNELS}
+
+    def timed(name, fn):
+        def call(*a):
+            t0 = time.perf_counter()
+            fn(*a)
+            spent[name] += time.perf_counter() - t0
+        return call
+
+    try:
+        for k, fn in originals.items():
+            setattr(compiled, k, timed(k, fn))
+        t0 = time.perf_counter()
+        problem.fitness(x)
+        total = time.perf_counter() - t0
+    finally:
+        for k, fn in originals.items():
+            setattr(compiled, k, fn)
+    return total, spent
+
+
+@numba.njit(cache=False) if compiled.AVAILABLE else (lambda f: f)
+def _libm_sum(x, a):
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i] ** a + math.tanh(x[i])
+    return s
+
+
+def libm_call() -> float:
+    """ns per compiled ``pow`` + ``tanh`` pair (libm, one value at a time: no SVML here)."""
+    x = np.random.default_rng(0).uniform(0.01, 3.0, 1_000_000)
+    _libm_sum(x[:10], -0.5)
+    t0 = time.perf_counter()
+    _libm_sum(x, -0.5)
+    return (time.perf_counter() - t0) / x.shape[0] * 1e9
 
 
 def node_step() -> float:
@@ -203,6 +257,15 @@ def main(argv=None):
     print(f"\nprofile of one compiled evaluation ({total:.2f} s under cProfile), own time:")
     for tt, name in top:
         print(f"  {100 * tt / total:5.1f} %  {name}")
+
+    total, spent = kernel_floor(problems["compiled"], x)
+    inside = sum(spent.values())
+    print(f"\ninside the compiled loops, one evaluation: {inside:.3f} s of {total:.3f} s "
+          f"({100 * inside / total:.0f} %): " + ", ".join(
+              f"{k.strip('_')} {v / steps / 100 * 1e6:.3f}" for k, v in spent.items())
+          + f" us per robot-step; a horizon compiled as one call could not go below {inside * 200:.0f} s "
+          f"for the paper size; a compiled pow + tanh pair {libm_call():.1f} ns (machine speed "
+          f"{machine_speed():.3f} s)")
 
     with ChunkedPoolEvaluator(problems["compiled"].fitness.terms(), workers=2, chunk_size=50) as pool:
         pool(x)                           # start the workers (each loads the compiled cache)
