@@ -14,7 +14,8 @@ recorded by crawler_record's own Recorder node with its default preset:
    tolerance each;
 3. crawler_tune on the identified preset (and samples of its uncertainty), from the
    controller's default gains (controller_node's gains_file default), for the lateral
-   (cross-track) error by default (``--objective``: what the check below measures);
+   (cross-track) error by default (``--objective``: what the check below measures), once per
+   swarm seed (``--swarm-seeds``), keeping the run of the lowest training fitness;
 4. on held-out terrain seeds, on the TRUE robot: the default gains against the retuned ones
    (and the shipped U gains, the tuner's usual start): lateral error over the whole run and
    after first convergence, mean and max, runs finished.
@@ -27,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import time
 import uuid
@@ -208,6 +210,17 @@ def recovered_table(truth, identified, terrain_skid: float) -> list[dict]:
     return rows
 
 
+def best_fitness(history_csv: FilePath) -> float:
+    """The final best fitness of a crawler_tune run, from the history it writes beside its gains."""
+    import csv
+
+    with open(history_csv, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError(f"{history_csv}: no iteration recorded")
+    return float(rows[-1]["best_fitness"])
+
+
 def _parser():
     ap = argparse.ArgumentParser(prog="crawler_demo --field-loop", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="out/field_loop", help="output directory (default: out/field_loop)")
@@ -220,6 +233,8 @@ def _parser():
     ap.add_argument("--particles", type=int, default=100, help="the retune's swarm (default 100)")
     ap.add_argument("--iterations", type=int, default=100, help="the retune's iterations (default 100)")
     ap.add_argument("--plant-samples", type=int, default=4)
+    ap.add_argument("--swarm-seeds", type=int, nargs="+", default=[1, 2, 3], metavar="SEED",
+                    help="one retune per seed; the lowest training fitness is kept (default 1 2 3)")
     ap.add_argument("--held-out", type=int, nargs="+", default=list(range(101, 111)), metavar="SEED")
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--objective", choices=OBJECTIVES, default="lateral",
@@ -242,6 +257,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if args.quick:
         args.particles, args.iterations, args.plant_samples, args.held_out = 4, 2, 2, args.held_out[:2]
+        args.swarm_seeds = args.swarm_seeds[:1]
     times, summary = {}, {}
     # --quick keeps the whole excitation: a shorter one leaves the U trial (biased: its commands
     # answer the ground) most of the data, and the identification would not be the loop's
@@ -253,8 +269,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, driver in (("excite", "excite"), ("u_trial", "guidance")):
         bag = out / name
         if bag.exists():
-            import shutil
-
             shutil.rmtree(bag)
         summary[name] = sil_record(bag, driver, plant=args.robot, excite_overrides=excite)
         bags.append(str(bag))
@@ -273,16 +287,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     tune_argv = ["u", "--plant", str(preset), "--plant-samples", str(args.plant_samples),
                  "--terrain-seeds", "1", "2", "--start", DEFAULT, "--particles", str(args.particles),
                  "--iterations", str(args.iterations), "--objective", args.objective,
-                 "--output", str(tuned), "--quiet"] + (["--workers", str(args.workers)] if args.workers else [])
-    if tune_tool.main(tune_argv) != 0:
-        print("field loop: crawler_tune failed", file=sys.stderr)
-        return 1
+                 "--quiet"] + (["--workers", str(args.workers)] if args.workers else [])
+    # one retune per swarm seed; the lowest training fitness is kept (it ranks them as held-out
+    # ground does, docs/identify.md), which the held-out check below never sees
+    fitness = {}
+    for seed in args.swarm_seeds:
+        run = out / f"u_retuned_seed{seed}.yaml"
+        if tune_tool.main(tune_argv + ["--seed", str(seed), "--output", str(run), "--force"]) != 0:
+            print("field loop: crawler_tune failed", file=sys.stderr)
+            return 1
+        fitness[seed] = best_fitness(run.with_suffix(".csv"))
+    kept = min(fitness, key=fitness.get)
+    shutil.copyfile(out / f"u_retuned_seed{kept}.yaml", tuned)
     times["retune"] = time.monotonic() - t
     print(f"field loop: retuned for the {args.objective} error ({args.particles} particles x "
-          f"{args.iterations} iterations) -> {tuned}", file=sys.stderr)
+          f"{args.iterations} iterations, swarm seeds {args.swarm_seeds}) -> {tuned} (seed {kept})",
+          file=sys.stderr)
     gains = {f"default {FilePath(DEFAULT).stem}": str(resolve(DEFAULT)),
              "shipped u_spsma_sim": str(config_path("gains", "u_spsma_sim.yaml")),
              "pre-tuning u_sma": str(config_path("gains", "u_sma.yaml")), "retuned": str(tuned)}
+    if len(fitness) > 1:
+        gains.update({f"retuned, swarm seed {seed}": str(out / f"u_retuned_seed{seed}.yaml") for seed in fitness})
     trials = held_out_trials(args.robot, gains, args.held_out)
     stats = {label: trial_stats(rows) for label, rows in trials.items()}
     times["total"] = time.monotonic() - t0
@@ -297,8 +322,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         md.append(f"| {r['quantity']} | {r['truth']:.5g} | {r['identified']:.5g} | {err} | {r['tolerance']} | "
                   f"{'yes' if r['ok'] else 'NO'} |")
     base = stats[next(iter(stats))]
-    md += ["", f"## Retuned ({tuned.name}): crawler_tune {' '.join(tune_argv)}", "",
-           f"The fitness: ITAE of the {args.objective} error (crawler_tune --objective {args.objective})."]
+    md += ["", f"## Retuned ({tuned.name}): crawler_tune {' '.join(tune_argv)} --seed SEED", "",
+           f"The fitness: ITAE of the {args.objective} error (crawler_tune --objective {args.objective}). "
+           "Best training fitness per swarm seed: " + ", ".join(f"{k}: {v:.6g}" for k, v in fitness.items())
+           + f"; kept: seed {kept}."]
     md += ["", f"## Held-out terrain seeds {args.held_out} on the true robot (U path, grass)", "",
            "Lateral error in cm: whole run (the 20 cm start offset included), and after first "
            "convergence (from the first sample within 5 cm, core/metrics.py); max after convergence "
@@ -314,6 +341,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     md += ["", "## Wall times (s)", ""] + [f"- {k}: {v:.0f}" for k, v in times.items()]
     (out / "field_loop.md").write_text("\n".join(md) + "\n")
     (out / "field_loop.json").write_text(json.dumps(dict(summary=summary, recovered=table, held_out=trials,
+                                                         retune_fitness=fitness, kept_seed=kept,
                                                          stats=stats, times=times,
                                                          fit=result.fit_held_out), indent=1, default=str))
     print("\n".join(md))

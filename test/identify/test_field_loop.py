@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 import os
 
+import pytest
+
 from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc.core.plant import load_plant_params
 from crawler_sm_adrc.tools import field_loop
@@ -26,6 +28,8 @@ def test_quick_field_loop_writes_every_artefact(tmp_path):
     p = load_plant_params(tmp_path / "identified.yaml")
     assert p.drive_left < p.drive_right                # the weak left track is seen
     load_gains_file(tmp_path / "u_retuned.yaml")
+    # --quick retunes once (swarm seed 1), and that run is the one kept
+    assert (tmp_path / "u_retuned.yaml").read_text() == (tmp_path / "u_retuned_seed1.yaml").read_text()
     data = json.loads((tmp_path / "field_loop.json").read_text())
     rec = {r["quantity"]: r for r in data["recovered"]}
     # the recovered plant within its stated tolerance (field_loop.TOLERANCE): drive and damping
@@ -37,11 +41,22 @@ def test_quick_field_loop_writes_every_artefact(tmp_path):
               "tau", "delay_steps", "skid_total", "b", "J_per_mass"):
         assert rec[q]["ok"], rec[q]
     assert set(data["stats"]) == {"default v_spsma_sim", "shipped u_spsma_sim", "pre-tuning u_sma", "retuned"}
+    assert data["kept_seed"] == 1 and list(data["retune_fitness"]) == ["1"]
     assert all(s["runs"] == 2 and s["converged"] <= 2 for s in data["stats"].values())
     start = (tmp_path / "u_retuned.yaml").read_text().split("start and untuned fields: ")[1].splitlines()[0]
     assert start.endswith("v_spsma_sim.yaml")          # retuned from the controller's default gains
     assert "J = ITAE(lateral error)" in (tmp_path / "u_retuned.yaml").read_text()   # tuned for cross-track
     assert "Field loop" in (tmp_path / "field_loop.md").read_text()
+
+
+def test_the_kept_retune_is_read_from_its_history(tmp_path):
+    history = tmp_path / "u.csv"
+    history.write_text("iteration,best_fitness,swarm_median_fitness,penalised_particles,elapsed_s\n"
+                       "1,2.5,4.0,0,1.0\n2,2.25,3.0,0,2.0\n")
+    assert field_loop.best_fitness(history) == 2.25
+    history.write_text("iteration,best_fitness,swarm_median_fitness,penalised_particles,elapsed_s\n")
+    with pytest.raises(ValueError, match="no iteration"):
+        field_loop.best_fitness(history)
 
 
 def test_trial_stats_means_and_worst_over_runs():
