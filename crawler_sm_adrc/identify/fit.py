@@ -443,7 +443,8 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
         if n != "delay_steps" and r > 0.1:
             limits.append(f"{n} is determined to ±{r:.0%} only")
     for n, side in _pinned(prob, best.x).items():     # the robot's value may lie beyond the range
-        span = f"{RANGE[n][0]:g} to {RANGE[n][1]:g} s" if n in RANGE else "the base preset's value times or divided by 4"
+        span = (f"{RANGE[n][0]:g} to {RANGE[n][1]:g} s" if n in RANGE
+                else "the base preset's value times or divided by 4")
         limits.append(f"{n} = {estimated[n]:.4g} is at the {side} of its search range ({span}): {_RANGE_ADVICE}")
     if delays is None and best_d == max(candidates):
         limits.append(f"the delay is at the top of the searched range ({best_d} periods): the "

@@ -233,6 +233,8 @@ def _parser():
     ap.add_argument("--particles", type=int, default=100, help="the retune's swarm (default 100)")
     ap.add_argument("--iterations", type=int, default=100, help="the retune's iterations (default 100)")
     ap.add_argument("--plant-samples", type=int, default=4)
+    ap.add_argument("--terrain-seeds", type=int, nargs="+", default=[1, 2, 3, 4], metavar="SEED",
+                    help="the retune's grounds (default 1 2 3 4; never the --held-out seeds)")
     ap.add_argument("--swarm-seeds", type=int, nargs="+", default=[1, 2, 3], metavar="SEED",
                     help="one retune per seed; the lowest training fitness is kept (default 1 2 3)")
     ap.add_argument("--held-out", type=int, nargs="+", default=list(range(101, 111)), metavar="SEED")
@@ -246,7 +248,12 @@ def _parser():
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    ap = _parser()
+    args = ap.parse_args(argv)
+    overlap = sorted(set(args.terrain_seeds) & set(args.held_out))
+    if overlap:
+        ap.error(f"--terrain-seeds {overlap} are also --held-out seeds: the check must be on ground "
+                 "the retune never saw")
     from crawler_sm_adrc.core.plant import load_plant_params
     from crawler_sm_adrc.core.resources import config_path, resolve
     from crawler_sm_adrc.core.terrain import load_terrain_params
@@ -257,7 +264,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if args.quick:
         args.particles, args.iterations, args.plant_samples, args.held_out = 4, 2, 2, args.held_out[:2]
-        args.swarm_seeds = args.swarm_seeds[:1]
+        args.swarm_seeds, args.terrain_seeds = args.swarm_seeds[:1], args.terrain_seeds[:2]
     times, summary = {}, {}
     # --quick keeps the whole excitation: a shorter one leaves the U trial (biased: its commands
     # answer the ground) most of the data, and the identification would not be the loop's
@@ -285,7 +292,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # from the controller's default gains: the retune can only keep or better them on the
     # identified plant (the swarm's first particle)
     tune_argv = ["u", "--plant", str(preset), "--plant-samples", str(args.plant_samples),
-                 "--terrain-seeds", "1", "2", "--start", DEFAULT, "--particles", str(args.particles),
+                 "--terrain-seeds", *map(str, args.terrain_seeds), "--start", DEFAULT, "--particles", str(args.particles),
                  "--iterations", str(args.iterations), "--objective", args.objective,
                  "--quiet"] + (["--workers", str(args.workers)] if args.workers else [])
     # one retune per swarm seed; the lowest training fitness is kept (it ranks them as held-out

@@ -59,6 +59,12 @@ def test_the_kept_retune_is_read_from_its_history(tmp_path):
         field_loop.best_fitness(history)
 
 
+def test_retune_grounds_that_are_held_out_are_refused(capsys):
+    with pytest.raises(SystemExit):
+        field_loop.main(["--terrain-seeds", "1", "101", "--out", "unused"])
+    assert "--terrain-seeds [101] are also --held-out seeds" in capsys.readouterr().err
+
+
 def test_trial_stats_means_and_worst_over_runs():
     rows = [dict(mean_lateral=0.01, max_lateral=0.2, conv_mean_lateral=0.004, conv_max_lateral=0.05, done=True),
             dict(mean_lateral=0.03, max_lateral=0.1, conv_mean_lateral=float("nan"),
