@@ -26,12 +26,12 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import math
 import os
 import pstats
 import subprocess
 import sys
 import tempfile
-import math
 import time
 
 import numpy as np

@@ -292,8 +292,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     # from the controller's default gains: the retune can only keep or better them on the
     # identified plant (the swarm's first particle)
     tune_argv = ["u", "--plant", str(preset), "--plant-samples", str(args.plant_samples),
-                 "--terrain-seeds", *map(str, args.terrain_seeds), "--start", DEFAULT, "--particles", str(args.particles),
-                 "--iterations", str(args.iterations), "--objective", args.objective,
+                 "--terrain-seeds", *map(str, args.terrain_seeds), "--start", DEFAULT,
+                 "--particles", str(args.particles), "--iterations", str(args.iterations),
+                 "--objective", args.objective,
                  "--quiet"] + (["--workers", str(args.workers)] if args.workers else [])
     # one retune per swarm seed; the lowest training fitness is kept (it ranks them as held-out
     # ground does, docs/identify.md), which the held-out check below never sees

@@ -79,8 +79,8 @@ def _open_loop_series(truth, seed=3):
 
 
 def test_a_slow_motor_board_far_from_the_base_is_recovered():
-    """A driver lag 6x the base's (whose 4x range once capped it at 80 ms, and the fit then took
-    a period of delay off and a third off the drives) behind 5 periods of delay (the base: 1)."""
+    """A driver lag 6x the base's (beyond a 4x range around it) behind 5 periods of delay (the
+    base: 1): recovered as such, not traded for a period less and drives a third weaker."""
     truth = dataclasses.replace(TRUTH, tau=0.12, delay_steps=5)
     segments, notes = cut_segments([_open_loop_series(truth)], truth.u_max)
     r = identify(segments, PlantParams(), notes=notes)
