@@ -298,15 +298,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                  "--quiet"] + (["--workers", str(args.workers)] if args.workers else [])
     # one retune per swarm seed; the lowest training fitness is kept (it ranks them as held-out
     # ground does, docs/identify.md), which the held-out check below never sees
+    runs = {seed: out / f"u_retuned_seed{seed}.yaml" for seed in args.swarm_seeds}
     fitness = {}
-    for seed in args.swarm_seeds:
-        run = out / f"u_retuned_seed{seed}.yaml"
+    for seed, run in runs.items():
         if tune_tool.main(tune_argv + ["--seed", str(seed), "--output", str(run), "--force"]) != 0:
             print("field loop: crawler_tune failed", file=sys.stderr)
             return 1
         fitness[seed] = best_fitness(run.with_suffix(".csv"))
     kept = min(fitness, key=fitness.get)
-    shutil.copyfile(out / f"u_retuned_seed{kept}.yaml", tuned)
+    shutil.copyfile(runs[kept], tuned)
     times["retune"] = time.monotonic() - t
     print(f"field loop: retuned for the {args.objective} error ({args.particles} particles x "
           f"{args.iterations} iterations, swarm seeds {args.swarm_seeds}) -> {tuned} (seed {kept})",
@@ -314,8 +314,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     gains = {f"default {FilePath(DEFAULT).stem}": str(resolve(DEFAULT)),
              "shipped u_spsma_sim": str(config_path("gains", "u_spsma_sim.yaml")),
              "pre-tuning u_sma": str(config_path("gains", "u_sma.yaml")), "retuned": str(tuned)}
-    if len(fitness) > 1:
-        gains.update({f"retuned, swarm seed {seed}": str(out / f"u_retuned_seed{seed}.yaml") for seed in fitness})
+    if len(runs) > 1:
+        gains.update({f"retuned, swarm seed {seed}": str(run) for seed, run in runs.items()})
     trials = held_out_trials(args.robot, gains, args.held_out)
     stats = {label: trial_stats(rows) for label, rows in trials.items()}
     times["total"] = time.monotonic() - t0
