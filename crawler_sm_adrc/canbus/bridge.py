@@ -179,6 +179,65 @@ class RateSchedule:
         return max(0.0, self.next_time - now)
 
 
+class SendGrid:
+    """When the bridge sends a command frame: at once on a wake-up (a fresh ``track_cmd``, an
+    estop), else on a :class:`RateSchedule` grid at ``rate_hz``.
+
+    The grid starts one period after time starts (``sim_time``: the first non-zero clock, since
+    a sim clock reads 0 until ``/clock`` arrives), restarts one period after a wake-up send or a
+    clock jump back of over two periods, catches up two periods and skips ahead after a longer
+    stall instead of bursting: frames + ``skipped`` = the grid points passed. A change of
+    ``rate_hz`` (a live parameter) takes effect from the next point on."""
+
+    CATCH_UP = 2
+
+    def __init__(self, rate_hz: float, sim_time: bool = False):
+        self.rate_hz = rate_hz
+        self.sim_time = sim_time
+        self._grid: RateSchedule | None = None
+        self._skipped_before = 0      # given up by grids that have since restarted
+
+    @property
+    def next_time(self) -> float | None:
+        """The next grid point, or None before the grid has started."""
+        return None if self._grid is None else self._grid.next_time
+
+    @property
+    def skipped(self) -> int:
+        """Grid periods given up after stalls, since start."""
+        return self._skipped_before + (self._grid.skipped if self._grid is not None else 0)
+
+    def _stop_grid(self) -> None:
+        if self._grid is not None:
+            self._skipped_before += self._grid.skipped
+            self._grid = None
+
+    def _restart(self, now: float) -> None:
+        self._stop_grid()
+        self._grid = RateSchedule(self.rate_hz, now + 1.0 / self.rate_hz, self.CATCH_UP)
+
+    def due(self, now: float, wake: bool = False) -> bool:
+        """True if a frame is due at ``now``: at once on a wake-up, else on the grid."""
+        if self.sim_time and now <= 0.0:
+            self._stop_grid()            # sim time has not started: nothing to send yet
+            return False
+        period = 1.0 / self.rate_hz
+        if self._grid is None or now < self._grid.next_time - self.CATCH_UP * period:
+            self._restart(now)
+            return wake
+        if wake:
+            self._restart(now)
+            return True
+        self._grid.period = period
+        return self._grid.due(now)
+
+    def wait_time(self, now: float, poll: float) -> float:
+        """How long the sender may sleep: to the next point, at most ``poll``."""
+        if self._grid is None:
+            return poll
+        return min(self._grid.wait_time(now), poll)
+
+
 class BridgeCore:
     """See the module docstring. ``clock`` gives monotonic seconds (injected for tests).
 

@@ -40,7 +40,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
 
-from crawler_sm_adrc.canbus.bridge import JOINT_NAMES, BridgeCore, BridgeParams, Level
+from crawler_sm_adrc.canbus.bridge import JOINT_NAMES, BridgeCore, BridgeParams, Level, SendGrid
 from crawler_sm_adrc.canbus.bus import BusSupervisor
 from crawler_sm_adrc.canbus.codec import FeedbackFrame, M8Codec
 from crawler_sm_adrc.core import params as P
@@ -190,8 +190,7 @@ class CanBridgeNode(CrawlerNode):
         self._stop = threading.Event()
         self._wake = threading.Event()
         self._tx_lock = threading.Lock()  # one sender at a time: alive counter in order
-        self._next_tx: float | None = None
-        self.tx_periods_skipped = 0       # grid periods given up after a stall (never a burst)
+        self.tx_grid = SendGrid(self.p.tx_rate_hz, self.sim_time)   # frames at once or on the grid
         self._tx_thread = threading.Thread(target=self._tx_loop, name="can_bridge-tx", daemon=True)
         self._zero_frames_sent: int | None = None
         self._tx_thread.start()
@@ -220,6 +219,7 @@ class CanBridgeNode(CrawlerNode):
             return
         if "bridge" in changes.groups:
             self.p = self.core.params = changes.groups["bridge"]   # read on the next frame
+            self.tx_grid.rate_hz = self.p.tx_rate_hz
         if "node" in changes.groups:
             self.node_p = changes.groups["node"]
         self._wake.set()                  # a new tx period starts from now
@@ -275,7 +275,7 @@ class CanBridgeNode(CrawlerNode):
     def _send_if_due(self, wake: bool) -> float:
         """Send the frame due now (``wake``: at once); call with ``_tx_lock`` held. Returns now."""
         now = self.core.clock()
-        if self._send_due(now, wake) and self.supervisor.state == "connected":
+        if self.tx_grid.due(now, wake) and self.supervisor.state == "connected":
             self.supervisor.send(self.core.next_command(now))
         return now
 
@@ -302,38 +302,10 @@ class CanBridgeNode(CrawlerNode):
             with self._tx_lock:       # the zero frames are the last: nothing sends after them
                 self._zero_frames_sent = sup.close(core.params.shutdown_zero_frames)
 
-    def _send_due(self, now: float, wake: bool) -> bool:
-        """True if a frame is due at ``now`` (core clock): at once on a wake-up, else on the grid.
-
-        The grid starts one period after time starts (on sim time: the first non-zero clock),
-        restarts after a wake-up send or a clock jump back, and skips ahead after a stall of
-        more than two periods instead of bursting.
-        """
-        period = 1.0 / self.core.params.tx_rate_hz
-        if self.sim_time and now <= 0.0:
-            self._next_tx = None           # sim time has not started: nothing to send yet
-            return False
-        if self._next_tx is None or now < self._next_tx - 2 * period:
-            self._next_tx = now + period
-            return wake
-        if wake:
-            self._next_tx = now + period
-            return True
-        if now < self._next_tx:
-            return False
-        self._next_tx += period
-        if now - self._next_tx >= 2 * period:       # hopelessly late: skip ahead, counted
-            passed = int((now - self._next_tx) / period + 1e-9) + 1
-            self.tx_periods_skipped += passed
-            self._next_tx += passed * period
-        return True
-
     def _sleep(self, now: float) -> float:
         if self.sim_time:
             return _SIM_POLL
-        if self._next_tx is None:
-            return _POLL
-        return min(max(self._next_tx - now, 0.0), _POLL)
+        return self.tx_grid.wait_time(now, _POLL)
 
     # ------------------------------------------------------------------ feedback (Notifier thread)
     def _on_feedback(self, event: FeedbackFrame) -> None:
@@ -412,7 +384,7 @@ class CanBridgeNode(CrawlerNode):
         values.update({"supervisor": sup.state, "bus_opens": sup.opens,
                        "tx_rate_setting_hz": self.p.tx_rate_hz, "output_mode": self.p.output_mode,
                        "send_on_track_cmd": self.node_p.send_on_track_cmd,
-                       "tx_periods_skipped": self.tx_periods_skipped,
+                       "tx_periods_skipped": self.tx_grid.skipped,
                        "ignored_track_cmd": self.rejects.counts.get("track_cmd", 0)})
         if not self._tx_thread.is_alive() and not self._stop.is_set():
             level, message = Diagnostics.ERROR, "TX thread died: no frames are sent"

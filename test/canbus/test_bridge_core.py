@@ -9,7 +9,7 @@ from hypothesis import given, settings, strategies as st
 
 from can_support import DBC, MAPPING, FakeClock
 from crawler_sm_adrc.canbus import errorframe
-from crawler_sm_adrc.canbus.bridge import BridgeCore, BridgeParams, Level, RateSchedule
+from crawler_sm_adrc.canbus.bridge import BridgeCore, BridgeParams, Level, RateSchedule, SendGrid
 from crawler_sm_adrc.canbus.codec import CommandFrame, M8Codec
 from crawler_sm_adrc.core.params import ParameterError, validate
 
@@ -209,17 +209,60 @@ def test_rejections_are_counted_by_reason(rig):
     assert dict(c.dropped) == {"stale_counter": 1, "bad_checksum": 1, "wrong_dlc": 1}
 
 
+JUNK_FRAMES = st.one_of(
+    st.none(), st.integers(), st.text(), st.binary(),
+    st.builds(lambda aid, d: can.Message(arbitration_id=aid, data=d, check=False),
+              st.integers(-5, 0x2000_0000), st.binary(max_size=64)))
+
+
+def _accounted(c) -> int:
+    return c.rx + c.unknown + c.error_frames + c.foreign_commands + c.dropped_total()
+
+
 @settings(max_examples=300, deadline=None)
-@given(st.one_of(st.none(), st.integers(), st.text(), st.binary(),
-                 st.builds(lambda aid, d: can.Message(arbitration_id=aid, data=d, check=False),
-                           st.integers(-5, 0x2000_0000), st.binary(max_size=64))))
-def test_on_frame_never_raises(shared_core, junk):
-    shared_core.on_frame(junk)
+@given(JUNK_FRAMES)
+def test_any_frame_is_decoded_or_counted_never_raised(junk):
+    """Whatever arrives, on_frame returns and counts it exactly once: accepted (rx), unknown, an
+    error frame, a foreign command, or dropped by reason. Nothing vanishes uncounted."""
+    core = BridgeCore(M8Codec(DBC, MAPPING), BridgeParams(), FakeClock())
+    before = _accounted(core.counters)
+    event = core.on_frame(junk)
+    assert _accounted(core.counters) == before + 1
+    assert event is not None
+    if not isinstance(junk, can.Message):       # not a frame at all: a decode error, counted
+        assert core.counters.dropped["decode_error"] == 1
 
 
-@pytest.fixture(scope="module")
-def shared_core():
-    return BridgeCore(M8Codec(DBC, MAPPING), BridgeParams(), FakeClock())
+def test_the_send_grid_catches_up_two_periods_then_skips_ahead_on_its_points_counted():
+    """Frames sent + periods given up = grid points passed, and the grid keeps its points (no
+    drift from a late wake-up); a wake-up sends at once and restarts the grid a period on."""
+    grid = SendGrid(50.0)
+    assert not grid.due(1.0) and grid.next_time == pytest.approx(1.02)   # starts a period on
+    assert not grid.due(1.01) and grid.due(1.02) and grid.next_time == pytest.approx(1.04)
+    assert grid.due(1.065) and grid.due(1.066) and not grid.due(1.067)  # 1.04, 1.06: caught up
+    assert grid.next_time == pytest.approx(1.08) and grid.skipped == 0
+    assert grid.due(1.201)                  # a stall over 1.08 ... 1.20: one frame, six given up
+    assert grid.skipped == 6 and grid.next_time == pytest.approx(1.22)
+    assert not grid.due(1.21) and grid.due(1.2201) and grid.next_time == pytest.approx(1.24)
+    assert grid.due(1.23, wake=True) and grid.next_time == pytest.approx(1.25)  # a track_cmd
+    assert grid.skipped == 6                # the restart keeps what was given up
+    assert not grid.due(1.0)                # a clock jump back: the grid restarts from there
+    assert grid.next_time == pytest.approx(1.02)
+
+
+def test_the_send_grid_waits_for_sim_time_to_start():
+    grid = SendGrid(100.0, sim_time=True)
+    assert not grid.due(0.0, wake=True) and grid.next_time is None   # /clock not yet received
+    assert grid.wait_time(0.0, poll=0.05) == 0.05
+    assert grid.due(0.5, wake=True) and grid.next_time == pytest.approx(0.51)
+    assert grid.wait_time(0.505, poll=0.05) == pytest.approx(0.005)
+
+
+def test_the_send_grid_takes_a_new_rate_from_its_next_point():
+    grid = SendGrid(100.0)
+    grid.due(0.0, wake=True)
+    grid.rate_hz = 50.0
+    assert grid.due(0.01) and grid.next_time == pytest.approx(0.03)
 
 
 def test_dead_reckoning_straight_turn_and_arc(rig):

@@ -183,7 +183,7 @@ class Decisions:
         def record_frame(now=None):
             now = core.clock() if now is None else now
             msg = next_command(now)
-            self.frames.append((now, node._next_tx, node.tx_periods_skipped, codec.decode(msg)))
+            self.frames.append((now, node.tx_grid.next_time, node.tx_grid.skipped, codec.decode(msg)))
             return msg
 
         def record_arrival(values, now=None):
@@ -252,7 +252,7 @@ def test_steady_rate_and_watchdog_on_the_bus(harness, channel, observer):
     assert all((b - a) % 16 == 1 for a, b in zip(counters, counters[1:]))   # none lost or reordered
     s = rig.wait_status(DiagnosticStatus.STALE, "no feedback from the board yet")
     assert "watchdog: no track_cmd" in values(s)["command"]
-    assert 0 <= int(values(s)["tx_periods_skipped"]) <= rig.node.tx_periods_skipped   # counted
+    assert 0 <= int(values(s)["tx_periods_skipped"]) <= rig.node.tx_grid.skipped   # counted
 
 
 def test_estop_latches_zero_and_release_waits_for_a_fresh_track_cmd(harness, channel, observer):
@@ -525,22 +525,3 @@ def test_fold_diagnostics_levels():
     assert M.fold_diagnostics([ok, stale])[:2] == (3, "M8 board: no feedback")
     assert M.fold_diagnostics([down, stale])[:2] == (2, "CAN bus: bus-off; M8 board: no feedback")
     assert M.fold_diagnostics([warn, board])[:2] == (1, "CAN bus: estop latched")
-
-
-def test_the_tx_grid_catches_up_two_periods_then_skips_ahead_on_its_points_counted():
-    """CanBridgeNode._send_due on a wall clock, without ROS: frames sent + periods given up =
-    grid points passed, and the grid keeps its points (no drift from a late wake-up)."""
-    from types import SimpleNamespace
-    fake = SimpleNamespace(core=SimpleNamespace(params=SimpleNamespace(tx_rate_hz=TX_HZ)),
-                           sim_time=False, _next_tx=None, tx_periods_skipped=0)
-
-    def due(now, wake=False):
-        return CanBridgeNode._send_due(fake, now, wake)
-    assert not due(1.0) and fake._next_tx == pytest.approx(1.02)      # the grid starts a period on
-    assert not due(1.01) and due(1.02) and fake._next_tx == pytest.approx(1.04)
-    assert due(1.065) and due(1.066) and not due(1.067)                # 1.04, 1.06: caught up
-    assert fake._next_tx == pytest.approx(1.08) and fake.tx_periods_skipped == 0
-    assert due(1.201)                     # a stall over 1.08 ... 1.20: one frame, six given up
-    assert fake.tx_periods_skipped == 6 and fake._next_tx == pytest.approx(1.22)
-    assert not due(1.21) and due(1.2201) and fake._next_tx == pytest.approx(1.24)
-    assert due(1.23, wake=True) and fake._next_tx == pytest.approx(1.25)   # a track_cmd: at once
