@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 
+from crawler_sm_adrc.core.kinematics import body_twist, unicycle_one
+
 
 class DeadReckoning:
     """Pose (x, y, theta) and twist (v, omega) from track speeds; ``b`` is the track gauge in m."""
@@ -25,19 +27,11 @@ class DeadReckoning:
 
     def set_speeds(self, v_left: float, v_right: float) -> None:
         """The twist for track speeds (m/s), without moving the pose."""
-        self.v = 0.5 * (v_right + v_left)              # eq. 1: v = (v_r + v_l)/2
-        self.omega = (v_right - v_left) / self.b       # eq. 1: omega = (v_r - v_l)/b
+        self.v, self.omega = body_twist(v_left, v_right, self.b)
 
     def step(self, v_left: float, v_right: float, dt: float) -> None:
         """Advance the pose by ``dt`` seconds at constant track speeds ``v_left``, ``v_right``."""
         self.set_speeds(v_left, v_right)
-        v, w, th = self.v, self.omega, self.theta
-        dth = w * dt
-        if abs(dth) > 1e-9:  # exact arc of radius v/omega
-            self.x += v / w * (math.sin(th + dth) - math.sin(th))
-            self.y -= v / w * (math.cos(th + dth) - math.cos(th))
-        else:  # straight line (limit of the arc), midpoint heading
-            self.x += v * dt * math.cos(th + 0.5 * dth)
-            self.y += v * dt * math.sin(th + 0.5 * dth)
-        th += dth
+        x, y, th = unicycle_one(self.x, self.y, self.theta, self.v, self.omega, dt)  # an arc
+        self.x, self.y = x, y
         self.theta = math.atan2(math.sin(th), math.cos(th))

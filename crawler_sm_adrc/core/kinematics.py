@@ -1,8 +1,14 @@
-"""Dead reckoning: the pose moved by a measured twist (paper eq. 1 with slip angle phi = 0).
+"""Dead reckoning and the track/body maps: the one home of the kinematics for measured velocities.
 
-The one copy of the kinematics for measured velocities: the sensor model's fused pose and the
-localisation filter's prediction both use it (the plant integrates eq. 1 with its own slip
-inside its step). Floats for one robot, arrays for a swarm.
+- :func:`unicycle_step`: the pose moved by a measured twist (paper eq. 1 with slip angle
+  phi = 0): the sensor model's fused pose, the localisation filter's prediction and the wheel
+  odometry of the CAN bridge use it (the plant integrates eq. 1 with its own slip inside its
+  step).
+- :func:`body_twist`: the body twist of two track speeds (eq. 3 inverted).
+- :func:`track_commands` / :func:`channel_commands`: the two channels' commands mixed into the
+  two tracks' and back (eq. 10).
+
+Floats for one robot, arrays for a swarm.
 """
 
 from __future__ import annotations
@@ -33,3 +39,23 @@ def unicycle_one(x, y, theta, v, omega, h):
     course = theta + half
     chord = v * h * (math.sin(half) / half if abs(half) > 1e-4 else 1.0 - half * half / 6.0)
     return x + chord * math.cos(course), y + chord * math.sin(course), theta + 2.0 * half
+
+
+def body_twist(v_left, v_right, b):
+    """(v, omega) of track surface speeds ``v_left``, ``v_right`` (m/s) on gauge ``b`` (m).
+
+    Eq. 3 inverted: ``v = (v_r + v_l) / 2``, ``omega = (v_r - v_l) / b``.
+    """
+    return 0.5 * (v_right + v_left), (v_right - v_left) / b
+
+
+def track_commands(u_v, u_w):
+    """(u_l, u_r) of the linear and angular channels' commands: eq. 10, ``u_l = u_v - u_w``,
+    ``u_r = u_v + u_w``."""
+    return u_v - u_w, u_v + u_w
+
+
+def channel_commands(u_l, u_r):
+    """(u_v, u_w) of two track commands: eq. 10 inverted, ``u_v = (u_r + u_l) / 2``,
+    ``u_w = (u_r - u_l) / 2``."""
+    return 0.5 * (u_r + u_l), 0.5 * (u_r - u_l)

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from . import xp as _xp
+from .kinematics import channel_commands
 from .params import load_yaml, positive, spec, validate
 from .terrain import Body, Terrain, preset_path
 
@@ -520,7 +521,7 @@ class CrawlerPlant:
                 dv, dw, q_v, q_w = body_rates(xp, F[0], F[1], D[0] + D[1], F_c, M_c, k.hm, k.hJ,
                                               k.hJd, k.hJdd, d)           # eq. 5
             else:
-                u_v, u_w = 0.5 * (u[1] + u[0]), 0.5 * (u[1] - u[0])         # eq. 10
+                u_v, u_w = channel_commands(u[0], u[1])                    # eq. 10
                 dv = h * (p.a1 * v + p.b1 * u_v)                           # eq. 11
                 dw = h * (p.a2 * omega + p.b2 * u_w)
                 if F_c is not None:
