@@ -213,7 +213,8 @@ def sub_mapping(flat: Mapping[str, Any], prefix: str) -> dict[str, Any]:
 class SimNodeParams:
     """sim_node's parameters (the robot's, the ground's and the sensors' are presets)."""
 
-    plant: str = spec("default", doc="plant preset: a name under config/plant/ or a YAML file")
+    plant: str = spec("default", doc="plant preset: a name under config/plant/ or a YAML file; "
+                      "or a stand-in robot's (config/standin/*.yaml, docs/standin.md)")
     terrain: str = spec("grass", doc="terrain preset: a name under config/terrain/ or a YAML file")
     terrain_seed: int = spec(0, lo=0, doc="seed of the ground (same seed, same bumps)")
     sensors: str = spec("default", doc="sensor preset: a name under config/sensors/ or a YAML file")

@@ -22,10 +22,11 @@ from .guidance import Guidance, GuidanceOutput, GuidanceParams
 from .localisation import Localiser, LocalisationParams
 from .params import ParameterError, positive, spec, validate
 from .paths import Path, load_waypoints, u_path, v_path
-from .plant import CrawlerPlant, PlantParams, load_plant_params
+from .plant import PlantParams
 from .sensors import SensorModel, SensorParams, load_sensor_params
 from .smadrc import ChannelGains, ControllerConfig, VelocityController
 from .terrain import Terrain, TerrainParams, load_terrain_params
+from ..standin import StandinParams, load_robot_params, make_robot
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,7 +49,7 @@ class Scenario:
     """Everything but the gains and the seeds: path and the parameter sets of every part."""
 
     path: Path
-    plant: PlantParams = PlantParams()
+    plant: PlantParams = PlantParams()        # or a stand-in robot's StandinParams (one-robot runs)
     terrain: TerrainParams = TerrainParams()
     sensors: SensorParams = SensorParams()
     localisation: LocalisationParams = LocalisationParams()
@@ -80,7 +81,7 @@ def matching_localisation(sensors: SensorParams) -> LocalisationParams:
         fix_latency=sensors.pose_latency), where="localisation matching the sensors")
 
 
-def make_scenario(path: str | Path = "u", *, plant: str | PlantParams = "default",
+def make_scenario(path: str | Path = "u", *, plant: str | PlantParams | StandinParams = "default",
                   terrain: str | TerrainParams = "grass", sensors: str | SensorParams = "default",
                   localisation: LocalisationParams | Mapping[str, Any] | None = None,
                   guidance: GuidanceParams | Mapping[str, Any] | None = None,
@@ -88,6 +89,8 @@ def make_scenario(path: str | Path = "u", *, plant: str | PlantParams = "default
                   sim: SimConfig | Mapping[str, Any] | None = None) -> Scenario:
     """A scenario from preset names (under config/) or parameter objects / override mappings.
 
+    ``plant``: a core plant preset, or a stand-in robot (crawler_sm_adrc/standin: a YAML whose
+    ``model`` is 'standin', or StandinParams), which :func:`run` drives and a batch refuses.
     ``localisation``: by default :func:`matching_localisation` of the sensors; a mapping
     overrides fields of that.
     """
@@ -101,7 +104,7 @@ def make_scenario(path: str | Path = "u", *, plant: str | PlantParams = "default
     sensors = sensors if isinstance(sensors, SensorParams) else load_sensor_params(sensors)
     return Scenario(
         path=make_path(path),
-        plant=plant if isinstance(plant, PlantParams) else load_plant_params(plant),
+        plant=plant if isinstance(plant, (PlantParams, StandinParams)) else load_robot_params(plant),
         terrain=terrain if isinstance(terrain, TerrainParams) else load_terrain_params(terrain),
         sensors=sensors,
         localisation=_params(localisation, LocalisationParams, "localisation",
@@ -193,7 +196,7 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
     dt = sc.controller.dt
     keys = _series_keys(record)
     terrain = Terrain(sc.terrain, seed=terrain_seed)
-    plant = CrawlerPlant(sc.plant, terrain, dt, shape=shape, input_mode=sc.controller.output_mode)
+    plant = make_robot(sc.plant, terrain, dt, shape=shape, input_mode=sc.controller.output_mode)
     controller_type = VelocityController
     if engine == "compiled" and shape is not None:
         from . import compiled            # numba: the `fast` extra

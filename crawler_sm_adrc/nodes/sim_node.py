@@ -32,9 +32,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from crawler_sm_adrc.core.params import SimNodeParams
-from crawler_sm_adrc.core.plant import CrawlerPlant, load_plant_params
 from crawler_sm_adrc.core.sensors import SensorModel, load_sensor_params
 from crawler_sm_adrc.core.terrain import Terrain, load_terrain_params
+from crawler_sm_adrc.standin import load_robot_params, make_robot
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.interfaces import JOINTS, TRACK_LABELS
 from crawler_sm_adrc.nodes.base import CrawlerNode, node_main
@@ -61,10 +61,10 @@ class SimNode(CrawlerNode):
         ro = tuple(f.name for f in dataclasses.fields(SimNodeParams) if f.name not in LIVE)
         self.p: SimNodeParams = self.declare_group(SimNodeParams, key="node", read_only=ro)
         p = self.p
-        self.plant_params = load_plant_params(p.plant)
+        self.plant_params = load_robot_params(p.plant)     # a core preset or a stand-in robot
         self.terrain = Terrain(load_terrain_params(p.terrain), seed=p.terrain_seed)
         self.sensor_params = load_sensor_params(p.sensors)
-        self.plant = CrawlerPlant(self.plant_params, self.terrain, p.dt, input_mode=p.output_mode)
+        self.plant = make_robot(self.plant_params, self.terrain, p.dt, input_mode=p.output_mode)
         self.plant.reset(p.initial_x, p.initial_y, p.initial_theta, v=p.initial_speed)
         self.sensors = SensorModel(self.sensor_params, seed=p.sensor_seed)
         self._dt_ns = int(round(p.dt * 1e9))

@@ -226,7 +226,9 @@ def _parser():
     ap.add_argument("--out", default="out/field_loop", help="output directory (default: out/field_loop)")
     ap.add_argument("--robot", default=ROBOT,
                     help=f"the plant preset standing in for the robot: a name under config/plant/ or a "
-                         f"YAML file (default: {ROBOT}); never a tuning target, only the truth")
+                         f"YAML file (default: {ROBOT}), or a robot of another structure than the "
+                         f"identified model (config/standin/*.yaml, docs/standin.md); never a tuning "
+                         f"target, only the truth")
     ap.add_argument("--quick", action="store_true",
                     help="a smoke run: the same recordings and identification, a tiny swarm, 2 held-out "
                          "seeds (the retune is not a result)")
@@ -254,9 +256,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if overlap:
         ap.error(f"--terrain-seeds {overlap} are also --held-out seeds: the check must be on ground "
                  "the retune never saw")
-    from crawler_sm_adrc.core.plant import load_plant_params
     from crawler_sm_adrc.core.resources import config_path, resolve
     from crawler_sm_adrc.core.terrain import load_terrain_params
+    from crawler_sm_adrc.standin import StandinParams, load_robot_params
     from crawler_sm_adrc.tools import identify as identify_tool
     from crawler_sm_adrc.tools import tune as tune_tool
 
@@ -285,8 +287,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     t = time.monotonic()
     result, preset, report = identify_tool.run(bags, out / "identified.yaml", report=out / "identify_report")
     times["identify"] = time.monotonic() - t
-    truth = load_plant_params(args.robot)
-    table = recovered_table(truth, result.params, load_terrain_params("grass").skid_mean)
+    truth = load_robot_params(args.robot)
+    # a stand-in robot has no parameters of the identified family to compare (docs/standin.md)
+    table = [] if isinstance(truth, StandinParams) else recovered_table(
+        truth, result.params, load_terrain_params("grass").skid_mean)
     t = time.monotonic()
     tuned = out / "u_retuned.yaml"
     # from the controller's default gains: the retune can only keep or better them on the
@@ -325,6 +329,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     md += ["", f"## Identified ({preset.name}): held-out fit v {result.fit_held_out['v']:.1f} %, "
            f"omega {result.fit_held_out['omega']:.1f} %", "",
            "| quantity | truth | identified | error | tolerance | within |", "|---|---|---|---|---|---|"]
+    if not table:
+        md[-2:] = [f"{args.robot} is a robot of another structure than the identified model "
+                   "(docs/standin.md): no parameter of it to compare."]
     for r in table:
         err = f"{r['error']:+.1%}" if r["relative"] else f"{r['error']:+.4g}"
         md.append(f"| {r['quantity']} | {r['truth']:.5g} | {r['identified']:.5g} | {err} | {r['tolerance']} | "
