@@ -27,7 +27,7 @@ tau_driver: 0.02      # [s] driver lag, first order on the commanded voltage (S0
 delay_periods: 1      # [-] control periods a command waits at least (S0)
 delay_jitter: 0.3     # [-] chance a command waits one period more (S0)
 # traction: Janosi-Hanamoto shear law (S3)
-mu_traction: 0.8      # [-] peak traction per unit normal load
+mu_traction: 1.0      # [-] peak traction per unit normal load
 shear_K: 0.025        # [m] shear deformation modulus of the ground
 v_slip: 0.05          # [m/s] speed scale of the slip ratio near standstill
 # resistance (S5-S8)

@@ -13,7 +13,9 @@ MODEL = "standin"
 
 @dataclasses.dataclass(frozen=True)
 class StandinParams:
-    """One stand-in robot: armature motors, sprocket-and-track masses, shear-law traction."""
+    """One stand-in robot: armature motors, sprocket-and-track masses, shear-law traction.
+
+    The defaults are config/standin/nominal.yaml's."""
 
     model: str = spec(MODEL, choices=(MODEL,), doc="marks a stand-in preset (config/standin/)")
     # body
@@ -37,7 +39,7 @@ class StandinParams:
     c_track: float = spec(15.0, unit="N*s/m", lo=0.0, doc="viscous loss inside one track (S2)")
     torque_left: float = spec(1.0, lo=0.0, lo_open=True, hi=2.0, doc="left motor's torque per "
                               "amp relative to k_t (a weak motor, a worn gearbox) (S2)")
-    torque_right: float = spec(1.0, lo=0.0, lo_open=True, hi=2.0, doc="right motor's, as "
+    torque_right: float = spec(0.95, lo=0.0, lo_open=True, hi=2.0, doc="right motor's, as "
                                "torque_left")
     tau_driver: float = spec(0.02, unit="s", lo=0.0, doc="driver lag: first order on the "
                              "commanded voltage (S0)")
@@ -46,7 +48,7 @@ class StandinParams:
     delay_jitter: float = spec(0.3, lo=0.0, hi=1.0, doc="chance that a command waits one period "
                                "more (S0)")
     # traction (Janosi-Hanamoto shear law, S3)
-    mu_traction: float = positive(0.8, doc="peak traction per unit normal load")
+    mu_traction: float = positive(1.0, doc="peak traction per unit normal load")
     shear_K: float = positive(0.025, unit="m", doc="shear deformation modulus of the ground")
     v_slip: float = positive(0.05, unit="m/s", doc="speed scale of the slip ratio near standstill")
     # resistance (S4, S6, S8)
@@ -55,7 +57,7 @@ class StandinParams:
     c_roll: float = spec(20.0, unit="N*s/m", lo=0.0, doc="viscous rolling resistance of the body")
     track_drag_left: float = spec(1.0, lo=0.0, hi=3.0, doc="left track's rolling resistance "
                                   "relative to f_roll (a tighter track)")
-    track_drag_right: float = spec(1.0, lo=0.0, hi=3.0, doc="right track's, as track_drag_left")
+    track_drag_right: float = spec(1.1, lo=0.0, hi=3.0, doc="right track's, as track_drag_left")
     mu_lateral: float = spec(0.6, lo=0.0, hi=2.0, doc="Coulomb lateral friction per unit normal "
                              "load: side slip and the steering moment mu m g L / 4")
     c_turn: float = spec(5.0, unit="N*m*s/rad", lo=0.0, doc="viscous steering resistance")

@@ -34,6 +34,7 @@ def test_presets_load_and_are_told_apart_from_core_presets():
     assert isinstance(load_robot_params("default"), PlantParams)
     assert not is_standin_preset("config/plant/default.yaml")
     assert load_standin_params("heavy_slow") == load_standin_params(HEAVY)
+    assert load_standin_params(NOMINAL) == StandinParams()       # the defaults' one home
 
 
 def test_a_preset_missing_a_field_is_refused_naming_it(tmp_path):
