@@ -432,23 +432,43 @@ class Channel:
         # (Han's discrete rule beta1 = 1/h); take more sub-steps when a tuner picks a larger beta1.
         # Each robot of a batch takes its own count, as it would alone: a particle's fitness must
         # not depend on its swarm mates' beta1.
-        n_min = self.config.observer_substeps
-        if self.shape is None:
-            self.substeps = max(n_min, math.ceil(g["beta1"] * self.dt - 1e-9))
-            self._n_sub, self._sub_active = self.substeps, None
-        else:
-            n_each = np.maximum(float(n_min), np.ceil(g["beta1"] * self.dt - 1e-9))
-            self.substeps = int(n_each.max())
-            if np.all(n_each == self.substeps):   # uniform (the common case): no masks
-                self._n_sub, self._sub_active = self.substeps, None
-            else:                                 # robot i integrates only its first n_i sub-steps
-                self._n_sub = n_each
-                self._sub_active = [n_each > k for k in range(self.substeps)]
+        self.substeps, self._n_sub, self._sub_active, self._h = self._substeps(g, self.dt)
         self.substeps_each = self._n_sub if self.shape is None else np.broadcast_to(
             np.asarray(self._n_sub, dtype=float), self.shape).astype(int)
-        self._h = self.dt / self._n_sub           # per robot: dt / n_i, the same division as alone
-        if self.shape is not None and self._sub_active is None:   # 0-d: see xp.step_constants
-            self._h, self._n_sub = np.array(self._h), np.array(float(self._n_sub))
+        self._timing = (self._n_sub, self._h, self._sub_active, self._k.ref_a, self._k.dt)
+        self._timings = {}            # longer steps' timings (step(dt=...)), for these gains
+
+    def _substeps(self, g: dict, dt: float):
+        """(most sub-steps, n_sub, active masks or None, h) of the NLESO over a step of ``dt``."""
+        n_min = self.config.observer_substeps
+        if self.shape is None:
+            n = max(n_min, math.ceil(g["beta1"] * dt - 1e-9))
+            return n, n, None, dt / n
+        n_each = np.maximum(float(n_min), np.ceil(g["beta1"] * dt - 1e-9))
+        most = int(n_each.max())
+        if np.all(n_each == most):                # uniform (the common case): no masks
+            h = dt / most                         # 0-d: see xp.step_constants
+            return most, np.array(float(most)), None, np.array(h)
+        # robot i integrates only its first n_i sub-steps, each of dt / n_i (as it would alone)
+        return most, n_each, [n_each > k for k in range(most)], dt / n_each
+
+    def step_timing(self, dt: float | None):
+        """The constants of one step of ``dt`` s: (n_sub, h, active, ref_a, dt). None: the
+        configured period's. A longer step (a period the caller missed, integrated over the
+        time that passed) takes as many NLESO sub-steps as keep ``beta1 h <= 1``, the prefilter's
+        and the sliding integral's step is ``dt``."""
+        if dt is None or dt == self.dt:
+            return self._timing
+        timing = self._timings.get(dt)
+        if timing is None:
+            dt = float(dt)
+            if not (math.isfinite(dt) and 0.0 < dt <= 1.0):
+                raise ValueError(f"a control step's dt must be in (0, 1] s, got {dt!r}")
+            _, n_sub, active, h = self._substeps(self._g, dt)
+            ref_a = dt / (self.config.ref_tau + dt)
+            k = _xp.step_constants(self.shape is not None, ref_a=ref_a, dt=dt)
+            timing = self._timings[dt] = (n_sub, h, active, k.ref_a, k.dt)
+        return timing
 
     @property
     def gains(self):
@@ -504,15 +524,18 @@ class Channel:
     sliding_integral = property(lambda self: self._I, doc="the integral term of S (eq. 25)")
 
     # -- one control period
-    def propose(self, y, y_ref):
-        """Advance the observer with measurement ``y`` and return the unclamped command for
-        reference ``y_ref``; ``commit(applied)`` must follow before the next ``propose``."""
+    def propose(self, y, y_ref, dt: float | None = None):
+        """Advance the observer with measurement ``y`` over ``dt`` s (None: the configured
+        period) and return the unclamped command for reference ``y_ref``; ``commit(applied)``
+        must follow before the next ``propose``."""
+        timing = self.step_timing(dt)
         if self.shape is None:
             y, y_ref = float(y), float(y_ref)
-            return self._propose(y, y_ref, math.isfinite(y) and math.isfinite(y_ref))
+            return self._propose(y, y_ref, math.isfinite(y) and math.isfinite(y_ref), timing)
         y, y_ref = self._batch(y, "y"), self._batch(y_ref, "y_ref")
         with np.errstate(all="ignore"):
-            return self._propose(y, y_ref, _xp.every_or_mask(np.isfinite(y) & np.isfinite(y_ref)))
+            return self._propose(y, y_ref, _xp.every_or_mask(np.isfinite(y) & np.isfinite(y_ref)),
+                                 timing)
 
     def _batch(self, value, name):
         value = np.array(value, dtype=float)      # a copy: the state must not alias a caller's array
@@ -522,14 +545,17 @@ class Channel:
                 raise ValueError(f"{name} must have shape {self.shape}")
         return value
 
-    def _propose(self, y, y_ref, ok):
-        """propose() on inputs the channel owns; ``ok``: True if all are finite, else the mask."""
+    def _propose(self, y, y_ref, ok, timing):
+        """propose() on inputs the channel owns; ``ok``: True if all are finite, else the mask;
+        ``timing``: :meth:`step_timing`'s constants."""
         xp = self._xp
+        n_sub, h, active, ref_a, dt = timing
         ok, self._z1, self._z2, self._z3, y, e, y_ref, ydot_ref, rate, u = channel_propose(
             xp, ok, self._z1, self._z2, self._z3, self._I, self._u_prev, self._y_prev,
             self._y_ref_prev, self._fresh if self._any_fresh else False,
-            True if self._all_ref else self._have_ref, y, y_ref, self._gt, self._n_sub, self._h,
-            self._sub_active, self._order3, self._k.ref_a, self._k.dt)
+            True if self._all_ref else self._have_ref, y, y_ref, self._gt, n_sub, h,
+            active, self._order3, ref_a, dt)
+        self._pending_dt = dt
         if ok is True:
             self.last_step_rejected = self._none
         else:
@@ -552,7 +578,7 @@ class Channel:
         self._I_last = self._I
         self._I, self._u_prev, self._y_prev, self._y_ref_prev = channel_commit(
             xp, ok, y, y_ref, rate, u, applied, self._I, self._u_prev, self._y_prev,
-            self._y_ref_prev, self._k.dt, self._k.zero)
+            self._y_ref_prev, self._pending_dt, self._k.zero)
         if ok is True:
             self._have_ref, self._all_ref = self._every, True
         else:
@@ -562,11 +588,11 @@ class Channel:
             self._any_fresh = _xp.any_true(self._fresh)
         self._last = p
 
-    def step(self, y, y_ref):
+    def step(self, y, y_ref, dt: float | None = None):
         """One control period: the command for measurement ``y`` and reference ``y_ref``,
         clamped to ``±config.limit``; a non-finite input gives a zero command and sets
-        ``last_step_rejected``."""
-        u = self.propose(y, y_ref)
+        ``last_step_rejected``. ``dt``: the time the step integrates (None: ``config.dt``)."""
+        u = self.propose(y, y_ref, dt)
         applied = self._xp.clip(u, -self.limit, self.limit)
         self.commit(applied)
         return applied
@@ -639,11 +665,15 @@ class VelocityController:
         self.last_step_rejected = False if self.shape is None else np.zeros(self.shape, dtype=bool)
         self.rejected_steps = 0 if self.shape is None else np.zeros(self.shape, dtype=int)
 
-    def step(self, v, omega, v_d, omega_d):
+    def step(self, v, omega, v_d, omega_d, dt: float | None = None):
         """Track commands ``(u_left, u_right)`` for measured and desired velocities; a non-finite
-        input (or an overflow in either channel) gives zero on both tracks for that robot."""
+        input (or an overflow in either channel) gives zero on both tracks for that robot.
+
+        ``dt`` is the time this step integrates: None (the default) is the configured period
+        ``config.dt``; a caller that missed periods passes the time that passed (see
+        :meth:`Channel.step_timing`)."""
         xp = self._xp
-        u_v, u_w, rejected = self._propose(v, omega, v_d, omega_d)
+        u_v, u_w, rejected = self._propose(v, omega, v_d, omega_d, dt)
         # without a rejected robot (the common case) the masks are skipped: the same values
         masked = rejected is not self._none
         u_l, u_r, u_v_a, u_w_a, self.last_step_saturated = track_commands(
@@ -654,15 +684,15 @@ class VelocityController:
         self._commit(u_v_a, u_w_a)            # anti-windup and observer see the final clamp
         return u_l, u_r
 
-    def _propose(self, v, omega, v_d, omega_d):
+    def _propose(self, v, omega, v_d, omega_d, dt=None):
         """Both channels' proposals and the robots rejected (``self._none`` if none): a pair of
         float channels, or the stacked channel of a batch."""
         if self._stacked is None:
             v, omega, v_d, omega_d = float(v), float(omega), float(v_d), float(omega_d)
             ok = (math.isfinite(v) and math.isfinite(omega) and math.isfinite(v_d)
                   and math.isfinite(omega_d))    # both channels reject together
-            u_v = self.linear._propose(v, v_d, ok)
-            u_w = self.angular._propose(omega, omega_d, ok)
+            u_v = self.linear._propose(v, v_d, ok, self.linear.step_timing(dt))
+            u_w = self.angular._propose(omega, omega_d, ok, self.angular.step_timing(dt))
             return u_v, u_w, self.linear.last_step_rejected or self.angular.last_step_rejected
         n = self.shape[0]
         y, y_ref = self._y, self._y_ref
@@ -677,7 +707,8 @@ class VelocityController:
             y[:n][bad] = y[n:][bad] = np.nan
             ok = np.isfinite(y)
         with np.errstate(all="ignore"):          # the stacked channel's own copies, finiteness known
-            u = self._stacked._propose(y.copy(), y_ref.copy(), _xp.every_or_mask(ok))
+            u = self._stacked._propose(y.copy(), y_ref.copy(), _xp.every_or_mask(ok),
+                                       self._stacked.step_timing(dt))
         rej = self._stacked.last_step_rejected
         return u[:n], u[n:], self._none if rej is self._stacked._none else rej[:n] | rej[n:]
 
