@@ -65,6 +65,14 @@
     # Path resampling (core/paths.py PathParams), used for the next path received or loaded:
     # path.spacing: 0.01       # [m] > 0: arc-length spacing of the resampled path
     # path.smooth: 0.1         # [m] > 0: curvature smoothing width
+    # A controller missing its periods (controller/timing; core/degradation.py, docs/realtime.md):
+    # degradation.slow_share: 0.1      # [-] (0, 1]: missed share above which v0 is scaled by the
+                               # controller's achieved share of periods (1 = never)
+    # degradation.stop_share: 0.4      # [-] (0, 1], >= slow_share: above it zero cmd_vel (1 = never)
+    # degradation.recover_margin: 0.05 # [-] 0..0.5, < slow_share: hysteresis, a level is left
+                               # this far below its threshold
+    # degradation.timing_timeout: 1.0  # [s] > 0: older timing counts as none: full speed (Nav2 or
+                               # another velocity controller publishes none)
 
 /**/controller_node:
   ros__parameters:
@@ -73,6 +81,10 @@
     cmd_timeout: 0.5           # [s] >= 1/rate_hz: cmd_vel older than this -> the same (as twist_mux)
     sync_to_odom: true         # step when an odom stamped in the 2nd half of a period arrives, not
                                # at the tick: odom->track_cmd latency = compute time; false: timer only
+    # One step per period of the timer's grid; a step after missed periods integrates the time
+    # that passed (docs/realtime.md):
+    # max_step_periods: 5      # [periods] 1..20, read-only: at most this long a step
+    # timing_window: 1.0       # [s] 0.05..60, read-only: window of controller/timing's missed share
     # At a zero cmd_vel (the goal) once at rest: zero = zero track_cmd, observers and integrals
     # reset until a non-zero cmd_vel; hold = keep controlling to zero speed (a slope). docs/nodes.md
     # standstill: zero         # zero | hold

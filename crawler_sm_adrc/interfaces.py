@@ -26,6 +26,8 @@ JOINT_STATES = "joint_states"
 WHEEL_ODOM = "wheel_odom"
 TRACKING_ERROR = "guidance/tracking_error"
 DISTURBANCE = "controller/disturbance"
+#: controller_node's timing: the share of its periods stepped / missed over its timing_window
+TIMING = "controller/timing"
 DIAGNOSTICS = "/diagnostics"
 CLOCK = "/clock"
 PARAMETER_EVENTS = "/parameter_events"
@@ -43,6 +45,7 @@ TRACK_LABELS = ("left", "right")
 CHANNELS = ("linear", "angular")
 DISTURBANCE_LABELS = CHANNELS
 TRACKING_ERROR_LABELS = ("lateral", "longitudinal", "heading", "progress")
+TIMING_LABELS = ("rate_share", "missed_share")
 #: ``joint_states`` names, in TRACK_LABELS order.
 JOINTS = ("left_track", "right_track")
 

@@ -13,8 +13,9 @@ period, and it gets at most one step:
 
 Odom stamped in the first half of a period waits for the tick; odom stamped over a period
 before the node's clock (it queued up behind a stall) never takes a step (counted in
-``queued_odom``); odom stamped over a period past the next tick (a skewed clock) neither. So odom can move a period's step
-earlier, never add one: steps per second are the timer's rate wherever no period is missed.
+``queued_odom``); odom stamped over a period past the next tick (a skewed clock) neither. So
+odom can move a period's step earlier, never add one: steps per second are the timer's rate
+wherever no period is missed.
 
 A period whose tick and odom both came too late (the next step falls in a later period) is
 missed: counted, and the next step integrates the time that passed on the grid, ``g T`` for a

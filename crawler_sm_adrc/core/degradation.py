@@ -83,7 +83,8 @@ class Degradation:
                 raise ValueError(f"controller timing: {name} must be in [0, 1], got {x!r}")
         if self.level(t) == TIMING_STALE:
             self._level = NOMINAL         # afresh after a gap in the reports
-        self._t, self.rate_share, self.missed_share = float(t), float(rate_share), float(missed_share)
+        self._t = float(t)
+        self.rate_share, self.missed_share = float(rate_share), float(missed_share)
         self._level = next_level(self._level, self.missed_share, self.params)
         self.reports += 1
 

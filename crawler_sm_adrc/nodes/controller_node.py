@@ -16,13 +16,16 @@ the observers and integrals until a non-zero cmd_vel comes, so no estimate drift
 integral winds up at rest; 'hold' keeps closing the loop on zero speed (a slope the robot would
 otherwise roll down, at the cost of a command that follows the observer's drift).
 
-Under load (a busy CPU, a slow executor) the loop degrades without bursts: one step per period
-at most (rclpy's timer skips the periods it missed; an odom stamped over a period before the
-node's clock, one that queued up during a stall, updates the measurement but takes no step of
-its own: the tick takes it); a step taken more than 1.5 periods after
-the previous one is counted in ``late_steps`` and the periods it skipped in ``missed_steps``
-(the observer takes its fixed step once: skipped periods are not caught up); diagnostics say
-"deadline missed" (WARN) for a second after one. ``stale_stops`` counts the watchdog stops.
+Timing (core/control_clock.py): one step per period of the timer's grid, whatever the odometry
+does. With ``sync_to_odom`` an odom stamped for the coming tick (in the second half of the
+period before it) takes that period's step at once and the tick passes; it never adds a step.
+A period that got no step (a busy CPU, a stalled executor) is missed: counted
+(``missed_steps``; ``late_steps`` the steps after one), and the next step integrates the time
+that passed on the grid, at most ``max_step_periods`` periods. Diagnostics say "deadline
+missed" (WARN) for a second after a missed period, and only then; ``controller/timing``
+carries the share of periods missed over ``timing_window`` (guidance slows down on it,
+core/degradation.py). Odom that queued up behind a stall takes no step (``coalesced_odom``).
+``stale_stops`` counts the watchdog stops.
 """
 
 from __future__ import annotations
@@ -37,11 +40,13 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core.control_clock import ControlClock, ControlStep
 from crawler_sm_adrc.core.params import positive, spec
+from crawler_sm_adrc.core.standstill import standstill
 from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains, ControllerConfig, VelocityController
 from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE, load_gains_file
 from crawler_sm_adrc import interfaces as I
-from crawler_sm_adrc.interfaces import CHANNELS, DISTURBANCE_LABELS, TRACK_LABELS
+from crawler_sm_adrc.interfaces import CHANNELS, DISTURBANCE_LABELS, TIMING_LABELS, TRACK_LABELS
 from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, node_main, wait_acked
 from crawler_sm_adrc.nodes.parameters import Changes
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
@@ -53,7 +58,8 @@ class ControllerNodeParams:
     """The node's own parameters (the controller's are ControllerConfig and ChannelGains)."""
 
     rate_hz: float = positive(100.0, unit="Hz", hi=1000.0,
-                              doc="control rate; the observer's step is 1/rate_hz (read-only)")
+                              doc="control rate; the observer's step is 1/rate_hz, longer after "
+                              "a missed period (max_step_periods) (read-only)")
     odom_timeout: float = positive(0.2, unit="s", doc="odom older than this stops the robot: "
                                    "2-4 missed poses of a 10-20 Hz localisation")
     cmd_timeout: float = positive(0.5, unit="s", doc="cmd_vel older than this stops the robot "
@@ -62,6 +68,11 @@ class ControllerNodeParams:
                               "within the last half of a period instead of at the timer's tick (that "
                               "tick then passes): the odom->track_cmd latency is the step's compute "
                               "time, not up to a period; false: every step at the timer")
+    max_step_periods: int = spec(5, lo=1, hi=20, unit="periods", doc="a step after missed "
+                                 "periods integrates the time that passed, at most this many "
+                                 "periods (read-only)")
+    timing_window: float = spec(1.0, unit="s", lo=0.05, hi=60.0, doc="window of the missed share "
+                                "on controller/timing (read-only)")
     standstill: str = spec("zero", choices=("zero", "hold"), doc="at a zero cmd_vel with the "
                            "robot at rest: 'zero' = zero track_cmd, observers and integrals reset "
                            "until a non-zero cmd_vel; 'hold' = keep controlling to zero speed")
@@ -84,8 +95,9 @@ class ControllerNode(CrawlerNode):
 
     def __init__(self, **kwargs):
         super().__init__(self.NAME, **kwargs)
-        self.p: ControllerNodeParams = self.declare_group(ControllerNodeParams, key="node",
-                                                          read_only=("rate_hz",))
+        self.p: ControllerNodeParams = self.declare_group(
+            ControllerNodeParams, key="node",
+            read_only=("rate_hz", "max_step_periods", "timing_window"))
         self.config: ControllerConfig = self.declare_group(
             ControllerConfig, key="config", base=ControllerConfig(dt=1.0 / self.p.rate_hz),
             exclude=("dt",), read_only=True)  # mode, limits, ESO order: fixed while running
@@ -113,21 +125,26 @@ class ControllerNode(CrawlerNode):
         self._standstill = False      # zero command held at rest (standstill 'zero')
         self._u = (0.0, 0.0)
         self._steps = 0
-        self._last_step_ns = None     # when the last step was due: its tick, or its odom's stamp
+        self._period_ns = round(1e9 / self.p.rate_hz)
+        self.control_clock = ControlClock(    # a gap over 1 s is a clock jump
+            self._period_ns, max_step_periods=self.p.max_step_periods,
+            window=max(1, round(self.p.timing_window * self.p.rate_hz)),
+            jump_periods=max(self.p.max_step_periods, round(self.p.rate_hz)))
         self._last_step_clock = None  # the node clock when the last step was taken
-        self.late_steps = self.missed_steps = self.stale_stops = self.coalesced_odom = 0
+        self.stale_stops = 0
         self.longest_step_gap = 0.0   # s on the node clock, since start
-        self._missed_at = None        # node clock of the last late step (diagnostics)
+        self._missed_at = None        # node clock of the last missed period (diagnostics)
 
         self.track_pub = self.create_publisher(Float64MultiArray, I.TRACK_CMD, COMMAND_QOS)
         self.disturbance_pub = self.create_publisher(Float64MultiArray, I.DISTURBANCE,
                                                      MONITOR_QOS)
+        self.timing_pub = self.create_publisher(Float64MultiArray, I.TIMING, MONITOR_QOS)
         self.create_subscription(Odometry, I.ODOM, self._on_odom, ODOM_SUB_QOS)
         self.create_subscription(TwistStamped, I.CMD_VEL, self._on_cmd, COMMAND_QOS)
         self.create_service(Trigger, "~/reload_gains", self._on_reload_gains)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.diagnostics.values_fn = self._diagnostic_values
-        self._period_ns = round(1e9 / self.p.rate_hz)
+        self._node_clock = self.get_clock()
         self.timer = self.create_timer(1.0 / self.p.rate_hz, self._on_tick)
         self.check_unknown_parameters()
         self.get_logger().info(
@@ -141,32 +158,22 @@ class ControllerNode(CrawlerNode):
             self.rejects.reject("odom", f"non-finite twist v={v}, omega={omega}")
             return
         self._v, self._omega = v, omega
-        self.odom_watch.feed()
-        if self.p.sync_to_odom and self._last_step_ns is not None:
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            now = self.get_clock().now().nanoseconds
-            if self._odom_is_due(stamp, now):
-                if stamp < now - self._period_ns:
-                    self.coalesced_odom += 1    # queued behind a stall: no burst of steps
-                    return
-                self._last_step_ns = stamp
-                self._step()
-
-    def _odom_is_due(self, stamp: int, now: int) -> bool:
-        """This odom is the measurement of the next step: stamped at least half a period after
-        the last step was due, and not implausibly far ahead of the node's clock. The stamp, not
-        the clock: in a lock-step simulation the odom of step k comes before the /clock that
-        fires tick k. A stamp from a skewed clock (past, or over 2 periods ahead) never
-        triggers: the timer alone paces the steps then."""
-        half = self._period_ns // 2
-        return stamp - self._last_step_ns >= half and stamp <= now + 4 * half
+        now = self._node_clock.now()
+        self.odom_watch.feed(now)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if self.p.sync_to_odom and stamp:     # unstamped: the tick takes the step
+            now_ns = now.nanoseconds
+            next_tick = now_ns + self.timer.time_until_next_call()
+            step = self.control_clock.on_odom(stamp, next_tick, now_ns)
+            if step is not None:
+                self._step(step, now_ns)
 
     def _on_tick(self) -> None:
-        now = self.get_clock().now().nanoseconds
-        if self._last_step_ns is not None and now - self._last_step_ns < self._period_ns // 2:
-            return                   # this period's step was taken when its odom came
-        self._last_step_ns = now
-        self._step()
+        now = self._node_clock.now().nanoseconds
+        # the grid point of this tick: rcl's next call is one period on (it skips missed ones)
+        step = self.control_clock.on_tick(now + self.timer.time_until_next_call() - self._period_ns)
+        if step is not None:
+            self._step(step, now)
 
     def _on_cmd(self, msg: TwistStamped) -> None:
         v_d, omega_d = msg.twist.linear.x, msg.twist.angular.z
@@ -177,23 +184,30 @@ class ControllerNode(CrawlerNode):
         self.cmd_watch.feed()
 
     # -- one control period
-    def _account_timing(self) -> bool:
-        """Count a late step and the periods it skipped; True while a deadline was missed in
-        the last second."""
-        now = self.get_clock().now().nanoseconds
+    late_steps = property(lambda self: self.control_clock.late_steps,
+                          doc="steps taken after a period that got none")
+    missed_steps = property(lambda self: self.control_clock.missed_periods,
+                            doc="periods without a step")
+    coalesced_odom = property(lambda self: self.control_clock.queued_odom,
+                              doc="odom that queued up behind a stall (no step of its own)")
+
+    def _account_timing(self, step: ControlStep, now: int) -> bool:
+        """The gap on the node clock, the timing report; True while a period was missed in the
+        last second."""
         last, self._last_step_clock = self._last_step_clock, now
         if last is not None and now > last:
-            gap = now - last
-            self.longest_step_gap = max(self.longest_step_gap, gap * 1e-9)
-            if 2 * gap > 3 * self._period_ns:
-                self.late_steps += 1
-                self.missed_steps += max(1, round(gap / self._period_ns) - 1)
-                self._missed_at = now
+            self.longest_step_gap = max(self.longest_step_gap, (now - last) * 1e-9)
+        if step.missed:
+            self._missed_at = now
+        clock = self.control_clock
+        if clock.steps % 10 == 1:        # 10 reports a second at 100 Hz
+            self.timing_pub.publish(labelled_array(TIMING_LABELS,
+                                                   (clock.rate_share, clock.missed_share)))
         return self._missed_at is not None and 0 <= now - self._missed_at < 1_000_000_000
 
-    def _step(self) -> None:
+    def _step(self, step: ControlStep, now: int) -> None:
         self._apply_parameters()   # between two steps: never mid-step
-        late = self._account_timing()
+        late = self._account_timing(step, now)
         reason = self._stale_reason()
         if reason:
             if self._stopped_for != reason:
@@ -213,7 +227,7 @@ class ControllerNode(CrawlerNode):
             self._publish(0.0, 0.0)
             self.diagnostics.update(Diagnostics.OK, "standstill")
             return
-        u_l, u_r = self.controller.step(self._v, self._omega, self._v_d, self._omega_d)
+        u_l, u_r = self.controller.step(self._v, self._omega, self._v_d, self._omega_d, step.dt)
         self._publish(u_l, u_r)
         self._steps += 1
         z3_v, z3_w = self.controller.disturbance
@@ -224,25 +238,18 @@ class ControllerNode(CrawlerNode):
             self.diagnostics.update(Diagnostics.OK, "running")
 
     def _at_standstill(self) -> bool:
-        """True while the zero command of standstill 'zero' holds: entered when cmd_vel is zero
-        and the robot at rest (the controller reset then, once), left at the first non-zero
-        cmd_vel (the observer restarts at the measurement). Odom noise at rest cannot toggle it."""
-        zero_cmd = self._v_d == 0.0 and self._omega_d == 0.0
-        if self._standstill:
-            if zero_cmd and self.p.standstill == "zero":
-                return True
-            self._standstill = False
-            why = "standstill is 'hold'" if zero_cmd else "cmd_vel non-zero"
-            self.get_logger().info(f"{why}: leaving standstill, running")
-            return False
-        if (zero_cmd and self.p.standstill == "zero" and abs(self._v) < self.p.standstill_speed
-                and abs(self._omega) < self.p.standstill_yaw_rate):
+        """True while the zero command of standstill 'zero' holds (core/standstill.py); on
+        entry the controller resets, once."""
+        r = standstill(self._standstill, self._v, self._omega, self._v_d, self._omega_d,
+                       self.p.standstill, self.p.standstill_speed, self.p.standstill_yaw_rate)
+        self._standstill = r.held
+        if r.change == "entered":
             self.controller.reset()
-            self._standstill = True
             self.get_logger().info("zero cmd_vel at rest: zero track_cmd, controller reset "
                                    "(standstill 'zero')")
-            return True
-        return False
+        elif r.change is not None:
+            self.get_logger().info(f"{r.change}: leaving standstill, running")
+        return r.held
 
     def _stale_reason(self) -> str | None:
         odom, cmd = self.odom_watch.stale(), self.cmd_watch.stale()
@@ -370,6 +377,9 @@ class ControllerNode(CrawlerNode):
                 "u_left": self._u[0], "u_right": self._u[1], "z3_linear": z3_v, "z3_angular": z3_w,
                 "saturated": bool(self.controller.last_step_saturated), "steps": self._steps,
                 "late_steps": self.late_steps, "missed_steps": self.missed_steps,
+                "missed_share": self.control_clock.missed_share,
+                "clock_jumps": self.control_clock.clock_jumps,
+                "odom_steps": self.control_clock.odom_steps,
                 "longest_step_gap": self.longest_step_gap, "stale_stops": self.stale_stops,
                 "coalesced_odom": self.coalesced_odom,
                 "ignored_odom": self.rejects.counts.get("odom", 0),

@@ -130,8 +130,9 @@ class Watchdog:
     def __init__(self, clock: Clock, timeout: float):
         self._clock, self.timeout, self._last = clock, float(timeout), None
 
-    def feed(self) -> None:
-        self._last = self._clock.now()
+    def feed(self, now=None) -> None:
+        """A message received now (``now``: the clock's Time, when the caller read it already)."""
+        self._last = self._clock.now() if now is None else now
 
     def reset(self) -> None:
         self._last = None

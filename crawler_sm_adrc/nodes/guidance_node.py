@@ -15,6 +15,12 @@ Without a path the node commands zero and says so: a WARN at the first step, the
 ``_WAITING_LOG`` s, until a path arrives (logged with its source). A ``path_file`` is published
 on ``path`` (latched), so a bag or rviz started later has the reference the robot follows; the
 node does not take that publication of its own for a new path.
+
+A controller that misses its periods (``controller/timing``, core/degradation.py) slows the
+robot: v0 scaled by the controller's achieved share of periods above ``degradation.slow_share``
+missed, zero cmd_vel above ``degradation.stop_share`` (the reference point waits), back with
+hysteresis; diagnostics say so (WARN "slow: controller missing periods", "stopped: controller
+missing periods"). No or stale timing (another velocity controller, Nav2's) never slows it.
 """
 
 from __future__ import annotations
@@ -28,13 +34,14 @@ from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from std_msgs.msg import Float64MultiArray
 
+from crawler_sm_adrc.core import degradation as D
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
 from crawler_sm_adrc.core.localisation import Localiser, LocalisationParams
 from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
 from crawler_sm_adrc import interfaces as I
-from crawler_sm_adrc.interfaces import TRACKING_ERROR_LABELS as ERROR_LABELS
+from crawler_sm_adrc.interfaces import TIMING_LABELS, TRACKING_ERROR_LABELS as ERROR_LABELS
 from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, node_main, wait_acked
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, ODOM_SUB_QOS, PATH_QOS
@@ -60,7 +67,8 @@ class GuidanceNode(CrawlerNode):
     NAME = "guidance_node"
     #: (prefix, dataclass, excluded fields) as __init__ declares them: the --help table
     PARAMETER_GROUPS = (("", GuidanceNodeParams, ()), ("path", PathParams, ()),
-                        ("", GuidanceParams, ()), ("localisation", LocalisationParams, ()))
+                        ("", GuidanceParams, ()), ("localisation", LocalisationParams, ()),
+                        ("degradation", D.DegradationParams, ()))
 
     def __init__(self, **kwargs):
         super().__init__(self.NAME, **kwargs)
@@ -69,6 +77,8 @@ class GuidanceNode(CrawlerNode):
         self.path_params: PathParams = self.declare_group(PathParams, "path")
         params: GuidanceParams = self.declare_group(GuidanceParams, key="guidance")
         self.localiser = Localiser(self.declare_group(LocalisationParams, "localisation"))
+        self.degradation = D.Degradation(self.declare_group(D.DegradationParams, "degradation"))
+        self._speed_scale = 1.0        # the factor on v0 in use (degradation)
         self.parameter_gate.add_check(self._check_timeout)
         self._check_timeout({"node": self.p})
         self.guidance: Guidance | None = None
@@ -101,6 +111,7 @@ class GuidanceNode(CrawlerNode):
         sub = self.create_subscription(PathMsg, I.PATH, self._on_path, PATH_QOS)
         self.path_topic = sub.topic_name    # resolved: the namespace and remaps a user gave
         self.create_subscription(Odometry, I.ODOM, self._on_odom, ODOM_SUB_QOS)
+        self.create_subscription(Float64MultiArray, I.TIMING, self._on_timing, MONITOR_QOS)
         self.diagnostics.values_fn = self._diagnostic_values
         self.timer = self.create_timer(self.period, self._step)
         self.check_unknown_parameters()
@@ -144,6 +155,7 @@ class GuidanceNode(CrawlerNode):
     def _set_path(self, path: Path, source: str) -> None:
         if self.guidance is None:
             self.guidance = Guidance(path, self._params)
+            self._speed_scale = 1.0
         else:
             self.guidance.set_path(path)   # restart at the new path's beginning
         self._last_step = None
@@ -173,6 +185,29 @@ class GuidanceNode(CrawlerNode):
         self._v = v
         self._child_frame = msg.child_frame_id
         self.odom_watch.feed()
+
+    def _on_timing(self, msg: Float64MultiArray) -> None:
+        try:
+            rate_share, missed_share = I.unpack_array(msg, TIMING_LABELS)
+            self.degradation.report(self.get_clock().now().nanoseconds * 1e-9, rate_share,
+                                    missed_share)
+        except ValueError as exc:
+            self.rejects.reject("controller/timing", str(exc))
+
+    def _degrade(self, t: float) -> str:
+        """The degradation level at ``t``; v0 scaled as it says (a new scale only on change)."""
+        level = self.degradation.level(t)
+        scale = self.degradation.speed_scale(t)
+        if scale != self._speed_scale and self.guidance is not None:
+            if level != D.STOP:
+                self.guidance.params = (self._params if scale == 1.0 else dataclasses.replace(
+                    self._params, v0=self._params.v0 * scale))
+            if (scale == 1.0) != (self._speed_scale == 1.0) or level == D.STOP:
+                self.get_logger().warning(
+                    f"controller timing: {self.degradation.missed_share:.0%} of its periods "
+                    f"missed: {level}, v0 x {scale:.2f}")
+            self._speed_scale = scale
+        return level
 
     # -- one period
     def _step(self) -> None:
@@ -206,6 +241,13 @@ class GuidanceNode(CrawlerNode):
             self._publish_zero()
             self.diagnostics.update(Diagnostics.WARN, "no fix")
             return
+        level = self._degrade(t)
+        if level == D.STOP:            # the controller misses too many periods: stand still
+            self._state = "stopped: controller missing periods"
+            self._last_step = None     # the reference point waits
+            self._publish_zero()
+            self.diagnostics.update(Diagnostics.WARN, self._state)
+            return
         dt = self.period if self._last_step is None else (now - self._last_step).nanoseconds * 1e-9
         self._last_step = now
         self.guidance.position_noise = self.localiser.position_std
@@ -219,9 +261,13 @@ class GuidanceNode(CrawlerNode):
                 self.get_logger().info(f"goal reached at s = {out.progress:.3f} m of "
                                        f"{self.guidance.path.length:.3f} m: zero cmd_vel")
             self._state = "goal reached"
+            self.diagnostics.update(Diagnostics.OK, self._state)
+        elif level == D.SLOW:
+            self._state = "slow: controller missing periods"
+            self.diagnostics.update(Diagnostics.WARN, self._state)
         else:
             self._state = "tracking"
-        self.diagnostics.update(Diagnostics.OK, self._state)
+            self.diagnostics.update(Diagnostics.OK, self._state)
 
     def _publish_cmd(self, v_d: float, omega_d: float) -> None:
         msg = TwistStamped()
@@ -239,8 +285,11 @@ class GuidanceNode(CrawlerNode):
             return
         if "guidance" in changes.groups:
             self._params = changes.groups["guidance"]
+            self._speed_scale = 1.0    # the degradation's scale goes on the new v0 next
             if self.guidance is not None:
                 self.guidance.params = self._params
+        if "degradation" in changes.groups:
+            self.degradation.params = changes.groups["degradation"]
         if "localisation" in changes.groups:
             self.localiser.params = changes.groups["localisation"]
         if "path" in changes.groups:
@@ -261,7 +310,11 @@ class GuidanceNode(CrawlerNode):
                   "ignored_odom": self.rejects.counts.get("odom", 0),
                   "refused_paths": self.rejects.counts.get("path", 0),
                   "fixes": self.localiser.fixes, "refused_old_fixes": self.localiser.old_fixes,
-                  "position_std": self.localiser.position_std}
+                  "position_std": self.localiser.position_std,
+                  "controller_timing": self.degradation.level(self.get_clock().now().nanoseconds
+                                                              * 1e-9),
+                  "controller_missed_share": self.degradation.missed_share,
+                  "speed_scale": self._speed_scale}
         if self.last_refusal:
             values["last_refusal"] = self.last_refusal
         if self.guidance is not None:
