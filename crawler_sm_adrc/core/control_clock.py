@@ -6,16 +6,18 @@ period, and it gets at most one step:
 
 - at its tick, or
 - earlier, when the odometry that is the period's measurement arrives (``sync_to_odom``): an
-  odom stamped within half a period of t_k, i.e. in the second half of the period before the
-  tick (or just at the tick, as a lock-step simulation stamps it). The step is then taken on
-  the odom at once, and the tick passes. One odom may also be a period ahead of the next tick
-  (a lock-step simulation's odom of k + 1 can be handled before its /clock of k), never more.
+  odom stamped within half a period of t_k (the second half of the period before the tick, or
+  just at the tick, as a lock-step simulation stamps it), while k is the period after the last
+  one stepped. The step is then taken on the odom at once, and the tick passes.
 
-Odom stamped in the first half of a period waits for the tick; odom stamped over a period
-before the node's clock (it queued up behind a stall) never takes a step (counted in
-``queued_odom``); odom stamped over a period past the next tick (a skewed clock) neither. So
-odom can move a period's step earlier, never add one: steps per second are the timer's rate
-wherever no period is missed.
+The stamp decides, not the node's clock: a lock-step simulation's odom of step k arrives before
+its /clock of k, and may even come before the /clock of k - 1 (odom then leads the node's
+clock by up to two periods; a stamp further ahead is a skewed clock and never steps). Odom
+stamped in the first half of a period waits for the tick (its period's step was taken at the
+last tick); odom stamped over a period before the node's clock (it queued up behind a stall)
+never takes a step (counted in ``queued_odom``); odom never skips a period (after a stall the
+tick steps). So odom can move a period's step earlier, never add one: steps per second are the
+timer's rate wherever no period is missed.
 
 A period whose tick and odom both came too late (the next step falls in a later period) is
 missed: counted, and the next step integrates the time that passed on the grid, ``g T`` for a
@@ -122,34 +124,31 @@ class ControlClock:
         return ControlStep(slot, dt, missed, source)
 
     # -- events
-    def on_tick(self, grid_ns: int) -> ControlStep | None:
-        """The timer fired for its grid point ``grid_ns``: the period's step, or None when an
-        odom took it already (or took the next one, a period ahead)."""
-        slot = self._snap(int(grid_ns))
+    def on_tick(self, grid_ns: int, now_ns: int) -> ControlStep | None:
+        """The timer fired at ``now_ns``, ``grid_ns`` the grid point it reports (which places
+        the grid): the step of the period ``now_ns`` is in, or None when it was stepped already.
+        The node's clock decides the period, not the count of callbacks (an executor may run a
+        timer's callback twice for one tick). Odom leads the clock by two periods at most, so
+        a clock more than two periods before the last step went back (a jump)."""
+        now, T = int(now_ns), self.period_ns
+        self._snap(int(grid_ns))
+        slot = self._anchor + (now - self._anchor) // T * T
         last = self.last_slot
-        if last is not None and last - self.period_ns <= slot <= last:
+        if last is not None and slot <= last and now >= last - 2 * T:
             return None
         return self._take(slot, "tick")
 
     def on_odom(self, stamp_ns: int, next_tick_ns: int, now_ns: int) -> ControlStep | None:
-        """An odom stamped ``stamp_ns`` arrived at ``now_ns``, the timer's next tick due at
-        ``next_tick_ns``: the step of the period it is the measurement of, or None (the tick
-        takes the step; see the module's rule)."""
-        stamp, next_tick, now, T = int(stamp_ns), int(next_tick_ns), int(now_ns), self.period_ns
+        """An odom stamped ``stamp_ns`` arrived at ``now_ns`` (the timer's next tick due at
+        ``next_tick_ns``, which places the grid): the step of the period after the last one
+        stepped when the odom is that period's measurement, else None (a tick steps)."""
+        stamp, now, T = int(stamp_ns), int(now_ns), self.period_ns
         if stamp < now - T:
             self.queued_odom += 1             # over a period old: it queued up behind a stall
             return None
-        if next_tick <= now:
-            return None                       # the tick is due: it steps, with this odom
-        next_slot = self._snap(next_tick)
-        ahead = (stamp - next_slot + T // 2) // T      # the odom's period, from the next tick's
-        if ahead < 0 or ahead > 1:
-            return None                       # this period's first half, or a skewed clock
-        stepped = self.last_slot is not None and self.last_slot >= next_slot
-        if ahead == 0:
-            return None if stepped else self._take(next_slot, "odom")
-        # a period past the next tick: only once the next tick's period is stepped (the odom
-        # stream is ahead of this node's clock), so that no period is jumped over
-        if not stepped or self.last_slot >= next_slot + T:
-            return None
-        return self._take(next_slot + T, "odom")
+        self._snap(int(next_tick_ns))
+        k = (stamp - self._anchor + T // 2) // T          # the tick nearest to the stamp
+        slot = self._snap(self._anchor + k * T)
+        if self.last_slot is None or slot != self.last_slot + T or stamp > now + 2 * T:
+            return None                       # not the next period's, or a skewed clock
+        return self._take(slot, "odom")

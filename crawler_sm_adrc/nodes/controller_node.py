@@ -171,7 +171,8 @@ class ControllerNode(CrawlerNode):
     def _on_tick(self) -> None:
         now = self._node_clock.now().nanoseconds
         # the grid point of this tick: rcl's next call is one period on (it skips missed ones)
-        step = self.control_clock.on_tick(now + self.timer.time_until_next_call() - self._period_ns)
+        step = self.control_clock.on_tick(
+            now + self.timer.time_until_next_call() - self._period_ns, now)
         if step is not None:
             self._step(step, now)
 

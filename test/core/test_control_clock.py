@@ -13,7 +13,7 @@ from __future__ import annotations
 import random
 
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import Phase, given, settings, strategies as st
 
 from crawler_sm_adrc.core.control_clock import ControlClock
 
@@ -68,7 +68,7 @@ def run(duration: int, odoms, *, clock=lambda w: w, resolution: int = MS // 4, s
         if timer.ready(now):
             ready_at = w if ready_at is None else ready_at
             if w - ready_at >= tick_latency(ticks):
-                s = cc.on_tick(timer.call(now))
+                s = cc.on_tick(timer.call(now), now)
                 ticks, ready_at = ticks + 1, None
                 if s is not None:
                     steps.append((w, s))
@@ -106,7 +106,8 @@ def test_odom_phase_03_to_07_with_jitter_one_step_per_period(phase, jitter, late
 
 
 @pytest.mark.parametrize("phase, steps_on", [(0.3, "tick"), (0.7, "odom")])
-def test_odom_in_the_first_half_waits_for_the_tick_in_the_second_half_steps_at_once(phase, steps_on):
+def test_odom_in_the_first_half_waits_for_the_tick_the_second_half_steps_at_once(phase,
+                                                                                  steps_on):
     odoms = [(k * T + int(phase * T), k * T + int(phase * T)) for k in range(1, 100)]
     cc, steps = run(100 * T, odoms)
     one_per_period(steps)
@@ -153,7 +154,8 @@ def test_coarse_sim_clock_5ms_steps_at_twice_real_time(odom_offset, clock_lag, o
     assert len(steps) >= 295
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None,
+          phases=[Phase.explicit, Phase.reuse, Phase.generate])   # no slow shrinking
 @given(order=st.lists(st.integers(0, 2), min_size=400, max_size=400), rtk=st.booleans())
 def test_lock_step_sil_one_step_per_sim_step_never_a_missed_period(order, rtk):
     """sim_node's lock-step: at step k it publishes odom (stamped t_k; every other step with
@@ -175,7 +177,7 @@ def test_lock_step_sil_one_step_per_sim_step_never_a_missed_period(order, rtk):
             assert ready, f"lock-step stall at step {k}"
             pick = ready[next(picks, 0) % len(ready)]
             if pick is None:
-                step = cc.on_tick(timer.call(now))
+                step = cc.on_tick(timer.call(now), now)
             elif pick is clock_q:
                 now = clock_q.pop(0)
                 step = None
@@ -207,9 +209,10 @@ def test_a_stall_is_one_step_that_integrates_the_time_that_passed_bounded():
 def test_a_step_two_periods_late_counts_one_missed_and_a_late_tick_within_its_period_none():
     cc = ControlClock(T)
     timer = RclTimer(0)
-    assert cc.on_tick(timer.call(T)).missed == 0
-    assert cc.on_tick(timer.call(2 * T + 9 * MS)).missed == 0     # late, but in its period
-    s = cc.on_tick(timer.call(4 * T + 3 * MS))                    # period 3 had no step
+    assert cc.on_tick(timer.call(T), T).missed == 0
+    late = 2 * T + 9 * MS                                  # late, but in its period
+    assert cc.on_tick(timer.call(late), late).missed == 0
+    s = cc.on_tick(timer.call(4 * T + 3 * MS), 4 * T + 3 * MS)    # period 3 had no step
     assert (s.slot, s.missed, s.dt) == (4 * T, 1, pytest.approx(0.02))
     assert (cc.late_steps, cc.missed_periods) == (1, 1)
 
@@ -226,10 +229,12 @@ def test_a_clock_jump_is_counted_once_and_the_steps_go_on(jump):
             now += jump
             timer.jumped_back(now)
         if timer.ready(now):
-            s = cc.on_tick(timer.call(now))
+            s = cc.on_tick(timer.call(now), now)
             steps.append(s)
     assert cc.clock_jumps == 1 and cc.missed_periods == 0
-    assert all(s is not None and s.dt is None for s in steps)
+    # the ticks that repeat the time last stepped (at most two periods) take no step
+    assert sum(s is None for s in steps) <= 2
+    assert all(s.dt is None for s in steps if s is not None)
     after = [s.slot for s in steps[-100:]]
     assert all(b - a == T for a, b in zip(after, after[1:]))
     assert len(steps) == pytest.approx(300, abs=2)     # 3 s of the clock at 100 Hz
@@ -240,13 +245,13 @@ def test_missed_share_over_the_window():
     slot = 0
     for gap in (1,) * 10 + (2,) * 5:           # 5 steps after one missed period each
         slot += gap * T
-        cc.on_tick(slot)
+        cc.on_tick(slot, slot)
     assert cc.missed_share == pytest.approx(0.5) and cc.rate_share == pytest.approx(0.5)
     for _ in range(10):
         slot += T
-        cc.on_tick(slot)
+        cc.on_tick(slot, slot)
     assert cc.missed_share == 0.0
-    cc.on_tick(slot + 40 * T)                  # a long stall fills the window with misses
+    cc.on_tick(slot + 40 * T, slot + 40 * T)   # a long stall fills the window with misses
     assert cc.missed_share == pytest.approx(0.9)
 
 
@@ -256,3 +261,15 @@ def test_missed_share_over_the_window():
 def test_bad_settings_are_refused(kwargs):
     with pytest.raises(ValueError, match="ControlClock"):
         ControlClock(**kwargs)
+
+
+def test_a_tick_callback_run_twice_for_one_tick_steps_once():
+    """An executor that runs the timer's callback twice at one clock reading (the second call
+    reporting the grid point after, as rcl moved its next call on): one step, the clock's."""
+    cc, now = ControlClock(T), 100 * T
+    for k in range(50):
+        now += T
+        first = cc.on_tick(now, now)
+        again = cc.on_tick(now + T, now)
+        assert first is not None and first.slot == now and again is None
+    assert cc.steps == 50 and cc.missed_periods == 0
