@@ -25,6 +25,9 @@ topics:
      qos: {reliability: reliable, durability: volatile, depth: 100}}
   - {name: track_cmd, type: std_msgs/msg/Float64MultiArray,
      qos: {reliability: reliable, durability: volatile, depth: 100}}
+  # the same commands stamped with the time they were computed (crawler_identify reads them)
+  - {name: track_cmd_stamped, type: geometry_msgs/msg/Vector3Stamped,
+     qos: {reliability: reliable, durability: volatile, depth: 100}}
   - {name: joint_states, type: sensor_msgs/msg/JointState,
      qos: {reliability: reliable, durability: volatile, depth: 100}}
   - {name: wheel_odom, type: nav_msgs/msg/Odometry,

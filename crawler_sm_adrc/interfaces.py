@@ -22,6 +22,9 @@ ODOM = "odom"
 GROUND_TRUTH = "ground_truth"
 CMD_VEL = "cmd_vel"
 TRACK_CMD = "track_cmd"
+#: ``track_cmd`` with the time it was computed: geometry_msgs/Vector3Stamped, x = left, y = right
+#: (z unused), header.stamp = the control step's time on the publishing node's clock.
+TRACK_CMD_STAMPED = "track_cmd_stamped"
 JOINT_STATES = "joint_states"
 WHEEL_ODOM = "wheel_odom"
 TRACKING_ERROR = "guidance/tracking_error"

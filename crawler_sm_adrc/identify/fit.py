@@ -84,6 +84,7 @@ class FitResult:
     notes: list[str]
     nfev: int
     input_mode: str
+    caveats: list = dataclasses.field(default_factory=list)   # notes the console summary repeats
 
 
 def simulate_segments(params: PlantParams, segments: Sequence[Segment], input_mode: str,
@@ -273,20 +274,69 @@ def _current_limit(segments: Sequence[Segment], base: PlantParams):
     return top, None
 
 
-def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str = "voltage",
-             ground_speed: bool = True, terrain_skid: float = 0.0,
-             delays: Sequence[int] | None = None, notes: Sequence[str] = ()) -> FitResult:
-    """Fit the base preset's parameters that the segments determine; raise IdentifyError if none.
+@dataclasses.dataclass
+class _Split:
+    """The segments the fit uses and those it is scored on."""
 
-    ``ground_speed``: the segments' v/omega are ground speeds (ground truth, GNSS), not the
-    encoders' (then the skid can be measured from the encoders); ``terrain_skid``: the mean skid
-    of the terrain the runs were on (the written ``skid`` is the robot's own, beyond it).
-    """
-    notes, limits = list(notes), []
-    key = (base.model, input_mode)
-    if key not in FITTED:
-        raise IdentifyError(f"identification of a '{base.model}' plant in {input_mode} mode is not "
-                            f"supported (supported: {sorted(FITTED)})")
+    train: list
+    held: list
+    held_is_train: bool
+
+
+@dataclasses.dataclass
+class _Plan:
+    """What the fit moves (``names``), what it keeps and why."""
+
+    names: list
+    kept: dict
+
+
+@dataclasses.dataclass
+class _Direct:
+    """Parameters measured directly (reported) and the values the fit holds fixed for them."""
+
+    measured: dict
+    fixed: dict
+
+
+@dataclasses.dataclass
+class _Solution:
+    """A full fit: its problem, its solution, the delay it is at and the delay search."""
+
+    prob: "_Problem"
+    sol: object
+    delay: int
+    delay_costs: dict
+    full: dict
+    candidates: list
+    names: list
+    rel: dict = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass
+class _Scores:
+    """NRMSE fits per group, the held-out residual std and every segment's simulation."""
+
+    fits: dict
+    resid: dict
+    sim: dict
+
+
+class _Counter:
+    """Function evaluations of the fit, passed on to a progress bar (tqdm-like: ``update``)."""
+
+    def __init__(self, progress=None):
+        self.n, self.progress = 0, progress
+
+    def add(self, nfev: int, stage: str = "") -> None:
+        self.n += nfev
+        if self.progress is not None:
+            if stage and hasattr(self.progress, "set_postfix_str"):
+                self.progress.set_postfix_str(stage, refresh=False)
+            self.progress.update(nfev)
+
+
+def _split(segments: Sequence[Segment], notes: list, caveats: list) -> _Split:
     train = [s for s in segments if not s.held_out]
     held = [s for s in segments if s.held_out]
     if len(train) > MAX_FIT_SEGMENTS:   # a long recording: an even spread is as informative
@@ -297,8 +347,14 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
     if not train:
         raise IdentifyError("no usable segment: every stretch was skipped (see the notes)")
     if not held:
-        notes.append("too few segments to hold any out: the held-out fit is the training fit")
-        held = train
+        note = "too few segments to hold any out: the held-out fit is the training fit"
+        notes.append(note)
+        caveats.append(note)
+        return _Split(train, train, True)
+    return _Split(train, held, False)
+
+
+def _plan(train: Sequence[Segment], base: PlantParams, key) -> _Plan:
     cov = _coverage(train)
     if cov["v_std"] < 0.02 and cov["w_std"] < 0.02:
         raise IdentifyError(f"constant speed: v varies by {cov['v_std']:.3f} m/s and omega by "
@@ -315,6 +371,11 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
                 names.remove(n)
                 kept[n] = (f"no turning above {TURN_RATE} rad/s both ways in these bags "
                            f"(max {cov['w_pos']:.2f} / -{cov['w_neg']:.2f} rad/s)")
+    return _Plan(names, kept)
+
+
+def _direct(train: Sequence[Segment], base: PlantParams, ground_speed: bool, terrain_skid: float,
+            kept: dict, notes: list) -> _Direct:
     measured: dict[str, float] = {}
     fixed: dict[str, float] = {}
     if base.model == "motor":
@@ -332,53 +393,63 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
             kept["i_max"] = why
         else:
             measured["i_max"] = fixed["i_max"] = i_max
-    base_fit = dataclasses.replace(base, **fixed)
-    sv = max(float(np.std(np.concatenate([s.v for s in train]))), 1e-3)
-    sw = max(float(np.std(np.concatenate([s.omega for s in train]))), 1e-3)
-    nfev = 0
-    # The delay (an integer) trades against the lag. It is searched on a short problem (at most
-    # DELAY_SEGMENTS segments, each cut to its first DELAY_WINDOW s: a simulation costs its
-    # steps, not its robots): a fit to convergence at the base delay, a two-iteration refit at
-    # every candidate, then the full fit at the cheapest from the short fit's plant (and at
-    # the second cheapest too when close: a short refit still leans toward the first delay).
-    prob = _Problem(base_fit, names, train, input_mode, (sv, sw), ground_speed)
+    return _Direct(measured, fixed)
+
+
+def _fit_delay(make, train: Sequence[Segment], names: Sequence[str], base: PlantParams,
+               delays: Sequence[int] | None, count: _Counter) -> _Solution:
+    """The full fit at the best delay.
+
+    The delay (an integer) trades against the lag. It is searched on a short problem (at most
+    DELAY_SEGMENTS segments, each cut to its first DELAY_WINDOW s: a simulation costs its
+    steps, not its robots): a fit to convergence at the base delay, a two-iteration refit at
+    every candidate, then the full fit at the cheapest from the short fit's plant (and at
+    the second cheapest too when close: a short refit still leans toward the first delay).
+    Then full fits at the neighbours of the best, warm from it, while one is cheaper: two
+    iterations from the base's delay misrank a delay far from it (a slow board's 5 periods
+    against the base's 1), where the lag and the drive first have to move a long way.
+    """
+    prob = make(names, train)
     d0 = base.delay_steps if delays is None else min(delays, key=lambda d: abs(d - base.delay_steps))
     G = len(names)
     pick = list(range(0, len(train), max(1, math.ceil(len(train) / DELAY_SEGMENTS))))
     window = int(round(DELAY_WINDOW / train[0].dt))
-    short = _Problem(base_fit, names, [_head(train[i], window) for i in pick], input_mode, (sv, sw), ground_speed)
+    short = make(names, [_head(train[i], window) for i in pick])
     first = short.solve(short.x0, d0)
-    nfev += first.nfev
+    count.add(first.nfev, "delay search")
     candidates = list(delays) if delays is not None else list(range(0, max(d0, 2) + 7))
     delay_costs = {}
     for d in candidates:
         trial = first if d == d0 else short.solve(first.x, d, max_nfev=2)
-        nfev += 0 if trial is first else trial.nfev
+        count.add(0 if trial is first else trial.nfev, f"delay search: {d} periods")
         delay_costs[d] = float(trial.cost)
     best, full = None, {}
     ranked = sorted(delay_costs, key=delay_costs.get)
     for d in ranked[:2] if len(ranked) > 1 and delay_costs[ranked[1]] < 2.0 * delay_costs[ranked[0]] else ranked[:1]:
         trial = prob.solve(prob.with_x(first.x[:G]), d)
-        nfev += trial.nfev
+        count.add(trial.nfev, f"full fit: delay {d}")
         full[d] = float(trial.cost)
         if best is None or trial.cost < best.cost:
             best_d, best = d, trial
-    # Then full fits at the neighbours of the best, warm from it, while one is cheaper: two
-    # iterations from the base's delay misrank a delay far from it (a slow board's 5 periods
-    # against the base's 1), where the lag and the drive first have to move a long way.
     while True:
         step = [d for d in (best_d - 1, best_d + 1) if d in delay_costs and d not in full]
         if not step:
             break
         for d in step:
             trial = prob.solve(best.x, d)
-            nfev += trial.nfev
+            count.add(trial.nfev, f"full fit: delay {d}")
             full[d] = float(trial.cost)
             if trial.cost < best.cost:
                 best_d, best = d, trial
         if best_d not in step:
             break
     delay_costs.update(full)
+    return _Solution(prob, best, best_d, delay_costs, full, candidates, list(names))
+
+
+def _drop_loose(make, fit: _Solution, kept: dict, count: _Counter) -> _Solution:
+    """Put back to the base every parameter the fit leaves too uncertain, and refit without it."""
+    prob, best, names = fit.prob, fit.sol, list(fit.names)
     while True:
         cov_x = prob.covariance(best)
         rel = {n: float(math.sqrt(max(cov_x[i, i], 0.0))) for i, n in enumerate(names)}
@@ -394,29 +465,31 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
                                 "; ".join(f"{n}: {kept[n]}" for n in loose))
         x = np.concatenate([[xi for n, xi in zip(names, best.x) if n not in loose], best.x[len(names):]])
         names = [n for n in names if n not in loose]
-        prob = _Problem(base_fit, names, train, input_mode, (sv, sw), ground_speed)
-        best = prob.solve(x, best_d)
-        nfev += best.nfev
-    G = len(names)
-    params = prob.params(best.x[:G], delay_steps=best_d)
-    estimated = {n: float(getattr(params, n)) for n in names}
-    estimated["delay_steps"] = best_d
-    rel["delay_steps"] = 0.0
-    # Held out: the identified plant on segments the fit never saw, on the mean ground, and with
-    # each segment's ground (one resistance scale each, the plant fixed) fitted to it.
-    held_prob = _Problem(params, (), held, input_mode, (sv, sw), ground_speed)
-    held_sol = held_prob.solve(held_prob.x0, best_d)
-    nfev += held_sol.nfev
-    ground_train, ground_held = best.x[G:].reshape(-1, NUISANCE), held_sol.x.reshape(-1, NUISANCE)
+        prob = make(names, fit.prob.segments)
+        best = prob.solve(x, fit.delay)
+        count.add(best.nfev, "refit without the undetermined")
+    return dataclasses.replace(fit, prob=prob, sol=best, names=names, rel=rel)
+
+
+def _score(params: PlantParams, fit: _Solution, split: _Split, segments: Sequence[Segment], make_fixed,
+           input_mode: str, ground_speed: bool, count: _Counter) -> _Scores:
+    """Held out: the identified plant on segments the fit never saw, on the mean ground, and with
+    each segment's ground (one resistance scale each, the plant fixed) fitted to it."""
+    G = len(fit.names)
+    train, held = split.train, split.held
+    held_prob = make_fixed(params, held)
+    held_sol = held_prob.solve(held_prob.x0, fit.delay)
+    count.add(held_sol.nfev, "held-out grounds")
+    ground_train, ground_held = fit.sol.x[G:].reshape(-1, NUISANCE), held_sol.x.reshape(-1, NUISANCE)
     ground = {id(s): g for s, g in zip(train, ground_train)}
     ground.update({id(s): g for s, g in zip(held, ground_held)} if held is not train else {})
-    fits = {}
-    for group, segs, gx in (("train", train, best.x), ("held_out", held, held_sol.x),
+    fits, resid = {}, {}
+    for group, segs, gx in (("train", train, fit.sol.x), ("held_out", held, held_sol.x),
                             ("held_out_mean_ground", held, None)):
         if gx is None:
             rs = ext = None
         else:
-            rs, ext = (prob if group == "train" else held_prob).grounds(gx)
+            rs, ext = (fit.prob if group == "train" else held_prob).grounds(gx)
         v, w = simulate_segments(params, segs, input_mode, ground_speed, rs, ext)
         burn = int(round(BURN_IN / segs[0].dt))
         mv = np.concatenate([s.v[burn:] for s in segs])
@@ -426,46 +499,94 @@ def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str 
         fits[group] = {"v": nrmse_fit(mv, pv), "omega": nrmse_fit(mw, pw)}
         if group == "held_out":
             resid = {"v": float(np.std(mv - pv)), "omega": float(np.std(mw - pw))}
-    all_prob = _Problem(params, (), segments, input_mode, (sv, sw), ground_speed)
+    all_prob = make_fixed(params, segments)
     gx = np.concatenate([ground.get(id(s), np.zeros(NUISANCE)) for s in segments])
     scales, ext = all_prob.grounds(gx)
     v_all, w_all = simulate_segments(params, segments, input_mode, ground_speed, scales, ext)
     sim = {"v": [v_all[:len(s), j] for j, s in enumerate(segments)],
            "omega": [w_all[:len(s), j] for j, s in enumerate(segments)], "ground": scales,
            "force": ext[0], "torque": ext[1]}
-    params_out = dataclasses.replace(params, skid=measured.get("skid", base.skid))
-    # what limited the fit
+    return _Scores(fits, resid, sim)
+
+
+def _limits(fit: _Solution, estimated: dict, kept: dict, scores: _Scores, delays, caveats: list) -> list[str]:
+    """What limited the fit; the estimates at a range's edge are caveats too."""
+    limits = []
     if "mu" in kept or "J" in kept:
         limits.append("little turning: the steering parameters are the base preset's")
     if kept.get("i_max", "").startswith("current limit not reached"):
         limits.append("the current limit was never reached: i_max is the base preset's")
-    for n, r in rel.items():
+    for n, r in fit.rel.items():
         if n != "delay_steps" and r > 0.1:
             limits.append(f"{n} is determined to ±{r:.0%} only")
-    for n, side in _pinned(prob, best.x).items():     # the robot's value may lie beyond the range
+    for n, side in _pinned(fit.prob, fit.sol.x).items():     # the robot's value may lie beyond the range
         span = (f"{RANGE[n][0]:g} to {RANGE[n][1]:g} s" if n in RANGE
                 else "the base preset's value times or divided by 4")
         limits.append(f"{n} = {estimated[n]:.4g} is at the {side} of its search range ({span}): {_RANGE_ADVICE}")
-    if delays is None and best_d == max(candidates):
-        limits.append(f"the delay is at the top of the searched range ({best_d} periods): the "
+        caveats.append(limits[-1])
+    if delays is None and fit.delay == max(fit.candidates):
+        limits.append(f"the delay is at the top of the searched range ({fit.delay} periods): the "
                       "robot's may be longer; a --base preset with a longer delay moves the range")
-    g = scales
+        caveats.append(limits[-1])
+    g = scores.sim["ground"]
     if g.max() / g.min() > 1.3:
         limits.append(f"the ground's resistance varies between segments ({g.min():.2f} to {g.max():.2f} "
                       "of the mean): fitted per segment; on the mean ground the fit is lower "
-                      f"(v {fits['held_out_mean_ground']['v']:.0f} %, omega "
-                      f"{fits['held_out_mean_ground']['omega']:.0f} %)")
-    if fits["held_out"]["v"] < 90 or fits["held_out"]["omega"] < 90:
+                      f"(v {scores.fits['held_out_mean_ground']['v']:.0f} %, omega "
+                      f"{scores.fits['held_out_mean_ground']['omega']:.0f} %)")
+    if scores.fits["held_out"]["v"] < 90 or scores.fits["held_out"]["omega"] < 90:
         limits.append("held-out fit below 90 %: terrain, noise or unmodelled dynamics dominate the "
                       "residuals (see the residual figure)")
     if not limits:
         limits.append("residuals are at the level of the terrain's disturbance and the sensor noise")
-    return FitResult(params=params_out, estimated=estimated, rel_std=rel, kept=kept, measured=measured,
-                     delay_costs=dict(sorted(delay_costs.items())), delay_full_fits=sorted(full),
-                     fit_train=fits["train"],
-                     fit_held_out=fits["held_out"], fit_held_out_mean_ground=fits["held_out_mean_ground"],
-                     residual_std=resid, segments=list(segments),
-                     sim=sim, limits=limits, notes=notes, nfev=nfev, input_mode=input_mode)
+    return limits
+
+
+def identify(segments: Sequence[Segment], base: PlantParams, *, input_mode: str = "voltage",
+             ground_speed: bool = True, terrain_skid: float = 0.0,
+             delays: Sequence[int] | None = None, notes: Sequence[str] = (), progress=None) -> FitResult:
+    """Fit the base preset's parameters that the segments determine; raise IdentifyError if none.
+
+    ``ground_speed``: the segments' v/omega are ground speeds (ground truth, GNSS), not the
+    encoders' (then the skid can be measured from the encoders); ``terrain_skid``: the mean skid
+    of the terrain the runs were on (the written ``skid`` is the robot's own, beyond it);
+    ``progress``: a tqdm-like bar (``update(n)``) told of every simulation the fit runs.
+    """
+    notes, caveats = list(notes), []
+    key = (base.model, input_mode)
+    if key not in FITTED:
+        raise IdentifyError(f"identification of a '{base.model}' plant in {input_mode} mode is not "
+                            f"supported (supported: {sorted(FITTED)})")
+    split = _split(segments, notes, caveats)
+    plan = _plan(split.train, base, key)
+    direct = _direct(split.train, base, ground_speed, terrain_skid, plan.kept, notes)
+    base_fit = dataclasses.replace(base, **direct.fixed)
+    sv = max(float(np.std(np.concatenate([s.v for s in split.train]))), 1e-3)
+    sw = max(float(np.std(np.concatenate([s.omega for s in split.train]))), 1e-3)
+    count = _Counter(progress)
+
+    def make(names, segs):
+        return _Problem(base_fit, names, segs, input_mode, (sv, sw), ground_speed)
+
+    def make_fixed(params, segs):
+        return _Problem(params, (), segs, input_mode, (sv, sw), ground_speed)
+
+    fit = _drop_loose(make, _fit_delay(make, split.train, plan.names, base, delays, count), plan.kept, count)
+    G = len(fit.names)
+    params = fit.prob.params(fit.sol.x[:G], delay_steps=fit.delay)
+    estimated = {n: float(getattr(params, n)) for n in fit.names}
+    estimated["delay_steps"] = fit.delay
+    fit.rel["delay_steps"] = 0.0
+    scores = _score(params, fit, split, segments, make_fixed, input_mode, ground_speed, count)
+    params_out = dataclasses.replace(params, skid=direct.measured.get("skid", base.skid))
+    limits = _limits(fit, estimated, plan.kept, scores, delays, caveats)
+    return FitResult(params=params_out, estimated=estimated, rel_std=fit.rel, kept=plan.kept,
+                     measured=direct.measured, delay_costs=dict(sorted(fit.delay_costs.items())),
+                     delay_full_fits=sorted(fit.full), fit_train=scores.fits["train"],
+                     fit_held_out=scores.fits["held_out"],
+                     fit_held_out_mean_ground=scores.fits["held_out_mean_ground"],
+                     residual_std=scores.resid, segments=list(segments), sim=scores.sim, limits=limits,
+                     notes=notes, nfev=count.n, input_mode=input_mode, caveats=caveats)
 
 
 def per_mass(p: PlantParams, terrain_skid: float = 0.0) -> dict[str, float]:

@@ -38,6 +38,7 @@ class Series:
     speed_source: str = "ground_truth"
     noise: dict = dataclasses.field(default_factory=dict)   # odom twist noise std vs ground truth
     notes: list = dataclasses.field(default_factory=list)
+    caveats: list = dataclasses.field(default_factory=list)   # notes the console summary repeats
 
     def __len__(self) -> int:
         return len(self.t)

@@ -21,6 +21,7 @@ from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from geometry_msgs.msg import Vector3Stamped
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from crawler_sm_adrc import interfaces
@@ -36,6 +37,15 @@ def labelled_array(labels: Sequence[str], values: Sequence[float]) -> Float64Mul
     labels, data = interfaces.pack_labelled(labels, values)
     msg = Float64MultiArray(data=data)
     msg.layout.dim = [MultiArrayDimension(label=lab, size=1, stride=1) for lab in labels]
+    return msg
+
+
+def stamped_track_cmd(stamp, left: float, right: float) -> Vector3Stamped:
+    """``track_cmd_stamped``: the track command (x = left, y = right) stamped with the time it
+    was computed (a builtin_interfaces/Time on the node's clock)."""
+    msg = Vector3Stamped()
+    msg.header.stamp = stamp
+    msg.vector.x, msg.vector.y = float(left), float(right)
     return msg
 
 

@@ -30,7 +30,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
@@ -42,7 +42,8 @@ from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains, ControllerConf
 from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE, load_gains_file
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.interfaces import CHANNELS, DISTURBANCE_LABELS, TRACK_LABELS
-from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, node_main, wait_acked
+from crawler_sm_adrc.nodes.base import (CrawlerNode, labelled_array, node_main, stamped_track_cmd,
+                                        wait_acked)
 from crawler_sm_adrc.nodes.parameters import Changes
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, ODOM_SUB_QOS
@@ -120,6 +121,8 @@ class ControllerNode(CrawlerNode):
         self._missed_at = None        # node clock of the last late step (diagnostics)
 
         self.track_pub = self.create_publisher(Float64MultiArray, I.TRACK_CMD, COMMAND_QOS)
+        self.track_stamped_pub = self.create_publisher(Vector3Stamped, I.TRACK_CMD_STAMPED,
+                                                       COMMAND_QOS)
         self.disturbance_pub = self.create_publisher(Float64MultiArray, I.DISTURBANCE,
                                                      MONITOR_QOS)
         self.create_subscription(Odometry, I.ODOM, self._on_odom, ODOM_SUB_QOS)
@@ -257,6 +260,7 @@ class ControllerNode(CrawlerNode):
     def _publish(self, u_l: float, u_r: float) -> None:
         self._u = (u_l, u_r)
         self.track_pub.publish(labelled_array(TRACK_LABELS, self._u))
+        self.track_stamped_pub.publish(stamped_track_cmd(self.get_clock().now().to_msg(), *self._u))
 
     def _apply_parameters(self) -> None:
         changes = self.parameter_gate.take_pending()

@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray
 
@@ -25,7 +25,8 @@ from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core.params import positive
 from crawler_sm_adrc.identify.excitation import Excitation, ExcitationParams, limit_reason
 from crawler_sm_adrc.interfaces import TRACK_LABELS
-from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, node_main, wait_acked
+from crawler_sm_adrc.nodes.base import (CrawlerNode, labelled_array, node_main, stamped_track_cmd,
+                                        wait_acked)
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, ODOM_SUB_QOS
 
@@ -57,6 +58,8 @@ class ExciteNode(CrawlerNode):
         self.cmd_pub = self.create_publisher(TwistStamped, I.CMD_VEL, COMMAND_QOS) \
             if self.x.mode == "reference" else None
         self.track_pub = self.create_publisher(Float64MultiArray, I.TRACK_CMD, COMMAND_QOS) \
+            if self.x.mode == "voltage" else None
+        self.track_stamped_pub = self.create_publisher(Vector3Stamped, I.TRACK_CMD_STAMPED, COMMAND_QOS) \
             if self.x.mode == "voltage" else None
         self.create_subscription(Odometry, I.ODOM, self._on_odom, ODOM_SUB_QOS)
         self.diagnostics.values_fn = self._diagnostic_values
@@ -115,7 +118,9 @@ class ExciteNode(CrawlerNode):
             msg.twist.linear.x, msg.twist.angular.z = float(a), float(b)
             self.cmd_pub.publish(msg)
         else:
-            self.track_pub.publish(labelled_array(TRACK_LABELS, self.sequence.track_volts(a, b)))
+            volts = self.sequence.track_volts(a, b)
+            self.track_pub.publish(labelled_array(TRACK_LABELS, volts))
+            self.track_stamped_pub.publish(stamped_track_cmd(self.get_clock().now().to_msg(), *volts))
 
     def _diagnostic_values(self):
         t = 0.0 if self._start is None else (self.get_clock().now().nanoseconds - self._start[0]) * 1e-9

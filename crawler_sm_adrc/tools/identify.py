@@ -45,17 +45,22 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--hold-out", type=int, default=4, metavar="K",
                     help="every K-th segment is held out of the fit (default: 4)")
     ap.add_argument("--segment", type=float, default=5.0, metavar="S", help="segment length, s (default: 5)")
+    ap.add_argument("--control-period", type=float, default=None, metavar="S",
+                    help="the control period of the commands, s (default: the rate_hz of controller_node "
+                         "or excite_node in the bags' /parameter_events, else estimated from the commands)")
     ap.add_argument("--force", action="store_true", help="overwrite an existing --out preset")
     return ap
 
 
 def run(bags: Sequence[str], out, *, base="default", terrain="grass", report=None, output_mode=None,
-        namespace=None, hold_out=4, segment=5.0, command=""):
-    """Everything the CLI does; returns (FitResult, preset file, report file). Raises on bad data."""
+        namespace=None, hold_out=4, segment=5.0, command="", control_period=None, progress=None):
+    """Everything the CLI does; returns (FitResult, preset file, report file). Raises on bad data.
+
+    The result's ``caveats`` hold every caveat of the report (the bags' and the fit's)."""
     from crawler_sm_adrc.core.plant import load_plant_params
     from crawler_sm_adrc.core.terrain import load_terrain_params
     from crawler_sm_adrc.identify import cut_segments, identify
-    from crawler_sm_adrc.identify.data import load_series
+    from crawler_sm_adrc.identify.data import join_periods, read_run, resample
     from crawler_sm_adrc.identify.fit import IdentifyError
     from crawler_sm_adrc.identify.preset import write_preset
     from crawler_sm_adrc.identify.report import figures, markdown
@@ -66,28 +71,19 @@ def run(bags: Sequence[str], out, *, base="default", terrain="grass", report=Non
         raise IdentifyError(f"--out must be a .yaml file, got '{out}'")
     base_params = load_plant_params(base)
     terrain_skid = load_terrain_params(terrain).skid_mean
-    series = [load_series(b, namespace=namespace, output_mode=output_mode) for b in bags]
-    # Each bag's period is estimated from its command stamps, so one recorded on a busy machine
-    # may come out a rounding step off (0.0099 s against 0.01 s): periods within 5 % are one
-    # control rate, and every bag is put on their median; farther apart is refused below.
-    dts = [s.dt for s in series]
-    common = sorted(dts)[len(dts) // 2]
-    if max(dts) <= 1.05 * min(dts):
-        series = [s if s.dt == common else load_series(b, namespace=namespace, output_mode=output_mode, dt=common)
-                  for b, s in zip(bags, series)]
+    runs = [read_run(b, namespace=namespace, output_mode=output_mode) for b in bags]
+    series = [resample(r, p) for r, p in zip(runs, join_periods(runs, control_period))]
     modes = {s.input_mode for s in series}
     if len(modes) > 1:
         raise IdentifyError(f"the bags mix driver modes {sorted(modes)}: identify each mode apart")
-    dts = {s.dt for s in series}
-    if len(dts) > 1:
-        raise IdentifyError(f"the bags have different control periods {sorted(dts)} s")
     mode = modes.pop()
     limit = base_params.u_max if mode == "voltage" else base_params.u_max / (base_params.n * base_params.kb / base_params.r)
     segments, notes = cut_segments(series, limit, seg_len=segment, hold_out_every=hold_out)
     notes = [n for s in series for n in s.notes] + notes
     result = identify(segments, base_params, input_mode=mode,
                       ground_speed=all(s.speed_source == "ground_truth" for s in series),
-                      terrain_skid=terrain_skid, notes=notes)
+                      terrain_skid=terrain_skid, notes=notes, progress=progress)
+    result.caveats[:0] = [c for s in series for c in s.caveats]
     names = [str(b) for b in bags]
     write_preset(out, result, str(base), names, command)
     rdir = FilePath(report) if report else out.with_name(out.stem + "_report")
@@ -112,20 +108,28 @@ def _main(argv: Sequence[str] | None) -> int:
     args = _parser().parse_args(argv)
     from crawler_sm_adrc.core.params import ParameterError
 
+    from tqdm import tqdm
+
     t0 = time.monotonic()
-    try:
-        cli.check_new_file(args.out, args.force, "plant preset")
-        result, out, md = run(args.bags, args.out, base=args.base, terrain=args.terrain, report=args.report,
-                              output_mode=args.output_mode, namespace=args.namespace,
-                              hold_out=args.hold_out, segment=args.segment,
-                              command=shlex.join([PROG, *argv]))
-    except (ParameterError, ValueError, OSError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
+    # the fit's simulations as they run (stderr; shown on a terminal only)
+    with tqdm(desc=f"{PROG}: fit", unit=" sim", file=sys.stderr, disable=None, leave=False) as bar:
+        try:
+            cli.check_new_file(args.out, args.force, "plant preset")
+            result, out, md = run(args.bags, args.out, base=args.base, terrain=args.terrain, report=args.report,
+                                  output_mode=args.output_mode, namespace=args.namespace,
+                                  hold_out=args.hold_out, segment=args.segment,
+                                  command=shlex.join([PROG, *argv]), control_period=args.control_period,
+                                  progress=bar)
+        except (ParameterError, ValueError, OSError) as exc:
+            bar.close()
+            print(f"{PROG}: error: {exc}", file=sys.stderr)
+            return 2
     h = result.fit_held_out
     print(f"{PROG}: held-out fit v {h['v']:.1f} %, omega {h['omega']:.1f} %; estimated "
           f"{', '.join(result.estimated)}; kept {', '.join(result.kept)}; wrote {out} and {md} "
           f"({time.monotonic() - t0:.1f} s)", file=sys.stderr)
+    for caveat in result.caveats:
+        print(f"{PROG}: caveat: {caveat}", file=sys.stderr)
     return 0
 
 
