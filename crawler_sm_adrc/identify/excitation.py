@@ -6,6 +6,19 @@ controller_node) or as channel voltages (V of u_v, u_omega, eq. 10: ``mode: volt
 track volts ``u_v ∓ u_omega``). Every phase has zero mean and both signs, so the robot moves back
 and forth near its start; :func:`limit_reason` is the safety check of every tick (speed, turn
 rate, voltage, duration, radius from the start): a reason stops the run at zero.
+
+A closed loop that rings (gains tuned on another plant: a slower board, a heavier robot) would
+stop the run at its first step, on the turn-rate limit, with nothing recorded about turning. By the
+time a ringing response shows its overshoot, its first peak is already on its way (a delay
+and a driver lag of 150 ms), so in reference mode each channel's first step is a probe at
+``probe_scale`` of the amplitude, and a :class:`ChannelWatch` per channel watches the response:
+a clean probe (no overshoot, no ringing) and the channel goes on at its full amplitude; when the
+response overshoots the asked level by more than ``overshoot_limit`` (50 %) or, while a step is
+held, falls back below it by as much (it rings), that channel's amplitude is scaled by
+``ring_scale`` for the rest of the run, down to ``min_scale`` of the configured one; from there
+on only the limits apply. The
+robot's own ringing at the smaller amplitude is excitation too: identification fits the plant
+to the track commands, whatever produced them.
 """
 
 from __future__ import annotations
@@ -43,6 +56,14 @@ class ExcitationParams:
     max_voltage: float = positive(24.0, unit="V", doc="limit: track commands are clipped to it")
     max_duration: float = positive(180.0, unit="s", doc="limit: stop after this long")
     max_radius: float = positive(3.0, unit="m", doc="limit: stop beyond this distance from the start")
+    overshoot_limit: float = positive(0.5, hi=10.0, doc="reference mode: a response beyond (1 + this) x "
+                                      "the asked amplitude, or falling back by as much in a held step, "
+                                      "scales that channel's amplitude by ring_scale")
+    probe_scale: float = positive(0.5, hi=1.0, doc="reference mode: each channel's first step, of the "
+                                  "amplitude (the probe the watch judges)")
+    ring_scale: float = positive(0.5, hi=0.95, doc="reference mode: amplitude factor per overshoot or ringing")
+    min_scale: float = positive(0.25, hi=1.0, doc="reference mode: the smallest amplitude, of the "
+                                "configured one; below it the watch stops and only the limits apply")
 
     def __post_init__(self):
         if self.chirp_f1 <= self.chirp_f0:
@@ -60,6 +81,8 @@ class Excitation:
 
     def __init__(self, p: ExcitationParams):
         self.p = p
+        # per channel (v, omega): the amplitude's scale, set by the watch (a probe at first)
+        self.scale = [p.probe_scale, p.probe_scale] if p.mode == "reference" else [1.0, 1.0]
         self.spans = (4 * p.step_time, 4 * p.step_time, p.chirp_time, p.chirp_time, p.prbs_time)
         self.period = float(sum(self.spans))
         rng = np.random.default_rng(p.seed)
@@ -72,8 +95,10 @@ class Excitation:
         return self.period * self.p.repeats
 
     def amplitudes(self) -> tuple[float, float]:
+        """The two channels' amplitudes now (the configured ones times ``scale``)."""
         p = self.p
-        return (p.v_amp, p.w_amp) if p.mode == "reference" else (p.uv_amp, p.uw_amp)
+        a = (p.v_amp, p.w_amp) if p.mode == "reference" else (p.uv_amp, p.uw_amp)
+        return a[0] * self.scale[0], a[1] * self.scale[1]
 
     def at(self, t: float) -> tuple[float, float, str]:
         """(v channel, omega channel, phase name) at t s; (0, 0, 'done') after the sequence."""
@@ -101,6 +126,71 @@ class Excitation:
         """Voltage mode: (left, right) track volts of the channel voltages (eq. 10), clipped."""
         lim = self.p.max_voltage
         return (min(max(u_v - u_w, -lim), lim), min(max(u_v + u_w, -lim), lim))
+
+
+CHANNEL_NAMES = ("v", "omega")
+CHANNEL_UNITS = ("m/s", "rad/s")
+
+
+class ChannelWatch:
+    """One channel's watch in reference mode: overshoot or ringing -> a smaller amplitude.
+
+    :meth:`check` is called every tick with the asked level, the measured response and whether
+    a step level is being held; it returns a sentence saying what it did, or None. After a
+    reduction it judges again once the response is back within the new bound: the swing of the
+    old amplitude is not held against the new one.
+    """
+
+    def __init__(self, sequence: Excitation, channel: int):
+        self.sequence, self.channel = sequence, channel
+        self.active = sequence.p.mode == "reference"
+        self._level = 0.0             # the held step level being watched (0: none)
+        self._reached = False         # the response has reached the held level
+        self._wait = False            # after a reduction: until the response is within bound
+        self._probing = self.active   # the first step: at probe_scale
+        self.reduced = False          # the response overshot or rang: the amplitude was scaled down
+
+    def check(self, asked: float, measured: float, holding: bool) -> str | None:
+        if not self.active:
+            return None
+        p, seq, ch = self.sequence.p, self.sequence, self.channel
+        amp = seq.amplitudes()[ch]
+        bound = (1.0 + p.overshoot_limit) * amp
+        level = asked if holding else 0.0
+        if level != self._level:
+            ended, self._level, self._reached = self._level, level, False
+            if self._probing and ended != 0.0:      # the probe step ended clean
+                self._probing = False
+                seq.scale[ch] = 1.0
+                return (f"{CHANNEL_NAMES[ch]} loop: first step clean: going on at the full amplitude "
+                        f"{seq.amplitudes()[ch]:.3g} {CHANNEL_UNITS[ch]}")
+        if self._wait:
+            if abs(measured) > bound:
+                return None
+            self._wait = False
+        why = None
+        if abs(measured) > bound:
+            why = f"overshoots: |{CHANNEL_NAMES[ch]}| {abs(measured):.2f} {CHANNEL_UNITS[ch]} for {amp:.2f} asked"
+        elif holding and self._level != 0.0:
+            ratio = measured / self._level
+            if ratio >= 1.0:
+                self._reached = True
+            elif self._reached and ratio < 1.0 - p.overshoot_limit:
+                why = (f"rings: {CHANNEL_NAMES[ch]} fell back to {measured:.2f} {CHANNEL_UNITS[ch]} in a "
+                       f"held step of {self._level:.2f}")
+        if why is None:
+            return None
+        self._probing, self.reduced = False, True
+        seq.scale[ch] = max(seq.scale[ch] * p.ring_scale, p.min_scale)
+        self._wait = True
+        if seq.scale[ch] <= p.min_scale:
+            self.active = False
+            tail = "the smallest allowed (min_scale): the limits alone watch it now"
+        else:
+            tail = "the watch goes on"
+        return (f"{CHANNEL_NAMES[ch]} loop {why} (> {p.overshoot_limit:.0%}): going on at "
+                f"{seq.amplitudes()[ch]:.3g} {CHANNEL_UNITS[ch]} ({seq.scale[ch]:.3g} of the amplitude), "
+                f"{tail}")
 
 
 def limit_reason(p: ExcitationParams, t: float, v: float, omega: float, dx: float, dy: float) -> str | None:

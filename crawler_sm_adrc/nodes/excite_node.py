@@ -5,11 +5,18 @@ at the first fresh odom, from that pose. ``mode: reference`` publishes it on cmd
 controller_node (closed loop, run guidance_node NOT at the same time); ``mode: voltage`` publishes
 channel voltages as track volts on track_cmd (open loop: run the bridge WITHOUT controller_node).
 
+In reference mode each channel's first step is a probe at ``probe_scale`` of its amplitude,
+watched (identify/excitation.py ``ChannelWatch``): clean, the channel goes on at full amplitude;
+an overshoot beyond ``overshoot_limit`` or ringing scales it down (``ring_scale``, to
+``min_scale`` at least) and the run goes on; the log and the diagnostics say so.
+
 Safety: every tick checks the limits (max_speed, max_turn_rate, max_duration, max_radius from
 the start pose; track volts are clipped to max_voltage): the first limit reached ends the run at
 zero, and the diagnostics say which. Stale odom (``odom_timeout``) ends it too. After the end,
 and on SIGINT/SIGTERM, the node publishes zero (the bridge's own watchdog and estop stay in
-charge of the tracks). config/excite.yaml; docs/identify.md.
+charge of the tracks). With ``exit_when_done`` (the default) the executable then exits: 0 when
+the sequence completed, 3 when a limit or stale odom stopped it, so a script or a launch file's
+OnProcessExit can end the recording with it. config/excite.yaml; docs/identify.md.
 """
 
 from __future__ import annotations
@@ -22,8 +29,8 @@ from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray
 
 from crawler_sm_adrc import interfaces as I
-from crawler_sm_adrc.core.params import positive
-from crawler_sm_adrc.identify.excitation import Excitation, ExcitationParams, limit_reason
+from crawler_sm_adrc.core.params import positive, spec
+from crawler_sm_adrc.identify.excitation import ChannelWatch, Excitation, ExcitationParams, limit_reason
 from crawler_sm_adrc.interfaces import TRACK_LABELS
 from crawler_sm_adrc.nodes.base import (CrawlerNode, labelled_array, node_main, stamped_track_cmd,
                                         wait_acked)
@@ -38,6 +45,16 @@ class ExciteNodeParams:
     rate_hz: float = positive(50.0, unit="Hz", hi=1000.0, doc="rate of the published commands "
                               "(reference mode: cmd_vel; voltage mode: track_cmd, use the control rate)")
     odom_timeout: float = positive(0.2, unit="s", doc="odom older than this ends the run at zero")
+    exit_when_done: bool = spec(True, doc="exit once the run has ended at zero (exit code 0: sequence "
+                                "complete; 3: stopped at a limit or on stale odom)")
+
+
+class RunEnded(Exception):
+    """Raised out of the executor when the run has ended and ``exit_when_done``: the exit code."""
+
+    def __init__(self, code: int):
+        super().__init__(f"excitation ended (exit {code})")
+        self.code = code
 
 
 class ExciteNode(CrawlerNode):
@@ -51,6 +68,8 @@ class ExciteNode(CrawlerNode):
         self.p: ExciteNodeParams = self.declare_group(ExciteNodeParams, key="node", read_only=True)
         self.x: ExcitationParams = self.declare_group(ExcitationParams, key="excite", read_only=True)
         self.sequence = Excitation(self.x)
+        self.watches = (ChannelWatch(self.sequence, 0), ChannelWatch(self.sequence, 1))
+        self.watch_events: list[str] = []
         self.odom_watch = self.watchdog(self.p.odom_timeout)
         self._odom = None            # (x, y, v, omega) of the last good odom
         self._start = None           # (t0 ns, x0, y0) once running
@@ -100,8 +119,17 @@ class ExciteNode(CrawlerNode):
         if reason is not None:
             self._finish(reason)
             return
+        for watch, asked, measured, steps in zip(self.watches, (a, b), (v, omega), ("v steps", "omega steps")):
+            event = watch.check(asked, measured, self.phase == steps and asked != 0.0)
+            if event:
+                self.watch_events.append(event)
+                (self.get_logger().warning if watch.reduced else self.get_logger().info)(event)
+        a, b, _ = self.sequence.at(t)          # at the amplitude the watch left
         self._publish(a, b)
-        self.diagnostics.update(Diagnostics.OK, f"running: {self.phase}")
+        scaled = [f"{n} at {k:.2g}" for n, k in zip(("v", "omega"), self.sequence.scale) if k != 1.0]
+        self.diagnostics.update(Diagnostics.WARN if any(w.reduced for w in self.watches) else Diagnostics.OK,
+                                f"running: {self.phase}" + (f" ({', '.join(scaled)} of the amplitude)"
+                                                            if scaled else ""))
 
     def _finish(self, reason: str) -> None:
         self.state, self.stop_reason = "done", reason
@@ -110,6 +138,9 @@ class ExciteNode(CrawlerNode):
         (self.get_logger().info if complete else self.get_logger().warning)(f"stopped at zero: {reason}")
         self.diagnostics.update(Diagnostics.OK if complete else Diagnostics.WARN,
                                 f"stopped at zero: {reason}")
+        if self.p.exit_when_done:
+            wait_acked(self.cmd_pub or self.track_pub)
+            raise RunEnded(0 if complete else 3)
 
     def _publish(self, a: float, b: float) -> None:
         if self.cmd_pub is not None:
@@ -125,7 +156,8 @@ class ExciteNode(CrawlerNode):
     def _diagnostic_values(self):
         t = 0.0 if self._start is None else (self.get_clock().now().nanoseconds - self._start[0]) * 1e-9
         return {"state": self.state, "phase": self.phase, "t": t, "stop_reason": self.stop_reason,
-                "mode": self.x.mode, "ignored_odom": self.rejects.counts.get("odom", 0)}
+                "mode": self.x.mode, "ignored_odom": self.rejects.counts.get("odom", 0),
+                "v_scale": self.sequence.scale[0], "omega_scale": self.sequence.scale[1]}
 
     def on_shutdown(self) -> None:
         self._publish(0.0, 0.0)   # the last word is zero
@@ -133,7 +165,10 @@ class ExciteNode(CrawlerNode):
 
 
 def main(args=None) -> int:
-    return node_main(ExciteNode, sys.argv if args is None else args)
+    try:
+        return node_main(ExciteNode, sys.argv if args is None else args)
+    except RunEnded as end:          # the node was shut down on the way out (zero sent)
+        return end.code
 
 
 if __name__ == "__main__":

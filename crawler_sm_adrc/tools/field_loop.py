@@ -7,7 +7,8 @@ were tuned on, with a slow motor board (``--robot field_robot``: a milder one). 
 nodes on sim time (sim_node with the robot, controller_node, and excite_node or guidance_node),
 recorded by crawler_record's own Recorder node with its default preset:
 
-1. an excitation run (config/excite.yaml's sequence; open loop in track volts by default) and a
+1. an excitation run (config/excite.yaml as it is, its sequence and limits; open loop in track
+   volts by default, ``--excite-mode``) and a
    U-path trial with the shipped gains (config/gains/u_spsma_sim.yaml);
 2. crawler_identify on the two bags -> identified.yaml; recovered against true parameters
    (what speeds determine: per-mass drive and damping per track, lag, delay...) with a stated
@@ -99,7 +100,8 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
             from crawler_sm_adrc.core.params import ros_parameters
 
             excite = ros_parameters(yaml.safe_load(config_path("excite.yaml").read_text()), "excite_node")
-            excite.update(excite_overrides or {}, use_sim_time=True)
+            # in this process: the node must not end it when the run ends
+            excite.update(excite_overrides or {}, use_sim_time=True, exit_when_done=False)
         if excite.get("mode") != "voltage":      # open loop: excite_node alone sends track_cmd
             nodes.append(ControllerNode(context=context, parameter_overrides=over(dict(
                 use_sim_time=True, sync_to_odom=False, gains_file=gains_file))))
@@ -268,9 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     times, summary = {}, {}
     # --quick keeps the whole excitation: a shorter one leaves the U trial (biased: its commands
     # answer the ground) most of the data, and the identification would not be the loop's
-    excite = {}
-    if args.excite_mode == "voltage":
-        excite.update(mode="voltage", rate_hz=100.0, uv_amp=4.0, uw_amp=4.0, max_speed=0.8, max_turn_rate=1.5)
+    excite = {"mode": args.excite_mode}     # config/excite.yaml's sequence and limits, as crawler_excite runs it
     t0 = time.monotonic()
     bags = []
     for name, driver in (("excite", "excite"), ("u_trial", "guidance")):
