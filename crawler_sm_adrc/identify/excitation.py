@@ -12,7 +12,8 @@ stop the run at its first step, on the turn-rate limit, with nothing recorded ab
 time a ringing response shows its overshoot, its first peak is already on its way (a delay
 and a driver lag of 150 ms), so in reference mode each channel's first step is a probe at
 ``probe_scale`` of the amplitude, and a :class:`ChannelWatch` per channel watches the response:
-a clean probe (no overshoot, no ringing) and the channel goes on at its full amplitude; when the
+a clean probe (no overshoot, no ringing) and the channel goes on at its full amplitude after
+its steps (so the steps keep their zero mean); when the
 response overshoots the asked level by more than ``overshoot_limit`` (50 %) or, while a step is
 held, falls back below it by as much (it rings), that channel's amplitude is scaled by
 ``ring_scale`` for the rest of the run, down to ``min_scale`` of the configured one; from there
@@ -135,8 +136,8 @@ CHANNEL_UNITS = ("m/s", "rad/s")
 class ChannelWatch:
     """One channel's watch in reference mode: overshoot or ringing -> a smaller amplitude.
 
-    :meth:`check` is called every tick with the asked level, the measured response and whether
-    a step level is being held; it returns a sentence saying what it did, or None. After a
+    :meth:`check` is called every tick with the asked level, the measured response and the
+    sequence's phase; it returns a sentence saying what it did, or None. After a
     reduction it judges again once the response is back within the new bound: the swing of the
     old amplitude is not held against the new one.
     """
@@ -148,22 +149,27 @@ class ChannelWatch:
         self._reached = False         # the response has reached the held level
         self._wait = False            # after a reduction: until the response is within bound
         self._probing = self.active   # the first step: at probe_scale
+        self._clean = False           # the probe step ended clean: full amplitude after the steps
         self.reduced = False          # the response overshot or rang: the amplitude was scaled down
 
-    def check(self, asked: float, measured: float, holding: bool) -> str | None:
+    def check(self, asked: float, measured: float, phase: str) -> str | None:
         if not self.active:
             return None
         p, seq, ch = self.sequence.p, self.sequence, self.channel
+        steps = phase == PHASES[ch]                 # this channel's steps: "v steps", "omega steps"
+        holding = steps and asked != 0.0
+        if self._clean and not steps:
+            self._clean = False
+            seq.scale[ch] = 1.0
+            return (f"{CHANNEL_NAMES[ch]} loop: first step clean: going on at the full amplitude "
+                    f"{seq.amplitudes()[ch]:.3g} {CHANNEL_UNITS[ch]}")
         amp = seq.amplitudes()[ch]
         bound = (1.0 + p.overshoot_limit) * amp
         level = asked if holding else 0.0
         if level != self._level:
             ended, self._level, self._reached = self._level, level, False
             if self._probing and ended != 0.0:      # the probe step ended clean
-                self._probing = False
-                seq.scale[ch] = 1.0
-                return (f"{CHANNEL_NAMES[ch]} loop: first step clean: going on at the full amplitude "
-                        f"{seq.amplitudes()[ch]:.3g} {CHANNEL_UNITS[ch]}")
+                self._probing, self._clean = False, True
         if self._wait:
             if abs(measured) > bound:
                 return None
@@ -180,7 +186,7 @@ class ChannelWatch:
                        f"held step of {self._level:.2f}")
         if why is None:
             return None
-        self._probing, self.reduced = False, True
+        self._probing, self._clean, self.reduced = False, False, True
         seq.scale[ch] = max(seq.scale[ch] * p.ring_scale, p.min_scale)
         self._wait = True
         if seq.scale[ch] <= p.min_scale:

@@ -119,11 +119,14 @@ class ExciteNode(CrawlerNode):
         if reason is not None:
             self._finish(reason)
             return
-        for watch, asked, measured, steps in zip(self.watches, (a, b), (v, omega), ("v steps", "omega steps")):
-            event = watch.check(asked, measured, self.phase == steps and asked != 0.0)
+        for watch, asked, measured in zip(self.watches, (a, b), (v, omega)):
+            event = watch.check(asked, measured, self.phase)
             if event:
                 self.watch_events.append(event)
-                (self.get_logger().warning if watch.reduced else self.get_logger().info)(event)
+                if watch.reduced:          # rclpy: one severity per call site
+                    self.get_logger().warning(event)
+                else:
+                    self.get_logger().info(event)
         a, b, _ = self.sequence.at(t)          # at the amplitude the watch left
         self._publish(a, b)
         scaled = [f"{n} at {k:.2g}" for n, k in zip(("v", "omega"), self.sequence.scale) if k != 1.0]
@@ -135,7 +138,10 @@ class ExciteNode(CrawlerNode):
         self.state, self.stop_reason = "done", reason
         self._publish(0.0, 0.0)
         complete = reason.startswith("sequence complete")
-        (self.get_logger().info if complete else self.get_logger().warning)(f"stopped at zero: {reason}")
+        if complete:               # rclpy: one severity per call site
+            self.get_logger().info(f"stopped at zero: {reason}")
+        else:
+            self.get_logger().warning(f"stopped at zero: {reason}")
         self.diagnostics.update(Diagnostics.OK if complete else Diagnostics.WARN,
                                 f"stopped at zero: {reason}")
         if self.p.exit_when_done:
