@@ -6,7 +6,10 @@ each message as received into a :class:`~crawler_sm_adrc.trials.bagwrite.BagWrit
 for the process lifetime (``autostart``) and/or between ``~/record`` (std_srvs/SetBool) true and
 false; each start opens a new bag. The latched topics (transient_local: the path) are kept in a
 cache and written at the start of every bag, so a bag started after the path was published
-still holds it. See docs/record_report.md.
+still holds it. Every bag also holds what each running node runs with: for every node in the
+graph the recorder asks its parameters (rclpy's list/get_parameters services) and writes them as
+one ``/parameter_events`` message (the node's declaration event, which a bag started after the
+node would otherwise lack), once per bag. See docs/record_report.md.
 
 Nothing is lost silently: per topic the recorder counts what its subscriptions delivered, what
 it wrote, and what never reached it (gaps in the publisher's sequence numbers, and the DDS
@@ -31,6 +34,7 @@ from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
@@ -158,6 +162,27 @@ def subscription_qos(spec_: TopicSpec, publishers) -> tuple[QoSProfile, str]:
     return q, note
 
 
+def _parameter_event(typestore, t_ns: int, node: str, names, values) -> bytes:
+    """A serialized rcl_interfaces/ParameterEvent declaring ``names`` = ``values`` (rclpy
+    ParameterValue messages) of ``node``, stamped ``t_ns`` (serialized by rosbags, as a bag reads it)."""
+    import numpy as np
+
+    T = typestore.types
+    r = "rcl_interfaces/msg/"
+    params = [T[r + "Parameter"](name=n, value=T[r + "ParameterValue"](
+        type=v.type, bool_value=bool(v.bool_value), integer_value=int(v.integer_value),
+        double_value=float(v.double_value), string_value=v.string_value,
+        byte_array_value=np.array([b[0] if isinstance(b, bytes) else b for b in v.byte_array_value], np.uint8),
+        bool_array_value=np.array(list(v.bool_array_value), bool),
+        integer_array_value=np.array(list(v.integer_array_value), np.int64),
+        double_array_value=np.array(list(v.double_array_value), float),
+        string_array_value=list(v.string_array_value))) for n, v in zip(names, values)]
+    stamp = T["builtin_interfaces/msg/Time"](sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+    msg = T[r + "ParameterEvent"](stamp=stamp, node=node, new_parameters=params, changed_parameters=[],
+                                  deleted_parameters=[])
+    return bytes(typestore.serialize_cdr(msg, r + "ParameterEvent"))
+
+
 class Recorder(CrawlerNode):
     """The recording node; see the module doc."""
 
@@ -196,6 +221,8 @@ class Recorder(CrawlerNode):
         self._latched: dict[str, tuple[int, bytes]] = {}
         self._conns: dict[str, Any] = {}
         self._notes: dict[str, str] = {}
+        self._parameter_clients: dict[str, tuple[Any, Any]] = {}   # node -> (list, get) clients
+        self._snapshots: set[str] = set()       # nodes whose parameters this bag holds or asked
         self.writer: BagWriter | None = None
         self.last_bag: FilePath | None = None
         self.failed = ""
@@ -238,6 +265,47 @@ class Recorder(CrawlerNode):
             if note and self._notes.get(name) != note:
                 self.get_logger().warning(f"{name}: {note}")
             self._notes[name] = note
+
+        self._snapshot_parameters()
+
+    # -- what the running nodes run with
+    def _snapshot_parameters(self) -> None:
+        """Ask every node of the graph not yet in this bag for its parameters (list, then get);
+        :meth:`_on_parameters` writes them into the bag."""
+        topic = self.resolve_topic_name(PARAMETER_EVENTS.name)
+        if self.writer is None or topic not in self._types:
+            return
+        me = self.get_fully_qualified_name()
+        for name, ns in self.get_node_names_and_namespaces():
+            node = f"{ns.rstrip('/')}/{name}"
+            if node == me or node in self._snapshots:
+                continue
+            clients = self._parameter_clients.get(node)
+            if clients is None:
+                clients = self._parameter_clients[node] = (
+                    self.create_client(ListParameters, f"{node}/list_parameters"),
+                    self.create_client(GetParameters, f"{node}/get_parameters"))
+            if not (clients[0].service_is_ready() and clients[1].service_is_ready()):
+                continue            # not discovered yet: the next refresh asks again
+            self._snapshots.add(node)
+            listed = clients[0].call_async(ListParameters.Request())
+            listed.add_done_callback(lambda f, n=node, c=clients[1]: self._on_listed(n, c, f))
+
+    def _on_listed(self, node: str, client, future) -> None:
+        result = future.result()
+        if result is None or self.writer is None:
+            return
+        names = list(result.result.names)
+        got = client.call_async(GetParameters.Request(names=names))
+        got.add_done_callback(lambda f, n=node, k=names: self._on_parameters(n, k, f))
+
+    def _on_parameters(self, node: str, names: list, future) -> None:
+        result = future.result()
+        if result is None or self.writer is None:
+            return
+        t = self.get_clock().now().nanoseconds
+        self._write(self.resolve_topic_name(PARAMETER_EVENTS.name), t,
+                    _parameter_event(self.typestore, t, node, names, result.values))
 
     def _subscribe(self, name: str, msgtype: str, q: QoSProfile) -> bool:
         """Subscribe; a QoS change makes a second subscription that replaces the first once
@@ -367,6 +435,7 @@ class Recorder(CrawlerNode):
             typestore=self.typestore)
         self._conns = {}
         self.stats = {}
+        self._snapshots = set()
         self.failed = ""
         for name, (t, raw) in sorted(self._latched.items()):
             self._write(name, t, raw)

@@ -189,6 +189,26 @@ def test_parameter_events_are_recorded_without_the_preset(graph, tmp_path):
     assert any(p.name == "gain" and p.value.double_value == 2.0 for e in events for p in e.changed_parameters)
 
 
+def test_a_bag_holds_the_parameters_of_nodes_started_before_it(graph, tmp_path):
+    """A node declared its parameters before the recorder came: the bag still holds them, from
+    the recorder's own question (one /parameter_events message per node and bag)."""
+    ctx, ex, node = graph
+    node.declare_parameter("rate_hz", 100.0)
+    rec = recorder_node.Recorder(context=ctx, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "b")), Parameter("preset", value=""),
+        Parameter("extra_topics", value="/imu")])
+    ex.add_node(rec)
+    try:
+        spin_until(ex, lambda: "/test_publisher" in rec._snapshots and rec.writer.counts.get("/parameter_events", 0))
+    finally:
+        ex.remove_node(rec)
+        rec.on_shutdown()
+        rec.destroy_node()
+    events = [m for _, m in read_bag(tmp_path / "b").messages["/parameter_events"] if m.node == "/test_publisher"]
+    assert len(events) == 1
+    assert any(p.name == "rate_hz" and p.value.double_value == 100.0 for p in events[0].new_parameters)
+
+
 def _recorder_process(out: Path, *extra):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TOP), os.environ.get("PYTHONPATH", "")])}
     return subprocess.Popen([sys.executable, "-m", "crawler_sm_adrc.tools.record", "-o", str(out),
