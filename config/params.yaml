@@ -4,12 +4,16 @@
 #   ros2 launch crawler_sm_adrc sil.launch.py          (passes this file to every node)
 #
 # '/**' applies to every node; a node's own section ('/**/controller_node': that node in any
-# namespace, so -r __ns:=/robot1 keeps this file) overrides it, and also beats a plain
-# `-p name:=value` on the command line (`-p controller_node:name:=value` wins over both).
+# namespace, so -r __ns:=/robot1 keeps this file) overrides it. On the command line, a plain
+# `-p name:=value` after the `--params-file` wins over this file (the later argument wins).
+# `-p controller_node:name:=value` is for a controller_node in '/' only: rcl matches it with
+# the full name, so under -r __ns:=/robot1 (in a namespace) it applies to nothing and the node
+# warns at start; there give the plain `-p name:=value`.
 # This file is for start-up: `ros2 param load` sends every section of a file to the one node
-# (Jazzy merges them), so load live changes from a one-node file (config/gains/*.yaml). Active lines are the choices
-# this file makes. Lines commented out ('# name: value') show the default the package uses (its
-# one home is the core's parameter dataclass) with its unit and range: uncomment to change.
+# (Jazzy merges them), so load live changes from a one-node file (config/gains/*.yaml).
+# Active lines are the choices this file makes. Lines commented out ('# name: value') show
+# the default the package uses (its one home is the core's parameter dataclass) with its unit
+# and range: uncomment to change.
 # Units are SI (m, s, rad, V). Relative file paths resolve against the package's share
 # directory (colcon) or its config (pip), never against the current directory.
 # Live changes: `ros2 param set` / `ros2 param load` go through the same validation as start-up;
@@ -82,11 +86,12 @@
     # (crawler_compare, docs/tuning.md), the best all-rounder on held-out ground (mean position
     # error 3.8 cm on U, 4.6 cm on V). The paper's own tuned sets (u_spsma.yaml ...) were tuned
     # for the authors' robot; on this plant v_spsma.yaml chatters and stalls. Retune on your
-    # robot's plant preset. Not set here on purpose: a node's own section beats a plain -p, so
-    # `-p gains_file:=my.yaml` on the command line applies only while this line stays a comment.
-    # The file wins over linear.* / angular.* (a warning names each it replaces); `ros2 param set
-    # /controller_node gains_file my.yaml` loads another (refused if it cannot be read), and
-    # `ros2 service call /controller_node/reload_gains std_srvs/srv/Trigger` re-reads it.
+    # robot's plant preset. The file wins over linear.* / angular.* given at start (a warning
+    # names each it replaces); `ros2 param set /controller_node gains_file my.yaml` loads
+    # another (refused if it cannot be read), and `ros2 service call
+    # /controller_node/reload_gains std_srvs/srv/Trigger` re-reads it. A gain set to another
+    # value than the file's (`ros2 param set`, `ros2 param load` of a gains file) sets gains_file
+    # to '', so the parameters and a `ros2 param dump` say which gains run (docs/nodes.md).
     # gains_file: config/gains/v_spsma_sim.yaml   # '' = the linear.* / angular.* parameters
     # output_mode: voltage     # read-only, set once for all nodes in '/**' above
     # Controller configuration (core/smadrc.py ControllerConfig), all read-only:

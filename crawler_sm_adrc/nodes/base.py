@@ -1,6 +1,7 @@
 """The package's node base and entry point: CrawlerNode, run_node, spin until a signal, shutdown.
 
-CrawlerNode gives every node the parameter gate (nodes/parameters.py), its diagnostics status and
+CrawlerNode gives every node the parameter gate (nodes/parameters.py, nodes/set_services.py,
+nodes/command_line.py), its diagnostics status and
 reject counter (nodes/diagnostics.py) and an ``on_shutdown`` hook that still may publish (a
 final zero command); :func:`run_node` is each executable's ``main``.
 """
@@ -11,7 +12,6 @@ import io
 import signal
 import sys
 import threading
-import weakref
 from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
@@ -20,15 +20,21 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from crawler_sm_adrc import interfaces
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.nodes.diagnostics import ClockSources, Diagnostics, RejectCounter, Watchdog
-from crawler_sm_adrc.nodes.parameters import (SHARED_PARAMETERS, ParameterGate, StartupArguments,
-                                              StartupParams, WholeSetParameterServices,
-                                              shadowed_overrides, unknown_parameter_message)
+from crawler_sm_adrc.nodes.command_line import (StartupArguments, context_arguments,
+                                                init_context, unknown_parameter_message)
+from crawler_sm_adrc.nodes.parameters import SHARED_PARAMETERS, ParameterGate, StartupParams
+from crawler_sm_adrc.nodes.set_services import WholeSetParameterServices
+from crawler_sm_adrc.nodes.usage import usage_text
+
+__all__ = ["CrawlerNode", "init_context", "labelled_array", "make_executor", "node_main",
+           "run_node", "shutdown_node", "spin_until_signal", "usage_text", "wait_acked"]
 
 
 def labelled_array(labels: Sequence[str], values: Sequence[float]) -> Float64MultiArray:
@@ -39,23 +45,6 @@ def labelled_array(labels: Sequence[str], values: Sequence[float]) -> Float64Mul
     return msg
 
 
-#: The command line each context was initialised with (init_context); rclpy keeps it in rcl only.
-_CONTEXT_ARGS: "weakref.WeakKeyDictionary[Any, list[str]]" = weakref.WeakKeyDictionary()
-
-
-def init_context(args: Sequence[str] | None, *, context=None, **kwargs) -> None:
-    """``rclpy.init`` that remembers ``args``: the nodes in ``context`` then know which values
-    the command line gave (a shadowed ``-p``, where an unknown parameter came from)."""
-    rclpy.init(args=args, context=context, **kwargs)
-    ctx = context if context is not None else rclpy.utilities.get_default_context()
-    _CONTEXT_ARGS[ctx] = list(args if args is not None else sys.argv)
-
-
-def context_arguments(context) -> list[str]:
-    """The arguments ``context`` was initialised with by :func:`init_context` ([] otherwise)."""
-    return list(_CONTEXT_ARGS.get(context, ()))
-
-
 class CrawlerNode(Node):
     """A Node with the package's parameter gate, diagnostics, reject counter and shutdown hook."""
 
@@ -64,19 +53,34 @@ class CrawlerNode(Node):
         # there (public API, no look into rclpy's overrides) and drops the rest.
         kwargs["automatically_declare_parameters_from_overrides"] = True
         super().__init__(node_name, **kwargs)
-        self.startup_arguments = StartupArguments.parse(
-            context_arguments(self.context) + list(kwargs.get("cli_args") or ()))
+        context_args, single_node = context_arguments(self.context)
+        self.startup_arguments = (
+            StartupArguments.parse(context_args, plain_is_own=single_node == self.get_name())
+            + StartupArguments.parse(kwargs.get("cli_args"), plain_is_own=True))
         self._override_names = {p.name for p in kwargs.get("parameter_overrides") or ()}
+        self._take_later_plain_values()
         self.parameter_gate = ParameterGate(self)
         self._parameter_services = WholeSetParameterServices(self, self.parameter_gate)
         self.startup: StartupParams = self.declare_group(StartupParams, key="startup",
                                                          read_only=True)
-        for line in shadowed_overrides(self.startup_arguments, self.get_fully_qualified_name(),
-                                       self.parameter_gate.started_with):
+        for line in self.startup_arguments.misaddressed(self.get_fully_qualified_name()):
             self.get_logger().warning(line)
         self.rejects = RejectCounter(self.get_logger())
         self.diagnostics = Diagnostics(self)
         self.clock_sources = ClockSources(self)
+
+    def _take_later_plain_values(self) -> None:
+        """A plain ``-p name:=value`` after a ``--params-file`` wins over the file's section for
+        this node (rclpy would give the section the value whatever the order)."""
+        later = self.startup_arguments.later_plain_values(self.get_fully_qualified_name())
+        for name, value in later.items():
+            if name in self._override_names or not self.has_parameter(name):
+                continue
+            current = self.get_parameter(name)
+            wanted = Parameter(name, value=value)
+            if current.type_ != wanted.type_ or current.value != wanted.value:
+                self.undeclare_parameter(name)
+                self.declare_parameter(name, value, ignore_override=True)
 
     def declare_group(self, cls: type, prefix: str = "", **kwargs) -> Any:
         """See :meth:`ParameterGate.declare`."""
@@ -87,10 +91,12 @@ class CrawlerNode(Node):
 
     def check_unknown_parameters(self, shared: Iterable[str] = SHARED_PARAMETERS) -> list[str]:
         """Refuse to start (ParameterError) on a given parameter this node does not have that
-        was given to it alone: its own section of a params file, ``-p node:name:=``, or the
+        was given to it alone: its own section of a params file, ``-p node:name:=``, a plain
+        ``-p`` on its node executable's command line (or in its ``cli_args``), or the
         constructor's ``parameter_overrides``; a typo such as ``cmd_timout`` would otherwise
         leave the default running. ``unknown_parameters: warn`` logs it instead. Names given to
-        every node (``/**``, a plain ``-p``) are logged as a warning: another node may use them.
+        every node (``/**``, a plain ``-p`` of crawler_bringup's command line) are logged as a
+        warning: another node may use them.
         Call it once every group is declared; the unused values are undeclared. Returns every
         unknown name, but for ``shared`` ones (set once in ``/**`` for several nodes).
         """
@@ -195,7 +201,8 @@ def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, *
     arguments rcl cannot parse give 2.
     """
     try:
-        init_context(args, signal_handler_options=SignalHandlerOptions.NO)
+        init_context(args, single_node=getattr(node_cls, "NAME", None),
+                     signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # rcl's argument parser (a malformed --ros-args): say it, briefly
         print(f"{getattr(node_cls, 'NAME', node_cls.__name__)}: cannot start: {exc}", file=sys.stderr)
         return 2
@@ -213,33 +220,9 @@ def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, *
             rclpy.shutdown()
 
 
-def usage_text(node_cls) -> str:
-    """What a node executable's ``--help`` prints after argparse's usage line: its parameters
-    (from the dataclass specs: default, unit, range, doc) and where its YAML is."""
-    from crawler_sm_adrc.core import resources
-    from crawler_sm_adrc.nodes.parameters import parameter_help
-    name = node_cls.NAME
-    try:
-        yaml_file = str(resources.config_path(getattr(node_cls, "PARAMS_FILE", "params.yaml")))
-    except (OSError, LookupError) as exc:   # no share directory: say so, do not fail the help
-        yaml_file = f"(not found: {exc})"
-    groups = (("", StartupParams, ()), *node_cls.PARAMETER_GROUPS)
-    return "\n".join([
-        "ROS arguments (rcl's, after --ros-args, up to a lone --):",
-        "  --params-file FILE   -p NAME:=VALUE   -p " + name + ":NAME:=VALUE   -r __ns:=/robot1",
-        "",
-        f"parameters of {name} (default [unit]; range; doc; `ros2 param describe` shows the same;",
-        "use_sim_time is rclpy's own):",
-        parameter_help(groups),
-        "",
-        f"parameter file: {yaml_file}",
-        f"  sections '/**' (every node) and '/**/{name}' (this node, any namespace)",
-    ])
-
-
 def node_main(node_cls, args: Sequence[str], **node_kwargs) -> int:
     """A node executable's ``main``: ``--help`` prints its usage and exits 0 without starting
-    anything (no rcl, no bus, no file); a flag that is neither ROS's (``--ros-args ... [--]``)
+    anything (no rcl, no bus); a flag that is neither ROS's (``--ros-args ... [--]``)
     nor ``--help`` is refused (exit 2), never passed over; otherwise :func:`run_node`."""
     import argparse
 

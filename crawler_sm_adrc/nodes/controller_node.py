@@ -73,7 +73,8 @@ class ControllerNodeParams:
                            "config/gains/*.yaml) loaded at start, when set (a file that cannot be "
                            "read, or holds invalid gains, refuses the set and keeps the gains) and "
                            "by ~/reload_gains; relative: against the package share; the file wins "
-                           "over linear.*/angular.* given at start; '' = use those parameters")
+                           "over linear.*/angular.* given at start; '' = use those parameters (a "
+                           "gain set to another value than the file's sets it to '')")
 
 
 class ControllerNode(CrawlerNode):
@@ -103,6 +104,7 @@ class ControllerNode(CrawlerNode):
                 raise P.ParameterError(result.reason)
             self.parameter_gate.take_pending()
         self.parameter_gate.add_check(self._check_gains_file)
+        self.add_pre_set_parameters_callback(self._gains_set_directly)
         self.get_logger().info(self._gains_source())
         self.controller = VelocityController(linear, angular, self.config)
 
@@ -310,6 +312,27 @@ class ControllerNode(CrawlerNode):
         if value and (self._file_gains is None or self._file_gains[0] != value):
             self._file_gains = (value, *self._read_gains_file(value))
 
+    def _gains_set_directly(self, parameters: list[Parameter]) -> list[Parameter]:
+        """Pre-set step: a gain set to another value than gains_file's (``ros2 param set``, a
+        ``ros2 param load`` of another gains file) also sets gains_file to '', so the parameters
+        say which gains run: ``~/reload_gains`` then cannot go back to the file, and a ``ros2
+        param dump`` restarts the node on the gains it ran."""
+        if any(p.name == "gains_file" for p in parameters):
+            return parameters                 # the set names the file itself: the file wins
+        current = self.get_parameter("gains_file").value
+        gains = [p for p in parameters if p.name.split(".", 1)[0] in CHANNELS]
+        if not current or not gains:
+            return parameters
+        if self._file_gains is None or self._file_gains[0] != current:
+            try:
+                self._file_gains = (current, *self._read_gains_file(current))
+            except P.ParameterError:          # unreadable now: it is not what runs either
+                return [*parameters, Parameter("gains_file", Parameter.Type.STRING, "")]
+        in_file = {p.name: p.value for p in self._gain_parameters(*self._file_gains[1:])}
+        if all(p.name not in in_file or float(p.value) == in_file[p.name] for p in gains):
+            return parameters
+        return [*parameters, Parameter("gains_file", Parameter.Type.STRING, "")]
+
     def _take_file_gains(self, value: str) -> Changes | None:
         """Apply step of a gains_file change: its gains become the linear.* / angular.*
         parameters (so they show what is in use) and are taken at once."""
@@ -330,6 +353,17 @@ class ControllerNode(CrawlerNode):
                 f"gains_file '{self.p.gains_file}' wins over the gains given as parameters: "
                 f"{', '.join(replaced)} (gains_file:='' to use the given ones)")
 
+    @classmethod
+    def startup_values(cls) -> dict[str, tuple[float, str]]:
+        """{gain name: (value, source)}: the gains the node starts with when none is given (its
+        default gains_file's), for ``--help``; {} when that file cannot be read."""
+        try:
+            linear, angular = load_gains_file(I.resolve_parameter_file(DEFAULT_GAINS_FILE))
+        except (P.ParameterError, OSError):
+            return {}
+        return {p.name: (p.value, f"gains_file '{DEFAULT_GAINS_FILE}'")
+                for p in cls._gain_parameters(linear, angular)}
+
     @staticmethod
     def _gain_parameters(linear: ChannelGains, angular: ChannelGains) -> list[Parameter]:
         return [Parameter(f"{ch}.{n}", Parameter.Type.DOUBLE, float(getattr(g, n)))
@@ -338,7 +372,11 @@ class ControllerNode(CrawlerNode):
     def _on_reload_gains(self, request, response):
         value = self.get_parameter("gains_file").value
         try:
+            if not value:
+                raise P.ParameterError("gains_file is '': the gains that run are the linear.* / "
+                                       "angular.* parameters; set gains_file to load a file")
             linear, angular = self._read_gains_file(value)
+            self._file_gains = (value, linear, angular)     # what the file holds now
         except P.ParameterError as exc:
             response.success, response.message = False, f"refused, gains unchanged: {exc}"
             self.get_logger().warning(f"reload_gains {response.message}")

@@ -17,35 +17,24 @@ so every value given (``--params-file``, ``-p``, constructor overrides) is a par
 a double), checks the group with the core, and declares it again with its descriptor.
 :meth:`ParameterGate.drop_unused` removes (and names) the given values no group took.
 
-The SetParameters service (``ros2 param set``, ``ros2 param load``) sets a request's parameters
-one at a time, each through the callbacks alone; :class:`WholeSetParameterServices` replaces the
-two set services with ones that check the request as a whole first, so a request with one invalid
-value, or naming parameters the node does not have (another node's file), is refused whole.
-
-Where startup values came from: :class:`StartupArguments` reads a ROS command line as rcl does
-(``--params-file``, plain ``-p name:=value``, ``-p node:name:=value``), so a node can tell a
-name given to it alone (an unknown one is an error, :class:`StartupParams`) from one given to
-every node, and name a plain ``-p`` that a node's own section shadowed. :func:`parameter_help`
-is the parameter table of a node's ``--help``.
+Beside it: ``set_services`` (a set request checked as a whole), ``command_line`` (where the
+start values came from), ``usage`` (the parameter table of ``--help``).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import difflib
+import contextlib
 import math
-import textwrap
 import threading
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterNotDeclaredException)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_parameters
 
 from crawler_sm_adrc.core import params as P
 from crawler_sm_adrc.nodes.diagnostics import format_value
@@ -64,119 +53,18 @@ class StartupParams:
 
     unknown_parameters: str = P.spec(
         "error", choices=("error", "warn"),
-        doc="a parameter in the node's own section of a params file (or '-p node:name:=') that "
-            "the node does not have, a typo such as 'cmd_timout': 'error' refuses to start, "
-            "'warn' starts on the defaults and logs it (read-only)")
+        doc="a parameter the node does not have, given to it alone (its own section of a params "
+            "file, '-p node:name:=', a plain '-p' of its executable), a typo such as "
+            "'cmd_timout': 'error' refuses to start naming the nearest name, 'warn' starts on "
+            "the defaults and logs it (read-only)")
 
-
-# -- the ROS command line (rcl's syntax), read without rcl: which values came from where
-_ROS_FLAGS_WITH_VALUE = {"-p", "--param", "-r", "--remap", "--params-file", "-e", "--enclave",
-                         "--log-level", "--log-file-name", "--log-config-file"}
-
-
-@dataclasses.dataclass(frozen=True)
-class StartupArguments:
-    """The parameter sources of a ROS command line: ``--params-file`` files, plain ``-p
-    name:=value`` rules (for every node) and ``-p node:name:=value`` rules (for one node)."""
-
-    params_files: tuple[str, ...] = ()
-    plain: tuple[tuple[str, Any], ...] = ()
-    targeted: tuple[tuple[str, str, Any], ...] = ()    # (node, name, value)
-
-    @classmethod
-    def parse(cls, args: Sequence[str] | None) -> "StartupArguments":
-        files, plain, targeted = [], [], []
-        in_ros, args, i = False, list(args or ()), 0
-        while i < len(args):
-            a = args[i]
-            if a == "--ros-args":
-                in_ros = True
-            elif a == "--" and in_ros:
-                in_ros = False
-            elif in_ros and a in _ROS_FLAGS_WITH_VALUE and i + 1 < len(args):
-                value, i = args[i + 1], i + 1
-                if a == "--params-file":
-                    files.append(value)
-                elif a in ("-p", "--param") and ":=" in value:
-                    lhs, _, rhs = value.partition(":=")
-                    node, _, name = lhs.rpartition(":")
-                    parsed = _yaml_value(rhs)
-                    (targeted.append((node, name, parsed)) if node else plain.append((name, parsed)))
-            i += 1
-        return cls(tuple(files), tuple(plain), tuple(targeted))
-
-    def own_names(self, node_name: str) -> dict[str, str]:
-        """{parameter name: where it was given} for the names given to ``node_name`` itself (a
-        matching section of a params file other than ``/**``, or ``-p node:name:=``)."""
-        out: dict[str, str] = {}
-        for f in self.params_files:
-            try:
-                doc = P.load_yaml(f)
-            except P.ParameterError:
-                continue       # rcl read it already, or refused to start
-            for key in P.own_sections(doc, node_name):
-                section = doc[key].get("ros__parameters") if isinstance(doc[key], Mapping) else None
-                if isinstance(section, Mapping):
-                    out.update({n: f"{f} section '{key}'" for n in P.flatten(section)})
-        for node, name, _ in self.targeted:
-            if P.section_matches(node, node_name):
-                out[name] = f"-p {node}:{name}"
-        return out
-
-
-def _yaml_value(text: str) -> Any:
-    import yaml
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
-
-
-def _same_value(a: Any, b: Any) -> bool:
-    if isinstance(a, bool) or isinstance(b, bool):
-        return a is b
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
-        return float(a) == float(b)
-    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
-        return len(a) == len(b) and all(_same_value(x, y) for x, y in zip(a, b))
-    return a == b
-
-
-def shadowed_overrides(arguments: StartupArguments, node_name: str,
-                       started_with: Mapping[str, Any]) -> list[str]:
-    """One sentence per plain ``-p name:=value`` the node did not start with: in ROS 2 a node's
-    own section of a params file beats a plain ``-p`` (``started_with``: the node's values)."""
-    own, out = arguments.own_names(node_name), []
-    for name, value in dict(arguments.plain).items():
-        if name in started_with and not _same_value(started_with[name], value):
-            source = own.get(name, "a params file")
-            ns, _, short = node_name.rpartition("/")
-            # rcl takes '-p node:name:=' for a node in '/' only (no namespace in that rule)
-            fix = f"give -p {short}:{name}:=... or leave it out of that section" if not ns \
-                else "leave it out of that section, or give a params file of your own after it"
-            out.append(f"-p {name}:={format_value(value)} was shadowed by {source} "
-                       f"({format_value(started_with[name])}): a node's own section beats a plain "
-                       f"-p in ROS 2; {fix}")
-    return out
-
-
-def unknown_parameter_message(node_name: str, unknown: Mapping[str, str],
-                              known: Iterable[str]) -> str:
-    """The sentence naming each unknown given parameter, where it came from, and the nearest
-    name the node has (a typo's likely fix)."""
-    known = sorted(known)
-    parts = []
-    for name, where in sorted(unknown.items()):
-        near = difflib.get_close_matches(name, known, n=1)
-        parts.append(f"'{name}' ({where}{f'; did you mean {near[0]!r}?' if near else ''})")
-    return f"{node_name}: unknown parameter{'s' if len(parts) > 1 else ''}: " + ", ".join(parts)
 
 _ROS_TYPES = {"float": Parameter.Type.DOUBLE, "int": Parameter.Type.INTEGER,
               "bool": Parameter.Type.BOOL, "str": Parameter.Type.STRING}
 _INT64 = 2 ** 63 - 1
 
 
-def _range_text(row: Mapping[str, Any]) -> str:
+def range_text(row: Mapping[str, Any]) -> str:
     parts = []
     if row.get("lo") is not None:
         parts.append(f"{'>' if row.get('lo_open') else '>='} {row['lo']}")
@@ -196,7 +84,7 @@ def descriptor_for(row: Mapping[str, Any], *, read_only: bool = False) -> Parame
     """
     unit = f" [{row['unit']}]" if row.get("unit") else ""
     d = ParameterDescriptor(description=f"{row.get('doc', '')}{unit}".strip(),
-                            additional_constraints=_range_text(row), read_only=read_only)
+                            additional_constraints=range_text(row), read_only=read_only)
     lo, hi = row.get("lo"), row.get("hi")
     if lo is None and hi is None:
         return d
@@ -442,9 +330,15 @@ class ParameterGate:
                 if self.owns(p.name):
                     self._pending[p.name] = p.value
 
-    def batch(self, parameters: Sequence[Parameter]) -> "_Batch":
+    @contextlib.contextmanager
+    def batch(self, parameters: Sequence[Parameter]):
         """Context in which each one-at-a-time set is validated as part of the whole list."""
-        return _Batch(self, {p.name: p.value for p in parameters if self.owns(p.name)})
+        with self._lock:
+            self._batch = {p.name: p.value for p in parameters if self.owns(p.name)}
+            try:
+                yield self
+            finally:
+                self._batch = None
 
     def take_pending(self) -> Changes | None:
         """The apply step: new instances for the groups changed since the last call, or None.
@@ -474,118 +368,3 @@ class ParameterGate:
 
     def _where(self, prefix: str) -> str:
         return f"{self._node.get_name()}: {prefix}" if prefix else self._node.get_name()
-
-
-class _Batch:
-    def __init__(self, gate: ParameterGate, changes: dict[str, Any]):
-        self._gate, self._changes = gate, changes
-
-    def __enter__(self):
-        self._gate._lock.acquire()
-        self._gate._batch = self._changes
-        return self
-
-    def __exit__(self, *exc):
-        self._gate._batch = None
-        self._gate._lock.release()
-        return False
-
-
-class WholeSetParameterServices:
-    """The node's SetParameters and SetParametersAtomically services, each request checked as a
-    whole first (:meth:`ParameterGate.refuse_reason`, the core's wording).
-
-    rclpy's ParameterService keeps the other four services; its two set services are destroyed
-    and created again here under the same names and types (``ros2 param`` and rqt work
-    unchanged).
-    """
-
-    def __init__(self, node: Node, gate: ParameterGate):
-        self._node, self._gate = node, gate
-        for srv in list(node.services):
-            if srv.srv_type in (SetParameters, SetParametersAtomically):
-                node.destroy_service(srv)
-        name = node.get_name()
-        node.create_service(SetParameters, f"{name}/set_parameters", self._set,
-                            qos_profile=qos_profile_parameters)
-        node.create_service(SetParametersAtomically, f"{name}/set_parameters_atomically",
-                            self._set_atomically, qos_profile=qos_profile_parameters)
-
-    def _refused(self, parameters: Sequence[Parameter]) -> str | None:
-        reason = self._gate.refuse_reason(parameters)
-        if reason:
-            self._node.get_logger().warning(f"parameter set refused whole: {reason}")
-            return f"refused whole: {reason}"
-        return None
-
-    def _set(self, request, response):
-        node, gate = self._node, self._gate
-        parameters = [gate.coerce(Parameter.from_parameter_msg(p)) for p in request.parameters]
-        reason = self._refused(parameters)
-        if reason:
-            response.results = [SetParametersResult(successful=False, reason=reason)
-                                for _ in parameters]
-            return response
-        with gate.batch(parameters):
-            for p in parameters:
-                if not node.has_parameter(p.name):   # rclpy's own reason would not name it
-                    response.results.append(SetParametersResult(
-                        successful=False, reason=f"parameter '{p.name}' is not declared by "
-                                                 f"{node.get_name()}"))
-                    continue
-                if node.describe_parameter(p.name).read_only and gate.unchanged(p):
-                    # `ros2 param load` of the file the node started with: not a change
-                    response.results.append(SetParametersResult(
-                        successful=True, reason="read-only, value unchanged"))
-                    continue
-                try:
-                    result = node.set_parameters_atomically([p])
-                except ParameterNotDeclaredException as exc:
-                    result = SetParametersResult(successful=False, reason=str(exc))
-                response.results.append(result)
-        return response
-
-    def _set_atomically(self, request, response):
-        node, gate = self._node, self._gate
-        parameters = [gate.coerce(Parameter.from_parameter_msg(p)) for p in request.parameters]
-        reason = self._refused(parameters)   # the core's wording, before rclpy's range check
-        if reason:
-            response.result = SetParametersResult(successful=False, reason=reason)
-            return response
-        try:
-            response.result = node.set_parameters_atomically(parameters)
-        except ParameterNotDeclaredException as exc:
-            response.result = SetParametersResult(successful=False, reason=str(exc))
-        return response
-
-
-# -- usage of a node executable (``--help``): its parameters from the dataclass specs
-def parameter_rows(groups: Iterable[tuple[str, type, Iterable[str]]]) -> list[dict[str, Any]]:
-    """One :func:`params.describe` row per ROS parameter of ``groups`` ((prefix, dataclass,
-    excluded fields), as the node declares them), with its ROS name as ``name``."""
-    rows = []
-    for prefix, cls, exclude in groups:
-        for row in P.describe(cls):
-            if row["name"] not in set(exclude):
-                rows.append({**row, "name": f"{prefix}.{row['name']}" if prefix else row["name"]})
-    return rows
-
-
-def parameter_help(groups: Iterable[tuple[str, type, Iterable[str]]]) -> str:
-    """The parameter table of a node's ``--help``: name, default, unit, range, doc."""
-    rows = parameter_rows(groups)
-    width = max((len(r["name"]) for r in rows), default=0)
-    lines = []
-    for r in rows:
-        unit = f" [{r['unit']}]" if r.get("unit") else ""
-        rng = _range_text(r)
-        head = f"  {r['name']:<{width}}  {_default_text(r['default'])}{unit}" + (f"; {rng}" if rng else "")
-        lines.append(head)
-        if r.get("doc"):
-            lines += textwrap.wrap(r["doc"], 100, initial_indent=" " * 6,
-                                   subsequent_indent=" " * 6)
-    return "\n".join(lines)
-
-
-def _default_text(v: Any) -> str:
-    return f"{v:g}" if isinstance(v, float) else repr(v) if isinstance(v, str) else str(v)

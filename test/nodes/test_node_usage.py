@@ -14,7 +14,8 @@ from crawler_sm_adrc.nodes.can_bridge_node import CanBridgeNode
 from crawler_sm_adrc.nodes.controller_node import ControllerNode
 from crawler_sm_adrc.nodes.excite_node import ExciteNode
 from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
-from crawler_sm_adrc.nodes.parameters import StartupParams, parameter_rows
+from crawler_sm_adrc.nodes.parameters import StartupParams
+from crawler_sm_adrc.nodes.usage import parameter_rows
 from crawler_sm_adrc.nodes.sim_node import SimNode
 from machine_speed import guard
 
@@ -45,6 +46,28 @@ def test_the_help_shows_default_unit_and_range_from_the_dataclass():
     text = usage_text(ControllerNode)
     assert re.search(r"^  rate_hz +100 \[Hz\]; > 0.0; <= 1000.0\n", text, re.M)
     assert re.search(r"^  gains_file +'config/gains/v_spsma_sim.yaml'\n", text, re.M)
+
+
+def test_the_help_shows_the_gains_the_node_starts_with_and_their_file():
+    """Not the dataclass default (linear.k1 120): the default gains file's, as the node runs."""
+    from crawler_sm_adrc.core.gainfile import load_gains_file
+    linear, angular = load_gains_file(ROOT / "config" / "gains" / "v_spsma_sim.yaml")
+    text = _run("controller_node", "--help").stdout
+    for ch, gains in (("linear", linear), ("angular", angular)):
+        for name in ("k1", "b0", "beta3"):
+            assert f"\n  {ch}.{name} " in text
+            line = text.split(f"\n  {ch}.{name} ", 1)[1].split("\n", 1)[0].strip()
+            assert line.startswith(f"{getattr(gains, name):g}") and \
+                "(from gains_file 'config/gains/v_spsma_sim.yaml'; without it " in line, line
+    node = ControllerNode.startup_values()
+    assert node["linear.k1"][0] == linear.k1 != 120.0
+
+
+def test_the_help_names_the_forms_that_work_in_a_namespace():
+    text = " ".join(usage_text(ControllerNode).split())
+    assert "-p controller_node:NAME:=VALUE for a controller_node in '/' only (rcl matches the " \
+           "full name): in a namespace give -p NAME:=VALUE" in text
+    assert "-p NAME:=VALUE one parameter; after a --params-file it wins over the file" in text
 
 
 @pytest.mark.parametrize("name", sorted(NODES))
