@@ -53,6 +53,15 @@ def load_gains_file(path: str | Path, node_name: str = NODE) -> tuple[ChannelGai
     return gains_from_parameters(flat, where=where)
 
 
+def load_running_gains(path: str | Path, node_name: str = NODE) -> tuple[ChannelGains, ChannelGains]:
+    """Both channels' gains from a gains file or from a ``ros2 param dump`` of the node (its
+    other parameters are not gains and are passed over; every gain must still be there)."""
+    where = f"gains file '{path}'"
+    flat = P.ros_parameters(P.load_yaml(path), node_name, where=where)
+    return gains_from_parameters({k: v for k, v in flat.items()
+                                  if k.split(".", 1)[0] in CHANNELS and "." in k}, where=where)
+
+
 def dump_gains(linear: ChannelGains, angular: ChannelGains, *, node_name: str = NODE,
                header: str = "") -> str:
     """The YAML text of a gains file for ``node_name`` (every field, full float precision).

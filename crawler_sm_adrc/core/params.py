@@ -86,6 +86,12 @@ def validate(cls: type[T], values: Mapping[str, Any], *, where: str = "",
         raise ParameterError(f"{where or cls.__name__}: expected a mapping of parameters, "
                              f"got {type(values).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
+    sections = ros_sections(values)
+    if sections and not set(values) & set(fields):
+        raise ParameterError(f"{where or cls.__name__}: this is a ROS parameter file (sections "
+                             f"{sections}{', a gains file' if _holds_gains(values) else ''}), "
+                             f"not a {cls.__name__} mapping: a preset is a flat mapping of its "
+                             f"fields, as the shipped presets are")
     problems = [f"unknown parameter '{k}'" for k in values if k not in fields]
     out = {}
     for name, f in fields.items():
@@ -107,6 +113,20 @@ def validate(cls: type[T], values: Mapping[str, Any], *, where: str = "",
         label = where or cls.__name__
         raise ParameterError(f"{label}: " + "; ".join(problems))
     return instance
+
+
+def ros_sections(document: Mapping[str, Any]) -> list[str]:
+    """The node sections (``'/**/controller_node': {ros__parameters: ...}``) of a ROS parameter
+    file; [] for anything else."""
+    return [str(k) for k, v in document.items()
+            if isinstance(v, Mapping) and isinstance(v.get("ros__parameters"), Mapping)]
+
+
+def _holds_gains(document: Mapping[str, Any]) -> bool:
+    """A ROS parameter file whose sections set linear.* or angular.* (controller_node's gains)."""
+    return any(name.split(".", 1)[0] in ("linear", "angular")
+               for k in ros_sections(document)
+               for name in flatten(document[k]["ros__parameters"]))
 
 
 def as_dict(instance) -> dict[str, Any]:

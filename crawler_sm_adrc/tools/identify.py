@@ -1,6 +1,6 @@
 """crawler_identify: fit a plant preset to recorded bags (no ROS needed), with a report.
 
-    crawler_identify excite.mcap-dir u_trial --out robot.yaml [--base default] [--report DIR]
+    crawler_identify excite.mcap-dir u_trial [--out plant/robot.yaml] [--base default] [--report DIR]
 
 Reads every bag (``crawler_sm_adrc.identify.data``), skips standstill, estop, saturated and
 command-gap stretches, fits the base preset's parameters that the data determines by a
@@ -32,7 +32,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 def _parser() -> argparse.ArgumentParser:
     ap = cli.parser(PROG, __doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("bags", nargs="+", help="bag directories (or storage files); several are joined")
-    ap.add_argument("--out", required=True, help="plant preset YAML to write")
+    ap.add_argument("--out", default=None,
+                    help="plant preset YAML to write, outside the package's own config/ (default: "
+                         "plant/<first bag's name>.yaml in the current directory); give that path "
+                         "to --plant")
     ap.add_argument("--base", default="default",
                     help="base preset: what the data cannot determine is kept from it (default: default)")
     ap.add_argument("--terrain", default="grass",
@@ -47,6 +50,23 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--segment", type=float, default=5.0, metavar="S", help="segment length, s (default: 5)")
     ap.add_argument("--force", action="store_true", help="overwrite an existing --out preset")
     return ap
+
+
+def output_file(out: str | None, bags: Sequence[str]) -> FilePath:
+    """``--out``, or plant/<first bag's name>.yaml; refused inside the package's own data (its
+    config/, or anywhere in an installed share): a robot's preset is the user's, and an update
+    or reinstall of the package would lose it."""
+    from crawler_sm_adrc.core.resources import share_dir
+    path = FilePath(out) if out else FilePath("plant", FilePath(bags[0]).stem + ".yaml")
+    share = share_dir().resolve()
+    checkout = (share / "setup.py").is_file()
+    own = share / "config" if checkout else share
+    target = path.expanduser().resolve()
+    if target == own or own in target.parents:
+        raise ValueError(f"--out '{path}' is inside the package's own {'config/' if checkout else 'share'} "
+                         f"({own}): write the robot's preset elsewhere, e.g. --out "
+                         f"plant/{path.name} (the default folder), and give that path to --plant")
+    return path
 
 
 def run(bags: Sequence[str], out, *, base="default", terrain="grass", report=None, output_mode=None,
@@ -114,8 +134,9 @@ def _main(argv: Sequence[str] | None) -> int:
 
     t0 = time.monotonic()
     try:
-        cli.check_new_file(args.out, args.force, "plant preset")
-        result, out, md = run(args.bags, args.out, base=args.base, terrain=args.terrain, report=args.report,
+        out = output_file(args.out, args.bags)
+        cli.check_new_file(out, args.force, "plant preset")
+        result, out, md = run(args.bags, out, base=args.base, terrain=args.terrain, report=args.report,
                               output_mode=args.output_mode, namespace=args.namespace,
                               hold_out=args.hold_out, segment=args.segment,
                               command=shlex.join([PROG, *argv]))

@@ -74,8 +74,9 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
                     help="seconds simulated per particle, or 'auto': until 2 s after the reference "
                          "point leaves the path's last turn (default)")
     if plants:
-        ap.add_argument("--plant", nargs="+", default=["default"], metavar="PLANT",
-                        help="plant presets under config/plant or YAML files; with several the fitness "
+        ap.add_argument("--plant", nargs="+", type=_preset, default=["default"], metavar="PLANT",
+                        help="plant presets under config/plant or YAML files (crawler_identify's "
+                             "plant/<name>.yaml); with several the fitness "
                              "combines them (--plant-fitness) (default: default)")
         ap.add_argument("--plant-samples", type=_int_at_least(0, "non-negative"), default=0, metavar="N",
                         help="N plants per preset instead: its nominal and N-1 draws from the "
@@ -83,7 +84,8 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
         ap.add_argument("--plant-fitness", choices=("mean", "worst"), default="mean",
                         help="how the plants' fitnesses combine: their mean or the worst (default: mean)")
     else:
-        ap.add_argument("--plant", default="default", help="plant preset under config/plant (default: default)")
+        ap.add_argument("--plant", type=_preset, default="default",
+                        help="plant preset under config/plant or a YAML file (default: default)")
     ap.add_argument("--terrain", default="grass", help="terrain preset under config/terrain (default: grass)")
     ap.add_argument("--sensors", default="default",
                     help="sensor preset under config/sensors, e.g. rtk (10 Hz fixes, late, pose held "
@@ -103,6 +105,26 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
                          "(default; docs/compiled.md)")
 
 
+def _preset(value: str) -> str:
+    """A preset name as given; a YAML file in the current directory (crawler_identify writes
+    plant/<name>.yaml there) as its absolute path, since presets resolve against the share."""
+    given = FilePath(value).expanduser()
+    if ("/" in value or given.suffix in (".yaml", ".yml")) and given.is_file():
+        return str(given.resolve())
+    return value
+
+
+def _start_file(value: str) -> FilePath:
+    """``--start``: a path as given, or relative to the package share (a node's gains_file)."""
+    from crawler_sm_adrc.core.resources import resolve
+    given = FilePath(value).expanduser()
+    for candidate in (given, resolve(given)):
+        if candidate.is_file():
+            return candidate
+    raise argparse.ArgumentTypeError(f"no file '{value}' (neither in the current directory nor "
+                                     f"in the package share)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = cli.parser(PROG, __doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("path", help="'u', 'v' (the paper's trial paths) or a waypoint file (CSV/YAML)")
@@ -111,9 +133,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--particles", type=_positive_int, default=100, help="swarm size (default: 100)")
     ap.add_argument("--iterations", type=_positive_int, default=200, help="iterations (default: 200)")
     ap.add_argument("--seed", type=_seed, default=1, help="the swarm's random seed (default: 1)")
-    ap.add_argument("--start", default=None,
-                    help="gains file of the first particle and of every untuned field (default: the "
-                         "path's pre-optimisation gains, config/gains/<u|v>_sma.yaml; u_sma for a file)")
+    ap.add_argument("--start", type=_start_file, default=None, metavar="FILE",
+                    help="gains of the first particle and of every untuned field: a gains file, "
+                         "e.g. the running node's gains_file (relative: the current directory, "
+                         "else the package share, as the node reads it), or a `ros2 param dump` "
+                         "of controller_node (default: the path's pre-optimisation gains, "
+                         "config/gains/<u|v>_sma.yaml; u_sma for a file)")
     ap.add_argument("--output", default=None,
                     help="gains YAML to write (default: out/tune/<path>_<algorithm>.yaml); the CSV of "
                          "best fitness per iteration and its figure go beside it")

@@ -67,7 +67,7 @@ def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), 
     (:attr:`~crawler_sm_adrc.tuning.fitness.FitnessWeights.objective`; None: its default).
     """
     from crawler_sm_adrc.core import simulate
-    from crawler_sm_adrc.core.gainfile import load_gains_file
+    from crawler_sm_adrc.core.gainfile import load_running_gains
     from crawler_sm_adrc.core.params import validate
     from crawler_sm_adrc.tuning.fitness import FitnessWeights, GainFitness, default_bounds_file, load_bounds
 
@@ -78,7 +78,7 @@ def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), 
     if start is None:
         start = config_path("gains", f"{label if label in ('u', 'v') else 'u'}_sma.yaml")
     start = FilePath(start)
-    start_gains = load_gains_file(start)
+    start_gains = load_running_gains(start)      # a gains file or a node's `ros2 param dump`
     bounds_file = FilePath(bounds) if bounds is not None else default_bounds_file()
     space = load_bounds(bounds_file, base=start_gains)
     plants = list(plant) if isinstance(plant, (list, tuple)) else [plant]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -219,3 +220,15 @@ def test_commands_received_anywhere_in_their_period_keep_the_period_and_the_plan
         assert got[key] == pytest.approx(truth[key], rel=tol), key
     assert r.params.tau == pytest.approx(TRUTH.tau, abs=0.002)
     assert r.params.delay_steps == TRUTH.delay_steps
+
+
+def test_the_preset_is_written_outside_the_packages_own_config(tmp_path, monkeypatch, capsys):
+    from crawler_sm_adrc.core.resources import config_path
+    monkeypatch.chdir(tmp_path)
+    assert cli.output_file(None, [str(tmp_path / "runs" / "excite_1")]) == \
+        Path("plant", "excite_1.yaml")                       # the default: ./plant/<bag>.yaml
+    target = config_path("plant", "my_robot.yaml")
+    assert cli.main(["no_such_bag", "--out", str(target)]) == 2   # refused before any data
+    err = capsys.readouterr().err
+    assert "is inside the package's own" in err and "--out plant/my_robot.yaml" in err
+    assert not target.exists()

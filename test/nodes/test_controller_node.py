@@ -248,21 +248,26 @@ def test_the_documented_tuned_gains_command_runs_those_gains_and_says_so(harness
             proc.wait()
 
 
-def test_a_plain_p_shadowed_by_the_nodes_own_section_is_warned(tmp_path):
+def test_a_plain_p_after_the_params_file_wins_over_the_nodes_own_section(tmp_path):
+    """`ros2 run ... controller_node --ros-args --params-file own.yaml -p cmd_timeout:=0.3`:
+    the later argument wins, as in rcl; before the file, the file's section wins."""
+    import rclpy
+    from rclpy.context import Context
+    from crawler_sm_adrc.nodes.command_line import init_context
     own = tmp_path / "own.yaml"
     own.write_text("/**:\n  ros__parameters: {use_sim_time: false}\n"
                    "/**/controller_node:\n  ros__parameters: {cmd_timeout: 0.4}\n")
-    proc, text = _start_controller(own, "cmd_timeout:=0.3")
-    try:
-        assert "-p cmd_timeout:=0.3 was shadowed by " + f"{own} section '/**/controller_node' (0.4)" in text
-        assert "-p controller_node:cmd_timeout:=" in text
-    finally:
-        proc.send_signal(signal.SIGINT)
+    for args, expected in ((["--params-file", str(own), "-p", "cmd_timeout:=0.3"], 0.3),
+                           (["-p", "cmd_timeout:=0.3", "--params-file", str(own)], 0.4)):
+        ctx = Context()
+        init_context(["controller_node", "--ros-args", *args], context=ctx,
+                     single_node="controller_node")
         try:
-            proc.wait(guard(10))
-        except subprocess.TimeoutExpired:   # never left running beside the next test
-            proc.kill()
-            proc.wait()
+            node = ControllerNode(context=ctx)
+            assert node.p.cmd_timeout == expected and node.cmd_watch.timeout == expected
+            node.destroy_node()
+        finally:
+            rclpy.shutdown(context=ctx)
 
 
 def test_a_broken_gains_file_at_start_refuses_to_start(harness, tmp_path):

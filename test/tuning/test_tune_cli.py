@@ -191,3 +191,28 @@ def test_lateral_objective_is_tuned_for_and_named_in_the_header(tmp_path):
     text = out.read_text()
     assert "fitness: J = ITAE(lateral error)" in text and "--objective lateral" in text
     load_gains_file(out)
+
+
+def test_start_takes_the_running_nodes_gains_file_or_its_dump(tmp_path, monkeypatch):
+    """--start as the node's gains_file reads (relative: the package share), or a `ros2 param
+    dump` of controller_node (its other parameters passed over)."""
+    monkeypatch.chdir(tmp_path)                        # no config/ here: the share is used
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    assert tune.main(["v", "--start", "config/gains/v_sma.yaml", "--output", str(a), *TINY]) == 0
+    assert "start and untuned fields: config/gains/v_sma.yaml" in a.read_text()
+    linear, angular = load_gains_file(config_path("gains", "v_sma.yaml"))
+    section = {"rate_hz": 100.0, "gains_file": "", "use_sim_time": False,
+               "linear": {n: getattr(linear, n) for n in linear.__dataclass_fields__},
+               "angular": {n: getattr(angular, n) for n in angular.__dataclass_fields__}}
+    dump = tmp_path / "dump.yaml"
+    dump.write_text(yaml.dump({"/controller_node": {"ros__parameters": section}}))
+    assert tune.main(["v", "--start", "dump.yaml", "--output", str(b), *TINY]) == 0
+    assert load_gains_file(a) == load_gains_file(b)    # the same start, the same swarm
+
+
+def test_a_gains_file_given_as_a_plant_says_so(tmp_path, capsys):
+    rc = tune.main(["u", "--plant", str(config_path("gains", "u_sma.yaml")),
+                    "--output", str(tmp_path / "g.yaml"), *TINY])
+    err = capsys.readouterr().err
+    assert rc == 2 and "a gains file), not a PlantParams mapping" in err
+    assert "missing parameter" not in err
