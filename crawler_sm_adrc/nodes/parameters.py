@@ -23,8 +23,8 @@ start values came from), ``usage`` (the parameter table of ``--help``).
 
 from __future__ import annotations
 
-import dataclasses
 import contextlib
+import dataclasses
 import math
 import threading
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -253,50 +253,6 @@ class ParameterGate:
         if problems:
             raise P.ParameterError("; ".join(problems))
         return out
-
-    def refuse_reason(self, parameters: Sequence[Parameter]) -> str | None:
-        """Why the whole list would be refused (read-only, wrong type, invalid value).
-
-        A name the node does not declare is a reason too (but for the ``/**`` names
-        config/params.yaml shares, which fail alone, as in rclpy): Jazzy's ``ros2 param load
-        /controller_node params.yaml`` sends every node section of the file merged in a random
-        order (another node's ``rate_hz``, ``cmd_timeout``); such a request is refused whole.
-        """
-        problems, changes, foreign = [], {}, []
-        for p in parameters:
-            try:
-                d = self._node.describe_parameter(p.name)
-            except ParameterNotDeclaredException:
-                if p.name not in SHARED_PARAMETERS:
-                    foreign.append(p.name)
-                continue
-            if d.read_only:
-                if not self.unchanged(p):
-                    problems.append(f"parameter '{p.name}' is read-only (set it at start)")
-            elif not d.dynamic_typing and p.type_.value != d.type:
-                problems.append(f"parameter '{p.name}' must be {Parameter.Type(d.type).name}, "
-                                f"got {p.type_.name}")
-            elif self.owns(p.name):
-                changes[p.name] = p.value
-        if foreign:
-            problems.append(f"{self._node.get_name()} has no parameter{'s' if len(foreign) > 1 else ''} "
-                            f"{sorted(foreign)}: is this another node's file? (ros2 param load "
-                            f"merges every node section of a file; load a gains file, or "
-                            f"ros2 param set)")
-        if not problems and changes:
-            try:
-                self.candidate(changes)
-            except P.ParameterError as exc:
-                problems.append(str(exc))
-        return "; ".join(problems) or None
-
-    def unchanged(self, p: Parameter) -> bool:
-        """True if ``p`` has the declared parameter's current type and value (a no-op set)."""
-        try:
-            cur = self._node.get_parameter(p.name)
-        except ParameterNotDeclaredException:
-            return False
-        return cur.type_ == p.type_ and cur.value == p.value
 
     # -- the three rclpy callbacks
     def _pre_set(self, parameters: list[Parameter]) -> list[Parameter]:

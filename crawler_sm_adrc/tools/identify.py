@@ -63,9 +63,10 @@ def output_file(out: str | None, bags: Sequence[str]) -> FilePath:
     own = share / "config" if checkout else share
     target = path.expanduser().resolve()
     if target == own or own in target.parents:
-        raise ValueError(f"--out '{path}' is inside the package's own {'config/' if checkout else 'share'} "
-                         f"({own}): write the robot's preset elsewhere, e.g. --out "
-                         f"plant/{path.name} (the default folder), and give that path to --plant")
+        where = "config/" if checkout else "share"
+        raise ValueError(f"--out '{path}' is inside the package's own {where} ({own}): write "
+                         f"the robot's preset elsewhere, e.g. --out plant/{path.name} (the "
+                         f"default folder), and give that path to --plant")
     return path
 
 

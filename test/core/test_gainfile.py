@@ -43,3 +43,24 @@ def test_gain_parameters_refuse_strays_and_name_every_problem():
     assert "f: linear: unknown parameter 'kk'" in msg and "missing parameter 'beta3'" in msg
     lin, _ = G.gains_from_parameters(flat, require_all=False)
     assert lin == ChannelGains(k1=1.0, k2=1.0)
+
+
+def test_a_dump_of_the_node_gives_its_gains_and_a_preset_loader_names_a_gains_file(tmp_path):
+    """`ros2 param dump` of controller_node holds the gains among its other parameters; a
+    gains file where a plant preset belongs is named as such, not as 15 missing fields."""
+    import yaml
+    from crawler_sm_adrc.core.gainfile import load_running_gains
+    from crawler_sm_adrc.core.plant import load_plant_params
+    from crawler_sm_adrc.core.resources import config_path
+    gains = config_path("gains", "u_spsma.yaml")
+    doc = yaml.safe_load(gains.read_text())
+    section = dict(doc["/**/controller_node"]["ros__parameters"], rate_hz=100.0, gains_file="")
+    dump = tmp_path / "dump.yaml"
+    dump.write_text(yaml.dump({"/robot1/controller_node": {"ros__parameters": section}}))
+    assert load_running_gains(dump, "/robot1/controller_node") == G.load_gains_file(gains)
+    with pytest.raises(P.ParameterError, match="only linear.* and angular.*"):
+        G.load_gains_file(dump, "/robot1/controller_node")    # a gains file stays strict
+    with pytest.raises(P.ParameterError) as exc:
+        load_plant_params(gains)
+    assert "a ROS parameter file (sections ['/**/controller_node'], a gains file)" in str(exc.value)
+    assert "missing parameter" not in str(exc.value)
