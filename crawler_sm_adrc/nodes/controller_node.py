@@ -329,7 +329,7 @@ class ControllerNode(CrawlerNode):
             except P.ParameterError:          # unreadable now: it is not what runs either
                 return [*parameters, Parameter("gains_file", Parameter.Type.STRING, "")]
         in_file = {p.name: p.value for p in self._gain_parameters(*self._file_gains[1:])}
-        if all(p.name not in in_file or float(p.value) == in_file[p.name] for p in gains):
+        if all(p.name not in in_file or p.value == in_file[p.name] for p in gains):
             return parameters
         return [*parameters, Parameter("gains_file", Parameter.Type.STRING, "")]
 
