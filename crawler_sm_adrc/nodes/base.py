@@ -53,9 +53,9 @@ class CrawlerNode(Node):
         # there (public API, no look into rclpy's overrides) and drops the rest.
         kwargs["automatically_declare_parameters_from_overrides"] = True
         super().__init__(node_name, **kwargs)
-        context_args, single_node = context_arguments(self.context)
+        context_args, one_node = context_arguments(self.context)
         self.startup_arguments = (
-            StartupArguments.parse(context_args, plain_is_own=single_node == self.get_name())
+            StartupArguments.parse(context_args, plain_is_own=one_node)
             + StartupArguments.parse(kwargs.get("cli_args"), plain_is_own=True))
         self._override_names = {p.name for p in kwargs.get("parameter_overrides") or ()}
         self._take_later_plain_values()
@@ -201,8 +201,7 @@ def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, *
     arguments rcl cannot parse give 2.
     """
     try:
-        init_context(args, single_node=getattr(node_cls, "NAME", None),
-                     signal_handler_options=SignalHandlerOptions.NO)
+        init_context(args, one_node=True, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # rcl's argument parser (a malformed --ros-args): say it, briefly
         print(f"{getattr(node_cls, 'NAME', node_cls.__name__)}: cannot start: {exc}", file=sys.stderr)
         return 2

@@ -35,28 +35,28 @@ _FLAGS_WITH_VALUE = {"-p", "--param", "-r", "--remap", "--params-file", "-e", "-
 @dataclasses.dataclass(frozen=True)
 class _ContextArguments:
     args: list[str]
-    single_node: str | None     # the node executable's node: its plain -p are its own
+    one_node: bool      # a node executable: the process runs one node, its plain -p are its own
 
 
 #: The command line each context was initialised with; rclpy keeps it in rcl only.
 _CONTEXT_ARGS: "weakref.WeakKeyDictionary[Any, _ContextArguments]" = weakref.WeakKeyDictionary()
 
 
-def init_context(args: Sequence[str] | None, *, context=None, single_node: str | None = None,
+def init_context(args: Sequence[str] | None, *, context=None, one_node: bool = False,
                  **kwargs) -> None:
-    """``rclpy.init`` that remembers ``args`` for the nodes of ``context``. ``single_node``: the
-    name of the one node the process runs (a node executable), so a plain ``-p`` is its alone."""
+    """``rclpy.init`` that remembers ``args`` for the nodes of ``context``. ``one_node``: the
+    process runs one node (a node executable), so a plain ``-p`` is given to it alone."""
     rclpy.init(args=args, context=context, **kwargs)
     ctx = context if context is not None else rclpy.utilities.get_default_context()
     _CONTEXT_ARGS[ctx] = _ContextArguments(list(args if args is not None else sys.argv),
-                                           single_node)
+                                           one_node)
 
 
-def context_arguments(context) -> tuple[list[str], str | None]:
-    """(the arguments ``context`` was initialised with by :func:`init_context`, its single node);
-    ([], None) for a context initialised otherwise."""
+def context_arguments(context) -> tuple[list[str], bool]:
+    """(the arguments ``context`` was initialised with by :func:`init_context`, its one_node);
+    ([], False) for a context initialised otherwise."""
     found = _CONTEXT_ARGS.get(context)
-    return (list(found.args), found.single_node) if found else ([], None)
+    return (list(found.args), found.one_node) if found else ([], False)
 
 
 def _yaml_value(text: str) -> Any:

@@ -260,8 +260,7 @@ def test_a_plain_p_after_the_params_file_wins_over_the_nodes_own_section(tmp_pat
     for args, expected in ((["--params-file", str(own), "-p", "cmd_timeout:=0.3"], 0.3),
                            (["-p", "cmd_timeout:=0.3", "--params-file", str(own)], 0.4)):
         ctx = Context()
-        init_context(["controller_node", "--ros-args", *args], context=ctx,
-                     single_node="controller_node")
+        init_context(["controller_node", "--ros-args", *args], context=ctx, one_node=True)
         try:
             node = ControllerNode(context=ctx)
             assert node.p.cmd_timeout == expected and node.cmd_watch.timeout == expected

@@ -138,7 +138,7 @@ def ros_run():
 
     def start(node_cls, *args):
         ctx = Context()
-        init_context([node_cls.NAME, *args], context=ctx, single_node=node_cls.NAME)
+        init_context([node_cls.NAME, *args], context=ctx, one_node=True)
         contexts.append(ctx)
         return node_cls(context=ctx)
     yield start
