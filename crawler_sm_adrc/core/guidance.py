@@ -9,10 +9,19 @@ swarm (arrays (N,): each robot its own progress, reference point and done flag).
    (the same as ``sign(y_e) atan(l1 l2 |y_e| / (1 + l2 |y_e|))`` for y_e != 0, and continuous
    at 0), and heading ``theta_d = delta_d - phi`` (eq. 19);
 3. ``v_d = v0 cos(theta - alpha + phi) + k_s e_lon`` in [0, v_max] and
-   ``omega_d = kappa v + k_theta wrap(theta_d - theta)`` in [-omega_max, omega_max] (eq. 23).
+   ``omega_d = kappa v + k_theta wrap(theta_d - theta)`` in [-omega_max, omega_max] (eq. 23);
+4. the stop at the path's end: ``v_d`` at most ``max(goal_gain (L - s), goal_speed)``, so the
+   robot arrives at a speed it sheds within a few millimetres, and zero command once s is within
+   ``goal_tolerance`` of the end (the goal latch).
 
 ``k_s`` is not in the paper (0 reproduces it): it lets a robot that fell behind the reference
 point (slowed by eq. 23's cosine while correcting) catch up, and one ahead of it wait.
+
+The stop (not in the paper, which ends its trials at the goal): eq. 23 keeps ``v0`` to the end,
+and a robot latched to zero command there at 0.5 m/s rolls on for its braking distance (12 cm
+past the end of the U path). The cap ``goal_gain (L - s)`` slows it along an exponential
+``e^(-goal_gain t)`` well inside the speed loop's bandwidth; ``goal_speed`` keeps it creeping
+the last centimetres (a pure exponential would never reach the latch against static friction).
 
 Noise-aware gain (not in the paper): near the path eq. 18's approach angle is about
 ``lambda1 lambda2 y_e``, so a position noise of std sigma becomes a heading command of std
@@ -49,8 +58,12 @@ class GuidanceParams:
                               "chosen by closed-loop tests, see docs/guidance.md)")
     k_s: float = spec(1.2, unit="1/s", lo=0.0, doc="along-track gain: v_d += k_s * e_lon (not in the "
                       "paper; 0 = the paper's eq. 23)")
-    goal_tolerance: float = positive(0.05, unit="m", doc="done when the projection is this close to "
-                                     "the path's end (or past it)")
+    goal_tolerance: float = positive(0.03, unit="m", doc="done when the projection is this close to "
+                                     "the path's end (or past it): zero command from then on")
+    goal_gain: float = positive(1.5, unit="1/s", doc="the stop: v_d at most goal_gain * (distance "
+                                "left to the path's end), an exponential approach of this rate")
+    goal_speed: float = positive(0.08, unit="m/s", doc="the stop: the creep speed the cap never "
+                                 "goes below, until the goal latch")
     search_back: float = spec(0.5, unit="m", lo=0.0, doc="nearest-point search window behind the "
                               "last progress")
     search_ahead: float = positive(1.0, unit="m", doc="nearest-point search window ahead of the last "
@@ -234,6 +247,8 @@ class Constants(NamedTuple):
     one: Any
     zero: Any
     done_at: Any
+    goal_gain: Any
+    goal_speed: Any
     k_s: Any
     v_max: Any
     k_theta: Any
@@ -247,7 +262,7 @@ def _constants(p: GuidanceParams, path: Path, batched: bool, position_noise: flo
     return Constants(**vars(_xp.step_constants(
         batched, search_back=p.search_back, v0=p.v0, length=path.length,
         lambda12=effective_lambda1(p, position_noise) * p.lambda2, lambda2=p.lambda2, one=1.0, zero=0.0,
-        done_at=path.length - p.goal_tolerance, k_s=p.k_s, v_max=p.v_max, k_theta=p.k_theta,
+        done_at=path.length - p.goal_tolerance, goal_gain=p.goal_gain, goal_speed=p.goal_speed, k_s=p.k_s, v_max=p.v_max, k_theta=p.k_theta,
         omega_max=p.omega_max, neg_omega_max=-p.omega_max, spacing=path.spacing)))
 
 
@@ -287,7 +302,8 @@ def _equations(xp, k, P, x, y, theta, v, dt, phi, s_ref, started, done):
     theta_d = _wrap_angle(xp, delta_d - phi)  # eq. 19
     done = xp.logical_or(done, P.s >= k.done_at)
     go = k.one - done  # zero command once done (latched)
-    v_d = go * _clip(xp, k.v0 * xp.cos(theta - P.alpha + phi) + k.k_s * e_lon, k.zero, k.v_max)  # eq. 23
+    v_d = _clip(xp, k.v0 * xp.cos(theta - P.alpha + phi) + k.k_s * e_lon, k.zero, k.v_max)  # eq. 23
+    v_d = go * xp.minimum(v_d, xp.maximum(k.goal_gain * (k.length - P.s), k.goal_speed))  # the stop
     omega_d = go * _clip(xp, P.kappa * v + k.k_theta * _wrap_angle(xp, theta_d - theta),  # eq. 23
                          k.neg_omega_max, k.omega_max)
     heading = _wrap_angle(xp, theta - P.alpha)

@@ -110,7 +110,44 @@ def test_closed_loop_u_and_v_from_the_papers_start_offset():
         t = np.arange(len(outs)) * 0.02
         assert np.all(np.abs(lat[t > 5.0]) < 0.01)  # 1 cm once converged, through the turns
         lon = np.array([o.longitudinal for o in outs])
-        assert np.abs(lon[t > 8.0]).max() < np.abs(lon).max()  # k_s closes the along-track gap
+        cruise = np.array([o.progress for o in outs]) < path.length - P0.v_max / P0.goal_gain
+        # k_s closes the along-track gap (until the stop at the end slows the robot on purpose)
+        assert np.abs(lon[(t > 8.0) & cruise]).max() < np.abs(lon[cruise]).max()
+
+
+def test_speed_decelerates_to_the_end_of_the_path():
+    """Near the end v_d is capped by goal_gain * (distance left), never below goal_speed before
+    the latch: the robot arrives slow enough to stop at the end, not its braking distance past."""
+    g = Guidance(STRAIGHT)
+    g.reset(18.0)
+    caps = []
+    for s in np.arange(18.0, 19.97, 0.01):
+        o = g.step(float(s), 0.0, 0.0, 0.5, 0.02)
+        assert not o.done
+        cap = max(P0.goal_gain * (20.0 - s), P0.goal_speed)
+        assert o.v_d <= cap + 1e-12
+        caps.append(o.v_d)
+    assert caps[0] == pytest.approx(min(P0.v_max, 0.5 + P0.k_s * 0.0), abs=0.2)
+    assert np.all(np.diff(caps[-150:]) <= 1e-12)            # slowing all the way in
+    assert caps[-1] == pytest.approx(P0.goal_speed)
+    assert g.step(19.98, 0.0, 0.0, 0.05, 0.02).done
+
+
+@pytest.mark.parametrize("path_name", ["u", "v"])
+def test_closed_loop_comes_to_rest_at_the_end_of_the_path(path_name):
+    """The simulated robot (default plant, terrain and gains) stops within the tracking
+    accuracy (2 cm) of the path's end, measured along the end tangent once at rest."""
+    from crawler_sm_adrc.core import simulate
+
+    sc = simulate.make_scenario(path_name)
+    sc = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, stop_speed=0.001, settle_time=4.0))
+    r = simulate.run(sc)
+    p = sc.path
+    tangent = np.array([p.x[-1] - p.x[-2], p.y[-1] - p.y[-2]])
+    tangent /= np.linalg.norm(tangent)
+    past_end = float(np.dot([r["x"][-1] - p.x[-1], r["y"][-1] - p.y[-1]], tangent))
+    assert r.done and abs(r["v"][-1]) < 0.005
+    assert abs(past_end) < 0.02, f"at rest {past_end * 100:+.1f} cm from the end of the {path_name} path"
 
 
 def test_end_of_path_stops_and_latches_until_reset():
@@ -118,7 +155,7 @@ def test_end_of_path_stops_and_latches_until_reset():
     g.reset(19.5)
     o = g.step(19.9, 0.1, 0.0, 0.5, 0.02)
     assert not o.done and o.v_d > 0.0
-    o = g.step(19.96, 0.1, 0.0, 0.5, 0.02)  # within goal_tolerance of the end
+    o = g.step(19.98, 0.1, 0.0, 0.5, 0.02)  # within goal_tolerance of the end
     assert o.done and o.v_d == 0.0 and o.omega_d == 0.0
     o = g.step(19.5, 0.4, 1.0, 0.5, 0.02)  # rolled back, turned: still done (latched)
     assert o.done and o.v_d == 0.0 and o.omega_d == 0.0 and o.progress == pytest.approx(19.5)
