@@ -8,11 +8,8 @@ field names (rclpy's messages and the ``rosbags`` ones alike), so the offline to
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 from typing import Sequence
 
-from crawler_sm_adrc.core import resources
 
 # --------------------------------------------------------------------------------------------
 # Topics (relative names: a namespace or remap moves them all)
@@ -105,42 +102,3 @@ def odom_state(msg) -> tuple[float, float, float, float, float]:
 def stamp_seconds(stamp) -> float:
     """A builtin_interfaces/Time as seconds."""
     return stamp.sec + stamp.nanosec * 1e-9
-
-
-# --------------------------------------------------------------------------------------------
-# Files named on command lines and in parameters
-
-#: The paper's trial paths by name: the files guidance_node loads (paths.u_path / v_path).
-PATH_FILES = {"u": "config/paths/u_path.csv", "v": "config/paths/v_path.yaml"}
-
-
-def find_file(value: str | os.PathLike, what: str = "file") -> Path:
-    """A file as given (relative: to the current directory) if it exists, else relative to the
-    package share (``config/...`` works from anywhere). ValueError naming ``what`` if neither."""
-    name = str(value)
-    p = Path(name).expanduser()
-    if p.is_file():
-        return p.resolve()
-    shared = resources.resolve(name)
-    if shared.is_file():
-        return shared
-    raise ValueError(f"{what} '{name}' not found (nor under {resources.share_dir()})")
-
-
-def resolve_path_file(value: str | os.PathLike) -> Path:
-    """'u' / 'v' -> the package's waypoint file; otherwise :func:`find_file`."""
-    key = str(value).lower()
-    if key in PATH_FILES:
-        return resources.resolve(PATH_FILES[key])
-    try:
-        return find_file(value, "path file")
-    except ValueError:
-        raise ValueError(f"path {str(value)!r} is neither 'u', 'v' nor an existing waypoint file "
-                         f"(CSV or YAML; relative: to the current directory or the package "
-                         f"share)") from None
-
-
-def resolve_parameter_file(value: str) -> Path | None:
-    """A file parameter of a node: '' is none; relative resolves against the package share
-    (never the current directory: a node's working directory is arbitrary)."""
-    return resources.resolve(value) if value else None

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.canbus import mapping
-from crawler_sm_adrc.core import gainfile, resources
+from crawler_sm_adrc.core import gainfile
 from crawler_sm_adrc.tuning import fitness
 
 
@@ -57,27 +57,3 @@ def test_labelled_pack_and_unpack():
         I.unpack_array(_array((), (3.0, 4.0, 5.0)), I.TRACK_LABELS)
     with pytest.raises(ValueError, match="lacks"):
         I.unpack_array(_array(("a", "b"), (1, 2)), I.TRACK_LABELS)
-
-
-def test_path_files_by_name_and_by_file(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    assert I.resolve_path_file("U") == resources.resolve(I.PATH_FILES["u"])
-    assert I.resolve_path_file("v").is_file()
-    own = tmp_path / "mine.csv"
-    own.write_text("0,0\n1,0\n")
-    assert I.resolve_path_file("mine.csv") == own
-    assert I.resolve_path_file(I.PATH_FILES["u"]) == resources.resolve(I.PATH_FILES["u"])
-    with pytest.raises(ValueError, match="neither 'u', 'v'"):
-        I.resolve_path_file("w")
-
-
-def test_find_file_names_what_is_missing(tmp_path):
-    with pytest.raises(ValueError, match="gains file '/no/such.yaml' not found"):
-        I.find_file("/no/such.yaml", "gains file")
-
-
-def test_file_parameters_ignore_the_working_directory(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    assert I.resolve_parameter_file("") is None
-    assert I.resolve_parameter_file("config/params.yaml") == resources.share_dir() / "config/params.yaml"
-    assert I.resolve_parameter_file(str(tmp_path / "x.yaml")) == tmp_path / "x.yaml"

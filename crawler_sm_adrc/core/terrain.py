@@ -32,7 +32,7 @@ import numpy as np
 
 from . import xp as _xp
 from .params import load_yaml, positive, spec, validate
-from .resources import config_path, resolve
+from .resources import preset_path  # noqa: F401 (plant, sensors and tuning take it from here)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,14 +86,6 @@ class TerrainParams:
         return (self.bump_height == 0.0 or self.bump_density == 0.0) and self.slope == 0.0 and \
             self.skid_mean == 0.0 and self.resist_var == 0.0 and \
             self.slip_angle_lateral == 0.0
-
-
-def preset_path(preset: str | Path, kind: str) -> Path:
-    """``'grass'`` -> ``<share>/config/<kind>/grass.yaml``; a path (with / or .yaml) as given."""
-    text = str(preset)
-    if "/" in text or text.endswith((".yaml", ".yml")):
-        return resolve(text)
-    return config_path(kind, text + ".yaml")
 
 
 def load_terrain_params(preset: str | Path) -> TerrainParams:

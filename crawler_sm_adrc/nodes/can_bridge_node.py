@@ -21,7 +21,7 @@ backoff, raw capture). This module adds the ROS side:
 
 Timing: on wall time (``use_sim_time`` false) every age and period is time.monotonic; on sim
 time they follow the node's clock, so the SIL's lock-step holds; reconnect backoff is always
-wall time. ``sim_board`` (SIL only) adds :class:`~crawler_sm_adrc.sil.board.LockstepBoard`,
+wall time. ``sim_board`` (SIL only) adds :class:`~crawler_sm_adrc.nodes.lockstep_board.LockstepBoard`,
 docs/can_bridge_node.md.
 """
 
@@ -49,8 +49,8 @@ from crawler_sm_adrc.interfaces import TRACK_LABELS
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.nodes.base import CrawlerNode, node_main
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics
+from crawler_sm_adrc.nodes.lockstep_board import LockstepBoard
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, STATE_PUB_QOS
-from crawler_sm_adrc.sil.board import LockstepBoard
 
 
 #: BridgeParams fields that change live (the rest define the bus, the protocol or the odometry,

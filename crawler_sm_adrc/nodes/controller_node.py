@@ -37,6 +37,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import resources
 from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains, ControllerConfig, VelocityController
 from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE, load_gains_file
@@ -292,7 +293,7 @@ class ControllerNode(CrawlerNode):
         if not value:
             raise P.ParameterError("parameter 'gains_file' is empty: no file to read")
         try:
-            path = I.resolve_parameter_file(value)
+            path = resources.resolve_parameter_file(value)
         except OSError as exc:
             raise P.ParameterError(f"cannot resolve gains_file '{value}': {exc}") from exc
         return load_gains_file(path, self.get_fully_qualified_name())
@@ -300,7 +301,7 @@ class ControllerNode(CrawlerNode):
     def _gains_source(self) -> str:
         if not self.p.gains_file:
             return "gains from the linear.* / angular.* parameters (gains_file '')"
-        return (f"gains from {I.resolve_parameter_file(self.p.gains_file)} "
+        return (f"gains from {resources.resolve_parameter_file(self.p.gains_file)} "
                 f"(gains_file '{self.p.gains_file}')")
 
     def _check_gains_file(self, groups) -> None:

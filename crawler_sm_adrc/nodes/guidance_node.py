@@ -29,6 +29,7 @@ from nav_msgs.msg import Path as PathMsg
 from std_msgs.msg import Float64MultiArray
 
 from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import resources
 from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
 from crawler_sm_adrc.core.localisation import Localiser, LocalisationParams
 from crawler_sm_adrc.core.params import positive, spec
@@ -85,7 +86,7 @@ class GuidanceNode(CrawlerNode):
         self._file_path_msg: PathMsg | None = None   # what this node published from path_file
         waypoints = None
         if self.p.path_file:
-            path = I.resolve_parameter_file(self.p.path_file)
+            path = resources.resolve_parameter_file(self.p.path_file)
             waypoints = load_waypoints(path)
             self._set_path(Path(waypoints, spacing=self.path_params.spacing,
                                 smooth=self.path_params.smooth), f"file {path}")

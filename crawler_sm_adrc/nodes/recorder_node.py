@@ -34,7 +34,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
-from crawler_sm_adrc import interfaces
+from crawler_sm_adrc.core import resources
 from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc.nodes.base import CrawlerNode
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics
@@ -169,7 +169,7 @@ class Recorder(CrawlerNode):
         self.check_unknown_parameters()
         specs = []
         if self.p.preset:
-            preset = interfaces.resolve_parameter_file(self.p.preset)
+            preset = resources.resolve_parameter_file(self.p.preset)
             if not preset.is_file():
                 raise ValueError(f"topic preset '{self.p.preset}' not found ({preset})")
             specs = load_preset(preset)

@@ -19,7 +19,7 @@ see each other's topics.
 With ``can=True`` the controller's commands reach the plant through CAN instead:
 controller_node -> track_cmd -> can_bridge_node -> command frames on a python-can ``virtual``
 bus (a channel of its own per run) -> the bridge's lock-step simulated M8 board
-(:class:`~crawler_sm_adrc.sil.board.LockstepBoard`) -> ``m8_board/motor_input`` ->
+(:class:`~crawler_sm_adrc.nodes.lockstep_board.LockstepBoard`) -> ``m8_board/motor_input`` ->
 sim_node (its ``track_cmd`` remapped there), and back: sim_node's encoder readings
 (``joint_states`` remapped to ``m8_board/encoders``) -> feedback frames -> bridge ->
 ``joint_states`` and ``wheel_odom``. sim_node's own dead reckoning goes to ``sim/wheel_odom``.

@@ -8,8 +8,8 @@ import os
 from pathlib import Path as FilePath
 from typing import Any, Mapping
 
-from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import resources
 from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE
 from crawler_sm_adrc.core.guidance import GuidanceParams
@@ -84,14 +84,14 @@ def load_config(path: str | os.PathLike = "u", params_file: str | os.PathLike | 
     s_flat = _section(doc, "sim_node", where)
     guidance = P.validate(GuidanceParams, pick(GuidanceParams, g_flat), where=f"{where}: guidance_node")
     path_params = P.validate(PathParams, pick(PathParams, g_flat, "path"), where=f"{where}: guidance_node")
-    path_file = I.resolve_path_file(path)
+    path_file = resources.resolve_path_file(path)
     track = Path(load_waypoints(path_file), spacing=path_params.spacing, smooth=path_params.smooth)
     rate = float(c_flat.get("rate_hz", 100.0))
     if not (math.isfinite(rate) and rate > 0):
         raise P.ParameterError(f"{where}: controller_node rate_hz must be > 0, got {rate!r}")
     controller = {k: v for k, v in c_flat.items() if not k.startswith(("/", "use_sim_time"))}
     if gains_file is not None:
-        controller["gains_file"] = str(I.find_file(gains_file, "gains file"))
+        controller["gains_file"] = str(resources.find_file(gains_file, "gains file"))
     # the node's own default when the file names none (controller_node's gains_file)
     g = controller.get("gains_file", DEFAULT_GAINS_FILE) or None
     sim = dict(s_flat)

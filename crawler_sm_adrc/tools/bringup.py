@@ -14,8 +14,10 @@ from threads of their own, where the EventsExecutor can deadlock). ``--executor 
 MultiThreadedExecutor) stays available but is the slowest under Python's GIL: tens of ms of CPU
 per 10 ms control step (docs/sil.md); it logs a warning. SIGINT/SIGTERM stop the executor, then
 each node's ``on_shutdown`` runs in reverse start order (controller and CAN bridge: a final zero
-command), then the nodes are destroyed. Exit code 0 after a signal, 1 if a node cannot start,
-2 for a bad command line.
+command), then the nodes are destroyed. With ``sim`` a SIL trial ends by itself: sim_node stops
+once guidance_node reports the goal and the robot is at rest (``end_at_goal``, default true), and
+the bringup then exits as after a signal. Exit code 0 after a signal or the end of the trial, 1 if
+a node cannot start, 2 for a bad command line.
 """
 
 from __future__ import annotations
@@ -74,13 +76,12 @@ def resolve_params_file(value: str | None) -> Path | None:
     """A ``--params-file`` as given (relative to the current directory) if it exists, else
     relative to the package share (``config/params.yaml`` works from anywhere); None: the
     package's default ``config/params.yaml`` if installed."""
-    from crawler_sm_adrc import interfaces
     from crawler_sm_adrc.core import resources
 
     if value is None:
         default = resources.config_path("params.yaml")
         return default if default.is_file() else None
-    return interfaces.find_file(value, "--params-file")
+    return resources.find_file(value, "--params-file")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -176,7 +177,10 @@ def _main(argv) -> int:
         log.info(f"running {', '.join(NODES[k] for k in keys)} in one {type(executor).__name__}"
                  f" (params: {params_file or 'none'}, use_sim_time: "
                  f"{'from the file' if sim_time is None else sim_time})")
-        spin_until_signal(nodes, executor)   # returns after SIGINT/SIGTERM, nodes shut down
+        spin_until_signal(nodes, executor)   # after SIGINT/SIGTERM or the sim's end, nodes shut down
+        if any(getattr(n, "run_ended", False) for n in nodes):
+            log.info("the simulation ended at the goal (sim_node end_at_goal; -p "
+                     "sim_node:end_at_goal:=false runs on)")
         log.info("all nodes shut down")
         return 0
     finally:

@@ -68,7 +68,7 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
     from crawler_sm_adrc.nodes.controller_node import ControllerNode
     from crawler_sm_adrc.nodes.sim_node import SimNode
     from crawler_sm_adrc.nodes.recorder_node import Recorder
-    from crawler_sm_adrc.interfaces import resolve_path_file
+    from crawler_sm_adrc.core.resources import resolve_path_file
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     over = lambda d: [Parameter(k, value=v) for k, v in d.items()]  # noqa: E731

@@ -17,7 +17,7 @@ cli.require("crawler_record", "rclpy", "rosbags")   # one line naming what is mi
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.utilities import remove_ros_args  # noqa: E402
 
-from crawler_sm_adrc import interfaces  # noqa: E402
+from crawler_sm_adrc.core import resources  # noqa: E402
 from crawler_sm_adrc.nodes.base import run_node  # noqa: E402
 from crawler_sm_adrc.nodes.recorder_node import NAME, Recorder  # noqa: E402
 from crawler_sm_adrc.trials.bagwrite import STORAGES  # noqa: E402
@@ -66,7 +66,7 @@ def _main(args) -> int:
         overrides["autostart"] = False
     if opts.print_ros2_command:
         try:
-            specs = load_preset(interfaces.resolve_parameter_file(overrides.get("preset", PRESET))) \
+            specs = load_preset(resources.resolve_parameter_file(overrides.get("preset", PRESET))) \
                 if overrides.get("preset", PRESET) else []
         except (ValueError, OSError) as exc:
             print(f"{NAME}: {exc}", file=sys.stderr)

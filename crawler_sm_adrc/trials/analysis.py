@@ -23,7 +23,7 @@ import yaml
 
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core import metrics, paths
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as P, resources
 from crawler_sm_adrc.core.guidance import GuidanceParams
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
 from crawler_sm_adrc.core.resources import config_path
@@ -187,10 +187,10 @@ def _guidance_parameters(params_file, bag: Bag, events: str | None, v0: float | 
     return g, pp
 
 
-def resolve_path_file(name) -> FilePath:
-    """:func:`interfaces.resolve_path_file`, its error a ReportError."""
+def report_path_file(name) -> FilePath:
+    """:func:`resources.resolve_path_file`, its error a ReportError."""
     try:
-        return I.resolve_path_file(name)
+        return resources.resolve_path_file(name)
     except ValueError as exc:
         raise ReportError(str(exc)) from None
 
@@ -261,7 +261,7 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
     g, pp = _guidance_parameters(params_file, bag, topic["parameter_events"], v0, notes)
     path, path_source = None, "none"
     if path_file is not None:
-        f = resolve_path_file(path_file)
+        f = report_path_file(path_file)
         try:
             path, path_source = Path(load_waypoints(f), spacing=pp.spacing, smooth=pp.smooth), f"file {f}"
         except ValueError as exc:
@@ -429,7 +429,7 @@ def improvements(runs: Sequence[Run], section: str = "whole") -> list[tuple[str,
 def reference_path(path_file, params_file=None) -> Path:
     """The --path-file as a Path (the nodes' path.spacing/smooth); ReportError naming the file
     when it cannot be one (missing, empty, a single point, ...)."""
-    f = resolve_path_file(path_file)
+    f = report_path_file(path_file)
     try:
         pp = P.validate(PathParams, {k[5:]: v for k, v in _parameter_file(params_file).items()
                                      if k.startswith("path.")}, where="path parameters")

@@ -1,4 +1,5 @@
-"""The SIL's stand-in for the M8 board: CAN frames on the bridge's virtual bus <-> sim_node."""
+"""can_bridge_node's stand-in for the M8 board in the SIL (``sim_board``): CAN frames on the
+bridge's virtual bus <-> sim_node, stepping with sim_node's lock-step."""
 
 from __future__ import annotations
 
