@@ -39,7 +39,9 @@
     # v0: 0.5                  # [m/s] > 0: cruise speed; the reference point moves at v0
     # k_theta: 6.0             # [1/s] > 0: heading gain of omega_d (not in the paper)
     # k_s: 1.2                 # [1/s] >= 0: along-track gain, v_d += k_s e_lon (0 = the paper)
-    # goal_tolerance: 0.05     # [m] > 0: done this close to the path's end -> zero cmd_vel
+    # goal_tolerance: 0.03     # [m] > 0: done this close to the path's end -> zero cmd_vel
+    # goal_gain: 1.5           # [1/s] > 0: the stop: v_d <= goal_gain * distance left to the end
+    # goal_speed: 0.08         # [m/s] > 0: ... never below this creep speed before the goal
     # search_back: 0.5         # [m] >= 0: nearest-point search window behind the progress
     # search_ahead: 1.0        # [m] > 0: ... and ahead of it (> distance of one step)
     # v_max: 1.2               # [m/s] > 0: saturation of v_d
@@ -131,6 +133,10 @@
     # start_time: 0.1          # [s] >= 0, read-only: sim time of the first step (docs/sil.md)
     # odom_frame: odom         # read-only, set in /** above: frame of odom, wheel_odom, ground_truth
     # base_frame: base_link    # read-only, set in /** above: their child frame
+    # wait_for_recorder: false # read-only: hold sim time until crawler_record subscribes (the bag
+                               # then starts at rest; sil.launch.py record:= sets it)
+    # end_at_goal: true        # read-only: stop the sim (and exit) once guidance reports the goal
+                               # and the robot is at rest
 
 # track_cmd -> CAN command frames to the TrongLong M8 board; its feedback -> joint_states,
 # wheel_odom, /diagnostics (docs/can_bridge_node.md). The frame layout is config/m8.dbc +

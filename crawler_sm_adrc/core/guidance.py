@@ -22,6 +22,8 @@ and a robot latched to zero command there at 0.5 m/s rolls on for its braking di
 past the end of the U path). The cap ``goal_gain (L - s)`` slows it along an exponential
 ``e^(-goal_gain t)`` well inside the speed loop's bandwidth; ``goal_speed`` keeps it creeping
 the last centimetres (a pure exponential would never reach the latch against static friction).
+The reference point of the along-track error slows the same way, so that the longitudinal
+error measures how the robot tracks the stop, not the stop itself.
 
 Noise-aware gain (not in the paper): near the path eq. 18's approach angle is about
 ``lambda1 lambda2 y_e``, so a position noise of std sigma becomes a heading command of std
@@ -94,7 +96,7 @@ class Guidance:
     """Stateful guidance along one path: progress, reference point, done latch.
 
     The first step after :meth:`reset` (per robot) fixes the reference point at the robot's
-    projection; from then on it moves at ``v0`` by each step's ``dt`` and stops at the path's end.
+    projection; from then on it moves at ``v0`` by each step's ``dt``, slowing to a stop at the path's end.
     """
 
     def __init__(self, path: Path, params: GuidanceParams | None = None):
@@ -280,7 +282,7 @@ def guidance_one(k: Constants, px, py, rows, window: int, x, y, theta, v, dt, ph
         out, s_ref = _equations(_xp.SCALAR, k, P, x, y, theta, v, dt, phi, s_ref, started, done)
         return out, s_ref, True
     if started:
-        s_ref = min(s_ref + k.v0 * dt, k.length)
+        s_ref = min(s_ref + min(k.v0, max(k.goal_gain * (k.length - s_ref), k.goal_speed)) * dt, k.length)
     nan = math.nan
     return GuidanceOutput(0.0, 0.0, nan, nan, nan, nan, s_hint, done, False), s_ref, started
 
@@ -294,8 +296,10 @@ def _equations_batch(k, path: Path, window: int, x, y, theta, v, dt, phi, s_hint
 def _equations(xp, k, P, x, y, theta, v, dt, phi, s_ref, started, done):
     """Eq. 18, 19, 23 and the along-track reference at the projection P, once for floats and
     arrays; ``k``: the parameters as :func:`_constants` gives them."""
-    # Reference point: the robot's projection on the first step, then v0 along the path.
-    s_ref = xp.where(started, xp.minimum(s_ref + float(k.v0) * dt, k.length), P.s)
+    # Reference point: the robot's projection on the first step, then v0 along the path, slowing
+    # to the end as the robot does (the stop's profile), so e_lon measures tracking, not the stop.
+    v_ref = xp.minimum(k.v0, xp.maximum(k.goal_gain * (k.length - s_ref), k.goal_speed))
+    s_ref = xp.where(started, xp.minimum(s_ref + v_ref * dt, k.length), P.s)
     e_lon = s_ref - P.s
     y_e = P.y_e
     delta_d = P.alpha - xp.arctan(k.lambda12 * y_e / (k.one + k.lambda2 * xp.abs(y_e)))  # eq. 18

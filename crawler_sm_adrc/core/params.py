@@ -242,6 +242,10 @@ class SimNodeParams:
                              "every timer fires on the first tick, with fresh odometry (docs/sil.md)")
     odom_frame: str = spec(ODOM_FRAME, doc="frame of odom, wheel_odom and ground_truth poses")
     base_frame: str = spec(BASE_FRAME, doc="child frame of the odometry messages")
+    wait_for_recorder: bool = spec(False, doc="hold sim time at the start until crawler_record "
+                                   "subscribes to the run's topics, so its bag starts at rest")
+    end_at_goal: bool = spec(True, doc="end the simulation once guidance_node reports 'goal "
+                             "reached' and the robot is at rest (the node then exits)")
 
     def __post_init__(self):
         for name in ("plant", "terrain", "sensors", "odom_frame", "base_frame"):

@@ -134,7 +134,8 @@ def shutdown_node(node: Node) -> None:
 
 
 def spin_until_signal(nodes: Sequence[Node], executor=None) -> None:
-    """Spin ``nodes`` until SIGINT/SIGTERM (or the context shuts down), then shut them down.
+    """Spin ``nodes`` until SIGINT/SIGTERM (or the context shuts down, or a node's ``run_ended``
+    is set: sim_node's end_at_goal), then shut them down.
 
     rclpy's own signal handler would shut the context down first, after which no final zero
     command could be sent; so this installs its own handlers (call from the main thread, with
@@ -152,7 +153,8 @@ def spin_until_signal(nodes: Sequence[Node], executor=None) -> None:
     for n in nodes:
         executor.add_node(n)
     try:
-        while not stop.is_set() and executor.context.ok():
+        while not stop.is_set() and executor.context.ok() and \
+                not any(getattr(n, "run_ended", False) for n in nodes):
             executor.spin_once(timeout_sec=0.1)
     except ExternalShutdownException:
         pass

@@ -15,6 +15,12 @@ the diagnostics, in a line at close, and in ``recorder_stats.yaml`` beside ``met
 (crawler_report shows them). A QoS change keeps the old subscription until the new one is seen
 to deliver everything the old one does: a subscription matched on its own side may not be
 matched yet on the publisher's, which is what once cost a 100 Hz recording 26 messages mid-run.
+
+Throughput: each wake-up of a subscription takes its whole backlog (up to ``_BURST`` samples), not
+one sample, so the executor's wait (the costly part of a Python callback) is paid once per burst,
+and a busy CPU makes bursts longer instead of overflowing the subscription's queue. On shutdown
+(Ctrl-C) the recorder takes what DDS still holds, writes it and closes the bag: what was sent
+before the signal ends the drain, what comes after it is written but does not prolong it.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.exceptions import InvalidHandle
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
@@ -46,6 +53,7 @@ from crawler_sm_adrc.trials.recording import (PARAMETER_EVENTS, PRESET, STATS_FI
 NAME = "crawler_record"
 _DEDUP_WINDOW = 2000   # samples per topic remembered to drop a sample seen twice
 _SETTLE_S = 0.2        # a sample recorded this long ago must have reached a new subscription too
+_BURST = 1000          # samples taken per wake-up of a subscription (its whole backlog, bounded)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -158,7 +166,7 @@ def subscription_qos(spec_: TopicSpec, publishers) -> tuple[QoSProfile, str]:
     return q, note
 
 
-class Recorder(CrawlerNode):
+class BagRecorderNode(CrawlerNode):
     """The recording node; see the module doc."""
 
     NAME = NAME
@@ -200,6 +208,8 @@ class Recorder(CrawlerNode):
         self.last_bag: FilePath | None = None
         self.failed = ""
         self.received = 0
+        self._drain_from_ns: int | None = None   # drain(): the instant it started
+        self._drain_older = 0
         from rosbags.typesys import Stores, get_typestore
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
         self.create_service(SetBool, "~/record", self._on_record)
@@ -254,9 +264,14 @@ class Recorder(CrawlerNode):
             self.destroy_subscription(self._pending.pop(name)[0])
         pending = name in self._subs
         events = SubscriptionEventCallbacks(message_lost=lambda info, n=name: self._on_lost(n, info))
-        sub = self.create_subscription(
-            cls, name, lambda raw, info, n=name, p=pending: self._on_message(n, raw, info, p),
-            q, raw=True, event_callbacks=events)
+        held: list = []
+
+        def on_raw(raw, info, n=name, p=pending):
+            self._on_message(n, raw, info, p)
+            self._take_backlog(held[0], n, p)
+
+        sub = self.create_subscription(cls, name, on_raw, q, raw=True, event_callbacks=events)
+        held.append(sub)
         self._types[name] = msgtype
         if pending:
             self._pending[name] = (sub, q)
@@ -265,6 +280,19 @@ class Recorder(CrawlerNode):
             self._subs[name] = (sub, q)
             self._seen[name] = (set(), collections.deque(maxlen=_DEDUP_WINDOW))
         return True
+
+    def _take_backlog(self, sub, name: str, pending: bool) -> None:
+        """The samples behind the one just delivered, taken in this callback (rclpy's own take,
+        as its executor does): one executor wait per burst instead of one per sample."""
+        for _ in range(_BURST):
+            try:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+            except InvalidHandle:            # destroyed meanwhile (a QoS switch)
+                return
+            if got is None:
+                return
+            self._on_message(name, got[0], got[1], pending)
 
     def _promote(self, name: str) -> None:
         pending = self._pending.get(name)
@@ -313,6 +341,8 @@ class Recorder(CrawlerNode):
                 switch.recorded.append((time.monotonic(), key))
         t = self.get_clock().now().nanoseconds
         self.received += 1
+        if self._drain_from_ns is not None and (key[0] is None or key[0] <= self._drain_from_ns):
+            self._drain_older += 1
         if self.writer is not None:
             st = self._topic_stats(name)
             st.received += 1
@@ -453,27 +483,35 @@ class Recorder(CrawlerNode):
 
     def drain(self, quiet: float = 0.3, limit: float = 10.0) -> int:
         """Take what the subscriptions still hold (a backlog behind a busy CPU: the executor
-        has stopped, DDS has not) until nothing came for ``quiet`` s; the number taken."""
+        has stopped, DDS has not) until nothing sent before the call came for ``quiet`` s
+        (what publishers still send is written meanwhile, but does not prolong the drain);
+        at most ``limit`` s. The number taken."""
         if self.writer is None or not self.context.ok():
             return 0
         from rclpy.executors import SingleThreadedExecutor
 
         ex = SingleThreadedExecutor(context=self.context)
-        first = last = self.received
+        first = self.received
+        self._drain_from_ns = time.time_ns()     # source timestamps are the publishers' wall clock
+        self._drain_older = 0
         try:
             ex.add_node(self)
             end = idle_since = time.monotonic()
             end += limit
+            older = 0
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.05)
                 now = time.monotonic()
-                if self.received != last:
-                    last, idle_since = self.received, now
+                if self._drain_older != older:
+                    older, idle_since = self._drain_older, now
                 elif now - idle_since > quiet:
                     break
         finally:
+            self._drain_from_ns = None
             ex.remove_node(self)
             ex.shutdown()
-        if last > first:
-            self.get_logger().info(f"{last - first} messages still queued at shutdown: written")
-        return last - first
+        taken = self.received - first
+        if taken:
+            self.get_logger().info(f"{taken} messages still queued at shutdown: written "
+                                   f"({self._drain_older} sent before it)")
+        return taken

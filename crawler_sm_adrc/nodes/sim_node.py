@@ -11,8 +11,12 @@ take the command the controller computed from that measurement, step the plant t
 With ``lockstep`` the sim waits, after publishing /clock = t, until a new track_cmd arrives (at
 most ``lockstep_timeout`` of wall time, re-publishing /clock meanwhile since /clock is best
 effort): the controller's timer then fires exactly once per sim step, however fast the machine.
-Sim time does not advance until a track_cmd publisher (a controller) exists. Without a command
-for ``cmd_timeout`` of sim time the tracks get zero input. docs/sil.md explains the timing.
+Sim time does not advance until a track_cmd publisher (a controller) exists, and with
+``wait_for_recorder`` until crawler_record subscribes to the run's topics (its bag then holds the
+run from rest). Without a command for ``cmd_timeout`` of sim time the tracks get zero input.
+With ``end_at_goal`` the run ends once guidance_node (of this namespace) reports "goal reached"
+on /diagnostics and the robot is at rest: stepping stops and the node's executable exits 0.
+docs/sil.md explains the timing.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import threading
 import time
 
 from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.parameter import Parameter
@@ -42,6 +47,15 @@ from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, STATE_PUB_QOS
 _HOLD_PERIOD = 0.1        # s wall: state and /clock re-published while sim time is held
 _REPUBLISH_PERIOD = 0.02  # s wall: /clock re-published while waiting for a lock-step command
+_RECORDER = "crawler_record"   # the recorder node wait_for_recorder waits for
+#: Topics the recorder must subscribe to before sim time starts (the rest of its preset is
+#: created with these at its start).
+_RECORDED = (I.ODOM, I.GROUND_TRUTH, I.JOINT_STATES, I.TRACK_CMD, I.CMD_VEL)
+_RECORDER_SETTLE = 0.5    # s wall after the recorder is seen: the other nodes discover it too
+_GOAL = "goal reached"    # guidance_node's diagnostics message at the goal
+_REST_SPEED, _REST_YAW_RATE = 0.002, 0.005   # m/s, rad/s: the robot counts as at rest below both
+_REST_HOLD = 0.5          # s sim at rest after the goal: the run has ended
+_GOAL_SETTLE = 5.0        # s sim after the goal: the run ends even if the robot still creeps
 
 #: Parameters that may change while running (the rest are read-only: they define the world).
 LIVE = ("real_time_factor", "lockstep", "lockstep_timeout", "cmd_timeout")
@@ -87,6 +101,10 @@ class SimNode(CrawlerNode):
         self.zero_input_steps = 0
         self.skipped_steps = 0          # real-time mode: periods given up when over a period late
         self.real_time_start: float | None = None
+        self.run_ended = False                # end_at_goal: goal reached and at rest
+        self._goal_status = (self.get_namespace().rstrip("/") + "/guidance_node").lstrip("/")
+        self._goal_t_ns: int | None = None    # sim time at which guidance reported the goal
+        self._rest_since_ns: int | None = None
         self.next_step_at: float | None = None   # real-time mode: wall time of the next step
         self._state = "starting"
 
@@ -110,6 +128,9 @@ class SimNode(CrawlerNode):
         self.clock_pub = pub(Clock, I.CLOCK, 10) if p.publish_clock else None
         self.create_subscription(Float64MultiArray, I.TRACK_CMD, self._on_track_cmd, COMMAND_QOS,
                                  event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        if p.end_at_goal:
+            self.create_subscription(DiagnosticArray, I.DIAGNOSTICS, self._on_diagnostics, 10,
+                                     event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.diagnostics.values_fn = self._diagnostic_values
         self.check_unknown_parameters()
         if p.lockstep and not p.publish_clock:
@@ -169,6 +190,39 @@ class SimNode(CrawlerNode):
             self._cmd_t_ns = self._t_ns()
             self._cv.notify_all()
 
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == self._goal_status:
+                if status.message != _GOAL:
+                    self._goal_t_ns = None        # a new path: tracking again
+                elif self._goal_t_ns is None:
+                    self._goal_t_ns = self._t_ns()
+                    self.get_logger().info(f"{self._goal_status} reports the goal at t = {self.t:.3f} s: "
+                                           "ending the run once the robot is at rest")
+
+    def _ended_at_goal(self) -> bool:
+        """end_at_goal: True (once) when the robot has been at rest ``_REST_HOLD`` since the goal
+        was reported, or ``_GOAL_SETTLE`` after it."""
+        if not self.p.end_at_goal or self._goal_t_ns is None:
+            return False
+        t = self._t_ns()
+        pl = self.plant
+        if abs(pl.v) < _REST_SPEED and abs(pl.omega) < _REST_YAW_RATE:
+            if self._rest_since_ns is None:
+                self._rest_since_ns = t
+        else:
+            self._rest_since_ns = None
+        rested = self._rest_since_ns is not None and (t - self._rest_since_ns) * 1e-9 >= _REST_HOLD
+        if not (rested or (t - self._goal_t_ns) * 1e-9 >= _GOAL_SETTLE):
+            return False
+        self._state = "ended at the goal"
+        self.get_logger().info(
+            f"run ended at the goal at t = {self.t:.3f} s ({'at rest' if rested else 'settle time over'}, "
+            f"v {pl.v:.4f} m/s, at x {pl.x:.4f}, y {pl.y:.4f} m): simulation stopped")
+        self.diagnostics.update(Diagnostics.OK, self._state)
+        self.run_ended = True
+        return True
+
     # -- the stepping thread
     def _run(self) -> None:
         try:
@@ -187,6 +241,8 @@ class SimNode(CrawlerNode):
         self._publish_odom()
         if self.p.lockstep and not self._hold_for_controller():
             return
+        if self.p.wait_for_recorder and not self._hold_for_recorder():
+            return
         wall0, sim0 = time.monotonic(), self.steps
         while not self._stop.is_set():
             p = self._apply_parameters()
@@ -202,6 +258,11 @@ class SimNode(CrawlerNode):
                     break
             self._step_plant()
             self._measure()
+            if self._ended_at_goal():
+                self._publish_odom()
+                self._publish_clock()
+                self._publish_state()
+                break
             if p.real_time_factor > 0.0:
                 sim_elapsed = (self.steps - sim0) * self._dt_ns * 1e-9
                 delay = wall0 + sim_elapsed / p.real_time_factor - time.monotonic()
@@ -235,6 +296,32 @@ class SimNode(CrawlerNode):
                 self._publish_odom(again=True)   # once more, for the subscribers just matched
                 return True
         return False
+
+    def _recorder_ready(self) -> bool:
+        for topic in _RECORDED:
+            infos = self.get_subscriptions_info_by_topic(self.resolve_topic_name(topic))
+            if not any(i.node_name == _RECORDER for i in infos):
+                return False
+        return True
+
+    def _hold_for_recorder(self) -> bool:
+        """wait_for_recorder: hold sim time until crawler_record subscribes to the run's topics
+        (then ``_RECORDER_SETTLE`` of wall time, for the other nodes to discover it too); False
+        when stopped meanwhile."""
+        if not self._recorder_ready():
+            self.get_logger().info(f"waiting for {_RECORDER} (wait_for_recorder): sim time held at "
+                                   f"{self.t:.3f} s")
+            self._state = "waiting for recorder"
+            self.diagnostics.update(Diagnostics.WARN, self._state)
+            while not self._recorder_ready():
+                self._publish_odom(again=True)
+                if self._stop.wait(_HOLD_PERIOD):
+                    return False
+        if self._stop.wait(_RECORDER_SETTLE):
+            return False
+        self.get_logger().info(f"{_RECORDER} subscribed: stepping from t = {self.t:.3f} s")
+        self._publish_odom(again=True)
+        return True
 
     def _await_command(self, seq: int, timeout: float) -> bool:
         """Until a track_cmd newer than ``seq`` arrives (True) or ``timeout`` s of wall time
@@ -275,6 +362,8 @@ class SimNode(CrawlerNode):
             self._measure()
             self._publish_odom()
             self._publish_state()
+            if self._ended_at_goal():
+                break
 
     def _step_plant(self) -> None:
         t_ns = self._t_ns()

@@ -1,4 +1,5 @@
-"""The SIL's recorder: a lean node that keeps what the nodes publish and ends the run."""
+"""The SIL's collector: a lean node that keeps in memory what the nodes publish, and ends the
+run (:class:`SilCollector`; crawler_record's bag recorder is nodes/recorder_node.py)."""
 
 from __future__ import annotations
 
@@ -44,7 +45,7 @@ SIM_WHEEL_ODOM = "sim/wheel_odom"
 CAN_TOPICS = {"motor_input": I.BOARD_MOTOR_INPUT, "sim_wheel_odom": SIM_WHEEL_ODOM}
 
 
-class Recorder:
+class SilCollector:
     """A node that subscribes to what the nodes publish and decides when the run ends: as
     core/simulate.py ends one (its :class:`SimConfig`), from the true pose on ground_truth."""
 

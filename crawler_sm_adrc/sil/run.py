@@ -24,7 +24,7 @@ from crawler_sm_adrc.nodes.controller_node import ControllerNode
 from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
 from crawler_sm_adrc.nodes.sim_node import SimNode
 from crawler_sm_adrc.sil.config import SilConfig, load_config, start_pose
-from crawler_sm_adrc.sil.recorder import SIM_WHEEL_ODOM, Recorder
+from crawler_sm_adrc.sil.recorder import SIM_WHEEL_ODOM, SilCollector
 
 EXECUTORS = ("events", "single", "multi")
 #: sim_node's remaps in CAN mode: its input comes from the board, its encoders go to the board.
@@ -169,7 +169,7 @@ class SilStack:
             self.bridge = CanBridgeNode(context=ctx, parameter_overrides=_overrides(params))
             self.bridge.core.reset_odometry(*start_pose(cfg.path, sc))  # wheel_odom starts there
             self.nodes.append(self.bridge)
-        self.recorder = Recorder(ctx, cfg, sc, cfg.guidance, can=self.can)
+        self.recorder = SilCollector(ctx, cfg, sc, cfg.guidance, can=self.can)
         self.executor = make_executor(executor_kind, context=ctx)
         for n in self.nodes:                  # sim, guidance, controller: guidance's timer first
             self.executor.add_node(n)

@@ -2,6 +2,7 @@
 without ``ros2 launch``.
 
     crawler_bringup --nodes sim,guidance,controller                      # SIL on sim time
+    crawler_bringup --nodes sim,guidance,controller --record run1        # ... and its bag
     crawler_bringup --nodes guidance,controller,can_bridge --params-file my.yaml
     crawler_bringup --nodes controller --ros-args -p controller_node:rate_hz:=50.0
 
@@ -16,8 +17,10 @@ per 10 ms control step (docs/sil.md); it logs a warning. SIGINT/SIGTERM stop the
 each node's ``on_shutdown`` runs in reverse start order (controller and CAN bridge: a final zero
 command), then the nodes are destroyed. With ``sim`` a SIL trial ends by itself: sim_node stops
 once guidance_node reports the goal and the robot is at rest (``end_at_goal``, default true), and
-the bringup then exits as after a signal. Exit code 0 after a signal or the end of the trial, 1 if
-a node cannot start, 2 for a bad command line.
+the bringup then exits as after a signal. ``--record BAG`` adds crawler_record (started first,
+shut down last: the final zero commands are in the bag), and sim_node holds sim time until it
+has subscribed (``wait_for_recorder``): the bag holds the trial from rest to the goal. Exit code
+0 after a signal or the end of the trial, 1 if a node cannot start, 2 for a bad command line.
 """
 
 from __future__ import annotations
@@ -102,6 +105,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "warns)")
     ap.add_argument("--threads", type=int, default=None,
                     help="threads of the MultiThreadedExecutor (default: one per CPU)")
+    ap.add_argument("--record", metavar="BAG", default=None,
+                    help="also record the run with crawler_record into BAG (must not exist); with "
+                         "'sim', sim time waits until the recorder has subscribed")
     return ap
 
 
@@ -109,15 +115,27 @@ def build_parser() -> argparse.ArgumentParser:
 split_ros_args = cli.split_ros_args
 
 
-def ros_arguments(params_file: Path | None, sim_time: bool | None, ros_args: Sequence[str]) -> list[str]:
-    """The rcl command line: the parameter file, then use_sim_time, then the user's arguments
-    (later wins at equal specificity, so the user's ``-p use_sim_time:=...`` has the last word)."""
+def ros_arguments(params_file: Path | None, sim_time: bool | None, ros_args: Sequence[str],
+                  wait_for_recorder: bool = False) -> list[str]:
+    """The rcl command line: the parameter file, then use_sim_time (and sim_node's
+    wait_for_recorder), then the user's arguments (later wins at equal specificity, so the user's
+    ``-p use_sim_time:=...`` has the last word)."""
     out = ["--ros-args"]
     if params_file is not None:
         out += ["--params-file", str(params_file)]
     if sim_time is not None:
         out += ["-p", f"use_sim_time:={'true' if sim_time else 'false'}"]
+    if wait_for_recorder:
+        out += ["-p", "sim_node:wait_for_recorder:=true"]
     return out + list(ros_args)
+
+
+def create_recorder(bag: str):
+    """crawler_record's node, recording into ``bag``."""
+    from rclpy.parameter import Parameter
+
+    from crawler_sm_adrc.nodes.recorder_node import BagRecorderNode
+    return BagRecorderNode(parameter_overrides=[Parameter("output", value=str(bag))])
 
 
 def create_nodes(keys: Sequence[str], **node_kwargs) -> list:
@@ -148,6 +166,8 @@ def _main(argv) -> int:
         params_file = resolve_params_file(opts.params_file)
         if opts.threads is not None and opts.threads < 1:
             raise ValueError(f"--threads must be at least 1, got {opts.threads}")
+        if opts.record is not None and Path(opts.record).exists():
+            raise ValueError(f"--record {opts.record}: exists already; a bag is never overwritten")
     except ValueError as exc:
         ap.error(str(exc))  # exits with 2
     sim_time = {"true": True, "false": False}.get(opts.use_sim_time,
@@ -160,21 +180,32 @@ def _main(argv) -> int:
     from crawler_sm_adrc.core.params import ParameterError
     from crawler_sm_adrc.nodes.base import init_context, make_executor, spin_until_signal
 
-    init_context(["crawler_bringup", *ros_arguments(params_file, sim_time, ros_args)],
+    recording = opts.record is not None
+    init_context(["crawler_bringup", *ros_arguments(params_file, sim_time, ros_args,
+                                                    wait_for_recorder=recording and "sim" in keys)],
                  signal_handler_options=SignalHandlerOptions.NO)
     log = rclpy.logging.get_logger("crawler_bringup")
     try:
         try:
             nodes = create_nodes(keys)
+            if recording:       # first in the list: shut down last, after the final commands
+                try:
+                    nodes.insert(0, create_recorder(opts.record))
+                except BaseException:
+                    for n in reversed(nodes):
+                        n.destroy_node()
+                    raise
         except (ParameterError, ValueError, OSError, ImportError,
                 InvalidParameterValueException) as exc:
             log.fatal(f"cannot start: {exc}")
             return 1
         kind = default_executor(keys) if opts.executor == "auto" else opts.executor
+        if recording and opts.executor == "auto":
+            kind = "single"     # the recorder takes its backlogs in its callbacks: not events
         if kind == "multi":
             log.warning(MULTI_WARNING)
         executor = make_executor(kind, threads=opts.threads)
-        log.info(f"running {', '.join(NODES[k] for k in keys)} in one {type(executor).__name__}"
+        log.info(f"running {', '.join(n.get_name() for n in nodes)} in one {type(executor).__name__}"
                  f" (params: {params_file or 'none'}, use_sim_time: "
                  f"{'from the file' if sim_time is None else sim_time})")
         spin_until_signal(nodes, executor)   # after SIGINT/SIGTERM or the sim's end, nodes shut down

@@ -5,7 +5,7 @@
 The "robot" (``--robot``) is config/plant/field_robot_slow.yaml by default, a plant no gains
 were tuned on, with a slow motor board (``--robot field_robot``: a milder one). Through the real
 nodes on sim time (sim_node with the robot, controller_node, and excite_node or guidance_node),
-recorded by crawler_record's own Recorder node with its default preset:
+recorded by crawler_record's own BagRecorderNode with its default preset:
 
 1. an excitation run (config/excite.yaml's sequence; open loop in track volts by default) and a
    U-path trial with the shipped gains (config/gains/u_spsma_sim.yaml);
@@ -67,7 +67,7 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
     from crawler_sm_adrc.nodes.base import shutdown_node
     from crawler_sm_adrc.nodes.controller_node import ControllerNode
     from crawler_sm_adrc.nodes.sim_node import SimNode
-    from crawler_sm_adrc.nodes.recorder_node import Recorder
+    from crawler_sm_adrc.nodes.recorder_node import BagRecorderNode
     from crawler_sm_adrc.core.resources import resolve_path_file
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -115,7 +115,7 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
                 use_sim_time=True, path_file=str(resolve_path_file(path)))))
             finished = lambda: drv._state == "goal reached"  # noqa: E731
         nodes.append(drv)
-        rec = Recorder(context=context, parameter_overrides=over(dict(output=str(bag))))
+        rec = BagRecorderNode(context=context, parameter_overrides=over(dict(output=str(bag))))
         nodes.append(rec)
         executor = SingleThreadedExecutor(context=context)
         for n in nodes:

@@ -1,6 +1,6 @@
 """crawler_record: record the package's topics into a crash-safe rosbag2 bag (MCAP or sqlite3).
 
-The recorder is the node :class:`crawler_sm_adrc.nodes.recorder_node.Recorder`; the topic preset
+The recorder is the node :class:`crawler_sm_adrc.nodes.recorder_node.BagRecorderNode`; the topic preset
 and the loss accounting are :mod:`crawler_sm_adrc.trials.recording`; docs/record_report.md tells
 how to use it. Every flag sets the ROS parameter of the same name, so ``--ros-args -p
 storage:=sqlite3`` or ``--params-file`` work too.
@@ -19,7 +19,7 @@ from rclpy.utilities import remove_ros_args  # noqa: E402
 
 from crawler_sm_adrc.core import resources  # noqa: E402
 from crawler_sm_adrc.nodes.base import run_node  # noqa: E402
-from crawler_sm_adrc.nodes.recorder_node import NAME, Recorder  # noqa: E402
+from crawler_sm_adrc.nodes.recorder_node import NAME, BagRecorderNode  # noqa: E402
 from crawler_sm_adrc.trials.bagwrite import STORAGES  # noqa: E402
 from crawler_sm_adrc.trials.recording import (PRESET, TopicSpec, load_preset,  # noqa: E402
                                               ros_bag_qos_overrides, ros_bag_record_command)
@@ -81,7 +81,7 @@ def _main(args) -> int:
     params = [Parameter(k, value=float(v) if isinstance(v, int) and not isinstance(v, bool)
                         and k in ("split_duration", "split_size", "flush_period") else v)
               for k, v in overrides.items()]
-    return run_node(Recorder, argv, parameter_overrides=params)
+    return run_node(BagRecorderNode, argv, parameter_overrides=params)
 
 
 if __name__ == "__main__":

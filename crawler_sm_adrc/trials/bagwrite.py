@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-from io import StringIO
 from pathlib import Path as FilePath
 from typing import Callable, Sequence
 
@@ -34,7 +33,7 @@ from rosbags.rosbag2.metadata import dump_qos_v8, dump_qos_v9
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
-from ruamel.yaml import YAML
+import yaml
 
 STORAGES = ("mcap", "sqlite3")
 _EXT = {"mcap": ".mcap", "sqlite3": ".db3"}
@@ -267,11 +266,10 @@ class BagWriter:
 
     @staticmethod
     def _yaml(doc) -> str:
-        y = YAML(typ="safe")
-        y.default_flow_style = False
-        s = StringIO()
-        y.dump(doc, s)
-        return s.getvalue()
+        # libyaml's emitter where PyYAML has it: metadata.yaml is rewritten every second while
+        # recording, and a pure-Python emitter costs the recorder its messages on a busy CPU
+        dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+        return yaml.dump(doc, Dumper=dumper, default_flow_style=False, sort_keys=False)
 
     def _metadata(self) -> dict:
         parts = [p for p in self.parts if p.count or p is self._part]

@@ -24,7 +24,7 @@ class TopicSpec:
     type: str | None          # None: from the graph
     reliability: str = "auto"
     durability: str = "auto"
-    depth: int = 100
+    depth: int = 1000     # 10 s of a 100 Hz topic (config/record_topics.yaml)
 
 
 #: Recorded whatever the preset says: the parameters each node ran with and their live changes.
@@ -43,19 +43,25 @@ class TopicStats:
     seq_gaps: int = 0
     dds_lost: int = 0
     last_seq: int | None = None
+    shared: bool = False      # more than one publisher seen: gaps are not countable
 
     @property
     def lost(self) -> int:
         return max(self.seq_gaps, self.dds_lost) + (self.received - self.written)
 
     def on_sequence(self, seq: int | None, publishers: int) -> None:
-        """Count a gap in the publication sequence numbers (only with one publisher: the
-        numbers are per publisher and the sample does not say which one sent it)."""
-        if seq is None or seq <= 0:
+        """Count a gap in the publication sequence numbers, only on a topic that has had one
+        publisher all along: the numbers are per publisher and a sample does not say which one
+        sent it, and the graph's count lags (a topic of several publishers, /diagnostics, can
+        read as one while they come and go)."""
+        if seq is None or seq <= 0 or self.shared:
             return
-        if publishers == 1 and self.last_seq is not None and seq > self.last_seq + 1:
+        if publishers != 1:
+            self.shared, self.last_seq = True, None
+            return
+        if self.last_seq is not None and seq > self.last_seq + 1:
             self.seq_gaps += seq - self.last_seq - 1
-        self.last_seq = seq if publishers == 1 else None
+        self.last_seq = seq
 
     def as_dict(self) -> dict:
         return {"received": self.received, "written": self.written, "lost": self.lost,
@@ -88,7 +94,7 @@ def load_preset(file) -> list[TopicSpec]:
         t = e.get("type")
         if t is not None and not (isinstance(t, str) and _TYPE.match(t)):
             problems.append(f"{where} ({e['name']}): type must look like pkg/msg/Name, got {t!r}")
-        rel, dur, depth = q.get("reliability", "auto"), q.get("durability", "auto"), q.get("depth", 100)
+        rel, dur, depth = q.get("reliability", "auto"), q.get("durability", "auto"), q.get("depth", TopicSpec.depth)
         if rel not in _RELIABILITY:
             problems.append(f"{where} ({e['name']}): reliability must be one of {_RELIABILITY}")
         if dur not in _DURABILITY:

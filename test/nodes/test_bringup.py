@@ -12,6 +12,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+import yaml
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
@@ -84,6 +85,45 @@ def test_sil_bringup_drives_then_stops_cleanly_with_a_final_zero_command(harness
             proc.wait()
 
 
+def test_sil_trial_recorded_from_rest_to_the_goal_then_the_bringup_exits(tmp_path):
+    """--record: the bag starts at rest at the first sim step (sim_node waits for the recorder),
+    nothing is lost, and the trial ends by itself once the robot is at rest at the goal."""
+    path = tmp_path / "line.csv"
+    path.write_text("0,0\n2,0\n")
+    params = tmp_path / "sil.yaml"
+    params.write_text(textwrap.dedent(f"""
+        guidance_node:
+          ros__parameters:
+            path_file: {path}
+        sim_node:
+          ros__parameters:
+            terrain: flat
+    """))
+    bag = tmp_path / "trial"
+    proc = _bringup("--nodes", "sim,guidance,controller", "--params-file", str(params),
+                    "--record", str(bag))
+    try:
+        assert proc.wait(guard(120)) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    out = proc.stdout.read().decode()
+    assert "waiting for crawler_record" in out or "crawler_record subscribed" in out, out
+    assert "run ended at the goal" in out and "the simulation ended at the goal" in out, out
+    from crawler_sm_adrc.trials import analysis, recording
+    from crawler_sm_adrc.trials.bagread import read_bag
+    stats = yaml.safe_load((bag / recording.STATS_FILE).read_text())
+    assert stats["lost"] == 0, stats
+    truth = read_bag(bag).messages["/ground_truth"]
+    first, last = truth[0][1], truth[-1][1]
+    assert first.header.stamp.sec == 0 and first.header.stamp.nanosec == 100_000_000   # start_time
+    assert first.twist.twist.linear.x == 0.0 and abs(first.pose.pose.position.y - 0.2) < 1e-9
+    assert abs(last.twist.twist.linear.x) < 0.005 and abs(last.pose.pose.position.x - 2.0) < 0.02
+    run = analysis.analyse(bag, path_file=str(path))
+    assert run.start_seen and run.metrics is not None and analysis.NOT_SEEN not in " ".join(run.notes)
+
+
 def test_a_node_that_cannot_start_fails_the_bringup_with_its_reason(tmp_path):
     f = tmp_path / "bad.yaml"
     f.write_text("sim_node:\n  ros__parameters:\n    plant: no_such_plant\n")
@@ -153,7 +193,7 @@ def test_launch_file_compiles_and_names_existing_executables(path, tmp_path):
     nodes = _launch_nodes(path)
     assert nodes and all(n["package"] == "crawler_sm_adrc" for n in nodes)
     assert {n["executable"] for n in nodes} <= _console_scripts()
-    assert _launch_arguments(path) == {"params_file", "use_sim_time", "namespace", "path_file"}
+    assert _launch_arguments(path) == {"params_file", "use_sim_time", "namespace", "path_file", "record"}
 
 
 def _node_keywords(path: Path) -> list[dict[str, str]]:
@@ -193,10 +233,59 @@ def test_sil_launch_drives_the_u_path_by_default_on_its_own_clock():
         assert kw.get("remappings") == "CLOCK_REMAP", kw
 
 
-def test_launch_files_start_the_issue_s_node_sets():
+def test_launch_files_start_the_nodes_of_their_use():
     by_name = {p.name: {n["executable"] for n in _launch_nodes(p)} for p in LAUNCH}
-    assert by_name == {"sil.launch.py": {"sim_node", "guidance_node", "controller_node"},
-                       "robot.launch.py": {"guidance_node", "controller_node", "can_bridge_node"}}
+    assert by_name == {"sil.launch.py": {"sim_node", "guidance_node", "controller_node", "crawler_record"},
+                       "robot.launch.py": {"guidance_node", "controller_node", "can_bridge_node",
+                                           "crawler_record"}}
+
+
+def _started_nodes(path: Path) -> list[str]:
+    """The executables in the order the LaunchDescription lists their Node actions."""
+    tree = ast.parse(path.read_text())
+    named = {t.id: n.value for n in ast.walk(tree) if isinstance(n, ast.Assign)
+             for t in n.targets if isinstance(t, ast.Name)}
+    ld = next(n for n in ast.walk(tree) if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "LaunchDescription")
+    out = []
+    for e in ld.args[0].elts:
+        e = named.get(e.id, e) if isinstance(e, ast.Name) else e
+        if isinstance(e, ast.Call) and getattr(e.func, "id", "") == "Node":
+            out.append(next(ast.literal_eval(k.value) for k in e.keywords if k.arg == "executable"))
+    return out
+
+
+@pytest.mark.parametrize("path", LAUNCH, ids=lambda p: p.name)
+def test_launch_record_argument_starts_the_recorder_first_and_only_when_given(path):
+    """record:=<bag> runs crawler_record into <bag> (its clock the robot's), before the nodes
+    it records; without it, no recorder."""
+    assert _argument_default(path, "record").value == ""
+    nodes = _node_keywords(path)
+    recorder = [kw for kw in nodes if kw["executable"] == "'crawler_record'"]
+    assert len(recorder) == 1
+    condition = recorder[0]["condition"].replace("recording", "NotEqualsSubstitution(LaunchConfiguration('record'), '')")
+    assert condition == "IfCondition(NotEqualsSubstitution(LaunchConfiguration('record'), ''))"
+    assert "{'output': LaunchConfiguration('record')}" in recorder[0]["parameters"]
+    assert _started_nodes(path)[0] == "crawler_record"
+    if path.name == "sil.launch.py":
+        assert recorder[0]["remappings"] == "CLOCK_REMAP"
+
+
+def test_sil_launch_holds_the_sim_for_its_recorder_and_ends_with_the_sim():
+    """sim_node's wait_for_recorder is true exactly when record:= is given, and the launch
+    shuts down when sim_node exits (end_at_goal): the recorder then closes its bag."""
+    text = (ROOT / "launch" / "sil.launch.py").read_text()
+    tree = ast.parse(text)
+    sim = [kw for kw in _node_keywords(ROOT / "launch" / "sil.launch.py") if kw["executable"] == "'sim_node'"]
+    assert len(sim) == 1 and "'wait_for_recorder': ParameterValue(recording, value_type=bool)" in sim[0]["parameters"]
+    assigns = {t.id: ast.unparse(n.value) for n in ast.walk(tree) if isinstance(n, ast.Assign)
+               for t in n.targets if isinstance(t, ast.Name)}
+    assert assigns["recording"] == "NotEqualsSubstitution(LaunchConfiguration('record'), '')"
+    handlers = [ast.unparse(n) for n in ast.walk(tree) if isinstance(n, ast.Call)
+                and getattr(n.func, "id", "") == "OnProcessExit"]
+    assert len(handlers) == 1 and "target_action=sim" in handlers[0] and "Shutdown(" in handlers[0]
+    # the parameter the launch sets exists, with the defaults the launch relies on
+    from crawler_sm_adrc.core.params import SimNodeParams
+    assert SimNodeParams().wait_for_recorder is False and SimNodeParams().end_at_goal is True
 
 
 @pytest.mark.parametrize("path", LAUNCH, ids=lambda p: p.name)
@@ -207,7 +296,7 @@ def test_launch_file_generates_a_description_where_launch_ros_exists(path):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     ld = module.generate_launch_description()
-    assert len(ld.entities) == 7
+    assert len(ld.entities) == {"sil.launch.py": 10, "robot.launch.py": 9}[path.name]
 
 
 def test_default_executor_is_events_only_without_publishing_threads():

@@ -88,7 +88,7 @@ def test_records_what_was_published_and_service_sessions(graph, tmp_path):
     path_pub.publish(_path_msg())                       # before the recorder exists
     odom_pub = node.create_publisher(Odometry, "odom", qos_profile_sensor_data)  # best effort
     cmd_pub = node.create_publisher(Float64MultiArray, "track_cmd", 10)
-    rec = recorder_node.Recorder(context=ctx, parameter_overrides=[
+    rec = recorder_node.BagRecorderNode(context=ctx, parameter_overrides=[
         Parameter("output", value=str(tmp_path / "b")), Parameter("graph_period", value=0.2)])
     ex.add_node(rec)
     try:
@@ -137,10 +137,79 @@ def test_records_what_was_published_and_service_sessions(graph, tmp_path):
         rec.destroy_node()
 
 
+BURST = 900      # more than a queue of 100 holds, less than the preset's 1000
+
+
+def _burst_recorder(graph, tmp_path):
+    ctx, ex, node = graph
+    pub = node.create_publisher(Odometry, "odom", QoSProfile(depth=BURST, reliability=ReliabilityPolicy.RELIABLE))
+    rec = recorder_node.BagRecorderNode(context=ctx, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "b"))])
+    ex.add_node(rec)
+    spin_until(ex, lambda: pub.get_subscription_count() and rec.writer is not None)
+    for k in range(BURST):            # nothing spins meanwhile: all of it waits in the queue
+        pub.publish(_odom(k))
+    return ctx, ex, rec
+
+
+def _let_dds_deliver():
+    """DDS moves the samples into the recorder's queue on its own threads, without a spin."""
+    time.sleep(min(guard(1.0), 5.0))
+
+
+def test_a_burst_is_taken_whole_at_one_wake_up_and_nothing_is_lost(graph, tmp_path):
+    """A busy CPU lets a backlog pile up: the queue holds it (depth 1000) and one callback of
+    the subscription takes all of it, not one sample per executor wait."""
+    ctx, ex, rec = _burst_recorder(graph, tmp_path)
+    try:
+        _let_dds_deliver()
+        spin_until(ex, lambda: rec.writer.counts.get("/odom", 0) > 0)
+        assert rec.writer.counts["/odom"] == BURST
+        assert "lost 0 of" in rec.stop()
+        stats = yaml.safe_load((tmp_path / "b" / recording.STATS_FILE).read_text())
+        assert stats["topics"]["/odom"] == dict(received=BURST, written=BURST, lost=0, sequence_gaps=0,
+                                                dds_lost=0, duplicates=0)
+        assert [m.pose.pose.position.x for _, m in read_bag(tmp_path / "b").messages["/odom"]] == \
+            [0.005 * k for k in range(BURST)]
+    finally:
+        ex.remove_node(rec)
+        rec.destroy_node()
+
+
+def test_shutdown_writes_the_backlog_and_ends_while_publishers_go_on(graph, tmp_path):
+    """Ctrl-C with a backlog: what was sent before is written; a publisher that keeps sending
+    (another process not stopped yet) does not keep the recorder from closing its bag."""
+    ctx, ex, rec = _burst_recorder(graph, tmp_path)
+    node = ex.get_nodes()[0]
+    more = node.create_publisher(Float64MultiArray, "track_cmd", 10)
+    going = threading.Event()
+
+    def keep_sending():
+        while not going.wait(0.002):
+            more.publish(Float64MultiArray(data=[1.0, 1.0]))
+
+    sender = threading.Thread(target=keep_sending)
+    try:
+        _let_dds_deliver()
+        ex.remove_node(rec)
+        sender.start()
+        t0 = time.monotonic()
+        taken = rec.drain()
+        took = time.monotonic() - t0
+        rec.stop()
+        assert taken >= BURST and rec.stats["/odom"].written == BURST and rec.lost() == 0
+        assert took < 5.0, f"drain took {took:.1f} s with a publisher going on"
+    finally:
+        going.set()
+        if sender.is_alive():
+            sender.join()
+        rec.destroy_node()
+
+
 def test_preset_topics_are_subscribed_at_once_with_the_qos_of_the_nodes(graph, tmp_path):
     from crawler_sm_adrc.nodes.qos import STATE_PUB_QOS
     ctx, ex, node = graph
-    rec = recorder_node.Recorder(context=ctx, parameter_overrides=[
+    rec = recorder_node.BagRecorderNode(context=ctx, parameter_overrides=[
         Parameter("output", value=str(tmp_path / "b")), Parameter("graph_period", value=0.05)])
     ex.add_node(rec)
     try:
@@ -170,7 +239,7 @@ def test_preset_topics_are_subscribed_at_once_with_the_qos_of_the_nodes(graph, t
 
 def test_parameter_events_are_recorded_without_the_preset(graph, tmp_path):
     ctx, ex, node = graph
-    rec = recorder_node.Recorder(context=ctx, parameter_overrides=[
+    rec = recorder_node.BagRecorderNode(context=ctx, parameter_overrides=[
         Parameter("output", value=str(tmp_path / "b")), Parameter("preset", value=""),
         Parameter("extra_topics", value="/imu")])
     ex.add_node(rec)
@@ -301,7 +370,7 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
     holds what the nodes published, and the report's metrics equal the SIL runner's."""
     from crawler_sm_adrc.core import simulate
     from crawler_sm_adrc.sil import run as sil_run
-    from crawler_sm_adrc.sil.recorder import Recorder as SilRecorder
+    from crawler_sm_adrc.sil.recorder import SilCollector
 
     monkeypatch.setattr(sil_run, "_RUN_IDS", itertools.count(7))
     ns = f"/sil_{os.getpid()}_7"
@@ -309,14 +378,14 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
     preset.write_text((TOP / recording.PRESET).read_text().replace("depth: 100", "depth: 20000"))
     ctx = Context()
     rclpy.init(context=ctx, args=["x", "--ros-args", "-r", f"__ns:={ns}", "-r", f"/diagnostics:={ns}/diagnostics"])
-    rec = recorder_node.Recorder(context=ctx, parameter_overrides=[
+    rec = recorder_node.BagRecorderNode(context=ctx, parameter_overrides=[
         Parameter("output", value=str(tmp_path / "sil")), Parameter("preset", value=str(preset))])
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(rec)
     stop = threading.Event()
     spinner = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.02) for _ in iter(stop.is_set, True)])
     spinner.start()
-    matched = SilRecorder.matched
+    matched = SilCollector.matched
     sil_topics = ("odom", "ground_truth", "cmd_vel", "track_cmd", "joint_states",
                   "guidance/tracking_error", "controller/disturbance")
 
@@ -335,7 +404,7 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
 
     heard_at = {}
 
-    monkeypatch.setattr(SilRecorder, "matched", both_matched)
+    monkeypatch.setattr(SilCollector, "matched", both_matched)
     try:
         result = sil_run.run_sil("u", timeout=None, stall_timeout=60.0,
                                  sim_config=simulate.SimConfig(t_max=10.0))
@@ -392,6 +461,10 @@ def test_topic_stats_count_sequence_gaps_and_unwritten():
     for seq in (1, 1, 2, 5, 2):                          # two publishers: numbers interleave
         two.on_sequence(seq, publishers=2)
     assert two.seq_gaps == 0                             # not attributable: not counted
+    came_and_went = recording.TopicStats()                # /diagnostics as nodes shut down:
+    for seq, pubs in ((10, 3), (11, 2), (4, 1), (12, 1), (5, 1)):   # the graph reads 1 too soon
+        came_and_went.on_sequence(seq, publishers=pubs)
+    assert came_and_went.seq_gaps == 0
 
 
 def test_qos_switch_waits_until_the_new_subscription_delivers_everything():
