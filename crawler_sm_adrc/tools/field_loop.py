@@ -5,7 +5,7 @@
 The "robot" (``--robot``) is config/plant/field_robot_slow.yaml by default, a plant no gains
 were tuned on, with a slow motor board (``--robot field_robot``: a milder one). Through the real
 nodes on sim time (sim_node with the robot, controller_node, and excite_node or guidance_node),
-recorded by crawler_record's own Recorder node with its default preset:
+recorded by crawler_record's own BagRecorderNode with its default preset:
 
 1. an excitation run (config/excite.yaml as it is, its sequence and limits; open loop in track
    volts by default, ``--excite-mode``) and a
@@ -68,8 +68,8 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
     from crawler_sm_adrc.nodes.base import shutdown_node
     from crawler_sm_adrc.nodes.controller_node import ControllerNode
     from crawler_sm_adrc.nodes.sim_node import SimNode
-    from crawler_sm_adrc.nodes.recorder_node import Recorder
-    from crawler_sm_adrc.interfaces import resolve_path_file
+    from crawler_sm_adrc.nodes.recorder_node import BagRecorderNode
+    from crawler_sm_adrc.core.resources import resolve_path_file
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     over = lambda d: [Parameter(k, value=v) for k, v in d.items()]  # noqa: E731
@@ -117,7 +117,7 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
                 use_sim_time=True, path_file=str(resolve_path_file(path)))))
             finished = lambda: drv._state == "goal reached"  # noqa: E731
         nodes.append(drv)
-        rec = Recorder(context=context, parameter_overrides=over(dict(output=str(bag))))
+        rec = BagRecorderNode(context=context, parameter_overrides=over(dict(output=str(bag))))
         nodes.append(rec)
         executor = SingleThreadedExecutor(context=context)
         for n in nodes:
