@@ -371,7 +371,7 @@ class ControllerNode(CrawlerNode):
         """{gain name: (value, source)}: the gains the node starts with when none is given (its
         default gains_file's), for ``--help``; {} when that file cannot be read."""
         try:
-            linear, angular = load_gains_file(I.resolve_parameter_file(DEFAULT_GAINS_FILE))
+            linear, angular = load_gains_file(resources.resolve_parameter_file(DEFAULT_GAINS_FILE))
         except (P.ParameterError, OSError):
             return {}
         return {p.name: (p.value, f"gains_file '{DEFAULT_GAINS_FILE}'")
