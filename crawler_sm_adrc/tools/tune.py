@@ -82,6 +82,9 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
                              "uncertainty crawler_identify wrote in its header (default: 0, none)")
         ap.add_argument("--plant-fitness", choices=("mean", "worst"), default="mean",
                         help="how the plants' fitnesses combine: their mean or the worst (default: mean)")
+        ap.add_argument("--plant-widen", action="store_true",
+                        help="the --plant-samples plants widened for what a fit cannot see: delay ±1 "
+                             "period, driver lag x0.5-2, drives ±20 %% (tuning/robust.py Widening)")
     else:
         ap.add_argument("--plant", default="default", help="plant preset under config/plant (default: default)")
     ap.add_argument("--terrain", default="grass", help="terrain preset under config/terrain (default: grass)")
@@ -120,6 +123,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--force", action="store_true", help="overwrite existing output files")
     ap.add_argument("--no-plot", action="store_true", help="no fitness figure (no matplotlib needed)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    ap.add_argument("--against", default=None, metavar="GAINS",
+                    help="after tuning, judge the retune against these gains on widened plants of the "
+                         "first --plant (tuning/transfer.py); when it does not beat them, --output holds "
+                         "GAINS (its header says why) and the retune goes beside it, "
+                         "<output>_retune_not_better.yaml")
+    ap.add_argument("--against-plants", type=_positive_int, default=None, metavar="N",
+                    help="plants of the --against check: the nominal, the widening's edges and draws "
+                         "(default 13)")
     add_problem_arguments(ap, plants=True)
     return ap
 
@@ -181,7 +192,11 @@ def _main(argv) -> int:
                                terrain=args.terrain, sensors=args.sensors, workers=args.workers,
                                plant_samples=args.plant_samples, plant_fitness=args.plant_fitness,
                                seed=args.seed, cluster=args.cluster, engine=args.engine,
-                               objective=args.objective)
+                               objective=args.objective, plant_widen=args.plant_widen)
+        if args.against is not None:
+            from crawler_sm_adrc.core.gainfile import load_gains_file
+
+            load_gains_file(args.against)        # an unreadable file refused before any tuning
         output = FilePath(args.output) if args.output else FilePath("out", "tune",
                                                                       f"{problem.path_label}_{args.algorithm}.yaml")
         if output.suffix.lower() not in (".yaml", ".yml"):
@@ -230,6 +245,14 @@ def _main(argv) -> int:
     print(f"{PROG}: best fitness {result.best_fitness:.6g} after {result.iterations} iterations "
           f"({elapsed:.1f} s){' - interrupted' if interrupted else ''}; wrote "
           f"{', '.join(map(str, written))}", file=sys.stderr)
+    if args.against is not None and not interrupted:
+        from crawler_sm_adrc.tuning import transfer
+
+        verdict, _ = transfer.check_against(output, args.against, args.plant[0], tuned_seeds=args.terrain_seeds,
+                                            seed=args.seed + 1000, plants=args.against_plants or transfer.CHECK_PLANTS,
+                                            path=args.path, terrain=args.terrain, sensors=args.sensors)
+        transfer.recommend(verdict, output, args.against, output)
+        print(f"{PROG}: {verdict.line}", file=sys.stderr)
     return 130 if interrupted else 0
 
 

@@ -57,7 +57,7 @@ def check_path(path_arg: str) -> None:
 def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), horizon="auto",
                  plant="default", terrain="grass", sensors="default", workers=None,
                  plant_samples: int = 0, plant_fitness: str = "mean", seed: int = 1,
-                 cluster=None, engine="auto", objective=None) -> Problem:
+                 cluster=None, engine="auto", objective=None, plant_widen: bool = False) -> Problem:
     """Build and check everything (raises ParameterError / ValueError before any work).
 
     ``plant``: a preset, or a list of them: several (or ``plant_samples``) make the fitness a
@@ -65,6 +65,7 @@ def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), 
     ``engine``: how the swarm is simulated (:func:`~crawler_sm_adrc.tuning.fitness.resolve_engine`).
     ``objective``: the error the fitness integrates, 'position' or 'lateral'
     (:attr:`~crawler_sm_adrc.tuning.fitness.FitnessWeights.objective`; None: its default).
+    ``plant_widen``: the ``plant_samples`` widened (:class:`~crawler_sm_adrc.tuning.robust.Widening`).
     """
     from crawler_sm_adrc.core import simulate
     from crawler_sm_adrc.core.gainfile import load_gains_file
@@ -88,15 +89,16 @@ def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), 
         fitness = GainFitness(scenario, space, seeds=terrain_seeds, horizon=horizon, weights=weights,
                               engine=engine)
     else:
-        from crawler_sm_adrc.tuning.robust import RobustFitness, plant_set
+        from crawler_sm_adrc.tuning.robust import RobustFitness, Widening, plant_set
 
-        labelled = plant_set(plants, plant_samples, seed)
+        labelled = plant_set(plants, plant_samples, seed, Widening() if plant_widen else None)
         fitness = RobustFitness(
             [GainFitness(simulate.make_scenario(path_arg, plant=p, terrain=terrain, sensors=sensors), space,
                          seeds=terrain_seeds, horizon=horizon, weights=weights, engine=engine)
              for _, p in labelled],
             [label for label, _ in labelled], plant_fitness)
-        plant = ", ".join(str(p) for p in plants) + (f" ({plant_samples} samples each)" if plant_samples else "")
+        plant = ", ".join(str(p) for p in plants) + (
+            f" ({plant_samples} {'widened ' if plant_widen else ''}samples each)" if plant_samples else "")
     init = np.clip(space.vector(*start_gains), space.bounds.lower, space.bounds.upper)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ParameterError(f"workers must be a positive integer, got {workers!r}")

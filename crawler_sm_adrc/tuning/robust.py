@@ -6,6 +6,14 @@ over the same terrain seeds, their mean as in :class:`~.fitness.GainFitness`) an
 plants' scores by their mean or their worst (largest). :func:`plant_set` builds the plants:
 the presets given, and ``samples`` draws from an identified preset's uncertainty (the
 ``rel_std`` lines crawler_identify writes in its header), log-normal around the preset's value.
+
+A fit sees the robot only as its bags show it: the delay is an integer it may miss by one period,
+the driver lag is poorly determined behind a long delay, and the drives move with the battery,
+the load and the ground. :class:`Widening` adds that on top of the identified uncertainty, and
+:func:`widened_plants` draws a plant set from both: the nominal, one plant at each edge of the
+widening (delay -1 / +1 period, lag x low / x high, both drives -d / +d), then draws of the
+uncertainty each with a widening drawn on top (delay uniform in -1..+1 periods, lag
+log-uniform in [low, high], each track's drive uniform in [1 - d, 1 + d], independently).
 """
 
 from __future__ import annotations
@@ -27,9 +35,11 @@ from .parallel import _call, _ignore_sigint
 COMBINE = ("mean", "worst")
 
 
-def plant_set(presets: Sequence[str], samples: int = 0, seed: int = 1) -> list[tuple[str, PlantParams]]:
+def plant_set(presets: Sequence[str], samples: int = 0, seed: int = 1,
+              widening: Widening | None = None) -> list[tuple[str, PlantParams]]:
     """(label, plant) pairs: each preset; with ``samples`` N >= 1, N plants per preset instead, its
-    nominal first, then N - 1 draws of the parameters its header gives a ``rel_std`` for."""
+    nominal first, then N - 1 draws of the parameters its header gives a ``rel_std`` for; with a
+    ``widening``, :func:`widened_plants` of each preset instead."""
     from ..identify.preset import read_uncertainty
 
     if not presets:
@@ -39,6 +49,9 @@ def plant_set(presets: Sequence[str], samples: int = 0, seed: int = 1) -> list[t
     rng = np.random.default_rng(seed)
     out = []
     for name in presets:
+        if widening is not None and samples:
+            out += widened_plants(name, samples, seed, widening)
+            continue
         base = load_plant_params(name)
         if samples == 0:
             out.append((str(name), base))
@@ -49,13 +62,90 @@ def plant_set(presets: Sequence[str], samples: int = 0, seed: int = 1) -> list[t
                                  "written by crawler_identify): nothing to sample from")
         out.append((f"{name} (nominal)", base))
         for k in range(1, samples):
-            values = {}
-            for field, r in sorted(rel.items()):
-                value = getattr(base, field) * math.exp(r * rng.standard_normal())
-                top = PlantParams.__dataclass_fields__[field].metadata.get("hi")
-                values[field] = min(value, top) if top is not None else value
-            out.append((f"{name} (sample {k})", dataclasses.replace(base, **values)))
+            out.append((f"{name} (sample {k})", _draw_uncertainty(base, rel, rng)))
     return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Widening:
+    """What a fit cannot see, added to an identified preset's uncertainty (the defaults: a delay
+    one period either way, a driver lag half to twice the fitted one, each drive ±20 %)."""
+
+    delay_steps: int = 1              # ± control periods
+    lag: tuple[float, float] = (0.5, 2.0)   # factor range on tau
+    drive: float = 0.2                # ± relative, each track on its own
+
+    def __post_init__(self):
+        lo, hi = self.lag
+        if isinstance(self.delay_steps, bool) or not isinstance(self.delay_steps, int) or self.delay_steps < 0:
+            raise ParameterError(f"widening: delay_steps must be a non-negative integer, got {self.delay_steps!r}")
+        if not (0.0 < lo <= 1.0 <= hi and math.isfinite(hi)):
+            raise ParameterError(f"widening: the lag range must hold 1 within (0, inf), got {self.lag!r}")
+        if not 0.0 <= self.drive < 1.0:
+            raise ParameterError(f"widening: drive must be in [0, 1), got {self.drive!r}")
+
+    def describe(self) -> str:
+        return (f"delay ±{self.delay_steps} period(s), lag x{self.lag[0]:g}-{self.lag[1]:g}, "
+                f"drives ±{self.drive:.0%}")
+
+    def apply(self, p: PlantParams, delay: int, lag: float, left: float, right: float) -> PlantParams:
+        """``p`` with the delay moved by ``delay`` periods (never below 0), tau scaled by ``lag``
+        and the drives by ``left`` and ``right`` (within the preset's bounds)."""
+        top = PlantParams.__dataclass_fields__["drive_left"].metadata.get("hi", math.inf)
+        return dataclasses.replace(p, delay_steps=max(0, int(p.delay_steps) + int(delay)), tau=p.tau * lag,
+                                   drive_left=min(p.drive_left * left, top),
+                                   drive_right=min(p.drive_right * right, top))
+
+    def edges(self) -> list[tuple[str, tuple[int, float, float, float]]]:
+        """(label, (delay, lag, left, right)) at each edge of the widening, one at a time."""
+        d, (lo, hi), w = self.delay_steps, self.lag, self.drive
+        out = [(f"delay {-d:+d}", (-d, 1.0, 1.0, 1.0)), (f"delay {d:+d}", (d, 1.0, 1.0, 1.0)),
+               (f"lag x{lo:g}", (0, lo, 1.0, 1.0)), (f"lag x{hi:g}", (0, hi, 1.0, 1.0)),
+               (f"drives {-w:+.0%}", (0, 1.0, 1 - w, 1 - w)), (f"drives {w:+.0%}", (0, 1.0, 1 + w, 1 + w))]
+        seen, unique = set(), []
+        for label, change in out:          # a zero widening has no edges of its own
+            if change != (0, 1.0, 1.0, 1.0) and change not in seen:
+                seen.add(change)
+                unique.append((label, change))
+        return unique
+
+    def draw(self, rng) -> tuple[int, float, float, float]:
+        lo, hi = self.lag
+        return (int(rng.integers(-self.delay_steps, self.delay_steps + 1)),
+                float(math.exp(rng.uniform(math.log(lo), math.log(hi)))),
+                float(rng.uniform(1 - self.drive, 1 + self.drive)), float(rng.uniform(1 - self.drive, 1 + self.drive)))
+
+
+def widened_plants(preset: str, samples: int, seed: int = 1, widening: Widening = Widening()
+                   ) -> list[tuple[str, PlantParams]]:
+    """``samples`` (label, plant) pairs: the nominal, each edge of ``widening``, then draws of the
+    preset's uncertainty (its ``rel_std`` header; none: the nominal) with a widening drawn on
+    each (fewer samples than 1 + the edges: the first of those)."""
+    from ..identify.preset import read_uncertainty
+
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise ParameterError(f"widened plants: samples must be a positive integer, got {samples!r}")
+    base = load_plant_params(preset)
+    rel = read_uncertainty(preset_path(preset, "plant"))
+    rng = np.random.default_rng(seed)
+    out = [(f"{preset} (nominal)", base)]
+    out += [(f"{preset} ({label})", widening.apply(base, *change)) for label, change in widening.edges()]
+    k = 0
+    while len(out) < samples:
+        k += 1
+        drawn = _draw_uncertainty(base, rel, rng)
+        out.append((f"{preset} (widened draw {k})", widening.apply(drawn, *widening.draw(rng))))
+    return out[:samples]
+
+
+def _draw_uncertainty(base: PlantParams, rel: dict[str, float], rng) -> PlantParams:
+    """One log-normal draw of the parameters ``rel`` gives a relative std for."""
+    values = {}
+    for field, r in sorted(rel.items()):
+        value = getattr(base, field) * math.exp(r * rng.standard_normal())
+        top = PlantParams.__dataclass_fields__[field].metadata.get("hi")
+        values[field] = min(value, top) if top is not None else value
+    return dataclasses.replace(base, **values)
 
 
 class RobustFitness:
