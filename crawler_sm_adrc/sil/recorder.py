@@ -114,9 +114,10 @@ class Recorder:
         self.rows["joint_states"].append((I.stamp_seconds(msg.header.stamp), *msg.velocity,
                                           *msg.effort))
 
-    def matched(self) -> bool:
-        """Every recorded topic has a publisher."""
-        return all(self.node.count_publishers(t) > 0 for t in self.topic_of.values())
+    def matched(self, unpublished=()) -> bool:
+        """Every recorded topic has a publisher (but the result keys in ``unpublished``: topics
+        no node of the run publishes)."""
+        return all(self.node.count_publishers(t) > 0 for k, t in self.topic_of.items() if k not in unpublished)
 
     def arrays(self, origin: float = 0.0) -> dict[str, dict[str, np.ndarray]]:
         """Columns per result key, times in s since ``origin`` (the sim's first step)."""

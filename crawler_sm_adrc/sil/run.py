@@ -24,7 +24,7 @@ from crawler_sm_adrc.nodes.controller_node import ControllerNode
 from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
 from crawler_sm_adrc.nodes.sim_node import SimNode
 from crawler_sm_adrc.sil.config import SilConfig, load_config, start_pose
-from crawler_sm_adrc.sil.recorder import SIM_WHEEL_ODOM, Recorder
+from crawler_sm_adrc.sil.recorder import SIM_WHEEL_ODOM, TOPICS, Recorder
 
 EXECUTORS = ("events", "single", "multi")
 #: sim_node's remaps in CAN mode: its input comes from the board, its encoders go to the board.
@@ -129,12 +129,33 @@ def _overrides(values: Mapping[str, Any]) -> list[Parameter]:
 # ---------------------------------------------------------------------------------------------
 # The nodes of one run, in a context and namespace of their own
 
+@dataclasses.dataclass(frozen=True)
+class Driver:
+    """What commands the robot in a run instead of guidance_node: a node made in the run's
+    context (``make(context)``), whether controller_node runs behind it (False: the driver
+    publishes track_cmd itself), whether it publishes cmd_vel, and when it is done (``done(node)``)."""
+
+    name: str
+    make: Callable[[Context], Any]
+    done: Callable[[Any], bool]
+    controller: bool = True
+    cmd_vel: bool = True
+
+
 class SilStack:
-    """The run's nodes, recorder and executor; :meth:`close` shuts them down in reverse."""
+    """The run's nodes, recorder and executor; :meth:`close` shuts them down in reverse.
+
+    ``driver``: a :class:`Driver` in guidance_node's place (default: guidance_node, and the run
+    ends by the SIL recorder's rule, core/simulate.py's). ``recorder``: ``make(context)`` of one
+    more node that records the run (crawler_record's node, into a bag); the run waits until it
+    has subscribed to what the nodes publish, and it is shut down first."""
 
     def __init__(self, cfg: SilConfig, sc: simulate.SimConfig, per_node, *, can: bool,
-                 executor: str):
+                 executor: str, driver: Driver | None = None,
+                 recorder: Callable[[Context], Any] | None = None):
         self.cfg, self.can = cfg, can
+        self.driver, self.make_recorder = driver, recorder
+        self.guidance = self.controller = self.driver_node = self.bag_recorder = None
         # A namespace of its own (/clock and /diagnostics remapped into it): runs in one
         # process, or other ROS programs in the same domain, never see each other's topics.
         self.ns = f"/sil_{os.getpid()}_{next(_RUN_IDS)}"
@@ -158,18 +179,26 @@ class SilStack:
                            cli_args=["--ros-args", *remaps] if self.can else None,
                            parameter_overrides=_overrides(per_node["sim_node"]))
         self.nodes.append(self.sim)
-        self.guidance = GuidanceNode(context=ctx,
-                                     parameter_overrides=_overrides(per_node["guidance_node"]))
-        self.nodes.append(self.guidance)
-        self.controller = ControllerNode(
-            context=ctx, parameter_overrides=_overrides(per_node["controller_node"]))
-        self.nodes.append(self.controller)
+        if self.driver is None:
+            self.guidance = GuidanceNode(context=ctx,
+                                         parameter_overrides=_overrides(per_node["guidance_node"]))
+            self.driver_node = self.guidance
+        else:
+            self.driver_node = self.driver.make(ctx)
+        self.nodes.append(self.driver_node)
+        if self.driver is None or self.driver.controller:
+            self.controller = ControllerNode(
+                context=ctx, parameter_overrides=_overrides(per_node["controller_node"]))
+            self.nodes.append(self.controller)
         if self.can:
             params = {"track_gauge": float(self.sim.plant_params.b), **per_node["can_bridge_node"]}
             self.bridge = CanBridgeNode(context=ctx, parameter_overrides=_overrides(params))
             self.bridge.core.reset_odometry(*start_pose(cfg.path, sc))  # wheel_odom starts there
             self.nodes.append(self.bridge)
         self.recorder = Recorder(ctx, cfg, sc, cfg.guidance, can=self.can)
+        if self.make_recorder is not None:
+            self.bag_recorder = self.make_recorder(ctx)
+            self.nodes.append(self.bag_recorder)       # shut down first: it closes its bag
         self.executor = make_executor(executor_kind, context=ctx)
         for n in self.nodes:                  # sim, guidance, controller: guidance's timer first
             self.executor.add_node(n)
@@ -177,10 +206,31 @@ class SilStack:
 
     def named_nodes(self) -> dict[str, Any]:
         return {"sim": self.sim, "guidance": self.guidance, "controller": self.controller,
-                "recorder": self.recorder.node, **({"can_bridge": self.bridge} if self.can else {})}
+                "recorder": self.recorder.node, **({"can_bridge": self.bridge} if self.can else {}),
+                **({self.driver.name: self.driver_node} if self.driver else {}),
+                **({"bag_recorder": self.bag_recorder} if self.bag_recorder is not None else {})}
+
+    def _unpublished(self) -> set[str]:
+        """The SIL recorder's result keys no node of this run publishes."""
+        out = set()
+        if self.guidance is None:
+            out.add("tracking_error")
+        if self.controller is None:
+            out.add("disturbance")
+            if not self.driver.cmd_vel:
+                out.add("cmd_vel")
+        return out
+
+    def _subscribed(self, topic: str) -> int:
+        """How many of the run's nodes (the SIL recorder's too) subscribe to ``topic``."""
+        name = self.sim.resolve_topic_name(topic)
+        nodes = [n for n in self.nodes if n is not self.sim] + [self.recorder.node]
+        return sum(any(s.topic_name == name for s in n.subscriptions) for n in nodes)
 
     def connected(self) -> bool:
         """Every subscriber of the run has found its publisher, both ways (and the bus is open)."""
+        if self.driver is not None or self.bag_recorder is not None:
+            return self._connected_with_driver()
         sim = self.sim
         ok = (self.recorder.matched() and sim.count_subscribers(I.ODOM) >= 3
               and sim.count_subscribers(f"{self.ns}/clock") >= (4 if self.can else 3)
@@ -192,6 +242,32 @@ class SilStack:
                          and sim.count_subscribers(I.BOARD_MOTOR_INPUT) >= 2
                          and sim.count_subscribers(I.BOARD_ENCODERS) >= 1
                          and self.bridge.supervisor.state == "connected")
+        return ok
+
+    def _connected_with_driver(self) -> bool:
+        sim, unpublished = self.sim, self._unpublished()
+        ok = (self.recorder.matched(unpublished) and sim.count_publishers(I.TRACK_CMD) >= 1
+              and all(sim.count_subscribers(t) >= self._subscribed(t) for t in (I.ODOM, f"{self.ns}/clock")))
+        if ok and self.bag_recorder is not None:    # it subscribes as it discovers publishers
+            wanted = {sim.resolve_topic_name(t) for k, t in TOPICS.items()
+                      if k in ("odom", "ground_truth", "track_cmd", "joint_states", "cmd_vel")
+                      and k not in unpublished}
+            ok = wanted <= {s.topic_name for s in self.bag_recorder.subscriptions}
+        return ok
+
+    def drive(self, deadline: float | None, tail_steps: int = 0) -> bool:
+        """Run the sim until the driver is done (guidance_node: the SIL recorder's end rule),
+        then ``tail_steps`` more steps; stop and drain. False if the wall-clock ``deadline``
+        came first."""
+        done = (lambda: self.recorder.finished) if self.driver is None else \
+            (lambda: self.driver.done(self.driver_node))
+        self.sim.start()
+        ok = self.spin_until(done, deadline, 0.05)
+        if ok and tail_steps:
+            end = self.sim.steps + tail_steps
+            ok = self.spin_until(lambda: self.sim.steps >= end, deadline, 0.05)
+        self.sim.stop()
+        self.drain()
         return ok
 
     def spin_until(self, done: Callable[[], bool], deadline: float | None, period: float,

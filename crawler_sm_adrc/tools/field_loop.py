@@ -11,27 +11,34 @@ recorded by crawler_record's own Recorder node with its default preset:
    U-path trial with the shipped gains (config/gains/u_spsma_sim.yaml);
 2. crawler_identify on the two bags -> identified.yaml; recovered against true parameters
    (what speeds determine: per-mass drive and damping per track, lag, delay...) with a stated
-   tolerance each;
+   tolerance each; the U trial replayed on the identified plant (crawler_identify --validate:
+   predicted lateral error and command statistics against the recorded ones);
 3. crawler_tune on the identified preset (and samples of its uncertainty), from the
    controller's default gains (controller_node's gains_file default), for the lateral
    (cross-track) error by default (``--objective``: what the check below measures), once per
    swarm seed (``--swarm-seeds``), keeping the run of the lowest training fitness;
-4. on held-out terrain seeds, on the TRUE robot: the default gains against the retuned ones
-   (and the shipped U gains, the tuner's usual start): lateral error over the whole run and
-   after first convergence, mean and max, runs finished.
+4. the gate (tuning/transfer.py): the retune against the shipped gains on the identified plant
+   widened for what a fit cannot see (delay ±1 period, lag x0.5-2, drives ±20 %); when it does
+   not beat them there, or the identified plant did not reproduce the trial, one line says so
+   and u_recommended.yaml holds the shipped gains (the retune beside it, u_retuned.yaml);
+5. on held-out terrain seeds, on the TRUE robot: the default gains against the retuned ones,
+   the recommended ones (and the shipped U gains, the tuner's usual start): lateral error over
+   the whole run and after first convergence, mean and max, runs finished; the retune judged
+   against the shipped gains per seed by the gate's rule.
 
+Each step is a function returning a small dataclass (record_step ... held_out_step).
 Everything lands in ``--out`` with a summary (field_loop.md). docs/identify.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shutil
 import sys
 import time
-import uuid
 from pathlib import Path as FilePath
 from typing import Sequence
 
@@ -53,131 +60,81 @@ TOLERANCE = {"drive_left_per_mass": 0.10, "drive_right_per_mass": 0.10, "damping
 def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str = "grass", seed: int = 1,
                gains_file: str = SHIPPED, excite_overrides: dict | None = None, path: str = "u",
                timeout: float = 600.0) -> dict:
-    """One run through the nodes on sim time, recorded into ``bag``; returns a summary.
+    """One run through the nodes on sim time (sil's SilStack), recorded into ``bag`` by
+    crawler_record's node; returns a summary.
 
-    driver: 'excite' (excite_node -> cmd_vel) or 'guidance' (guidance_node on ``path``).
+    driver: 'excite' (excite_node -> cmd_vel, or track_cmd in voltage mode, from rest at the
+    origin) or 'guidance' (guidance_node on ``path``, from the paper's start). The run ends 1 s
+    of sim time after the driver is done (the excitation's end, or the SIL's end rule).
     """
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
     from crawler_sm_adrc.core import simulate
-    from crawler_sm_adrc.core.resources import config_path
-    from crawler_sm_adrc.nodes.base import shutdown_node
-    from crawler_sm_adrc.nodes.controller_node import ControllerNode
-    from crawler_sm_adrc.nodes.sim_node import SimNode
     from crawler_sm_adrc.nodes.recorder_node import Recorder
-    from crawler_sm_adrc.interfaces import resolve_path_file
+    from crawler_sm_adrc.sil.config import load_config
+    from crawler_sm_adrc.sil.run import SilStack, node_parameters
 
+    if driver not in ("excite", "guidance"):
+        raise ValueError(f"driver must be 'excite' or 'guidance', got {driver!r}")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     over = lambda d: [Parameter(k, value=v) for k, v in d.items()]  # noqa: E731
-    if driver == "guidance":
-        sc = simulate.make_scenario(path)
-        x0, y0, th0 = simulate.start_pose(sc)
-    elif driver == "excite":
-        x0, y0, th0 = 0.0, 0.0, 0.0
-    else:
-        raise ValueError(f"driver must be 'excite' or 'guidance', got {driver!r}")
-    ns = f"/field_{os.getpid()}_{uuid.uuid4().hex[:8]}"
-    context = Context()
-    rclpy.init(context=context, args=["crawler_field_loop", "--ros-args", "--params-file",
-                                      str(config_path("params.yaml")), "-r", f"__ns:={ns}",
-                                      "-r", f"/clock:={ns}/clock", "-r", f"/diagnostics:={ns}/diagnostics"])
-    nodes, executor = [], None
+    cfg = load_config(path, gains_file=gains_file, seed=seed, terrain=terrain)
+    sc = simulate.SimConfig()
+    sim = {"plant": plant}
+    spec = None
+    if driver == "excite":
+        excite = excite_parameters(excite_overrides)
+        sim.update(initial_x=0.0, initial_y=0.0, initial_theta=0.0)
+        spec = excite_driver(excite, over)
+    per_node = node_parameters(cfg, sc, False, {"sim_node": sim})
     wall0 = time.monotonic()
+    deadline = wall0 + timeout
+    stack = SilStack(cfg, sc, per_node, can=False, executor="single", driver=spec,
+                     recorder=lambda ctx: Recorder(context=ctx, parameter_overrides=over(dict(output=str(bag)))))
     try:
-        sim = SimNode(context=context, autostart=False, parameter_overrides=over(dict(
-            use_sim_time=True, plant=plant,
-            terrain=terrain, terrain_seed=seed, sensor_seed=seed, publish_clock=True, lockstep=True,
-            real_time_factor=0.0, dt=0.01, initial_x=x0, initial_y=y0, initial_theta=th0)))
-        nodes.append(sim)
-        excite = {}
-        if driver == "excite":
-            import yaml
-
-            from crawler_sm_adrc.core.params import ros_parameters
-
-            excite = ros_parameters(yaml.safe_load(config_path("excite.yaml").read_text()), "excite_node")
-            excite.update(excite_overrides or {}, use_sim_time=True)
-        if excite.get("mode") != "voltage":      # open loop: excite_node alone sends track_cmd
-            nodes.append(ControllerNode(context=context, parameter_overrides=over(dict(
-                use_sim_time=True, sync_to_odom=False, gains_file=gains_file))))
-        if driver == "excite":
-            from crawler_sm_adrc.nodes.excite_node import ExciteNode
-
-            drv = ExciteNode(context=context, parameter_overrides=over(excite))
-            finished = lambda: drv.state == "done"  # noqa: E731
-        else:
-            from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
-
-            drv = GuidanceNode(context=context, parameter_overrides=over(dict(
-                use_sim_time=True, path_file=str(resolve_path_file(path)))))
-            finished = lambda: drv._state == "goal reached"  # noqa: E731
-        nodes.append(drv)
-        rec = Recorder(context=context, parameter_overrides=over(dict(output=str(bag))))
-        nodes.append(rec)
-        executor = SingleThreadedExecutor(context=context)
-        for n in nodes:
-            executor.add_node(n)
-        wanted = {rec.resolve_topic_name(t) for t in ("odom", "ground_truth", "track_cmd", "joint_states",
-                                                       "cmd_vel")}
-        deadline = wall0 + timeout
-        while not (wanted - ({rec.resolve_topic_name("cmd_vel")} if excite.get("mode") == "voltage" else set())
-                   <= set(rec._subs) and sim.count_subscribers("odom") >= len(nodes) - 1
-                   and sim.count_publishers("track_cmd") >= 1):
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"nodes did not connect within {timeout:g} s (recording {sorted(rec._subs)})")
-            executor.spin_once(timeout_sec=0.01)
-        sim.start()
-        done_at = None
-        while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-            if done_at is None and finished():
-                done_at = sim.steps
-            if done_at is not None and sim.steps - done_at >= 100:    # 1 s of zero after the end
-                break
-        sim.stop()
-        for _ in range(50):
-            executor.spin_once(timeout_sec=0.005)
-        summary = dict(bag=str(bag), driver=driver, sim_time=sim.steps * 0.01, wall_time=time.monotonic() - wall0,
-                       finished=done_at is not None, received=rec.received,
-                       stop_reason=getattr(drv, "stop_reason", ""))
+        if not stack.spin_until(stack.connected, deadline, 0.01):
+            raise TimeoutError(f"nodes did not connect within {timeout:g} s")
+        finished = stack.drive(deadline, tail_steps=100)     # 1 s of zero after the end
+        rec = stack.bag_recorder
+        summary = dict(bag=str(bag), driver=driver, sim_time=stack.sim.steps / cfg.rate_hz, wall_time=time.monotonic() - wall0,
+                       finished=finished, received=rec.received,
+                       stop_reason=getattr(stack.driver_node, "stop_reason", ""))
         rec.stop()
     finally:
-        if executor is not None:
-            for n in reversed(nodes):
-                executor.remove_node(n)
-        for n in reversed(nodes):
-            shutdown_node(n)
-        if executor is not None:
-            executor.shutdown()
-        context.try_shutdown()
+        stack.close()
     return summary
+
+
+def excite_parameters(overrides: dict | None = None) -> dict:
+    """excite_node's parameters: config/excite.yaml's, then ``overrides``, on sim time."""
+    import yaml
+
+    from crawler_sm_adrc.core.params import ros_parameters
+    from crawler_sm_adrc.core.resources import config_path
+
+    excite = ros_parameters(yaml.safe_load(config_path("excite.yaml").read_text()), "excite_node")
+    excite.update(overrides or {}, use_sim_time=True)
+    return excite
+
+
+def excite_driver(excite: dict, over):
+    """excite_node as the run's driver (open loop in voltage mode: no controller behind it)."""
+    from crawler_sm_adrc.nodes.excite_node import ExciteNode
+    from crawler_sm_adrc.sil.run import Driver
+
+    closed = excite.get("mode") != "voltage"
+    return Driver("excite", lambda ctx: ExciteNode(context=ctx, parameter_overrides=over(excite)),
+                  done=lambda node: node.state == "done", controller=closed, cmd_vel=closed)
 
 
 def held_out_trials(plant: str, gains: dict[str, str], seeds: Sequence[int], path: str = "u",
                     terrain: str = "grass") -> dict[str, list[dict]]:
-    """Core trials of each gain file on ``plant``: lateral error over the whole run and after
-    first convergence (core/metrics.py: from the first sample within 5 cm), mean and max, and
-    whether the run finished."""
-    from crawler_sm_adrc.core import simulate
-    from crawler_sm_adrc.core.gainfile import load_gains_file
+    """Core trials of each gain file on ``plant`` (:func:`~crawler_sm_adrc.tuning.transfer.run_rows`):
+    lateral error over the whole run and after first convergence (core/metrics.py: from the
+    first sample within 5 cm), mean and max, and whether the run finished."""
+    from crawler_sm_adrc.tuning.transfer import run_rows
 
-    sc = simulate.make_scenario(path, plant=plant, terrain=terrain)
-    out = {}
-    for label, file in gains.items():
-        lin, ang = load_gains_file(file)
-        rows = []
-        for s in seeds:
-            r = simulate.run(sc, lin, ang, terrain_seed=s, sensor_seed=s)
-            w, c = r.metrics["whole"], r.metrics["converged"]
-            rows.append(dict(seed=s, mean_lateral=w["mean_lateral"], max_lateral=w["max_lateral"],
-                             conv_mean_lateral=c["mean_lateral"] if c else float("nan"),
-                             conv_max_lateral=c["max_lateral"] if c else float("nan"),
-                             converge_time=r.metrics["converge_time"], done=bool(r.done)))
-        out[label] = rows
-    return out
+    return {label: run_rows(plant, file, seeds, path, terrain) for label, file in gains.items()}
 
 
 def trial_stats(rows: Sequence[dict]) -> dict:
@@ -246,7 +203,222 @@ def _parser():
                          "held-out check measures; default) or position (the paper's)")
     ap.add_argument("--excite-mode", choices=("voltage", "reference"), default="voltage",
                     help="excitation open loop (track volts, default) or closed loop (speed references)")
+    ap.add_argument("--plant-fitness", choices=("mean", "worst"), default="mean",
+                    help="how the retune combines its plants (crawler_tune --plant-fitness; default mean)")
+    ap.add_argument("--plant-widen", action="store_true",
+                    help="retune on the widened plant set (crawler_tune --plant-widen)")
+    ap.add_argument("--check-plants", type=int, default=13,
+                    help="widened plants of the gate (default 13: the nominal, 6 edges, 6 draws)")
+    ap.add_argument("--check-seeds", type=int, default=2, help="terrain seeds of the gate (default 2)")
     return ap
+
+
+@dataclasses.dataclass
+class Recordings:
+    """Step 1: the excitation and the U trial, recorded through the nodes."""
+
+    bags: list[str]
+    summary: dict[str, dict]
+    seconds: dict[str, float]
+
+
+@dataclasses.dataclass
+class Identified:
+    """Step 2: the identified preset, its report, the recovered table and the trial's replay."""
+
+    result: object             # identify.fit.FitResult
+    preset: FilePath
+    report: FilePath
+    recovered: list[dict]
+    validation: object         # identify.validate.Validation
+    seconds: float
+
+
+@dataclasses.dataclass
+class Retuned:
+    """Step 3: one retune per swarm seed, the lowest training fitness kept in ``file``."""
+
+    file: FilePath
+    runs: dict[int, FilePath]
+    fitness: dict[int, float]
+    kept: int
+    argv: list[str]
+    seconds: float
+
+
+@dataclasses.dataclass
+class Gate:
+    """Step 4: the retune against the shipped gains on the identified plant, widened; the
+    recommendation written (the retune, or the shipped gains kept) and its one line."""
+
+    verdict: object            # tuning.transfer.Verdict
+    cases: dict
+    recommended: FilePath
+    retune: FilePath           # where the retune is (aside when not recommended)
+    line: str
+    seconds: float
+
+
+@dataclasses.dataclass
+class HeldOut:
+    """Step 5: every gain file on the TRUE robot, held-out seeds; the retune judged per seed."""
+
+    trials: dict[str, list[dict]]
+    stats: dict[str, dict]
+    on_robot: object           # tuning.transfer.Verdict of the retune against the shipped gains
+    seconds: float
+
+
+def record_step(out: FilePath, robot: str, excite_mode: str) -> Recordings:
+    # --quick keeps the whole excitation: a shorter one leaves the U trial (biased: its commands
+    # answer the ground) most of the data, and the identification would not be the loop's
+    excite = {}
+    if excite_mode == "voltage":
+        excite.update(mode="voltage", rate_hz=100.0, uv_amp=4.0, uw_amp=4.0, max_speed=0.8, max_turn_rate=1.5)
+    bags, summary, seconds = [], {}, {}
+    for name, driver in (("excite", "excite"), ("u_trial", "guidance")):
+        bag = out / name
+        if bag.exists():
+            shutil.rmtree(bag)
+        summary[name] = sil_record(bag, driver, plant=robot, excite_overrides=excite)
+        bags.append(str(bag))
+        seconds[f"record {name}"] = summary[name]["wall_time"]
+        print(f"field loop: recorded {bag} ({summary[name]['sim_time']:.0f} s sim, "
+              f"{summary[name]['wall_time']:.0f} s wall)", file=sys.stderr)
+    return Recordings(bags, summary, seconds)
+
+
+def identify_step(out: FilePath, bags: Sequence[str], robot: str, trial: str) -> Identified:
+    from crawler_sm_adrc.core.terrain import load_terrain_params
+    from crawler_sm_adrc.identify import validate
+    from crawler_sm_adrc.standin import StandinParams, load_robot_params
+    from crawler_sm_adrc.tools import identify as identify_tool
+
+    t = time.monotonic()
+    result, preset, report = identify_tool.run(bags, out / "identified.yaml", report=out / "identify_report")
+    truth = load_robot_params(robot)
+    # a stand-in robot has no parameters of the identified family to compare (docs/standin.md)
+    table = [] if isinstance(truth, StandinParams) else recovered_table(
+        truth, result.params, load_terrain_params("grass").skid_mean)
+    validation = validate.validate(trial, preset)      # the trial's own gains, from its bag
+    validate.append_to_report(report, validation)
+    print(f"field loop: {validation.line()}", file=sys.stderr)
+    return Identified(result, preset, report, table, validation, time.monotonic() - t)
+
+
+def retune_step(out: FilePath, preset: FilePath, args) -> Retuned | None:
+    from crawler_sm_adrc.tools import tune as tune_tool
+
+    t = time.monotonic()
+    # from the controller's default gains: the retune can only keep or better them on the
+    # identified plant (the swarm's first particle)
+    argv = ["u", "--plant", str(preset), "--plant-samples", str(args.plant_samples),
+            "--terrain-seeds", *map(str, args.terrain_seeds), "--start", DEFAULT,
+            "--particles", str(args.particles), "--iterations", str(args.iterations),
+            "--objective", args.objective, "--plant-fitness", args.plant_fitness,
+            "--quiet"] + (["--plant-widen"] if args.plant_widen else []) + (
+                ["--workers", str(args.workers)] if args.workers else [])
+    # one retune per swarm seed; the lowest training fitness is kept (it ranks them as held-out
+    # ground does, docs/identify.md), which the held-out check below never sees
+    runs = {seed: out / f"u_retuned_seed{seed}.yaml" for seed in args.swarm_seeds}
+    fitness = {}
+    for seed, run in runs.items():
+        if tune_tool.main(argv + ["--seed", str(seed), "--output", str(run), "--force"]) != 0:
+            print("field loop: crawler_tune failed", file=sys.stderr)
+            return None
+        fitness[seed] = best_fitness(run.with_suffix(".csv"))
+    kept = min(fitness, key=fitness.get)
+    tuned = out / "u_retuned.yaml"
+    shutil.copyfile(runs[kept], tuned)
+    print(f"field loop: retuned for the {args.objective} error ({args.particles} particles x "
+          f"{args.iterations} iterations, swarm seeds {args.swarm_seeds}) -> {tuned} (seed {kept})",
+          file=sys.stderr)
+    return Retuned(tuned, runs, fitness, kept, argv, time.monotonic() - t)
+
+
+def gate_step(out: FilePath, retuned: Retuned, identified: Identified, args) -> Gate:
+    """The retune must beat the shipped gains on the identified plant widened (tuning/transfer.py),
+    and the identified plant must reproduce the recorded trial, or the shipped gains are kept."""
+    from crawler_sm_adrc.core.resources import config_path
+    from crawler_sm_adrc.tuning import transfer
+
+    t = time.monotonic()
+    shipped = config_path("gains", "u_spsma_sim.yaml")
+    verdict, cases = transfer.check_against(
+        retuned.file, shipped, str(identified.preset), tuned_seeds=args.terrain_seeds, seed=1000,
+        plants=args.check_plants, seeds=args.check_seeds, path="u")
+    verdict.line = verdict.line.replace(str(shipped), SHIPPED)
+    if verdict.recommend and not identified.validation.consistent:
+        verdict.recommend = False
+        verdict.reasons.append("the identified plant does not reproduce the recorded trial")
+        verdict.line = (f"KEEPING {SHIPPED}: the identified plant does not reproduce the recorded trial "
+                        f"(identify_report/identify.md, Validation), so the retune's win on it is not trusted")
+    recommended = out / "u_recommended.yaml"
+    where = transfer.recommend(verdict, retuned.file, shipped, recommended, aside=retuned.file)
+    print(f"field loop: {verdict.line}", file=sys.stderr)
+    return Gate(verdict, cases, recommended, where, verdict.line, time.monotonic() - t)
+
+
+def held_out_step(robot: str, retuned: Retuned, recommended: FilePath, seeds: Sequence[int]) -> HeldOut:
+    from crawler_sm_adrc.core.resources import config_path, resolve
+    from crawler_sm_adrc.tuning import transfer
+
+    t = time.monotonic()
+    gains = {f"default {FilePath(DEFAULT).stem}": str(resolve(DEFAULT)),
+             "shipped u_spsma_sim": str(config_path("gains", "u_spsma_sim.yaml")),
+             "pre-tuning u_sma": str(config_path("gains", "u_sma.yaml")), "retuned": str(retuned.file),
+             "recommended": str(recommended)}
+    if len(retuned.runs) > 1:
+        gains.update({f"retuned, swarm seed {seed}": str(run) for seed, run in retuned.runs.items()})
+    trials = held_out_trials(robot, gains, seeds)
+    stats = {label: trial_stats(rows) for label, rows in trials.items()}
+    on_robot = transfer.judge(transfer.seed_cases(trials["retuned"]), transfer.seed_cases(trials["shipped u_spsma_sim"]),
+                              where=f"held-out seeds of the true {robot}", incumbent_name=SHIPPED)
+    return HeldOut(trials, stats, on_robot, time.monotonic() - t)
+
+
+def summary_lines(args, rec: Recordings, ide: Identified, ret: Retuned, gate: Gate, held: HeldOut) -> list[str]:
+    from crawler_sm_adrc.tuning import transfer
+
+    md = [f"# Field loop on {args.robot}", "", gate.line, "", "## Recorded (SIL, real nodes, crawler_record)", ""]
+    md += [f"- {k}: {v['sim_time']:.0f} s of sim time in {v['wall_time']:.0f} s, "
+           f"{v['received']} messages{'; ' + v['stop_reason'] if v['stop_reason'] else ''}"
+           for k, v in rec.summary.items()]
+    result = ide.result
+    md += ["", f"## Identified ({ide.preset.name}): held-out fit v {result.fit_held_out['v']:.1f} %, "
+           f"omega {result.fit_held_out['omega']:.1f} %", "",
+           "| quantity | truth | identified | error | tolerance | within |", "|---|---|---|---|---|---|"]
+    if not ide.recovered:
+        md[-2:] = [f"{args.robot} is a robot of another structure than the identified model "
+                   "(docs/standin.md): no parameter of it to compare."]
+    for r in ide.recovered:
+        err = f"{r['error']:+.1%}" if r["relative"] else f"{r['error']:+.4g}"
+        md.append(f"| {r['quantity']} | {r['truth']:.5g} | {r['identified']:.5g} | {err} | {r['tolerance']} | "
+                  f"{'yes' if r['ok'] else 'NO'} |")
+    md += [""] + ide.validation.markdown()[2:]
+    md += ["", f"## Retuned ({ret.file.name}): crawler_tune {' '.join(ret.argv)} --seed SEED", "",
+           f"The fitness: ITAE of the {args.objective} error (crawler_tune --objective {args.objective}). "
+           "Best training fitness per swarm seed: " + ", ".join(f"{k}: {v:.6g}" for k, v in ret.fitness.items())
+           + f"; kept: seed {ret.kept}."]
+    md += ["", "## Gate: the retune against the shipped gains on the identified plant, widened", "",
+           f"{gate.line}. Recommended: {gate.recommended.name}; the retune: {gate.retune.name}. Lateral error "
+           "after convergence in cm, each plant over its terrain seeds (mean of means, largest max):", ""]
+    md += transfer.case_table(gate.cases)
+    base = held.stats[next(iter(held.stats))]
+    md += ["", f"## Held-out terrain seeds {args.held_out} on the true robot (U path, grass)", "",
+           f"The retune against the shipped gains there, by the gate's rule per seed: {held.on_robot.line}.", "",
+           "Lateral error in cm: whole run (the 20 cm start offset included), and after first "
+           "convergence (from the first sample within 5 cm, core/metrics.py); max after convergence "
+           "as the worst run (the mean of the runs' maxima). Change against the first row.", "",
+           "| gains | whole mean | whole max | converged mean | converged max | finished | "
+           "whole mean vs default | converged mean vs default |", "|---|---|---|---|---|---|---|---|"]
+    for label, s in held.stats.items():
+        md.append(f"| {label} | {100 * s['mean_lateral']:.3f} | {100 * s['max_lateral']:.1f} | "
+                  f"{100 * s['conv_mean_lateral']:.3f} | {100 * s['conv_max_lateral']:.2f} "
+                  f"({100 * s['conv_max_lateral_mean']:.2f}) | {s['finished']}/{s['runs']} | "
+                  f"{s['mean_lateral'] / base['mean_lateral'] - 1:+.1%} | "
+                  f"{s['conv_mean_lateral'] / base['conv_mean_lateral'] - 1:+.1%} |")
+    return md
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -256,109 +428,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     if overlap:
         ap.error(f"--terrain-seeds {overlap} are also --held-out seeds: the check must be on ground "
                  "the retune never saw")
-    from crawler_sm_adrc.core.resources import config_path, resolve
-    from crawler_sm_adrc.core.terrain import load_terrain_params
-    from crawler_sm_adrc.standin import StandinParams, load_robot_params
-    from crawler_sm_adrc.tools import identify as identify_tool
-    from crawler_sm_adrc.tools import tune as tune_tool
-
     out = FilePath(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.quick:
         args.particles, args.iterations, args.plant_samples, args.held_out = 4, 2, 2, args.held_out[:2]
         args.swarm_seeds, args.terrain_seeds = args.swarm_seeds[:1], args.terrain_seeds[:2]
-    times, summary = {}, {}
-    # --quick keeps the whole excitation: a shorter one leaves the U trial (biased: its commands
-    # answer the ground) most of the data, and the identification would not be the loop's
-    excite = {}
-    if args.excite_mode == "voltage":
-        excite.update(mode="voltage", rate_hz=100.0, uv_amp=4.0, uw_amp=4.0, max_speed=0.8, max_turn_rate=1.5)
+        args.check_plants, args.check_seeds = 7, 1
     t0 = time.monotonic()
-    bags = []
-    for name, driver in (("excite", "excite"), ("u_trial", "guidance")):
-        bag = out / name
-        if bag.exists():
-            shutil.rmtree(bag)
-        summary[name] = sil_record(bag, driver, plant=args.robot, excite_overrides=excite)
-        bags.append(str(bag))
-        times[f"record {name}"] = summary[name]["wall_time"]
-        print(f"field loop: recorded {bag} ({summary[name]['sim_time']:.0f} s sim, "
-              f"{summary[name]['wall_time']:.0f} s wall)", file=sys.stderr)
-    t = time.monotonic()
-    result, preset, report = identify_tool.run(bags, out / "identified.yaml", report=out / "identify_report")
-    times["identify"] = time.monotonic() - t
-    truth = load_robot_params(args.robot)
-    # a stand-in robot has no parameters of the identified family to compare (docs/standin.md)
-    table = [] if isinstance(truth, StandinParams) else recovered_table(
-        truth, result.params, load_terrain_params("grass").skid_mean)
-    t = time.monotonic()
-    tuned = out / "u_retuned.yaml"
-    # from the controller's default gains: the retune can only keep or better them on the
-    # identified plant (the swarm's first particle)
-    tune_argv = ["u", "--plant", str(preset), "--plant-samples", str(args.plant_samples),
-                 "--terrain-seeds", *map(str, args.terrain_seeds), "--start", DEFAULT,
-                 "--particles", str(args.particles), "--iterations", str(args.iterations),
-                 "--objective", args.objective,
-                 "--quiet"] + (["--workers", str(args.workers)] if args.workers else [])
-    # one retune per swarm seed; the lowest training fitness is kept (it ranks them as held-out
-    # ground does, docs/identify.md), which the held-out check below never sees
-    runs = {seed: out / f"u_retuned_seed{seed}.yaml" for seed in args.swarm_seeds}
-    fitness = {}
-    for seed, run in runs.items():
-        if tune_tool.main(tune_argv + ["--seed", str(seed), "--output", str(run), "--force"]) != 0:
-            print("field loop: crawler_tune failed", file=sys.stderr)
-            return 1
-        fitness[seed] = best_fitness(run.with_suffix(".csv"))
-    kept = min(fitness, key=fitness.get)
-    shutil.copyfile(runs[kept], tuned)
-    times["retune"] = time.monotonic() - t
-    print(f"field loop: retuned for the {args.objective} error ({args.particles} particles x "
-          f"{args.iterations} iterations, swarm seeds {args.swarm_seeds}) -> {tuned} (seed {kept})",
-          file=sys.stderr)
-    gains = {f"default {FilePath(DEFAULT).stem}": str(resolve(DEFAULT)),
-             "shipped u_spsma_sim": str(config_path("gains", "u_spsma_sim.yaml")),
-             "pre-tuning u_sma": str(config_path("gains", "u_sma.yaml")), "retuned": str(tuned)}
-    if len(runs) > 1:
-        gains.update({f"retuned, swarm seed {seed}": str(run) for seed, run in runs.items()})
-    trials = held_out_trials(args.robot, gains, args.held_out)
-    stats = {label: trial_stats(rows) for label, rows in trials.items()}
-    times["total"] = time.monotonic() - t0
-    md = [f"# Field loop on {args.robot}", "", "## Recorded (SIL, real nodes, crawler_record)", ""]
-    md += [f"- {k}: {v['sim_time']:.0f} s of sim time in {v['wall_time']:.0f} s, "
-           f"{v['received']} messages{'; ' + v['stop_reason'] if v['stop_reason'] else ''}" for k, v in summary.items()]
-    md += ["", f"## Identified ({preset.name}): held-out fit v {result.fit_held_out['v']:.1f} %, "
-           f"omega {result.fit_held_out['omega']:.1f} %", "",
-           "| quantity | truth | identified | error | tolerance | within |", "|---|---|---|---|---|---|"]
-    if not table:
-        md[-2:] = [f"{args.robot} is a robot of another structure than the identified model "
-                   "(docs/standin.md): no parameter of it to compare."]
-    for r in table:
-        err = f"{r['error']:+.1%}" if r["relative"] else f"{r['error']:+.4g}"
-        md.append(f"| {r['quantity']} | {r['truth']:.5g} | {r['identified']:.5g} | {err} | {r['tolerance']} | "
-                  f"{'yes' if r['ok'] else 'NO'} |")
-    base = stats[next(iter(stats))]
-    md += ["", f"## Retuned ({tuned.name}): crawler_tune {' '.join(tune_argv)} --seed SEED", "",
-           f"The fitness: ITAE of the {args.objective} error (crawler_tune --objective {args.objective}). "
-           "Best training fitness per swarm seed: " + ", ".join(f"{k}: {v:.6g}" for k, v in fitness.items())
-           + f"; kept: seed {kept}."]
-    md += ["", f"## Held-out terrain seeds {args.held_out} on the true robot (U path, grass)", "",
-           "Lateral error in cm: whole run (the 20 cm start offset included), and after first "
-           "convergence (from the first sample within 5 cm, core/metrics.py); max after convergence "
-           "as the worst run (the mean of the runs' maxima). Change against the first row.", "",
-           "| gains | whole mean | whole max | converged mean | converged max | finished | "
-           "whole mean vs default | converged mean vs default |", "|---|---|---|---|---|---|---|---|"]
-    for label, s in stats.items():
-        md.append(f"| {label} | {100 * s['mean_lateral']:.3f} | {100 * s['max_lateral']:.1f} | "
-                  f"{100 * s['conv_mean_lateral']:.3f} | {100 * s['conv_max_lateral']:.2f} "
-                  f"({100 * s['conv_max_lateral_mean']:.2f}) | {s['finished']}/{s['runs']} | "
-                  f"{s['mean_lateral'] / base['mean_lateral'] - 1:+.1%} | "
-                  f"{s['conv_mean_lateral'] / base['conv_mean_lateral'] - 1:+.1%} |")
+    rec = record_step(out, args.robot, args.excite_mode)
+    ide = identify_step(out, rec.bags, args.robot, rec.bags[1])
+    ret = retune_step(out, ide.preset, args)
+    if ret is None:
+        return 1
+    gate = gate_step(out, ret, ide, args)
+    held = held_out_step(args.robot, ret, gate.recommended, args.held_out)
+    times = {**rec.seconds, "identify and validate": ide.seconds, "retune": ret.seconds, "gate": gate.seconds,
+             "held-out check": held.seconds, "total": time.monotonic() - t0}
+    md = summary_lines(args, rec, ide, ret, gate, held)
     md += ["", "## Wall times (s)", ""] + [f"- {k}: {v:.0f}" for k, v in times.items()]
     (out / "field_loop.md").write_text("\n".join(md) + "\n")
-    (out / "field_loop.json").write_text(json.dumps(dict(summary=summary, recovered=table, held_out=trials,
-                                                         retune_fitness=fitness, kept_seed=kept,
-                                                         stats=stats, times=times,
-                                                         fit=result.fit_held_out), indent=1, default=str))
+    (out / "field_loop.json").write_text(json.dumps(dict(
+        summary=rec.summary, recovered=ide.recovered, held_out=held.trials, retune_fitness=ret.fitness,
+        kept_seed=ret.kept, stats=held.stats, times=times, fit=ide.result.fit_held_out,
+        validation=dataclasses.asdict(ide.validation),
+        gate=dict(recommend=gate.verdict.recommend, line=gate.line, reasons=gate.verdict.reasons,
+                  mean_change=gate.verdict.mean_change, worst_case=gate.verdict.worst_case,
+                  max_excess=gate.verdict.max_excess, cases=gate.cases),
+        on_robot=dataclasses.asdict(held.on_robot)), indent=1, default=str))
     print("\n".join(md))
     return 0
 

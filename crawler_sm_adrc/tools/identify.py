@@ -46,6 +46,10 @@ def _parser() -> argparse.ArgumentParser:
                     help="every K-th segment is held out of the fit (default: 4)")
     ap.add_argument("--segment", type=float, default=5.0, metavar="S", help="segment length, s (default: 5)")
     ap.add_argument("--force", action="store_true", help="overwrite an existing --out preset")
+    ap.add_argument("--validate", default=None, metavar="TRIAL",
+                    help="a path-following trial bag replayed on the identified plant (its gains, path "
+                         "and start): predicted lateral error and command statistics against the "
+                         "recorded ones, in the report and one line here (identify/validate.py)")
     return ap
 
 
@@ -119,9 +123,17 @@ def _main(argv: Sequence[str] | None) -> int:
                               output_mode=args.output_mode, namespace=args.namespace,
                               hold_out=args.hold_out, segment=args.segment,
                               command=shlex.join([PROG, *argv]))
+        validation = None
+        if args.validate is not None:
+            from crawler_sm_adrc.identify import validate
+
+            validation = validate.validate(args.validate, out, terrain=args.terrain, namespace=args.namespace)
+            validate.append_to_report(md, validation)
     except (ParameterError, ValueError, OSError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
+    if validation is not None:
+        print(f"{PROG}: {validation.line()}", file=sys.stderr)
     h = result.fit_held_out
     print(f"{PROG}: held-out fit v {h['v']:.1f} %, omega {h['omega']:.1f} %; estimated "
           f"{', '.join(result.estimated)}; kept {', '.join(result.kept)}; wrote {out} and {md} "
