@@ -96,7 +96,8 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
             raise TimeoutError(f"nodes did not connect within {timeout:g} s")
         finished = stack.drive(deadline, tail_steps=100)     # 1 s of zero after the end
         rec = stack.bag_recorder
-        summary = dict(bag=str(bag), driver=driver, sim_time=stack.sim.steps / cfg.rate_hz, wall_time=time.monotonic() - wall0,
+        summary = dict(bag=str(bag), driver=driver, sim_time=stack.sim.steps / cfg.rate_hz,
+                       wall_time=time.monotonic() - wall0,
                        finished=finished, received=rec.received,
                        stop_reason=getattr(stack.driver_node, "stop_reason", ""))
         rec.stop()
@@ -359,20 +360,22 @@ def gate_step(out: FilePath, retuned: Retuned, identified: Identified, args) -> 
     return Gate(verdict, cases, recommended, where, verdict.line, time.monotonic() - t)
 
 
-def held_out_step(robot: str, retuned: Retuned, recommended: FilePath, seeds: Sequence[int]) -> HeldOut:
+def held_out_step(robot: str, retuned: Retuned, gate: Gate, seeds: Sequence[int]) -> HeldOut:
     from crawler_sm_adrc.core.resources import config_path, resolve
     from crawler_sm_adrc.tuning import transfer
 
     t = time.monotonic()
     gains = {f"default {FilePath(DEFAULT).stem}": str(resolve(DEFAULT)),
              "shipped u_spsma_sim": str(config_path("gains", "u_spsma_sim.yaml")),
-             "pre-tuning u_sma": str(config_path("gains", "u_sma.yaml")), "retuned": str(retuned.file),
-             "recommended": str(recommended)}
+             "pre-tuning u_sma": str(config_path("gains", "u_sma.yaml")), "retuned": str(retuned.file)}
     if len(retuned.runs) > 1:
         gains.update({f"retuned, swarm seed {seed}": str(run) for seed, run in retuned.runs.items()})
     trials = held_out_trials(robot, gains, seeds)
+    # the recommendation is one of the two: its runs are theirs
+    trials["recommended"] = trials["retuned" if gate.verdict.recommend else "shipped u_spsma_sim"]
     stats = {label: trial_stats(rows) for label, rows in trials.items()}
-    on_robot = transfer.judge(transfer.seed_cases(trials["retuned"]), transfer.seed_cases(trials["shipped u_spsma_sim"]),
+    on_robot = transfer.judge(transfer.seed_cases(trials["retuned"]),
+                              transfer.seed_cases(trials["shipped u_spsma_sim"]),
                               where=f"held-out seeds of the true {robot}", incumbent_name=SHIPPED)
     return HeldOut(trials, stats, on_robot, time.monotonic() - t)
 
@@ -441,7 +444,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if ret is None:
         return 1
     gate = gate_step(out, ret, ide, args)
-    held = held_out_step(args.robot, ret, gate.recommended, args.held_out)
+    held = held_out_step(args.robot, ret, gate, args.held_out)
     times = {**rec.seconds, "identify and validate": ide.seconds, "retune": ret.seconds, "gate": gate.seconds,
              "held-out check": held.seconds, "total": time.monotonic() - t0}
     md = summary_lines(args, rec, ide, ret, gate, held)

@@ -160,7 +160,8 @@ def check_seeds(count: int, avoid: Sequence[int], first: int = 51) -> list[int]:
 
 def compare(retuned, incumbent, plants: Sequence[tuple[str, object]], seeds: Sequence[int],
             criteria: Criteria = Criteria(), *, path: str = "u", terrain: str = "grass",
-            sensors: str = "default", incumbent_name: str | None = None, where: str = "plants") -> tuple[Verdict, dict[str, list[dict]]]:
+            sensors: str = "default", incumbent_name: str | None = None,
+            where: str = "plants") -> tuple[Verdict, dict[str, list[dict]]]:
     """Both gain files on every (label, plant) over ``seeds``; the verdict and the cases
     ({'retuned': [...], 'incumbent': [...]}, one per plant, with their runs under 'rows')."""
     cases: dict[str, list[dict]] = {"retuned": [], "incumbent": []}

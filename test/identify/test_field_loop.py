@@ -40,7 +40,27 @@ def test_quick_field_loop_writes_every_artefact(tmp_path):
     for q in ("drive_left_per_mass", "drive_right_per_mass", "damping_left_per_mass", "damping_right_per_mass",
               "tau", "delay_steps", "skid_total", "b", "J_per_mass"):
         assert rec[q]["ok"], rec[q]
-    assert set(data["stats"]) == {"default v_spsma_sim", "shipped u_spsma_sim", "pre-tuning u_sma", "retuned"}
+    assert set(data["stats"]) == {"default v_spsma_sim", "shipped u_spsma_sim", "pre-tuning u_sma", "retuned",
+                                  "recommended"}
+    # the U trial replayed on the identified plant: it reproduces what the robot did
+    v = data["validation"]
+    assert set(v["within"]) == {"conv_mean_lateral", "conv_max_lateral", "command_rms", "saturation", "command_tv"}
+    assert all(v["within"].values()), v
+    assert "Validation: the recorded trial replayed" in (tmp_path / "identify_report" / "identify.md").read_text()
+    # the gate: the recommendation is the retune only where it beat the shipped gains on the
+    # identified plant widened (7 plants in --quick), else the shipped gains, said in one line
+    gate = data["gate"]
+    assert len(gate["cases"]["retuned"]) == 7
+    recommended = load_gains_file(tmp_path / "u_recommended.yaml")
+    summary = (tmp_path / "field_loop.md").read_text()
+    if gate["recommend"]:
+        assert recommended == load_gains_file(tmp_path / "u_retuned.yaml")
+        assert gate["line"].startswith("the retune beats config/gains/u_spsma_sim.yaml")
+    else:
+        assert recommended == load_gains_file(field_loop.SHIPPED)
+        assert gate["line"].startswith("KEEPING config/gains/u_spsma_sim.yaml: the retune does not beat it")
+    assert summary.splitlines()[2] == gate["line"]
+    assert data["on_robot"]["cases"] == 2
     assert data["kept_seed"] == 1 and list(data["retune_fitness"]) == ["1"]
     assert all(s["runs"] == 2 and s["converged"] <= 2 for s in data["stats"].values())
     start = (tmp_path / "u_retuned.yaml").read_text().split("start and untuned fields: ")[1].splitlines()[0]

@@ -126,3 +126,15 @@ def test_tune_against_keeps_or_recommends(tmp_path, capsys, start, against, kept
     else:
         assert f"the retune beats {against} on 2 widened plants of field_robot_slow" in err
         assert load_gains_file(out) == load_gains_file(start) and not aside.exists()
+
+
+def test_on_the_stand_in_robot_a_worse_retune_is_refused():
+    """On a robot of another structure (config/standin/heavy_slow.yaml), the pre-tuning gains as
+    a "retune" lose against the shipped gains, and the rule says so."""
+    from crawler_sm_adrc.standin import load_robot_params
+
+    robot = load_robot_params("config/standin/heavy_slow.yaml")
+    verdict, cases = transfer.compare(PRE_TUNING, SHIPPED, [("heavy_slow", robot)], [101, 102],
+                                      incumbent_name="u_spsma_sim.yaml", where="stand-in robots")
+    assert not verdict.recommend and verdict.line.startswith("KEEPING u_spsma_sim.yaml")
+    assert verdict.mean_change > 0 and len(cases["retuned"][0]["rows"]) == 2
