@@ -117,7 +117,8 @@ def kernel_variants(n: int = 100, steps: int = 300, repeats: int = 5) -> dict:
         def go():
             c.reset()
             for u in inputs:
-                kernel(c._order3, c._G, c._SUB, c._state, u, c.limit, c._ref_a, c._dt, out)
+                kernel(c._order3, c._G, c._SUB, c._state, u, c.limit, c._ref_a, c._dt, c.active,
+                       out)
         return go
     for k in variants.values():
         run(k)()                                        # compile outside the timing

@@ -267,12 +267,15 @@ if AVAILABLE:
         S[r, 7] = 1.0 if (S[r, 7] != 0.0 and not ok) else 0.0
 
     @numba.njit(cache=True)
-    def _controller_step(order3, G, SUB, S, inp, U, ref_a, dt, out):
+    def _controller_step(order3, G, SUB, S, inp, U, ref_a, dt, active, out):
         """``VelocityController.step`` for every robot: G (2N, gains), SUB (2N, 2), S (2N,
         state: STATE), inp (4, N): v, omega, v_d, omega_d. Writes out (4, N): u_left, u_right,
-        saturated, rejected."""
+        saturated, rejected. A robot not ``active`` (N,) keeps its state and gets zeros."""
         n = inp.shape[1]
         for i in prange(n):     # one thread here (prange is range); bench_compiled times parallel=True
+            if not active[i]:
+                out[0, i] = out[1, i] = out[2, i] = out[3, i] = 0.0
+                continue
             v, w, v_d, w_d = inp[0, i], inp[1, i], inp[2, i], inp[3, i]
             ok = (math.isfinite(v) and math.isfinite(w) and math.isfinite(v_d)
                   and math.isfinite(w_d))                    # both channels reject together
@@ -289,13 +292,16 @@ if AVAILABLE:
             out[3, i] = 1.0 if rejected else 0.0
 
     @numba.njit(cache=True)
-    def _plant_step(P, ring, pos, cmd, lookup, effect, imp, skid, scale, n_sub, c, cmax, d):
+    def _plant_step(P, ring, pos, cmd, lookup, effect, imp, skid, scale, n_sub, c, cmax, d, active):
         """``CrawlerPlant.step`` for every robot (motor model, voltage mode, on terrain): P (N,
         PLANT_STATE, in that order), ring (N, delay, 2) of the delayed commands (the oldest at ``pos``), cmd
         (2, N); the terrain's ``lookup`` (table, cells, inv_cell, offset, top) and ``effect``
-        constants; ``imp``: eq. 6's impulses before the terrain's scale."""
+        constants; ``imp``: eq. 6's impulses before the terrain's scale. A robot not ``active``
+        (N,) holds its state."""
         table, cells, inv_cell, offset, top = lookup
         for i in range(P.shape[0]):
+            if not active[i]:
+                continue
             ul, ur, bad = clean_command(cmd[0, i], cmd[1, i], cmax)
             if bad:
                 P[i, 20] += 1.0                  # PLANT_STATE's nonfinite_commands
@@ -316,10 +322,15 @@ if AVAILABLE:
             P[i, 17], P[i, 18], P[i, 19] = Fi_r, u_l, u_r
 
     @numba.njit(cache=True)
-    def _guidance_step(k, px, py, rows, window, X, dt, G, out):
+    def _guidance_step(k, px, py, rows, window, X, dt, G, active, out):
         """``Guidance.step`` for every robot: X (5, M) x, y, theta, v, phi; G (4, M) state:
-        s_hint, s_ref, started, done; out (9, M): the GuidanceOutput's fields."""
+        s_hint, s_ref, started, done; out (9, M): the GuidanceOutput's fields (zeros for a robot
+        not ``active`` (M,), whose state is held)."""
         for i in range(X.shape[1]):
+            if not active[i]:
+                for j in range(9):
+                    out[j, i] = 0.0
+                continue
             o, s_ref, started = guidance_one(k, px, py, rows, window, X[0, i], X[1, i], X[2, i],
                                              X[3, i], dt, X[4, i], G[0, i], G[1, i],
                                              G[2, i] != 0.0, G[3, i] != 0.0)
@@ -383,6 +394,8 @@ class CompiledController:
         self.linear = _Half(self._state, slice(0, self.shape[0]))
         self.angular = _Half(self._state, slice(self.shape[0], n2))
         self.rejected_steps = np.zeros(self.shape, dtype=int)
+        #: Which robots are simulated (a stopped robot holds its state and gets zero commands).
+        self.active = np.ones(self.shape, dtype=bool)
         self.reset()
 
     def reset(self) -> None:
@@ -407,7 +420,7 @@ class CompiledController:
                              f"{self.shape}") from None
         out = np.empty((4, self.shape[0]))     # new each period: the commands are its rows
         _controller_step(self._order3, self._G, self._SUB, self._state, self._in, self.limit,
-                         self._ref_a, self._dt, out)
+                         self._ref_a, self._dt, self.active, out)
         self.last_step_saturated = out[2] != 0.0
         self.last_step_rejected = out[3] != 0.0
         self.rejected_steps = self.rejected_steps + self.last_step_rejected
@@ -458,6 +471,8 @@ class CompiledPlant:
         self._ring = np.zeros((self.shape[0], ref.params.delay_steps, 2))
         self._cmd = np.empty((2, self.shape[0]))
         self.resist_scale = self.external = None
+        #: Which robots are simulated (a stopped robot holds its state).
+        self.active = np.ones(self.shape, dtype=bool)
         self.reset(0.0, 0.0, 0.0)
 
     def reset(self, x, y, theta, v=0.0, omega=0.0):
@@ -500,7 +515,7 @@ class CompiledPlant:
         self._cmd[0], self._cmd[1] = u_left, u_right
         _plant_step(self._P, self._ring, self._pos, self._cmd, self._lookup, self._effect,
                     self._imp, self._skid, self._scale, self.params.substeps, self._c,
-                    self._cmax, self._d)
+                    self._cmax, self._d, self.active)
         if self._ring.shape[1]:
             self._pos = (self._pos + 1) % self._ring.shape[1]
         self.steps += 1
@@ -534,6 +549,7 @@ class CompiledGuidance:
         self._G = np.zeros((4, m))
         self._G[0], self._G[1] = self._ref.s_hint, self._ref.s_ref
         self._X = np.empty((5, m))
+        self.active = np.ones(m, dtype=bool)
 
     def step(self, x, y, theta, v, dt, phi=0.0) -> "_guidance.GuidanceOutput":
         """One guidance step of every robot (arrays (M,); dt a float), as Guidance.step."""
@@ -546,7 +562,7 @@ class CompiledGuidance:
         ref = self._ref
         o = np.empty((9, X.shape[1]))          # new each step: the output's fields are its rows
         _guidance_step(ref._k(False), self.path.x, self.path.y, self.path._rows, ref._window, X,
-                       dt, self._G, o)
+                       dt, self._G, self.active, o)
         return _guidance.GuidanceOutput(o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7] != 0.0,
                                         o[8] != 0.0)
 

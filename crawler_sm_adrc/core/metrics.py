@@ -55,8 +55,19 @@ def itae(t, e) -> float:
         raise ValueError("itae: t and e must be finite")
     if np.any(np.diff(t) < 0.0):
         raise ValueError("itae: t must be non-decreasing")
-    f = (t - t[0]) * np.abs(e)
-    return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(t)))
+    return float(np.sum(itae_areas(t, e)))
+
+
+def itae_areas(t, e, t0=None) -> np.ndarray:
+    """The trapezoid rule's areas of ITAE, one per interval: ``0.5 (f_k + f_{k+1}) (t_{k+1} - t_k)``
+    with ``f = (t - t0) |e|`` (t0: the first sample's time unless given); ``e`` (steps,) or
+    (steps, N) for N runs at once, ``t`` (steps,). Their sum is :func:`itae`; all are >= 0, so
+    the sum of the first k is a lower bound of the whole (a run's ITAE only grows)."""
+    t = np.asarray(t, dtype=float)
+    e = np.asarray(e, dtype=float)
+    tt = t[:, None] if e.ndim == 2 else t
+    f = (tt - (t[0] if t0 is None else t0)) * np.abs(e)
+    return 0.5 * (f[1:] + f[:-1]) * np.diff(tt, axis=0)
 
 
 def improvement(n1: float, n2: float) -> float:

@@ -185,10 +185,10 @@ def _stack(a, b, out):
 
 
 def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: int, shape,
-          record=None, engine="numpy"):
+          record=None, engine="numpy", stop=None):
     """The closed loop, once for floats (shape None) and arrays (shape (N,)); ``engine``: how a
     batch runs its guidance, controller, plant and the localisation filter's prediction, 'numpy'
-    or 'compiled' (:mod:`.compiled`)."""
+    or 'compiled' (:mod:`.compiled`); ``stop``: see :func:`run_batch`."""
     sc, cfg = scenario, scenario.sim
     dt = sc.controller.dt
     keys = _series_keys(record)
@@ -240,6 +240,7 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
     diverged = False if shape is None else np.zeros(shape, dtype=bool)
     any_done = False
     stopped = False
+    active = None if stop is None else np.ones(shape, dtype=bool)
     steps_done = 0
     for k in range(n_steps):
         t = k * dt
@@ -267,6 +268,15 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
             row.append(sources[key]())      # only the requested series are looked up
         steps_done = k + 1
         plant.step(u_l, u_r)
+        if stop is not None:
+            ended = stop(rows, steps_done)
+            if ended is not None and ended.any():
+                active &= ~ended
+                if controller_type is not VelocityController:   # compiled: skip their work
+                    controller.active = plant.active = active
+                    guidance.active = np.concatenate((active, active))
+                if not active.any():
+                    break
         # End of run: finished and stopped (or settled long enough), or left the path.
         if shape is None:
             if not math.isfinite(tr.lateral) or abs(tr.lateral) > cfg.diverge_distance:
@@ -286,7 +296,7 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
                 done_at = np.where(tr.done & ~np.isfinite(done_at), t, done_at)
                 finished = np.isfinite(done_at) & ((np.abs(plant.v) < cfg.stop_speed)
                                                    | (t - done_at >= cfg.settle_time))
-                if np.all(finished | diverged):
+                if np.all(finished | diverged | (False if active is None else ~active)):
                     break
             elif guided and diverged.all():
                 break
@@ -312,7 +322,7 @@ def run_batch(scenario: Scenario, linear: Mapping[str, np.ndarray] | ChannelGain
               angular: Mapping[str, np.ndarray] | ChannelGains | None, n: int, *,
               terrain_seed: int = 0, sensor_seed: int = 0,
               record: Sequence[str] | None = None,
-              engine: str = "numpy") -> SimResult:
+              engine: str = "numpy", stop=None) -> SimResult:
     """N robots at once (arrays (N,)): each with its own gains, all on the same ground.
 
     Gains: a ChannelGains (all robots alike) or a mapping field -> array (N,). Series have
@@ -321,8 +331,12 @@ def run_batch(scenario: Scenario, linear: Mapping[str, np.ndarray] | ChannelGain
     names of the series to keep (default all; the tuner needs five), unknown names raise.
     ``engine``: 'numpy', or 'compiled': guidance, the controller and (motor model, voltage mode,
     on a terrain) the plant as the same functions compiled by numba (:mod:`.compiled`, the ``fast``
-    extra), equal to the numpy batch to rounding (docs/compiled.md).
+    extra), equal to the numpy batch to rounding (docs/compiled.md). ``stop(rows, steps)``:
+    called after every step with the series recorded so far (name -> list of (N,) rows) and
+    their count; returns None or a mask (N,) of robots whose result is settled: the compiled
+    engine stops simulating them (their later samples are zeros), and the run ends once every
+    robot is stopped (the early stopping of the tuner, :mod:`crawler_sm_adrc.tuning.early`).
     """
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ParameterError(f"run_batch: n must be a positive integer, got {n!r}")
-    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),), record, engine)
+    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),), record, engine, stop)

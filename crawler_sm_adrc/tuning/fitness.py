@@ -14,6 +14,9 @@ path), on the true pose, is::
     e_θ   = heading error;  TV(u) = Σ_k |u_k − u_{k−1}|, the total variation of each channel's
             command (u_v = (u_r + u_l)/2, u_ω = (u_r − u_l)/2), which penalises chattering
 
+Every term is non-negative and only grows along the horizon: the exact early stopping of
+:mod:`.early` relies on it (a term added to J must be >= 0 so the running sum stays a lower bound).
+
 and, with several terrain seeds, the mean of J over them. A run that leaves the path (|lateral|
 past the simulator's ``diverge_distance``, or non-finite) scores ``penalty · (2 − t_div / T)``:
 finite, above every run that stays on the path, and lower the longer the run survived.
@@ -35,6 +38,7 @@ import numpy as np
 
 from ..core import params as P
 from ..core import simulate
+from ..core.metrics import itae_areas
 from ..core.params import ParameterError, as_dict, load_yaml, positive, spec, validate
 from ..core.resources import config_path
 from ..core.smadrc import GAIN_NAMES, ChannelGains
@@ -225,9 +229,8 @@ def turn_horizon(path, v0: float) -> float:
 
 
 def _trapezoid_itae(t, e):
-    """∫ (t − t0) |e| dt along axis 0 (the trapezoid rule of metrics.itae), per column."""
-    f = (t - t[0])[:, None] * np.abs(e)
-    return np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(t)[:, None], axis=0)
+    """∫ (t − t0) |e| dt along axis 0 per column (:func:`metrics.itae_areas`, summed in time order)."""
+    return np.sum(itae_areas(t, e), axis=0)
 
 
 def _mean_in_order(parts: Sequence[np.ndarray]) -> np.ndarray:
@@ -343,7 +346,9 @@ class GainFitness:
             out = np.where(diverged | off.any(axis=0), self.penalty * (2.0 - t_div / self.horizon), J)
         return np.where(np.isfinite(out), out, 2.0 * self.penalty)
 
-    def __call__(self, X) -> np.ndarray:
+    def __call__(self, X, stop=None) -> np.ndarray:
+        """J of every particle of X (P, D). ``stop``: the early-stopping hook of each seed's batch
+        (:func:`simulate.run_batch`; :mod:`.early` gives it for one term, a single seed)."""
         X = np.asarray(X, dtype=float)
         linear, angular = self.space.arrays(X)
         if X.shape[0] == 0:
@@ -352,9 +357,21 @@ class GainFitness:
         for seed in self.seeds:
             res = simulate.run_batch(self.scenario, linear, angular, X.shape[0],
                                      terrain_seed=seed, sensor_seed=seed, record=SCORED_SERIES,
-                                     engine=self.engine)
+                                     engine=self.engine, stop=stop)
             parts.append(self.score(res))
         return _mean_in_order(parts)
+
+    def combine(self, parts: Sequence[np.ndarray]) -> np.ndarray:
+        """The fitness from the terms' arrays (:meth:`terms` order): their mean."""
+        return _mean_in_order(parts)
+
+    def bounded(self, X, threshold):
+        """The fitness of X under exact early stopping against ``threshold`` (P,), the particles'
+        personal bests: an :class:`.early.Evaluation` (a value above its threshold may be a lower
+        bound; every other value is the one of ``self(X)``, bitwise)."""
+        from .early import bounded
+
+        return bounded(self, X, threshold)
 
     def single(self, x, seed: int | None = None) -> float:
         """J of one particle by single-robot runs (floats): the reference the batch must equal."""

@@ -90,6 +90,12 @@ class RobustFitness:
     def __call__(self, X) -> np.ndarray:
         return self.combine([t(X) for t in self.terms()])
 
+    def bounded(self, X, threshold):
+        """As :meth:`GainFitness.bounded`, over every (plant, seed) term."""
+        from .early import bounded
+
+        return bounded(self, X, threshold)
+
     def per_plant(self, x) -> list[float]:
         """Each plant's fitness of one particle (its mean over the seeds)."""
         X = np.asarray(x, dtype=float)[None, :]
@@ -111,15 +117,25 @@ class RobustPoolEvaluator:
 
     def __call__(self, positions) -> np.ndarray:
         positions = np.asarray(positions, dtype=float)
-        if self._executor is None:
-            self._executor = ProcessPoolExecutor(max_workers=self.workers,
-                                                 mp_context=multiprocessing.get_context("spawn"),
-                                                 initializer=_ignore_sigint)
+        self._start()
         chunks = [positions[i:i + self.chunk_size] for i in range(0, len(positions), self.chunk_size)]
         results = list(self._executor.map(_call, [(t, c) for t in self.terms for c in chunks]))
         n = len(chunks)
         parts = [np.concatenate(results[j * n:(j + 1) * n]) for j in range(len(self.terms))]
         return self.fitness.combine(parts)
+
+    def bounded(self, positions, threshold):
+        """Exact early stopping over the pool: each worker runs a group of the terms."""
+        from .early import pool_bounded
+
+        self._start()
+        return pool_bounded(self.fitness, self._executor, self.workers, positions, threshold)
+
+    def _start(self):
+        if self._executor is None:
+            self._executor = ProcessPoolExecutor(max_workers=self.workers,
+                                                 mp_context=multiprocessing.get_context("spawn"),
+                                                 initializer=_ignore_sigint)
 
     def close(self) -> None:
         if self._executor is not None:

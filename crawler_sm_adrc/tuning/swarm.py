@@ -108,6 +108,19 @@ class State:
     coefficients: Coefficients
     evaluations: int
     penalised: int
+    #: With early stopping: which values of ``fitness`` are lower bounds (the particle's run was
+    #: stopped once it could not beat its personal best), and the robot-steps simulated and
+    #: those a full evaluation costs, this iteration. None without early stopping.
+    lower_bound: np.ndarray | None = None
+    robot_steps: int | None = None
+    full_robot_steps: int | None = None
+
+    @property
+    def steps_saved(self) -> float | None:
+        """The fraction of this iteration's robot-steps early stopping saved (None: not used)."""
+        if self.robot_steps is None or not self.full_robot_steps:
+            return None
+        return 1.0 - self.robot_steps / self.full_robot_steps
 
 
 @dataclasses.dataclass(frozen=True)
@@ -130,6 +143,16 @@ class Result:
     penalised: int
     seed: int
     algorithm: str
+    #: With early stopping: robot-steps simulated and those of the same run without it.
+    robot_steps: int | None = None
+    full_robot_steps: int | None = None
+
+    @property
+    def steps_saved(self) -> float | None:
+        """The fraction of the run's robot-steps early stopping saved (None: not used)."""
+        if self.robot_steps is None or not self.full_robot_steps:
+            return None
+        return 1.0 - self.robot_steps / self.full_robot_steps
 
 
 def _count(name: str, value) -> int:
@@ -192,7 +215,8 @@ def optimise(objective: Callable[[np.ndarray], np.ndarray] | None, bounds: Bound
              seed: int | None = None, init: Sequence[float] | np.ndarray | None = None,
              callback: Callable[[State], Any] | None = None,
              evaluate: Callable[[np.ndarray], np.ndarray] | None = None,
-             target: float | None = None, penalty: float = PENALTY) -> Result:
+             target: float | None = None, penalty: float = PENALTY,
+             early_stop: bool = False) -> Result:
     """Minimise ``objective`` over ``bounds`` with a particle swarm (Algorithm 1).
 
     objective: (P, D) positions -> (P,) fitness, lower is better. evaluate: replaces the direct
@@ -201,7 +225,11 @@ def optimise(objective: Callable[[np.ndarray], np.ndarray] | None, bounds: Bound
     (M, D) placed as the first particles. callback(state) is called after every iteration; a
     true return value stops the run, which then returns the best so far. target: stop once the
     best fitness is <= target. seed: the run is bitwise reproducible from it (None: a fresh seed,
-    recorded in the result).
+    recorded in the result). early_stop: evaluate by ``(evaluate or objective).bounded(X,
+    personal_bests)`` (an :class:`.early.Evaluation`): a particle's simulation stops once it
+    cannot beat its personal best, which changes no comparison, so the gains, history and best
+    fitness are bitwise those without it; the callback's ``state.lower_bound`` marks the values
+    that are lower bounds.
     """
     strategy = make_strategy(algorithm)
     p = _count("particles", particles)
@@ -211,6 +239,9 @@ def optimise(objective: Callable[[np.ndarray], np.ndarray] | None, bounds: Bound
     fn = evaluate if evaluate is not None else objective
     if not callable(fn):
         raise ValueError("objective must be callable (or give a callable 'evaluate')")
+    if early_stop and not callable(getattr(fn, "bounded", None)):
+        raise ValueError("early_stop needs an objective with a bounded(X, threshold) method "
+                         "(the gain fitness, its pool evaluators)")
     if callback is not None and not callable(callback):
         raise ValueError("callback must be callable")
     if not (isinstance(penalty, (int, float)) and np.isfinite(penalty)):
@@ -232,10 +263,18 @@ def optimise(objective: Callable[[np.ndarray], np.ndarray] | None, bounds: Bound
     pbest, pbest_f = x.copy(), np.full(p, np.inf)
     history = np.empty(n)
     evaluations = penalised = 0
+    steps = full_steps = 0
+    lower = None
     reason = "iterations"
     k = 0
     for k in range(1, n + 1):
-        fit, bad = evaluate_swarm(fn, x, penalty)
+        if early_stop:
+            ev = fn.bounded(x.copy(), pbest_f.copy())
+            fit, bad = evaluate_swarm(lambda _: ev.values, x, penalty)
+            lower = np.asarray(ev.lower_bound, dtype=bool)
+            steps, full_steps = steps + ev.robot_steps, full_steps + ev.full_robot_steps
+        else:
+            fit, bad = evaluate_swarm(fn, x, penalty)
         evaluations += p
         penalised += bad
         better = fit < pbest_f
@@ -246,7 +285,8 @@ def optimise(objective: Callable[[np.ndarray], np.ndarray] | None, bounds: Bound
         coeff = strategy.coefficients(k, n, x, g, span, rng)
         if callback is not None:
             state = State(k, n, float(pbest_f[best]), g.copy(), history[:k].copy(), x.copy(),
-                          v.copy(), fit.copy(), coeff, evaluations, penalised)
+                          v.copy(), fit.copy(), coeff, evaluations, penalised,
+                          *((lower.copy(), ev.robot_steps, ev.full_robot_steps) if early_stop else ()))
             if callback(state):
                 reason = "callback"
                 break
@@ -261,7 +301,9 @@ def optimise(objective: Callable[[np.ndarray], np.ndarray] | None, bounds: Bound
     return Result(best_position=pbest[best].copy(), best_fitness=float(pbest_f[best]),
                   history=history[:k].copy(), evaluations=evaluations, iterations=k,
                   stopped_early=reason != "iterations", reason=reason, penalised=penalised,
-                  seed=int(seed), algorithm=strategy.name)
+                  seed=int(seed), algorithm=strategy.name,
+                  robot_steps=steps if early_stop else None,
+                  full_robot_steps=full_steps if early_stop else None)
 
 
 class StopOnInterrupt:
