@@ -60,9 +60,11 @@ extras_require = {
     # crawler_tune / crawler_compare --cluster: Dask's scheduler, workers and client (docs/cluster.md);
     # install it on the machine that tunes and on every worker
     "cluster": ["distributed"],
+    # crawler_tune --algorithm cmaes: CMA-ES (docs/tuning.md's budget study chose it over pycma)
+    "cmaes": ["cmaes>=0.12"],
     # the test suite on a machine whose ROS comes from apt (requirements-dev.txt adds the wheels)
     "test": ["pytest", "pytest-timeout", "hypothesis", "pyswarms", "python-can-remote",
-             "colcon-core", "colcon-ros", "distributed"],
+             "colcon-core", "colcon-ros", "distributed", "cmaes"],
 }
 
 setup(

@@ -1,4 +1,4 @@
-"""crawler_tune: tune the SM-ADRC gains with SPSO or classic PSO on the batched simulator.
+"""crawler_tune: tune the SM-ADRC gains with SPSO, classic PSO or CMA-ES on the batched simulator.
 
 Every particle is a closed-loop simulated trial (guidance + SM-ADRC + plant + seeded terrain +
 sensors) from the paper's start; its fitness is ITAE-based (``tuning.fitness``). The best gains
@@ -106,10 +106,13 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
 def build_parser() -> argparse.ArgumentParser:
     ap = cli.parser(PROG, __doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("path", help="'u', 'v' (the paper's trial paths) or a waypoint file (CSV/YAML)")
-    ap.add_argument("--algorithm", choices=("spso", "pso"), default="spso",
-                    help="spso: the paper's improved PSO; pso: classic PSO, Clerc's constants (default: spso)")
+    ap.add_argument("--algorithm", choices=("spso", "pso", "cmaes"), default="spso",
+                    help="spso: the paper's improved PSO; pso: classic PSO, Clerc's constants; cmaes: "
+                         "CMA-ES, --particles candidates per generation (the 'cmaes' extra; "
+                         "docs/tuning.md) (default: spso)")
     ap.add_argument("--particles", type=_positive_int, default=100, help="swarm size (default: 100)")
-    ap.add_argument("--iterations", type=_positive_int, default=200, help="iterations (default: 200)")
+    ap.add_argument("--iterations", type=_positive_int, default=200,
+                    help="iterations (CMA-ES: generations) (default: 200)")
     ap.add_argument("--seed", type=_seed, default=1, help="the swarm's random seed (default: 1)")
     ap.add_argument("--start", default=None,
                     help="gains file of the first particle and of every untuned field (default: the "
@@ -120,14 +123,25 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--force", action="store_true", help="overwrite existing output files")
     ap.add_argument("--no-plot", action="store_true", help="no fitness figure (no matplotlib needed)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    ap.add_argument("--no-early-stop", dest="early_stop", action="store_false",
+                    help="simulate every particle to the end of the horizon (by default a particle's "
+                         "run stops once it cannot beat its personal best: the same result, bitwise, "
+                         "for less work; not with --cluster; docs/tuning.md)")
     add_problem_arguments(ap, plants=True)
     return ap
 
 
 class ProgressLog:
-    """Callback: a CSV row per iteration (flushed: nothing is lost) and the tqdm bar."""
+    """Callback: a CSV row per iteration (flushed: nothing is lost) and the tqdm bar.
 
-    FIELDS = ("iteration", "best_fitness", "swarm_median_fitness", "penalised_particles", "elapsed_s")
+    With early stopping, ``lower_bound_particles`` counts the particles whose value is a lower
+    bound (stopped once they could not beat their personal best; the median is then a lower
+    bound too) and ``robot_steps_saved`` is the fraction of the iteration's simulation saved;
+    both are empty without it.
+    """
+
+    FIELDS = ("iteration", "best_fitness", "swarm_median_fitness", "penalised_particles", "elapsed_s",
+              "lower_bound_particles", "robot_steps_saved")
 
     def __init__(self, csv_file: FilePath, total: int, desc: str, quiet: bool = False):
         self.file = open(csv_file, "w", newline="")
@@ -144,7 +158,9 @@ class ProgressLog:
     def __call__(self, state) -> bool:
         self.writer.writerow([state.iteration, csv_number(state.best_fitness),
                               csv_number(float(np.median(state.fitness))), state.penalised,
-                              f"{time.monotonic() - self.t0:.3f}"])
+                              f"{time.monotonic() - self.t0:.3f}",
+                              "" if state.lower_bound is None else int(state.lower_bound.sum()),
+                              "" if state.steps_saved is None else f"{state.steps_saved:.4f}"])
         self.file.flush()
         if self.bar is not None:
             self.bar.set_postfix(best=f"{state.best_fitness:.4g}", refresh=False)
@@ -170,11 +186,16 @@ def _main(argv) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     from crawler_sm_adrc.tuning import StopOnInterrupt, optimise
+    from crawler_sm_adrc.tuning.evolution import optimise_cmaes
 
     pool = None
     try:
         if not args.quiet:
             cli.require(PROG, "tqdm")
+        if args.algorithm == "cmaes":
+            cli.require(PROG, "cmaes")
+            if args.particles < 2:
+                raise ParameterError("--algorithm cmaes needs --particles of at least 2")
         plots = None if args.no_plot else cli.require(PROG, "crawler_sm_adrc.trials.plots", "matplotlib")
         problem = make_problem(args.path, bounds=args.bounds, start=args.start,
                                terrain_seeds=args.terrain_seeds, horizon=args.horizon, plant=args.plant,
@@ -193,7 +214,10 @@ def _main(argv) -> int:
         if not args.quiet:
             print(f"{PROG}: {problem.fitness.describe()}; {problem.space.dim} gains; {args.particles} "
                   f"particles x {args.iterations} iterations", file=sys.stderr)
-        evaluate, pool = evaluator(problem, args.particles)   # --cluster: connected and checked here
+        # CMA-ES ranks a whole generation: no exact early stopping (tuning/evolution.py)
+        early_stop = args.early_stop and args.cluster is None and args.algorithm != "cmaes"
+        evaluate, pool = evaluator(problem, args.particles,       # --cluster: connected and checked here
+                                   early_stop=early_stop)
         log = ProgressLog(files[1], args.iterations, f"{args.algorithm} {problem.path_label}", quiet=args.quiet)
     except (ParameterError, ValueError, OSError, ClusterError) as exc:
         if pool is not None:
@@ -204,10 +228,14 @@ def _main(argv) -> int:
     t0 = time.monotonic()
     try:
         with StopOnInterrupt(inner=log, signals=(signal.SIGINT, signal.SIGTERM)) as stop:
-            result = optimise(None, problem.space.bounds, evaluate=evaluate, callback=stop,
-                              algorithm=args.algorithm, particles=args.particles,
-                              iterations=args.iterations, seed=args.seed, init=problem.init,
-                              penalty=2.0 * problem.fitness.penalty)
+            common = dict(evaluate=evaluate, callback=stop, particles=args.particles,
+                          iterations=args.iterations, seed=args.seed, init=problem.init,
+                          penalty=2.0 * problem.fitness.penalty)
+            if args.algorithm == "cmaes":
+                result = optimise_cmaes(None, problem.space.bounds, **common)
+            else:
+                result = optimise(None, problem.space.bounds, algorithm=args.algorithm,
+                                  early_stop=early_stop, **common)
     finally:
         log.close()
         if pool is not None:
@@ -219,6 +247,8 @@ def _main(argv) -> int:
                   extra=[f"wall time: {elapsed:.1f} s, "
                          + (evaluated_on(problem, pool))
                          + f", {problem.fitness.engine} engine"
+                         + (f", early stopping saved {result.steps_saved:.1%} of the robot-steps"
+                            if result.steps_saved is not None else "")
                          + (f"; INTERRUPTED ({_signal_name(stop.signal)}): best so far" if interrupted else "")])
     write_gains(problem, output, result.best_position, head)
     written = [output, files[1]]
@@ -228,7 +258,10 @@ def _main(argv) -> int:
             title=f"{PROG} {problem.path_label}: best fitness per iteration (seed {args.seed}, "
                   f"{args.particles} particles)"))
     print(f"{PROG}: best fitness {result.best_fitness:.6g} after {result.iterations} iterations "
-          f"({elapsed:.1f} s){' - interrupted' if interrupted else ''}; wrote "
+          f"({elapsed:.1f} s"
+          + (f", {result.steps_saved:.1%} of robot-steps saved by early stopping"
+             if result.steps_saved is not None else "")
+          + f"){' - interrupted' if interrupted else ''}; wrote "
           f"{', '.join(map(str, written))}", file=sys.stderr)
     return 130 if interrupted else 0
 

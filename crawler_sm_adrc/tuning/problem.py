@@ -113,13 +113,15 @@ def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), 
 MIN_CHUNK = 100
 
 
-def evaluator(problem: Problem, rows: int):
+def evaluator(problem: Problem, rows: int, early_stop: bool = False):
     """The evaluation of ``rows`` particles per call: ``(callable, pool or None)``.
 
     Tasks are (seed, chunk) pairs over a process pool, chunks of at least MIN_CHUNK particles;
     with one worker, or a single task, the swarm is evaluated in this process. With
     ``problem.cluster`` the tasks go to that Dask cluster (connected and checked here: raises
-    ClusterError), chunked over its worker threads.
+    ClusterError), chunked over its worker threads. ``early_stop``: the callable has the
+    ``bounded`` method of exact early stopping (:mod:`~crawler_sm_adrc.tuning.early`); over a
+    pool, each worker runs a group of the terms (not on a cluster).
     """
     from crawler_sm_adrc.tuning import ChunkedPoolEvaluator
 
@@ -129,6 +131,10 @@ def evaluator(problem: Problem, rows: int):
     if problem.cluster is not None:
         from crawler_sm_adrc.tuning.cluster import ClusterEvaluator
 
+        if early_stop:
+            raise ParameterError("early stopping runs in this process or a local pool, not on a "
+                                 "cluster (use --no-early-stop with --cluster)")
+
         combine = problem.fitness.combine if isinstance(problem.fitness, RobustFitness) else None
         pool = ClusterEvaluator(terms, problem.cluster, min_chunk=MIN_CHUNK, combine=combine)
         return pool, pool
@@ -136,7 +142,7 @@ def evaluator(problem: Problem, rows: int):
     chunk = max(MIN_CHUNK, math.ceil(rows / per_term))
     if problem.workers == 1 or len(terms) * math.ceil(rows / chunk) == 1:
         return problem.fitness, None
-    if isinstance(problem.fitness, RobustFitness):     # plants combine by mean or worst, not a mean of terms
+    if isinstance(problem.fitness, RobustFitness) or early_stop:   # plants: mean or worst, not a mean
         pool = RobustPoolEvaluator(problem.fitness, problem.workers, chunk)
         return pool, pool
     pool = ChunkedPoolEvaluator(terms, workers=problem.workers, chunk_size=chunk)

@@ -77,7 +77,8 @@ def test_output_loads_unchanged_with_header_and_csv(tmp_path):
     assert best[1] <= best[0]
     recorded = float(text.split("best fitness: ")[1].split("\n")[0])
     assert recorded == pytest.approx(best[-1], rel=1e-5)     # the CSV rounds to 6 digits
-    assert set(rows[0]) == {"iteration", "best_fitness", "swarm_median_fitness", "penalised_particles", "elapsed_s"}
+    assert set(rows[0]) == {"iteration", "best_fitness", "swarm_median_fitness", "penalised_particles", "elapsed_s",
+                            "lower_bound_particles", "robot_steps_saved"}
     assert all(len(r["best_fitness"].replace(".", "").lstrip("0")) <= 8 for r in rows)
     assert (out.parent / "u_tuned_fitness.png").stat().st_size > 10_000   # beside the CSV
     # the untuned fields keep the start file's values
@@ -191,3 +192,18 @@ def test_lateral_objective_is_tuned_for_and_named_in_the_header(tmp_path):
     text = out.read_text()
     assert "fitness: J = ITAE(lateral error)" in text and "--objective lateral" in text
     load_gains_file(out)
+
+
+def test_early_stopping_writes_the_same_gains_and_marks_its_bounds(tmp_path):
+    files = {}
+    for name, extra in (("early", []), ("full", ["--no-early-stop"])):
+        files[name] = tmp_path / f"{name}.yaml"
+        assert tune.main(["u", "--seed", "2", "--output", str(files[name]), *TINY, *extra]) == 0
+    assert load_gains_file(files["early"]) == load_gains_file(files["full"])
+    early, full = (read_csv(files[k].with_suffix(".csv")) for k in ("early", "full"))
+    assert [r["best_fitness"] for r in early] == [r["best_fitness"] for r in full]
+    assert all(r["lower_bound_particles"] == "" and r["robot_steps_saved"] == "" for r in full)
+    assert all(0.0 <= float(r["robot_steps_saved"]) < 1.0 for r in early)
+    assert early[0]["lower_bound_particles"] == "0"        # no personal best yet: nothing stops
+    text = files["early"].read_text()
+    assert "of the robot-steps" in text and "of the robot-steps" not in files["full"].read_text()
