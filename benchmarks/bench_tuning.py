@@ -7,9 +7,17 @@ Prints, for the swarm fitness (one batched simulation per swarm and seed):
     timed on a few particles and extrapolated, and the ratio;
   - time per control step of the batched loop and where it goes (profile by module), for whoever
     optimises core/simulate.py;
-  - with --full, a real 100 x 200 crawler_tune-equivalent run, timed end to end.
+  - with --full, a real 100 x 200 crawler_tune-equivalent run, timed end to end;
+  - with --end-to-end K, SPSO 100 x K as crawler_tune runs it, numpy, compiled, and compiled with
+    early stopping, in alternating order (--rounds), each beside the machine-speed loop, with the
+    fraction of robot-steps early stopping saved and a check that all three give the same history;
+  - with --field-day K, the field-day robust retune (8 plant samples x 2 terrain seeds, lateral,
+    benchmarks/bench_budget.py's identified plant) per iteration over K iterations, with and
+    without early stopping, in this process and over the pool.
 
     PYTHONPATH=. python benchmarks/bench_tuning.py [--iterations 3] [--workers 2] [--full]
+    PYTHONPATH=. python benchmarks/bench_tuning.py --end-to-end 200 --rounds 2 --skip-basic
+    PYTHONPATH=. python benchmarks/bench_tuning.py --field-day 20 --skip-basic
 """
 
 from __future__ import annotations
@@ -77,6 +85,69 @@ def profile_by_module(problem, x):
     return total, sorted(groups.items(), key=lambda kv: -kv[1]), funcs
 
 
+def timed_run(problem, particles, iterations, early_stop, evaluate=None):
+    """(seconds, Result) of one SPSO run as crawler_tune runs it (seed 1, the start particle)."""
+    t0 = time.perf_counter()
+    res = optimise(None, problem.space.bounds, evaluate=evaluate or problem.fitness, algorithm="spso",
+                   particles=particles, iterations=iterations, seed=1, init=problem.init,
+                   penalty=2.0 * problem.fitness.penalty, early_stop=early_stop)
+    return time.perf_counter() - t0, res
+
+
+def end_to_end(path, particles, iterations, rounds):
+    """Paper-size end to end, three ways, alternating; the machine-speed loop beside each."""
+    ways = (("numpy", "numpy", False), ("compiled", "compiled", False),
+            ("compiled + early stopping", "compiled", True))
+    problems = {engine: make_problem(path, engine=engine, workers=1) for _, engine, _ in ways}
+    for p in problems.values():
+        p.fitness(np.stack([p.init, p.init]))          # compile / warm outside the timing
+    histories = {}
+    print(f"\nend to end: SPSO {particles} x {iterations}, path {path}, one process")
+    print("| round | engine | s | s / iteration | robot-steps saved | machine speed (s) |")
+    print("|---|---|---|---|---|---|")
+    for r in range(1, rounds + 1):
+        for name, engine, early in (ways if r % 2 else ways[::-1]):
+            speed = machine_speed()
+            el, res = timed_run(problems[engine], particles, iterations, early)
+            histories.setdefault(name, res.history)
+            saved = "-" if res.steps_saved is None else f"{res.steps_saved:.1%}"
+            print(f"| {r} | {name} | {el:.1f} | {el / iterations:.3f} | {saved} | {speed:.3f} |", flush=True)
+    same = all(np.array_equal(histories["compiled"], h) for k, h in histories.items() if k != "numpy")
+    print(f"compiled with and without early stopping: same history bitwise: {same}")
+
+
+def field_day(particles, iterations, workers):
+    """The field-day robust retune per iteration, with and without early stopping."""
+    import tempfile
+    from pathlib import Path
+
+    from bench_budget import field_day_preset
+
+    robot = str(field_day_preset(Path(tempfile.mkdtemp())))
+    problem = make_problem("u", plant=[robot], plant_samples=8, terrain_seeds=(1, 2),
+                           objective="lateral", workers=workers)
+    problem.fitness(np.stack([problem.init, problem.init]))
+    print(f"\nfield-day retune: SPSO {particles} x {iterations}, 8 plant samples x 2 terrain seeds, "
+          f"{problem.fitness.engine} engine")
+    print("| evaluation | s | s / iteration | robot-steps saved | machine speed (s) |")
+    print("|---|---|---|---|---|")
+    one = make_problem("u", plant=[robot], plant_samples=8, terrain_seeds=(1, 2), objective="lateral",
+                       workers=1)
+    cases = [("1 process", one, False), ("1 process, early stopping", one, True)]
+    if workers > 1:
+        cases += [(f"{workers} workers", problem, False), (f"{workers} workers, early stopping", problem, True)]
+    for name, prob, early in cases:
+        evaluate, pool = evaluator(prob, particles, early_stop=early)
+        try:
+            speed = machine_speed()
+            el, res = timed_run(prob, particles, iterations, early, evaluate)
+        finally:
+            if pool is not None:
+                pool.close()
+        saved = "-" if res.steps_saved is None else f"{res.steps_saved:.1%}"
+        print(f"| {name} | {el:.1f} | {el / iterations:.2f} | {saved} | {speed:.3f} |", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--path", default="u")
@@ -87,7 +158,19 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--horizon", default="auto", help="'auto' (start correction + turn) or seconds")
     ap.add_argument("--full", action="store_true", help="also run the real 100 x 200 optimisation")
+    ap.add_argument("--end-to-end", type=int, default=0, metavar="K",
+                    help="SPSO 100 x K end to end: numpy, compiled, compiled + early stopping")
+    ap.add_argument("--rounds", type=int, default=1, help="alternating rounds of --end-to-end")
+    ap.add_argument("--field-day", type=int, default=0, metavar="K",
+                    help="the field-day robust retune per iteration, K iterations")
+    ap.add_argument("--skip-basic", action="store_true", help="only --end-to-end / --field-day")
     args = ap.parse_args(argv)
+    if args.end_to_end:
+        end_to_end(args.path, args.particles, args.end_to_end, args.rounds)
+    if args.field_day:
+        field_day(args.particles, args.field_day, args.workers)
+    if args.skip_basic:
+        return
     horizon = args.horizon if args.horizon == "auto" else float(args.horizon)
     problem = make_problem(args.path, horizon=horizon)
     f = problem.fitness
