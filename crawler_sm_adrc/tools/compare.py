@@ -13,6 +13,7 @@ gain files and an earlier comparison's summary are kept unless ``--force``.
 
     crawler_compare                    # the real comparison (~10 min on 2 cores), into out/compare
     crawler_compare --quick --out /tmp/cmp   # a tiny budget, for tests
+    crawler_compare --step-response --help   # v and omega steps of gain sets (tools/step_response.py)
 """
 
 from __future__ import annotations
@@ -66,6 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="where the tuned gain files go (default: <out>/gains)")
     ap.add_argument("--force", action="store_true",
                     help="overwrite existing gain files and an earlier comparison in --out")
+    ap.add_argument("--step-response", action="store_true",
+                    help="instead: the v and omega step responses of gain files (--step-response --help)")
     tune_tool.add_problem_arguments(ap, default_seeds=(1, 2))   # compare: tune on two grounds
     ap.set_defaults(horizon=None)   # None: the budget's (auto; 2 s with --quick)
     return ap
@@ -77,6 +80,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(argv) -> int:
     argv = cli.ignore_ros_args(PROG, sys.argv[1:] if argv is None else argv)
+    if "--step-response" in argv:     # its own options: a check of gain sets, not a comparison
+        from crawler_sm_adrc.tools import step_response
+
+        return step_response._main([a for a in argv if a != "--step-response"])
     args = build_parser().parse_args(argv)
     budget = dict(QUICK if args.quick else FULL)
     for key in ("particles", "iterations", "repeats", "held_out"):

@@ -1,0 +1,121 @@
+"""crawler_compare --step-response: the v and omega steps of gain sets on plant presets.
+
+For every gain file, plant preset and terrain preset: a 0.4 m/s v step and a 0.6 rad/s omega step
+from rest (the excitation's steps), closed loop in the core (tuning.step_response), with the
+overshoot, the ringing (second peak), the settling time (5 % band) and the steady error, as
+shares of the step. A row over a limit (--max-overshoot, --max-ringing) is marked and makes the
+exit code 1.
+
+    crawler_compare --step-response --gains config/gains/v_spsma_sim.yaml --plant default field_robot_slow
+"""
+
+from __future__ import annotations
+
+from crawler_sm_adrc import cli  # noqa: I001 (first: Ctrl-C and missing packages as one line)
+
+import argparse
+import math
+import sys
+from pathlib import Path as FilePath
+from typing import Sequence
+
+from crawler_sm_adrc.core.params import ParameterError
+
+PROG = "crawler_compare --step-response"
+#: The limits a shipped gain set is held to (docs/tuning.md).
+MAX_OVERSHOOT, MAX_RINGING = 0.25, 0.10
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = cli.parser(PROG, __doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--gains", nargs="+", default=["config/gains/v_spsma_sim.yaml"], metavar="FILE",
+                    help="gain files (relative: the working directory, else the package's share; "
+                         "default: config/gains/v_spsma_sim.yaml)")
+    ap.add_argument("--plant", nargs="+", default=["default"], metavar="PLANT",
+                    help="plant presets under config/plant or YAML files (default: default)")
+    ap.add_argument("--terrain", nargs="+", default=["grass"], metavar="TERRAIN",
+                    help="terrain presets under config/terrain (default: grass)")
+    ap.add_argument("--seed", type=int, default=1, help="terrain seed (default: 1)")
+    ap.add_argument("--duration", type=float, default=None, help="seconds after the step (default: 5)")
+    ap.add_argument("--max-overshoot", type=float, default=MAX_OVERSHOOT,
+                    help=f"limit on the overshoot, share of the step (default {MAX_OVERSHOOT})")
+    ap.add_argument("--max-ringing", type=float, default=MAX_RINGING,
+                    help=f"limit on the second peak, share of the step (default {MAX_RINGING})")
+    return ap
+
+
+def gains_file(name: str) -> FilePath:
+    from crawler_sm_adrc.core.resources import share_dir
+
+    path = FilePath(name)
+    if path.is_file() or path.is_absolute():
+        return path
+    return share_dir() / path
+
+
+def _pct(x: float) -> str:
+    return "inf" if not math.isfinite(x) else f"{100.0 * x:.1f}"
+
+
+def rows(gains: Sequence[str], cases, seed: int = 1, duration: float | None = None):
+    """(gains, case label, channel, StepMetrics) for each gain file and (label, plant, terrain)."""
+    from crawler_sm_adrc.core.gainfile import load_gains_file
+    from crawler_sm_adrc.tuning.step_response import STEP_TIME, step_check
+
+    out = []
+    for name in gains:
+        lin, ang = load_gains_file(gains_file(name))
+        for label, plant, terrain in cases:
+            checks = step_check(plant, lin, ang, terrain=terrain, seed=seed,
+                                duration=STEP_TIME if duration is None else duration)
+            out.extend((name, label, ch, m) for ch, m in checks.items())
+    return out
+
+
+def table(found, max_overshoot: float, max_ringing: float) -> tuple[str, int]:
+    """A markdown table of ``rows`` and the number of rows over a limit."""
+    lines = ["| gains | plant, terrain | step | overshoot % | ringing % | settling s | steady % | ok |",
+             "|---|---|---|---|---|---|---|---|"]
+    bad = 0
+    for name, label, ch, m in found:
+        ok = m.overshoot <= max_overshoot and m.ringing <= max_ringing
+        bad += not ok
+        settle = "never" if not math.isfinite(m.settling_time) else f"{m.settling_time:.2f}"
+        lines.append(f"| {FilePath(name).stem} | {label} | {'v' if ch == 'linear' else 'omega'} | "
+                     f"{_pct(m.overshoot)} | {_pct(m.ringing)} | {settle} | {_pct(m.steady_error)} | "
+                     f"{'yes' if ok else 'NO'} |")
+    return "\n".join(lines), bad
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return cli.run(PROG, lambda: _main(argv))
+
+
+def _main(argv) -> int:
+    argv = cli.ignore_ros_args(PROG, sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    from crawler_sm_adrc.core.plant import load_plant_params
+    from crawler_sm_adrc.core.terrain import load_terrain_params
+
+    try:
+        if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+            raise ParameterError(f"--duration must be a positive number of seconds, got {args.duration}")
+        for name in args.gains:
+            if not gains_file(name).is_file():
+                raise ParameterError(f"gains file '{name}' not found")
+        plants = [(p, load_plant_params(p)) for p in args.plant]
+        grounds = [(t, load_terrain_params(t)) for t in args.terrain]
+        cases = [(f"{p}, {t}", plant, ground) for p, plant in plants for t, ground in grounds]
+        found = rows(args.gains, cases, args.seed, args.duration)
+    except (ParameterError, ValueError, OSError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    text, bad = table(found, args.max_overshoot, args.max_ringing)
+    print(text)
+    print(f"{bad} of {len(found)} steps over the limits (overshoot {100 * args.max_overshoot:g} %, "
+          f"ringing {100 * args.max_ringing:g} %)", file=sys.stderr)
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
