@@ -82,6 +82,13 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
                              "uncertainty crawler_identify wrote in its header (default: 0, none)")
         ap.add_argument("--plant-fitness", choices=("mean", "worst"), default="mean",
                         help="how the plants' fitnesses combine: their mean or the worst (default: mean)")
+        ap.add_argument("--family", default=None, metavar="FAMILY",
+                        help="tune over a plant family instead of --plant/--terrain: first_day "
+                             "(config/tuning/first_day_family.yaml) or a YAML file (docs/tuning.md)")
+        ap.add_argument("--family-samples", type=_int_at_least(2, "at least 2"), default=8, metavar="N",
+                        help="--family: members tuned on, its nominal and slowest corner first (default: 8)")
+        ap.add_argument("--no-step-penalty", action="store_true",
+                        help="--family: no penalty on the members' v and omega step overshoot and ringing")
     else:
         ap.add_argument("--plant", default="default", help="plant preset under config/plant (default: default)")
     ap.add_argument("--terrain", default="grass", help="terrain preset under config/terrain (default: grass)")
@@ -181,7 +188,8 @@ def _main(argv) -> int:
                                terrain=args.terrain, sensors=args.sensors, workers=args.workers,
                                plant_samples=args.plant_samples, plant_fitness=args.plant_fitness,
                                seed=args.seed, cluster=args.cluster, engine=args.engine,
-                               objective=args.objective)
+                               objective=args.objective, family=args.family,
+                               family_samples=args.family_samples, step_penalty=not args.no_step_penalty)
         output = FilePath(args.output) if args.output else FilePath("out", "tune",
                                                                       f"{problem.path_label}_{args.algorithm}.yaml")
         if output.suffix.lower() not in (".yaml", ".yml"):

@@ -57,7 +57,8 @@ def check_path(path_arg: str) -> None:
 def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), horizon="auto",
                  plant="default", terrain="grass", sensors="default", workers=None,
                  plant_samples: int = 0, plant_fitness: str = "mean", seed: int = 1,
-                 cluster=None, engine="auto", objective=None) -> Problem:
+                 cluster=None, engine="auto", objective=None, family=None, family_samples: int = 8,
+                 step_penalty: bool = True) -> Problem:
     """Build and check everything (raises ParameterError / ValueError before any work).
 
     ``plant``: a preset, or a list of them: several (or ``plant_samples``) make the fitness a
@@ -65,6 +66,9 @@ def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), 
     ``engine``: how the swarm is simulated (:func:`~crawler_sm_adrc.tuning.fitness.resolve_engine`).
     ``objective``: the error the fitness integrates, 'position' or 'lateral'
     (:attr:`~crawler_sm_adrc.tuning.fitness.FitnessWeights.objective`; None: its default).
+    ``family``: a plant family (:mod:`~crawler_sm_adrc.tuning.family`; ``plant`` and ``terrain``
+    are then its own): ``family_samples`` members, ``plant_fitness`` over them, and with
+    ``step_penalty`` the penalty on their steps' overshoot and ringing.
     """
     from crawler_sm_adrc.core import simulate
     from crawler_sm_adrc.core.gainfile import load_gains_file
@@ -82,7 +86,16 @@ def make_problem(path_arg: str, *, bounds=None, start=None, terrain_seeds=(1,), 
     bounds_file = FilePath(bounds) if bounds is not None else default_bounds_file()
     space = load_bounds(bounds_file, base=start_gains)
     plants = list(plant) if isinstance(plant, (list, tuple)) else [plant]
-    if len(plants) == 1 and not plant_samples:
+    if family is not None:
+        from crawler_sm_adrc.tuning import family as families
+
+        fam = families.load_family(family)
+        fitness = families.family_fitness(
+            path_arg, space, fam, family_samples, terrain_seeds=terrain_seeds, horizon=horizon,
+            weights=weights, engine=engine, combine=plant_fitness, sensors=sensors,
+            limits=families.StepLimits() if step_penalty else None)
+        plant, terrain = f"family {fam.name} ({family_samples} members)", ", ".join(fam.terrains)
+    elif len(plants) == 1 and not plant_samples:
         plant = plants[0]
         scenario = simulate.make_scenario(path_arg, plant=plant, terrain=terrain, sensors=sensors)
         fitness = GainFitness(scenario, space, seeds=terrain_seeds, horizon=horizon, weights=weights,

@@ -2,8 +2,9 @@
 
 A gain set that tracks a path well can still ring on a slower robot; a step in v or omega shows
 it before any path does. :func:`simulate_steps` runs the core's closed loop (the velocity
-controller on the odometry the sensor model measures, noise-free, and the plant on seeded
-terrain) from rest, with one channel's reference stepped at t = 0 and the other held at 0 (the
+controller on the encoders' odometry, noise-free: ``v = (v_l + v_r) / 2``,
+``omega = (v_r - v_l) / b`` as the sensor model reads them at the control rate, and the plant on
+seeded terrain) from rest, with one channel's reference stepped at t = 0 and the other held at 0 (the
 excitation sequence's steps: ``config/excite.yaml``). :func:`step_metrics` reads, relative to
 the step asked (``target``)::
 
@@ -27,7 +28,6 @@ from typing import Mapping
 import numpy as np
 
 from ..core.plant import CrawlerPlant, PlantParams
-from ..core.sensors import SensorModel, SensorParams
 from ..core.smadrc import ChannelGains, ControllerConfig, VelocityController
 from ..core.terrain import Terrain, TerrainParams
 
@@ -94,12 +94,14 @@ def _gains(value, shape):
 
 def simulate_steps(plant: PlantParams, linear, angular, channel: str, amplitude: float | None = None, *,
                    terrain: TerrainParams | None = None, seed: int = 1, duration: float = STEP_TIME,
-                   controller: ControllerConfig | None = None, shape=None):
+                   controller: ControllerConfig | None = None, shape=None, engine: str = "numpy"):
     """``(t, y)``: the measured v ('linear') or omega ('angular') after a step of ``amplitude``
     (default: the excitation's 0.4 m/s or 0.6 rad/s) in that channel's reference, from rest.
 
     ``linear``/``angular``: ChannelGains (one robot), or {field: (N,)} with ``shape`` N.
-    ``terrain``: ground under the robot (None: flat), drawn from ``seed``.
+    ``terrain``: ground under the robot (None: flat), drawn from ``seed``. ``engine``
+    'compiled': a batch's controller and plant (on a terrain) compiled by numba (the same
+    equations, to rounding: :mod:`~crawler_sm_adrc.core.compiled`).
     """
     if channel not in CHANNEL_STEPS:
         raise ValueError(f"step channel must be one of {sorted(CHANNEL_STEPS)}, got {channel!r}")
@@ -107,31 +109,40 @@ def simulate_steps(plant: PlantParams, linear, angular, channel: str, amplitude:
     config = controller if controller is not None else ControllerConfig()
     dt = config.dt
     ground = None if terrain is None else Terrain(terrain, seed=seed)
-    robot = CrawlerPlant(plant, ground, dt, shape=shape, input_mode=config.output_mode)
+    plant_type, controller_type = CrawlerPlant, VelocityController
+    if engine == "compiled" and shape is not None:
+        from ..core import compiled
+
+        controller_type = compiled.CompiledController
+        if ground is not None and not ground.is_flat:     # else the numpy plant (as simulate does)
+            plant_type = compiled.CompiledPlant
+    elif engine not in ("numpy", "compiled"):
+        raise ValueError(f"engine must be 'numpy' or 'compiled', got {engine!r}")
+    robot = plant_type(plant, ground, dt, shape=shape, input_mode=config.output_mode)
     robot.reset(0.0, 0.0, 0.0)
-    sensors = SensorModel(dataclasses.replace(SensorParams(), track_speed_noise=0.0, pose_noise=0.0,
-                                              heading_noise=0.0), seed=seed, shape=shape)
-    ctl = VelocityController(_gains(linear, shape), _gains(angular, shape), config, shape=shape)
+    ctl = controller_type(_gains(linear, shape), _gains(angular, shape), config, shape=shape)
     v_d, w_d = (amplitude, 0.0) if channel == "linear" else (0.0, amplitude)
     n = int(round(duration / dt))
+    half_gauge = 0.5 * plant.b
     y = []
     for k in range(n + 1):
-        m = sensors.measure(k * dt, robot)
-        y.append(m.v if channel == "linear" else m.omega)
+        v = 0.5 * (robot.v_left + robot.v_right)
+        omega = (robot.v_right - robot.v_left) / (2.0 * half_gauge)
+        y.append(v if channel == "linear" else omega)
         if k == n:
             break
         with np.errstate(all="ignore"):
-            u_l, u_r = ctl.step(m.v, m.omega, v_d, w_d)
+            u_l, u_r = ctl.step(v, omega, v_d, w_d)
             robot.step(u_l, u_r)
     return np.arange(n + 1) * dt, np.asarray(y, dtype=float)
 
 
 def step_check(plant: PlantParams, linear, angular, *, terrain: TerrainParams | None = None, seed: int = 1,
-               duration: float = STEP_TIME, shape=None) -> Mapping[str, StepMetrics]:
+               duration: float = STEP_TIME, shape=None, engine: str = "numpy") -> Mapping[str, StepMetrics]:
     """{'linear': metrics of the v step, 'angular': of the omega step} of one plant."""
     out = {}
     for channel, amplitude in CHANNEL_STEPS.items():
         t, y = simulate_steps(plant, linear, angular, channel, amplitude, terrain=terrain, seed=seed,
-                              duration=duration, shape=shape)
+                              duration=duration, shape=shape, engine=engine)
         out[channel] = step_metrics(t, y, amplitude)
     return out
