@@ -85,8 +85,9 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
         ap.add_argument("--family", default=None, metavar="FAMILY",
                         help="tune over a plant family instead of --plant/--terrain: first_day "
                              "(config/tuning/first_day_family.yaml) or a YAML file (docs/tuning.md)")
-        ap.add_argument("--family-samples", type=_int_at_least(2, "at least 2"), default=8, metavar="N",
-                        help="--family: members tuned on, its nominal and slowest corner first (default: 8)")
+        ap.add_argument("--family-samples", type=_int_at_least(3, "at least 3"), default=8, metavar="N",
+                        help="--family: members tuned on, its nominal, slowest and liveliest corners "
+                             "first (default: 8)")
         ap.add_argument("--no-step-penalty", action="store_true",
                         help="--family: no penalty on the members' v and omega step overshoot and ringing")
     else:

@@ -26,6 +26,10 @@ from ..core.terrain import TerrainParams, load_terrain_params
 from .robust import RobustFitness
 from .step_response import CHANNEL_STEPS, STEP_TIME, simulate_steps, step_metrics
 
+#: The seed of the members a family fitness tunes on (the step check draws its own, apart).
+TRAINING_SEED = 1
+#: The members every draw starts with (:func:`members`).
+FIXED_MEMBERS = ("nominal", "slowest corner", "liveliest corner")
 RANGES = ("mass", "delay_steps", "tau", "mu_scale", "weaker_track")
 FIELDS = ("base",) + RANGES + ("terrain",)
 
@@ -96,21 +100,26 @@ def _label(values: dict, weaker: str, terrain: str) -> str:
 
 
 def members(family: Family, samples: int, seed: int = 1) -> list[tuple[str, PlantParams, str]]:
-    """``samples`` (>= 2) members as (label, plant, terrain preset): the nominal (the base on the
-    first ground), the slowest corner (heaviest, longest delay and lag, stiffest to turn, weakest
-    track, on the last ground), then uniform draws (whole delays; the weaker side and the ground
-    drawn too) from ``seed``."""
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 2:
-        raise ParameterError(f"family samples must be an integer >= 2 (nominal, slowest corner, "
-                             f"draws), got {samples!r}")
+    """``samples`` (>= 3) members as (label, plant, terrain preset): the nominal (the base on the
+    first ground); the slowest corner (heaviest, longest delay and lag, stiffest to turn, weakest
+    track, on the last ground); the liveliest corner with the longest delay (lightest, shortest
+    lag, easiest to turn, even tracks, on the last ground: the most gain per volt behind the most
+    delay, where the omega loop rings first); then uniform draws (whole delays; the weaker side
+    and the ground drawn too) from ``seed``."""
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < len(FIXED_MEMBERS):
+        raise ParameterError(f"family samples must be an integer >= {len(FIXED_MEMBERS)} (nominal, "
+                             f"slowest and liveliest corners, draws), got {samples!r}")
     b, r = family.base, family.ranges
     nominal = dict(mass=b.m, delay_steps=b.delay_steps, tau=b.tau, mu_scale=1.0,
                    weaker_track=min(b.drive_left, b.drive_right))
     slowest = dict(mass=r["mass"][1], delay_steps=int(r["delay_steps"][1]), tau=r["tau"][1],
                    mu_scale=r["mu_scale"][1], weaker_track=r["weaker_track"][0])
-    chosen = [(nominal, "left", family.terrains[0]), (slowest, "left", family.terrains[-1])]
+    liveliest = dict(mass=r["mass"][0], delay_steps=int(r["delay_steps"][1]), tau=r["tau"][0],
+                     mu_scale=r["mu_scale"][0], weaker_track=r["weaker_track"][1])
+    chosen = [(nominal, "left", family.terrains[0]), (slowest, "left", family.terrains[-1]),
+              (liveliest, "left", family.terrains[-1])]
     rng = np.random.default_rng(seed)
-    for _ in range(samples - 2):
+    for _ in range(samples - len(FIXED_MEMBERS)):
         values = {k: float(rng.uniform(*r[k])) for k in RANGES}
         values["delay_steps"] = int(rng.integers(int(r["delay_steps"][0]), int(r["delay_steps"][1]) + 1))
         side = ("left", "right")[int(rng.integers(2))]
@@ -120,7 +129,7 @@ def members(family: Family, samples: int, seed: int = 1) -> list[tuple[str, Plan
 
 def corners(family: Family) -> list[tuple[str, PlantParams, str]]:
     """Every corner of the box on every ground (the weaker track on the left), the nominal first."""
-    out = [members(family, 2)[0]]
+    out = [members(family, len(FIXED_MEMBERS))[0]]
     r = family.ranges
     for corner in itertools.product(*(r[k] for k in RANGES)):
         values = dict(zip(RANGES, corner))
@@ -204,7 +213,7 @@ class FamilyFitness(RobustFitness):
         return text
 
 
-def family_fitness(path_arg, space, family: Family, samples: int, seed: int = 1, *, terrain_seeds=(1,),
+def family_fitness(path_arg, space, family: Family, samples: int, seed: int = TRAINING_SEED, *, terrain_seeds=(1,),
                    horizon="auto", weights=None, engine="auto", combine: str = "mean",
                    sensors="default", limits: StepLimits | None = StepLimits()) -> FamilyFitness:
     """A :class:`FamilyFitness` over ``members(family, samples, seed)``; ``limits`` None: no
