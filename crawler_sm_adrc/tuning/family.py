@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..core.params import ParameterError, load_yaml
+from ..core.params import ParameterError, load_yaml, validate
 from ..core.plant import PlantParams, load_plant_params
 from ..core.resources import config_path
 from ..core.terrain import TerrainParams, load_terrain_params
@@ -49,8 +49,9 @@ class Family:
         b = self.base
         drive = {"drive_left": b.drive_left, "drive_right": b.drive_right}
         drive[f"drive_{weaker}"] = weaker_track
-        return dataclasses.replace(b, m=float(mass), J=b.J * float(mass) / b.m, delay_steps=int(delay_steps),
-                                   tau=float(tau), mu=b.mu * float(mu_scale), **drive)
+        return validate(PlantParams, dict(m=float(mass), J=b.J * float(mass) / b.m, delay_steps=int(delay_steps),
+                                          tau=float(tau), mu=b.mu * float(mu_scale), **drive),
+                        where=f"plant family '{self.name}' member", base=b)
 
 
 def family_path(name: str | FilePath) -> FilePath:
