@@ -36,7 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="gain files (relative: the working directory, else the package's share; "
                          "default: config/gains/v_spsma_sim.yaml)")
     ap.add_argument("--plant", nargs="+", default=["default"], metavar="PLANT",
-                    help="plant presets under config/plant or YAML files (default: default)")
+                    help="plant presets under config/plant or YAML files, stand-in robots too "
+                         "(config/standin/heavy_slow.yaml) (default: default)")
     ap.add_argument("--terrain", nargs="+", default=["grass"], metavar="TERRAIN",
                     help="terrain presets under config/terrain (default: grass)")
     ap.add_argument("--family", default=None, metavar="FAMILY",
@@ -76,6 +77,7 @@ def rows(gains: Sequence[str], cases, seed: int = 1, duration: float | None = No
     the gain files as one batch per case."""
     from crawler_sm_adrc.core.gainfile import load_gains_file
     from crawler_sm_adrc.core.smadrc import stack_gains
+    from crawler_sm_adrc.standin import StandinParams
     from crawler_sm_adrc.tuning.fitness import resolve_engine
     from crawler_sm_adrc.tuning.step_response import STEP_TIME, StepMetrics, step_check
 
@@ -83,9 +85,15 @@ def rows(gains: Sequence[str], cases, seed: int = 1, duration: float | None = No
     lin, ang = stack_gains([s[0] for s in sets]), stack_gains([s[1] for s in sets])
     engine = resolve_engine("auto")
     out = []
+    duration = STEP_TIME if duration is None else duration
     for label, plant, terrain in cases:
+        if isinstance(plant, StandinParams):     # one robot at a time
+            for name, (gl, ga) in zip(gains, sets):
+                checks = step_check(plant, gl, ga, terrain=terrain, seed=seed, duration=duration)
+                out.extend((name, label, ch, m) for ch, m in checks.items())
+            continue
         checks = step_check(plant, lin, ang, terrain=terrain, seed=seed, shape=len(sets), engine=engine,
-                            duration=STEP_TIME if duration is None else duration)
+                            duration=duration)
         for j, name in enumerate(gains):
             out.extend((name, label, ch, StepMetrics(*(float(getattr(m, f)[j]) for f in m.__dataclass_fields__)))
                        for ch, m in checks.items())
@@ -127,8 +135,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv) -> int:
     argv = cli.ignore_ros_args(PROG, sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    from crawler_sm_adrc.core.plant import load_plant_params
     from crawler_sm_adrc.core.terrain import load_terrain_params
+    from crawler_sm_adrc.standin import load_robot_params
 
     try:
         if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -145,7 +153,7 @@ def _main(argv) -> int:
                      if args.family_samples else [])
             cases = [(label, p, load_terrain_params(t)) for label, p, t in corners(family) + drawn]
         else:
-            plants = [(p, load_plant_params(p)) for p in args.plant]
+            plants = [(p, load_robot_params(p)) for p in args.plant]
             grounds = [(t, load_terrain_params(t)) for t in args.terrain]
             cases = [(f"{p}, {t}", plant, ground) for p, plant in plants for t, ground in grounds]
         found = rows(args.gains, cases, args.seed, args.duration)

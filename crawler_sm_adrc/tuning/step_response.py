@@ -98,6 +98,7 @@ def simulate_steps(plant: PlantParams, linear, angular, channel: str, amplitude:
     """``(t, y)``: the measured v ('linear') or omega ('angular') after a step of ``amplitude``
     (default: the excitation's 0.4 m/s or 0.6 rad/s) in that channel's reference, from rest.
 
+    ``plant``: PlantParams, or a stand-in robot's StandinParams (one robot: ``shape`` None).
     ``linear``/``angular``: ChannelGains (one robot), or {field: (N,)} with ``shape`` N.
     ``terrain``: ground under the robot (None: flat), drawn from ``seed``. ``engine``
     'compiled': a batch's controller and plant (on a terrain) compiled by numba (the same
@@ -114,11 +115,16 @@ def simulate_steps(plant: PlantParams, linear, angular, channel: str, amplitude:
         from ..core import compiled
 
         controller_type = compiled.CompiledController
-        if ground is not None and not ground.is_flat:     # else the numpy plant (as simulate does)
+        if ground is not None and not ground.is_flat and isinstance(plant, PlantParams):   # else numpy's
             plant_type = compiled.CompiledPlant
     elif engine not in ("numpy", "compiled"):
         raise ValueError(f"engine must be 'numpy' or 'compiled', got {engine!r}")
-    robot = plant_type(plant, ground, dt, shape=shape, input_mode=config.output_mode)
+    if plant_type is CrawlerPlant:      # a stand-in robot (crawler_sm_adrc.standin) too, one at a time
+        from ..standin import make_robot
+
+        robot = make_robot(plant, ground, dt, shape=shape, input_mode=config.output_mode)
+    else:
+        robot = plant_type(plant, ground, dt, shape=shape, input_mode=config.output_mode)
     robot.reset(0.0, 0.0, 0.0)
     ctl = controller_type(_gains(linear, shape), _gains(angular, shape), config, shape=shape)
     v_d, w_d = (amplitude, 0.0) if channel == "linear" else (0.0, amplitude)

@@ -96,3 +96,14 @@ def test_crawler_compare_step_response_prints_a_row_per_step_and_fails_over_a_li
     assert compare.main(argv + ["--max-overshoot", "0"]) == 1
     assert step_tool.main(["--gains", "no/such.yaml"]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_a_stand_in_robot_takes_the_same_steps_one_at_a_time():
+    from crawler_sm_adrc.standin import load_robot_params
+
+    robot = load_robot_params("config/standin/heavy_slow.yaml")
+    gains = load_gains_file(config_path("gains", "v_sma.yaml"))
+    m = step_check(robot, *gains, terrain=load_terrain_params("grass"))
+    assert abs(m["angular"].steady_error) < 0.05 and m["angular"].settling_time < 5.0
+    with pytest.raises(ValueError, match="one robot"):
+        simulate_steps(robot, {}, {}, "linear", shape=2)
