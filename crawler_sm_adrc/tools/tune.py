@@ -86,6 +86,14 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
         ap.add_argument("--plant-widen", action="store_true",
                         help="the --plant-samples plants widened for what a fit cannot see: delay ±1 "
                              "period, driver lag x0.5-2, drives ±20 %% (tuning/robust.py Widening)")
+        ap.add_argument("--family", default=None, metavar="FAMILY",
+                        help="tune over a plant family instead of --plant/--terrain: first_day "
+                             "(config/tuning/first_day_family.yaml) or a YAML file (docs/tuning.md)")
+        ap.add_argument("--family-samples", type=_int_at_least(3, "at least 3"), default=8, metavar="N",
+                        help="--family: members tuned on, its nominal, slowest and liveliest corners "
+                             "first (default: 8)")
+        ap.add_argument("--no-step-penalty", action="store_true",
+                        help="--family: no penalty on the members' v and omega step overshoot and ringing")
     else:
         ap.add_argument("--plant", type=_preset, default="default",
                         help="plant preset under config/plant or a YAML file (default: default)")
@@ -238,7 +246,8 @@ def _main(argv) -> int:
                                terrain=args.terrain, sensors=args.sensors, workers=args.workers,
                                plant_samples=args.plant_samples, plant_fitness=args.plant_fitness,
                                seed=args.seed, cluster=args.cluster, engine=args.engine,
-                               objective=args.objective, plant_widen=args.plant_widen)
+                               objective=args.objective, plant_widen=args.plant_widen, family=args.family,
+                               family_samples=args.family_samples, step_penalty=not args.no_step_penalty)
         if args.against is not None:
             from crawler_sm_adrc.core.gainfile import load_gains_file
 
