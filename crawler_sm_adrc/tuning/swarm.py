@@ -118,9 +118,7 @@ class State:
     @property
     def steps_saved(self) -> float | None:
         """The fraction of this iteration's robot-steps early stopping saved (None: not used)."""
-        if self.robot_steps is None or not self.full_robot_steps:
-            return None
-        return 1.0 - self.robot_steps / self.full_robot_steps
+        return saved_fraction(self.robot_steps, self.full_robot_steps)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,9 +148,14 @@ class Result:
     @property
     def steps_saved(self) -> float | None:
         """The fraction of the run's robot-steps early stopping saved (None: not used)."""
-        if self.robot_steps is None or not self.full_robot_steps:
-            return None
-        return 1.0 - self.robot_steps / self.full_robot_steps
+        return saved_fraction(self.robot_steps, self.full_robot_steps)
+
+
+def saved_fraction(robot_steps: int | None, full_robot_steps: int | None) -> float | None:
+    """1 - simulated / full robot-steps; None without early stopping (or nothing to run)."""
+    if robot_steps is None or not full_robot_steps:
+        return None
+    return 1.0 - robot_steps / full_robot_steps
 
 
 def _count(name: str, value) -> int:
