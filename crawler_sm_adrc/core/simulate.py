@@ -280,12 +280,14 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
                     guidance.active = np.concatenate((active, active))
                 if not active.any():
                     break
-        # End of run: finished and stopped (or settled long enough), or left the path.
+        # End of run: finished and stopped (or settled long enough), or left the path. Finished
+        # is the robot's own goal latch (guidance on the measured pose, as sim_node's end_at_goal
+        # takes it): the true pose may stop a localisation error short of the truth's latch.
         if shape is None:
             if not math.isfinite(tr.lateral) or abs(tr.lateral) > cfg.diverge_distance:
                 diverged = True
                 break
-            if tr.done and done_at is None:
+            if g.done and done_at is None:
                 done_at = t
             if done_at is not None and (abs(plant.v) < cfg.stop_speed or t - done_at >= cfg.settle_time):
                 stopped = True
@@ -294,9 +296,9 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
             if guided:       # the truth errors change only when guidance has run
                 # not |lat| <= d: true for a NaN or infinite error as well as for |lat| > d
                 diverged |= ~(np.abs(tr.lateral) <= cfg.diverge_distance)
-                any_done = any_done or bool(tr.done.any())
+                any_done = any_done or bool(g.done.any())
             if any_done:     # before any robot is done, done_at stays inf and none is finished
-                done_at = np.where(tr.done & ~np.isfinite(done_at), t, done_at)
+                done_at = np.where(g.done & ~np.isfinite(done_at), t, done_at)
                 finished = np.isfinite(done_at) & ((np.abs(plant.v) < cfg.stop_speed)
                                                    | (t - done_at >= cfg.settle_time))
                 if np.all(finished | diverged | (False if active is None else ~active)):

@@ -150,7 +150,8 @@ def _main(argv: Sequence[str] | None) -> int:
             if args.validate is not None:
                 from crawler_sm_adrc.identify import validate
 
-                validation = validate.validate(args.validate, out, terrain=args.terrain,
+                # a relative --out is in the current directory; presets resolve against the share
+                validation = validate.validate(args.validate, FilePath(out).resolve(), terrain=args.terrain,
                                                namespace=args.namespace)
                 validate.append_to_report(md, validation)
         except (ParameterError, ValueError, OSError) as exc:

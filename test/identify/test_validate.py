@@ -88,3 +88,15 @@ def test_command_statistics():
     assert s["saturation"] == pytest.approx(0.2)
     # u_v, u_w = (1, 0), (0, 1), (1, 0), (0, 1), (24.5, -23.5): |du_v| 1+1+1+24.5, |du_w| 1+1+1+24.5
     assert s["command_tv"] == pytest.approx((27.5 + 27.5) / 0.04)
+
+
+def test_the_cli_validates_the_preset_it_wrote_under_a_relative_out(bag, tmp_path, monkeypatch, capsys):
+    """crawler_identify --out plant/r.yaml --validate TRIAL, from the user's directory: the
+    replay runs on the preset just written there (presets otherwise resolve against the share)."""
+    from crawler_sm_adrc.tools import identify as cli
+
+    monkeypatch.chdir(tmp_path)
+    assert cli.main([str(bag), "--out", "plant/r.yaml", "--validate", str(bag)]) == 0
+    err = capsys.readouterr().err
+    assert (tmp_path / "plant" / "r.yaml").is_file()
+    assert "reproduce" in err and "recorded trial" in err, err
