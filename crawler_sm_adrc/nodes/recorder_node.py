@@ -315,7 +315,8 @@ class BagRecorderNode(CrawlerNode):
             return
         t = self.get_clock().now().nanoseconds
         self._write(self.resolve_topic_name(PARAMETER_EVENTS.name), t,
-                    _parameter_event(self.typestore, t, node, names, result.values))
+                    _parameter_event(self.typestore, t, node, names, result.values),
+                    received=False)
 
     def _subscribe(self, name: str, msgtype: str, q: QoSProfile) -> bool:
         """Subscribe; a QoS change makes a second subscription that replaces the first once
@@ -421,7 +422,8 @@ class BagRecorderNode(CrawlerNode):
         if self.writer is not None:
             self._write(name, t, raw)
 
-    def _write(self, name: str, t: int, raw: bytes) -> None:
+    def _write(self, name: str, t: int, raw: bytes, received: bool = True) -> None:
+        """Write one message; ``received`` False: the recorder's own (not counted as delivered)."""
         try:
             conn = self._conns.get(name)
             if conn is None:
@@ -429,8 +431,11 @@ class BagRecorderNode(CrawlerNode):
                 offered = [_offered(p.qos_profile) for p in pubs] or [_offered(self._subs[name][1])]
                 conn = self._conns[name] = self.writer.add_topic(name, self._types[name], offered)
             self.writer.write(conn, t, raw)
-            if name in self.stats:
+            if received and name in self.stats:
                 self.stats[name].written += 1
+            elif not received:
+                st = self._topic_stats(name)
+                st.written, st.added = st.written + 1, st.added + 1
         except OSError as exc:            # disk full, media removed: stop, say so, keep running
             self.failed = f"write failed: {exc}"
             self.get_logger().error(f"{self.failed}; recording stopped")
@@ -468,7 +473,7 @@ class BagRecorderNode(CrawlerNode):
         self._snapshots = set()
         self.failed = ""
         for name, (t, raw) in sorted(self._latched.items()):
-            self._write(name, t, raw)
+            self._write(name, t, raw, received=False)
         self.get_logger().info(f"recording {len(self.specs)} topics to {self.writer.path}")
         self.diagnostics.update(Diagnostics.OK, "recording")
         return self.writer.path

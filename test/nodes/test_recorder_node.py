@@ -167,7 +167,7 @@ def test_a_burst_is_taken_whole_at_one_wake_up_and_nothing_is_lost(graph, tmp_pa
         assert rec.writer.counts["/odom"] == BURST
         assert "lost 0 of" in rec.stop()
         stats = yaml.safe_load((tmp_path / "b" / recording.STATS_FILE).read_text())
-        assert stats["topics"]["/odom"] == dict(received=BURST, written=BURST, lost=0, sequence_gaps=0,
+        assert stats["topics"]["/odom"] == dict(received=BURST, written=BURST, added=0, lost=0, sequence_gaps=0,
                                                 dds_lost=0, duplicates=0)
         assert [m.pose.pose.position.x for _, m in read_bag(tmp_path / "b").messages["/odom"]] == \
             [0.005 * k for k in range(BURST)]
@@ -269,12 +269,27 @@ def test_a_bag_holds_the_parameters_of_nodes_started_before_it(graph, tmp_path):
     ex.add_node(rec)
     try:
         spin_until(ex, lambda: "/test_publisher" in rec._snapshots and rec.writer.counts.get("/parameter_events", 0))
+        spin_until(ex, lambda: rec._subs["/parameter_events"][0].get_publisher_count() > 0)
+        node.set_parameters([Parameter("rate_hz", value=50.0)])      # one event received
+        spin_until(ex, lambda: rec.writer.counts.get("/parameter_events", 0) >= 2)
+        late = Node("late_node", context=ctx)          # received its events, then asked
+        ex.add_node(late)
+        late.declare_parameter("gain", 1.0)
+        own = lambda: rec.writer.counts["/parameter_events"] - rec.stats["/parameter_events"].received  # noqa: E731
+        spin_until(ex, lambda: "/late_node" in rec._snapshots and own() >= 2)   # both answers written
+        ex.remove_node(late)
+        late.destroy_node()
+        # the recorder's own message is written, not received: it is no loss, nor a negative one
+        assert rec.lost() == 0 and "lost 0 of" in rec.loss_line(), rec.loss_line()
     finally:
         ex.remove_node(rec)
         rec.on_shutdown()
         rec.destroy_node()
+    stats = yaml.safe_load((tmp_path / "b" / recording.STATS_FILE).read_text())
+    assert stats["lost"] == 0 and stats["topics"]["/parameter_events"]["lost"] == 0, stats
+    assert "recorder: no message lost" in " ".join(analysis.recorder_notes(tmp_path / "b"))
     events = [m for _, m in read_bag(tmp_path / "b").messages["/parameter_events"] if m.node == "/test_publisher"]
-    assert len(events) == 1
+    assert len(events) == 2
     assert any(p.name == "rate_hz" and p.value.double_value == 100.0 for p in events[0].new_parameters)
 
 
@@ -477,6 +492,8 @@ def test_topic_stats_count_sequence_gaps_and_unwritten():
         st.on_sequence(seq, publishers=1)
     st.written = 4                                       # one delivered but not written
     assert st.seq_gaps == 3 and st.lost == 4
+    st.written, st.added = 6, 2                          # and two of the recorder's own
+    assert st.lost == 4 and st.as_dict()["added"] == 2
     two = recording.TopicStats()
     for seq in (1, 1, 2, 5, 2):                          # two publishers: numbers interleave
         two.on_sequence(seq, publishers=2)
