@@ -61,6 +61,8 @@ def test_the_help_shows_the_gains_the_node_starts_with_and_their_file():
                 "(from gains_file 'config/gains/v_spsma_sim.yaml'; without it " in line, line
     node = ControllerNode.startup_values()
     assert node["linear.k1"][0] == linear.k1 != 120.0
+    # the table's values are those of a start without parameters, and it says so
+    assert "the value it starts with when none is given" in " ".join(text.split())
 
 
 def test_the_help_names_the_forms_that_work_in_a_namespace():
