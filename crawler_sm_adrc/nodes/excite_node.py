@@ -74,6 +74,7 @@ class ExciteNode(CrawlerNode):
         self._odom = None            # (x, y, v, omega) of the last good odom
         self._start = None           # (t0 ns, x0, y0) once running
         self.state, self.stop_reason, self.phase = "waiting for odom", "", ""
+        self.clock_note = ""         # said at the start: on the wall clock beside a /clock
         self.cmd_pub = self.create_publisher(TwistStamped, I.CMD_VEL, COMMAND_QOS) \
             if self.x.mode == "reference" else None
         self.track_pub = self.create_publisher(Float64MultiArray, I.TRACK_CMD, COMMAND_QOS) \
@@ -106,6 +107,7 @@ class ExciteNode(CrawlerNode):
             self._start = (now, self._odom[0], self._odom[1])
             self.state = "running"
             self.get_logger().info("odom fresh: excitation started here")
+            self._check_clock()
         if self.state != "running":
             self._publish(0.0, 0.0)
             return
@@ -133,6 +135,19 @@ class ExciteNode(CrawlerNode):
         self.diagnostics.update(Diagnostics.WARN if any(w.reduced for w in self.watches) else Diagnostics.OK,
                                 f"running: {self.phase}" + (f" ({', '.join(scaled)} of the amplitude)"
                                                             if scaled else ""))
+
+    def _check_clock(self) -> None:
+        """The sequence's times are the node clock's: on the wall clock beside a simulation
+        (someone publishes the clock topic) they are not the sim's, which runs at the speed
+        the machine allows, so the excitation would differ from run to run. Say so."""
+        if self.get_parameter("use_sim_time").value:
+            return
+        if self.count_publishers(self.clock_sources.topic):
+            self.clock_note = (
+                f"'{self.clock_sources.topic}' is published (a simulation or a bag) but this node "
+                "runs on the wall clock: the sequence's steps and chirps are wall seconds, not "
+                "sim seconds; in the SIL give -p use_sim_time:=true")
+            self.get_logger().warning(self.clock_note)
 
     def _finish(self, reason: str) -> None:
         self.state, self.stop_reason = "done", reason

@@ -115,6 +115,24 @@ def test_reference_mode_publishes_the_sequence_and_a_radius_limit_stops_it_at_ze
     assert cmds and all(m.twist.linear.x == 0.0 and m.twist.angular.z == 0.0 for m in cmds)
 
 
+def test_on_the_wall_clock_beside_a_simulation_it_says_so_when_the_run_starts(harness):
+    """crawler_excite --params-file config/excite.yaml beside sim_node (which publishes /clock):
+    the sequence would run in wall seconds, not the sim's; the node says so at the start."""
+    clock = SimClock(harness)                      # a /clock publisher in the graph
+    odom_pub = harness.node.create_publisher(type(odometry()), "odom", ODOM_SUB_QOS)
+    wall = make(harness, use_sim_time=False)
+    assert harness.spin_until(lambda: wall.count_publishers("/clock") > 0, guard(5.0))
+    assert harness.spin_until(lambda: (odom_pub.publish(odometry()), wall.state == "running")[1],
+                              guard(5.0))
+    assert "use_sim_time:=true" in wall.clock_note and "/clock" in wall.clock_note
+    harness.remove(wall)
+    wall.destroy_node()
+    timed = make(harness)                          # on sim time: nothing to say
+    clock.wait_matched(timed)
+    run_ticks(harness, clock, timed, odom_pub, 3)
+    assert timed.state == "running" and timed.clock_note == ""
+
+
 def test_voltage_mode_publishes_clipped_track_volts_and_stale_odom_ends_the_run(harness):
     clock = SimClock(harness)
     node = make(harness, mode="voltage", uv_amp=6.0, uw_amp=6.0, max_voltage=12.0)
