@@ -423,7 +423,7 @@ class BagRecorderNode(CrawlerNode):
             self._write(name, t, raw)
 
     def _write(self, name: str, t: int, raw: bytes, received: bool = True) -> None:
-        """Write one message; ``received`` False: the recorder's own (not counted as delivered)."""
+        """Write one message; ``received`` False: the recorder's own, not in the topic's counts."""
         try:
             conn = self._conns.get(name)
             if conn is None:
@@ -431,11 +431,10 @@ class BagRecorderNode(CrawlerNode):
                 offered = [_offered(p.qos_profile) for p in pubs] or [_offered(self._subs[name][1])]
                 conn = self._conns[name] = self.writer.add_topic(name, self._types[name], offered)
             self.writer.write(conn, t, raw)
+            # the recorder's own (its parameter question's answers, a latched copy for a new
+            # bag) is in the bag but never delivered: counted, it would read as a negative loss
             if received and name in self.stats:
                 self.stats[name].written += 1
-            elif not received:
-                st = self._topic_stats(name)
-                st.written, st.added = st.written + 1, st.added + 1
         except OSError as exc:            # disk full, media removed: stop, say so, keep running
             self.failed = f"write failed: {exc}"
             self.get_logger().error(f"{self.failed}; recording stopped")

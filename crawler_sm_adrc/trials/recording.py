@@ -34,14 +34,11 @@ PARAMETER_EVENTS = TopicSpec("/parameter_events", "rcl_interfaces/msg/ParameterE
 
 @dataclasses.dataclass
 class TopicStats:
-    """One topic's accounting: ``received`` (delivered, duplicates removed), ``written`` (into
-    the bag, ``added`` of them the recorder's own: its question for a node's parameters, a
-    latched message kept from before the bag), ``lost`` (never delivered: publisher sequence
-    gaps and DDS message-lost events, or delivered and not written)."""
+    """One topic's accounting: ``received`` (delivered, duplicates removed), ``written``,
+    ``lost`` (never delivered: publisher sequence gaps and DDS message-lost events)."""
 
     received: int = 0
     written: int = 0
-    added: int = 0
     duplicates: int = 0
     seq_gaps: int = 0
     dds_lost: int = 0
@@ -50,7 +47,7 @@ class TopicStats:
 
     @property
     def lost(self) -> int:
-        return max(self.seq_gaps, self.dds_lost) + (self.received - (self.written - self.added))
+        return max(self.seq_gaps, self.dds_lost) + (self.received - self.written)
 
     def on_sequence(self, seq: int | None, publishers: int) -> None:
         """Count a gap in the publication sequence numbers, only on a topic that has had one
@@ -67,8 +64,7 @@ class TopicStats:
         self.last_seq = seq
 
     def as_dict(self) -> dict:
-        return {"received": self.received, "written": self.written, "added": self.added,
-                "lost": self.lost,
+        return {"received": self.received, "written": self.written, "lost": self.lost,
                 "sequence_gaps": self.seq_gaps, "dds_lost": self.dds_lost,
                 "duplicates": self.duplicates}
 

@@ -167,7 +167,7 @@ def test_a_burst_is_taken_whole_at_one_wake_up_and_nothing_is_lost(graph, tmp_pa
         assert rec.writer.counts["/odom"] == BURST
         assert "lost 0 of" in rec.stop()
         stats = yaml.safe_load((tmp_path / "b" / recording.STATS_FILE).read_text())
-        assert stats["topics"]["/odom"] == dict(received=BURST, written=BURST, added=0, lost=0, sequence_gaps=0,
+        assert stats["topics"]["/odom"] == dict(received=BURST, written=BURST, lost=0, sequence_gaps=0,
                                                 dds_lost=0, duplicates=0)
         assert [m.pose.pose.position.x for _, m in read_bag(tmp_path / "b").messages["/odom"]] == \
             [0.005 * k for k in range(BURST)]
@@ -492,8 +492,6 @@ def test_topic_stats_count_sequence_gaps_and_unwritten():
         st.on_sequence(seq, publishers=1)
     st.written = 4                                       # one delivered but not written
     assert st.seq_gaps == 3 and st.lost == 4
-    st.written, st.added = 6, 2                          # and two of the recorder's own
-    assert st.lost == 4 and st.as_dict()["added"] == 2
     two = recording.TopicStats()
     for seq in (1, 1, 2, 5, 2):                          # two publishers: numbers interleave
         two.on_sequence(seq, publishers=2)
