@@ -315,7 +315,8 @@ class BagRecorderNode(CrawlerNode):
             return
         t = self.get_clock().now().nanoseconds
         self._write(self.resolve_topic_name(PARAMETER_EVENTS.name), t,
-                    _parameter_event(self.typestore, t, node, names, result.values), received=False)
+                    _parameter_event(self.typestore, t, node, names, result.values),
+                    received=False)
 
     def _subscribe(self, name: str, msgtype: str, q: QoSProfile) -> bool:
         """Subscribe; a QoS change makes a second subscription that replaces the first once
@@ -422,8 +423,7 @@ class BagRecorderNode(CrawlerNode):
             self._write(name, t, raw)
 
     def _write(self, name: str, t: int, raw: bytes, received: bool = True) -> None:
-        """Write one message; ``received``: it came from a subscription (counted as written
-        against what was received; the recorder's own parameter snapshot is not)."""
+        """Write one message; ``received`` False: the recorder's own, not in the topic's counts."""
         try:
             conn = self._conns.get(name)
             if conn is None:
@@ -431,6 +431,8 @@ class BagRecorderNode(CrawlerNode):
                 offered = [_offered(p.qos_profile) for p in pubs] or [_offered(self._subs[name][1])]
                 conn = self._conns[name] = self.writer.add_topic(name, self._types[name], offered)
             self.writer.write(conn, t, raw)
+            # the recorder's own (its parameter question's answers, a latched copy for a new
+            # bag) is in the bag but never delivered: counted, it would read as a negative loss
             if received and name in self.stats:
                 self.stats[name].written += 1
         except OSError as exc:            # disk full, media removed: stop, say so, keep running
@@ -470,7 +472,7 @@ class BagRecorderNode(CrawlerNode):
         self._snapshots = set()
         self.failed = ""
         for name, (t, raw) in sorted(self._latched.items()):
-            self._write(name, t, raw)
+            self._write(name, t, raw, received=False)
         self.get_logger().info(f"recording {len(self.specs)} topics to {self.writer.path}")
         self.diagnostics.update(Diagnostics.OK, "recording")
         return self.writer.path
