@@ -26,8 +26,10 @@ from crawler_sm_adrc.core import metrics, paths
 from crawler_sm_adrc.core import params as P, resources
 from crawler_sm_adrc.core.guidance import GuidanceParams
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
+from crawler_sm_adrc.core.smadrc import ControllerConfig
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.trials.bagread import Bag, read_bag
+from crawler_sm_adrc.trials.commands import CommandStats, command_stats
 from crawler_sm_adrc.trials.recording import STATS_FILE
 
 #: The topics the report looks for (relative names: found in any namespace, or --namespace).
@@ -80,6 +82,22 @@ class Run:
     missing: dict[str, str]
     goal_tolerance: float = GuidanceParams().goal_tolerance   # m, the rule that ended the metrics
     start_seen: bool = True               # False: the bag starts mid-path or already moving
+    command_limit: float = ControllerConfig().limit   # the controller's per-track limit
+    commands: CommandStats | None = None  # saturation and total variation, start to goal
+    deadlines: Deadlines | None = None    # the controller's missed periods (its diagnostics)
+
+
+@dataclasses.dataclass(frozen=True)
+class Deadlines:
+    """The controller's missed control periods while the bag recorded, from the cumulative
+    ``missed_steps`` / ``steps`` of its /diagnostics status (a drop in a count: the node
+    restarted, its new count is added)."""
+
+    missed: int            # periods missed during the bag
+    steps: int             # periods stepped during the bag
+    before: int            # missed before the bag's first status (not in ``missed``)
+    warnings: int          # statuses that said "deadline missed"
+    status: str            # the status's name
 
 
 #: A bag whose first pose projects farther along the path than this did not see the run's start
@@ -314,6 +332,12 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
               diagnostics=[], command_unit="V", notes=notes, missing=missing, start_seen=start_seen,
               goal_tolerance=g.goal_tolerance)
     _side_series(run, topic, clock)
+    run.command_limit = _command_limit(params_file, bag, topic["parameter_events"], run.command_unit)
+    if "u_left" in run.tracks:
+        goal = m["goal_time"] if m else None
+        run.commands = command_stats(run.tracks["t_cmd"], run.tracks["u_left"], run.tracks["u_right"],
+                                     run.command_limit, run.command_unit, t_start=float(ts[0]),
+                                     t_end=None if goal is None else float(ts[0]) + goal)
     return run
 
 
@@ -380,17 +404,66 @@ def _side_series(run: Run, topic: dict, clock: _Clock) -> None:
                                    z3_v=np.array([v[0] for _, v in rows]),
                                    z3_w=np.array([v[1] for _, v in rows]))
     if topic["diagnostics"]:
+        counts = []      # (name, missed_steps, steps, deadline warning) of the controller's statuses
         for tb, msg in bag.messages[topic["diagnostics"]]:
             st = float(clock(tb * 1e-9))
             for s in msg.status:
                 level = s.level if isinstance(s.level, int) else int.from_bytes(bytes(s.level), "little")
                 run.diagnostics.append((st, s.name, int(level), s.message))
+                values = {kv.key: kv.value for kv in s.values}
+                if "missed_steps" in values:
+                    try:
+                        counts.append((s.name, int(values["missed_steps"]), int(values.get("steps", 0)),
+                                       "deadline missed" in s.message))
+                    except ValueError:
+                        pass
+        run.deadlines = deadlines(counts, run.notes)
     if topic["parameter_events"]:
         for _, ev in bag.messages[topic["parameter_events"]]:
             if ev.node.rstrip("/").rsplit("/", 1)[-1] == "controller_node":
                 for p in list(ev.new_parameters) + list(ev.changed_parameters):
                     if p.name == "output_mode" and p.value.string_value:
                         run.command_unit = "m/s" if p.value.string_value == "speed" else "V"
+
+
+def deadlines(counts: Sequence[tuple[str, int, int, bool]], notes: list[str]) -> Deadlines | None:
+    """The missed periods of the controller's statuses (name, missed_steps, steps, warned), in
+    bag order; None without any. Statuses of several names (controllers in several
+    namespaces): the first name's, and a note."""
+    if not counts:
+        return None
+    names = list(dict.fromkeys(c[0] for c in counts))
+    if len(names) > 1:
+        notes.append(f"missed deadlines of '{names[0]}' only (statuses with missed_steps: "
+                     f"{', '.join(names)}; pick one with --namespace)")
+    mine = [c for c in counts if c[0] == names[0]]
+    missed = steps = 0
+    for (_, m0, s0, _), (_, m1, s1, _) in zip(mine, mine[1:]):
+        restarted = m1 < m0 or s1 < s0
+        missed += m1 if restarted else m1 - m0
+        steps += s1 if restarted else s1 - s0
+    return Deadlines(missed=missed, steps=steps, before=mine[0][1],
+                     warnings=sum(1 for c in mine if c[3]), status=names[0])
+
+
+def _command_limit(params_file, bag: Bag, events: str | None, unit: str) -> float:
+    """The controller's per-track command limit (u_max in voltage mode, speed_max in speed
+    mode): the parameter file's controller_node section, overridden by what the bag's
+    /parameter_events say controller_node ran with; ControllerConfig's defaults otherwise."""
+    key = "speed_max" if unit == "m/s" else "u_max"
+    value = None
+    pf = FilePath(params_file) if params_file else config_path("params.yaml")
+    try:
+        value = P.ros_parameters(P.load_yaml(pf), "controller_node", where=str(pf)).get(key)
+    except P.ParameterError:
+        pass
+    for _, ev in bag.messages.get(events, []) if events else []:
+        if ev.node.rstrip("/").rsplit("/", 1)[-1] == "controller_node":
+            for p in list(ev.new_parameters) + list(ev.changed_parameters):
+                if p.name == key and int(p.value.type) in (2, 3):
+                    value = p.value.double_value if int(p.value.type) == 3 else p.value.integer_value
+    default = ControllerConfig(output_mode="speed" if unit == "m/s" else "voltage").limit
+    return float(value) if isinstance(value, (int, float)) and value > 0 else default
 
 
 def hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -424,6 +497,26 @@ def improvements(runs: Sequence[Run], section: str = "whole") -> list[tuple[str,
                 row[k] = None
         out.append((r.name, row))
     return out
+
+
+#: A path whose waypoints all lie within this of the paper's U or V path is that path.
+SAME_PATH = 0.01   # m
+
+
+def paper_path(path: Path | None) -> str | None:
+    """'u' or 'v' when ``path`` is the paper's U or V path (the package's waypoint files, every
+    point within SAME_PATH), else None: the paper's Tables 4/6 are of those paths only."""
+    if path is None:
+        return None
+    for key in resources.PATH_FILES:
+        ref = np.asarray(load_waypoints(resources.resolve_path_file(key)), dtype=float)
+        if abs(path.length - Path(ref).length) > SAME_PATH:
+            continue
+        d = [paths.locate(path, px, py) for px, py in ref]   # each waypoint onto the path
+        px, py = np.interp(d, path.s, path.x), np.interp(d, path.s, path.y)
+        if np.all(np.hypot(px - ref[:, 0], py - ref[:, 1]) <= SAME_PATH):
+            return key
+    return None
 
 
 def reference_path(path_file, params_file=None) -> Path:

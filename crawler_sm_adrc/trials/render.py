@@ -10,7 +10,9 @@ from typing import Sequence
 import numpy as np
 
 from crawler_sm_adrc.core import metrics
-from crawler_sm_adrc.trials.analysis import IMPROVED, LEVELS, NOT_SEEN, TOPICS, Run, hold, improvements
+from crawler_sm_adrc.trials import commands, paper
+from crawler_sm_adrc.trials.analysis import (IMPROVED, LEVELS, NOT_SEEN, TOPICS, Run, hold, improvements,
+                                             paper_path)
 
 
 def _improvement_table(runs: Sequence[Run], section: str) -> str:
@@ -123,12 +125,19 @@ def markdown(runs: Sequence[Run], failed: Sequence[tuple[str, str]] = (),
     if ok:
         tol = {f"{r.goal_tolerance:g}" for r in ok}
         whole = [(r.name, r.metrics if r.start_seen else NOT_SEEN) for r in ok]
+        table = metrics.format_table(whole, "whole")
+        which = {paper_path(r.path) for r in ok}   # the paper's numbers: of its U or V path only
+        if len(which) == 1 and None not in which:
+            key = which.pop()
+            table = paper.beside(table, key) + "\n" + paper.caption(key)
+        else:
+            table += "\nThe paper's Tables 4/6 are of its U and V paths: not shown for this path."
         out += ["## Whole run, start to goal (Tables 4/6)", "",
                 f"The metrics end at the goal: the first pose whose projection is within "
                 f"goal_tolerance ({' / '.join(sorted(tol))} m) of the path's end, guidance's own "
                 f"rule; time parked after it is not counted. A bag that starts mid-path or with "
                 f"the robot moving shows '{NOT_SEEN}'.", "",
-                metrics.format_table(whole, "whole").rstrip(), ""]
+                table.rstrip(), ""]
         out += [f"## After first convergence (|lateral| < {100 * converge_threshold:g} cm)", "",
                 metrics.format_table([(r.name, r.metrics) for r in ok], "converged").rstrip(), ""]
         out.append("| Run | converged after (s) | ITAE position (m·s²) | duration to goal (s) | "
@@ -142,11 +151,41 @@ def markdown(runs: Sequence[Run], failed: Sequence[tuple[str, str]] = (),
             out.append(f"| {r.name} | {'never' if ct is None else f'{ct:.2f}'} | {itae} | "
                        f"{w['duration']:.2f} | {goal} | {w['samples']} |")
         out.append("")
+        out += _command_section(ok) + _deadline_section(runs)
         if len(ok) > 1:
             out += [f"## Improvement over {ok[0].name} (eq. 47, > 0: better)", "",
                     "Whole run:", "", _improvement_table(ok, "whole").rstrip(), "",
                     "After first convergence:", "", _improvement_table(ok, "converged").rstrip(), ""]
     return "\n".join(out) + "\n"
+
+
+def _command_rows(runs: Sequence[Run]) -> list:
+    return [(r.name, r.commands if r.commands is not None else
+             ("no track_cmd in the bag" if "u_left" not in r.tracks else "fewer than 2 commands"))
+            for r in runs]
+
+
+def _command_section(runs: Sequence[Run]) -> list[str]:
+    """Saturation and total variation of the track commands (start to goal): what the
+    tracking errors do not show (gains that track while chattering, or at the limit)."""
+    return ["## Track commands, start to goal", "",
+            "At limit: the share of the time a track's command sat at the controller's limit; "
+            "TV: its total variation sum |u[k+1] - u[k]| (chatter), and TV per second.", "",
+            commands.format_table(_command_rows(runs)).rstrip(), ""]
+
+
+def _deadline_section(runs: Sequence[Run]) -> list[str]:
+    """The controller's missed control periods while each bag recorded, as counts."""
+    lines = ["## Controller deadlines", "",
+             "| Run | missed periods | stepped periods | missed before the bag | 'deadline missed' statuses |",
+             "|---|---|---|---|---|"]
+    for r in runs:
+        d = r.deadlines
+        if d is None:
+            lines.append(f"| {r.name} | no controller status with missed_steps in /diagnostics | | | |")
+        else:
+            lines.append(f"| {r.name} | {d.missed} | {d.steps} | {d.before} | {d.warnings} |")
+    return lines + [""]
 
 
 def write_csv(runs: Sequence[Run], out: FilePath) -> list[FilePath]:
@@ -156,6 +195,13 @@ def write_csv(runs: Sequence[Run], out: FilePath) -> list[FilePath]:
         f = out / "metrics.csv"
         metrics.metrics_to_csv([(r.name, r.metrics) for r in ok], f,
                                status={r.name: NOT_SEEN for r in ok if not r.start_seen})
+        files.append(f)
+    if any(r.commands is not None for r in runs):
+        f = out / "commands.csv"
+        with open(f, "w", newline="") as fh:
+            w = csv.writer(fh, lineterminator="\n")
+            w.writerow(commands.CSV_HEAD)
+            w.writerows(commands.csv_rows(_command_rows(runs)))
         files.append(f)
     if len(ok) > 1:
         f = out / "improvement.csv"

@@ -62,19 +62,25 @@ def path_msg(t, points) -> bytes:
     return TS.serialize_cdr(T["nav_msgs/msg/Path"](header=header(t), poses=poses), "nav_msgs/msg/Path")
 
 
-def diagnostics(t, name, level, message) -> bytes:
+def diagnostics(t, name, level, message, values=None) -> bytes:
     d = "diagnostic_msgs/msg/"
+    kvs = [T[d + "KeyValue"](key=str(k), value=str(v)) for k, v in (values or {}).items()]
     st = T[d + "DiagnosticStatus"](level=level, name=name, message=message, hardware_id="",
-                                   values=[])
+                                   values=kvs)
     return TS.serialize_cdr(T[d + "DiagnosticArray"](header=header(t, ""), status=[st]),
                             d + "DiagnosticArray")
 
 
 def write_sim_bag(path, result, waypoints=None, *, storage="mcap", truth=True, odom=True,
-                  extras=True, t0=100.0, every=1, close=True, **writer_kw):
+                  extras=True, t0=100.0, every=1, close=True, missed=(), missed_before=0,
+                  **writer_kw):
     """A bag of a ``simulate.run`` result: ground_truth (true pose) and odom (measured) at
     every ``every``-th control period, stamps ``t0 + t``, received at the same instant; the
-    path (``waypoints``) latched at the start; tracks, commands, disturbance, diagnostics."""
+    path (``waypoints``) latched at the start; tracks, commands, disturbance, diagnostics
+    (guidance_node's, and controller_node's with its cumulative missed_steps / steps, as the
+    node counts them: ``missed`` the control periods it missed, ``missed_before`` those
+    missed before the bag)."""
+    missed = np.sort(np.asarray(missed, dtype=int))
     w = BagWriter(path, storage, **writer_kw)
     s, t = result.series, result.t
     c = {}
@@ -108,6 +114,13 @@ def write_sim_bag(path, result, waypoints=None, *, storage="mcap", truth=True, o
                 level = 0 if abs(s["lateral"][k]) < 0.1 else 1
                 w.write(topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"), ns(tk),
                         diagnostics(tk, "guidance_node", level, "tracking"))
+                n_missed = int(np.searchsorted(missed, k, side="right"))
+                late = bool(np.any((missed <= k) & (missed > k - 100)))
+                w.write(topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"), ns(tk),
+                        diagnostics(tk, "controller_node", 1 if late else 0,
+                                    "running, deadline missed" if late else "running",
+                                    {"steps": 1000 + k + 1 - n_missed,
+                                     "missed_steps": missed_before + n_missed}))
     if close:
         w.close()
     return w
