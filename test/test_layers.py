@@ -10,8 +10,9 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "crawler_sm_adrc"
 #: The floors, lowest first (docs/design.md); interfaces.py and cli.py import no package module.
-FLOORS = {"core": 0, "interfaces": 0, "cli": 0, "canbus": 1, "trials": 1, "identify": 1,
+FLOORS = {"core": 0, "standin": 0, "interfaces": 0, "cli": 0, "canbus": 1, "trials": 1, "identify": 1,
           "tuning": 2, "nodes": 2, "sil": 3, "tools": 4}
+ISOLATED = ("interfaces", "cli")
 
 
 def _part(module: str) -> str:
@@ -48,7 +49,8 @@ def test_every_import_points_down(path):
     if part not in FLOORS:
         pytest.skip(f"{part}: not on a floor")
     up = [m for m in _imports(path) if FLOORS.get(_part(m), -1) > FLOORS[part]
-          or (FLOORS[part] == 0 and part != "core" and _part(m) not in ("", part))]
+          or _part(m) not in (*FLOORS, "")   # a new top-level part gets a floor first
+          or (part in ISOLATED and _part(m) not in ("", part))]
     assert not up, f"{path.relative_to(PACKAGE)} imports up: {up}"
 
 

@@ -446,24 +446,32 @@ def deadlines(counts: Sequence[tuple[str, int, int, bool]], notes: list[str]) ->
                      warnings=sum(1 for c in mine if c[3]), status=names[0])
 
 
-def _command_limit(params_file, bag: Bag, events: str | None, unit: str) -> float:
+def controller_limit(params_file, unit: str) -> float:
     """The controller's per-track command limit (u_max in voltage mode, speed_max in speed
-    mode): the parameter file's controller_node section, overridden by what the bag's
-    /parameter_events say controller_node ran with; ControllerConfig's defaults otherwise."""
+    mode, unit "V" or "m/s") as the parameter file's controller_node section sets it (default:
+    the package's config/params.yaml); ControllerConfig's default where it does not."""
     key = "speed_max" if unit == "m/s" else "u_max"
-    value = None
     pf = FilePath(params_file) if params_file else config_path("params.yaml")
     try:
         value = P.ros_parameters(P.load_yaml(pf), "controller_node", where=str(pf)).get(key)
     except P.ParameterError:
-        pass
+        value = None
+    default = ControllerConfig(output_mode="speed" if unit == "m/s" else "voltage").limit
+    return float(value) if isinstance(value, (int, float)) and value > 0 else default
+
+
+def _command_limit(params_file, bag: Bag, events: str | None, unit: str) -> float:
+    """:func:`controller_limit`, overridden by what the bag's /parameter_events say
+    controller_node ran with."""
+    key = "speed_max" if unit == "m/s" else "u_max"
+    value = controller_limit(params_file, unit)
     for _, ev in bag.messages.get(events, []) if events else []:
         if ev.node.rstrip("/").rsplit("/", 1)[-1] == "controller_node":
             for p in list(ev.new_parameters) + list(ev.changed_parameters):
                 if p.name == key and int(p.value.type) in (2, 3):
-                    value = p.value.double_value if int(p.value.type) == 3 else p.value.integer_value
-    default = ControllerConfig(output_mode="speed" if unit == "m/s" else "voltage").limit
-    return float(value) if isinstance(value, (int, float)) and value > 0 else default
+                    given = p.value.double_value if int(p.value.type) == 3 else p.value.integer_value
+                    value = float(given) if given > 0 else value
+    return value
 
 
 def hold(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -31,6 +31,8 @@ def test_quick_comparison_writes_gains_table_and_figures(quick_run, capsys):
         for row in ("| SMA |", "| PSMA |", "| SPSMA |", "| paper PSMA |", "| SPSMA vs SMA |", "| SPSMA vs PSMA |"):
             assert row in table, row
         assert " ± " in table and "after first convergence" in table
+        number = {"u": 4, "v": 6}[path]     # the paper's own numbers beside the comparison
+        assert f"the paper's own Table {number}" in table and f"| paper SPSMA (Table {number}) |" in table
         csv_text = (out / f"{path}_metrics.csv").read_text()
         assert csv_text.count("seed 101") == 2 * 5 and "seed 102" in csv_text   # 5 sets x 2 sections
     summary = (out / "summary.md").read_text()
