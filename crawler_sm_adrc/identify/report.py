@@ -19,11 +19,24 @@ UNITS = {"v": "m/s", "omega": "rad/s"}
 
 
 def figures(result: FitResult, out: FilePath, shown: int = 4) -> list[FilePath]:
-    plt = _pyplot()
     out.mkdir(parents=True, exist_ok=True)
+    return [_save(held_out_figure(result, shown), out / "identify_held_out.png"),
+            _save(residuals_figure(result), out / "identify_residuals.png")]
+
+
+def _short(name: str, width: int = 28) -> str:
+    """A segment's source as a column title: a long bag name shortened in the middle."""
+    return name if len(name) <= width else f"{name[:width // 2 - 1]}…{name[-(width // 2 - 1):]}"
+
+
+def held_out_figure(result: FitResult, shown: int = 4):
+    """Measured vs simulated v and omega of up to ``shown`` held-out segments, one column each:
+    the segment's source as the column's title, t on the bottom row only, so no label of a
+    panel runs into its neighbour's."""
+    plt = _pyplot()
     held = [j for j, s in enumerate(result.segments) if s.held_out][:shown] or [0]
-    files = []
-    fig, axes = plt.subplots(2, len(held), figsize=(4 * len(held), 5), squeeze=False)
+    fig, axes = plt.subplots(2, len(held), figsize=(max(6.0, 3.6 * len(held)), 5.5), squeeze=False,
+                             sharex="col")
     for c, j in enumerate(held):
         s = result.segments[j]
         t = s.t0 + np.arange(len(s)) * s.dt
@@ -32,25 +45,38 @@ def figures(result: FitResult, out: FilePath, shown: int = 4) -> list[FilePath]:
             ax.plot(t, getattr(s, ch), lw=0.8, label="measured")
             ax.plot(t, result.sim[ch][j], lw=0.8, label="simulated")
             ax.axvspan(t[0], t[0] + BURN_IN, color="0.9")
-            ax.set_ylabel(f"{ch} ({UNITS[ch]})")
-            ax.set_xlabel(f"t (s), {s.source}")
+            ax.tick_params(labelsize=8)
+            ax.grid(True, alpha=0.3)
+            if c == 0:
+                ax.set_ylabel(f"{ch} ({UNITS[ch]})")
+        axes[0][c].set_title(_short(s.source), fontsize=8)
+        axes[1][c].set_xlabel("t (s)")
     axes[0][0].legend(fontsize=7)
     fig.suptitle("Held-out segments: measured vs simulated (grey: burn-in)")
-    files.append(_save(fig, out / "identify_held_out.png"))
-    fig, axes = plt.subplots(2, 2, figsize=(9, 5))
+    fig.tight_layout()
+    return fig
+
+
+def residuals_figure(result: FitResult):
+    """Residuals (measured - simulated) of all segments over time, and their histograms."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(9, 5.5))
     burn = int(round(BURN_IN / result.segments[0].dt))
     for r, ch in enumerate(("v", "omega")):
         res = [getattr(s, ch)[burn:] - result.sim[ch][j][burn:] for j, s in enumerate(result.segments)]
         t = [s.t0 + np.arange(burn, len(s)) * s.dt for s in result.segments]
         for ti, ri in zip(t, res):
             axes[r][0].plot(ti, ri, lw=0.5, color="C0")
-        axes[r][0].set_ylabel(f"{ch} residual ({UNITS[ch]})")
+        axes[r][0].set_ylabel(f"{ch} residual\n({UNITS[ch]})")
         axes[r][1].hist(np.concatenate(res), bins=60, color="C1")
+        axes[r][1].set_ylabel("samples")
         axes[r][1].set_xlabel(f"{ch} residual ({UNITS[ch]})")
+        for ax in axes[r]:
+            ax.tick_params(labelsize=8)
     axes[1][0].set_xlabel("t (s)")
     fig.suptitle("Residuals (measured - simulated), all segments")
-    files.append(_save(fig, out / "identify_residuals.png"))
-    return files
+    fig.tight_layout()
+    return fig
 
 
 def markdown(result: FitResult, *, base: PlantParams, base_name: str, bags: Sequence[str],

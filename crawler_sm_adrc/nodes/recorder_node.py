@@ -315,7 +315,7 @@ class BagRecorderNode(CrawlerNode):
             return
         t = self.get_clock().now().nanoseconds
         self._write(self.resolve_topic_name(PARAMETER_EVENTS.name), t,
-                    _parameter_event(self.typestore, t, node, names, result.values), received=False)
+                    _parameter_event(self.typestore, t, node, names, result.values))
 
     def _subscribe(self, name: str, msgtype: str, q: QoSProfile) -> bool:
         """Subscribe; a QoS change makes a second subscription that replaces the first once
@@ -421,9 +421,7 @@ class BagRecorderNode(CrawlerNode):
         if self.writer is not None:
             self._write(name, t, raw)
 
-    def _write(self, name: str, t: int, raw: bytes, received: bool = True) -> None:
-        """Write one message; ``received``: it came from a subscription (counted as written
-        against what was received; the recorder's own parameter snapshot is not)."""
+    def _write(self, name: str, t: int, raw: bytes) -> None:
         try:
             conn = self._conns.get(name)
             if conn is None:
@@ -431,7 +429,7 @@ class BagRecorderNode(CrawlerNode):
                 offered = [_offered(p.qos_profile) for p in pubs] or [_offered(self._subs[name][1])]
                 conn = self._conns[name] = self.writer.add_topic(name, self._types[name], offered)
             self.writer.write(conn, t, raw)
-            if received and name in self.stats:
+            if name in self.stats:
                 self.stats[name].written += 1
         except OSError as exc:            # disk full, media removed: stop, say so, keep running
             self.failed = f"write failed: {exc}"

@@ -268,6 +268,11 @@ def disturbance_map(path_xy: tuple[np.ndarray, np.ndarray], x: np.ndarray, y: np
 def fitness_curves(curves: Mapping[str, Sequence[np.ndarray]], file,
                    title: str = "Best fitness per iteration") -> FilePath:
     """Fig. 6: best fitness vs iteration, median and min-max band over repeated tuning runs."""
+    return _save(fitness_figure(curves, title), file)
+
+
+def fitness_figure(curves: Mapping[str, Sequence[np.ndarray]], title: str = "Best fitness per iteration"):
+    """The figure of :func:`fitness_curves`, laid out to fit (log axis labels and all)."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for name, runs in curves.items():
@@ -280,7 +285,43 @@ def fitness_curves(curves: Mapping[str, Sequence[np.ndarray]], file,
     ax.set_xlabel("iteration")
     ax.set_ylabel("best fitness (ITAE)")
     ax.set_yscale("log")
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend()
-    return _save(fig, file)
+    fig.tight_layout()   # the log axis's tick labels are wide: without it the y-label is clipped
+    return fig
+
+
+def _drawn_ticklabels(ax) -> list:
+    """The tick labels matplotlib draws: those of ticks inside the axis's view interval."""
+    out = []
+    for axis in (ax.xaxis, ax.yaxis):
+        lo, hi = sorted(axis.get_view_interval())
+        span = (hi - lo) * 1e-9
+        for locs, labels in ((axis.get_majorticklocs(), axis.get_majorticklabels()),
+                             (axis.get_minorticklocs(), axis.get_minorticklabels())):
+            out += [t for loc, t in zip(locs, labels) if lo - span <= loc <= hi + span]
+    return out
+
+
+def layout_problems(fig) -> list[str]:
+    """What a figure's text gets wrong: a title, axis label or tick label outside the figure,
+    or a title or axis label overlapping another text of the figure (tick labels among
+    themselves are matplotlib's own spacing). [] when the layout is clean."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    W, H = fig.bbox.width, fig.bbox.height
+    texts = [("suptitle", fig._suptitle, False)] if fig._suptitle is not None else []
+    for i, ax in enumerate(fig.axes):
+        texts += [(f"axes {i} {what}", t, False) for what, t in
+                  (("title", ax.title), ("x-label", ax.xaxis.label), ("y-label", ax.yaxis.label))]
+        texts += [(f"axes {i} tick", t, True) for t in _drawn_ticklabels(ax)]
+    boxes = [(f"{n} '{t.get_text()}'", t.get_window_extent(renderer), tick)
+             for n, t, tick in texts if t.get_visible() and t.get_text()]
+    out = [f"{n} outside the figure" for n, b, _ in boxes
+           if b.x0 < -0.5 or b.y0 < -0.5 or b.x1 > W + 0.5 or b.y1 > H + 0.5]
+    for i, (n1, b1, tick1) in enumerate(boxes):
+        for n2, b2, tick2 in boxes[i + 1:]:
+            if not (tick1 and tick2) and b1.overlaps(b2):
+                out.append(f"{n1} overlaps {n2}")
+    return out

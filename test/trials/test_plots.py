@@ -58,3 +58,48 @@ def test_disturbance_figures_show_the_deviation_from_the_mean(tmp_path):
                                  tmp_path / "t.png", finished={"A": False})):
         assert f.stat().st_size > 10_000
     assert "z3" in plots.Z3_CAPTION and "mean" in plots.Z3_CAPTION
+
+
+@pytest.mark.parametrize("start,end", [(3.0, 2.26), (40.0, 2.1), (1e4, 1.5)])
+def test_the_fitness_figure_keeps_its_labels_inside(start, end):
+    """Fig. 6 on a log axis: a narrow range has wide tick labels (2.3×10^0); the y-label stays
+    inside the figure."""
+    curves = {"PSO": [np.geomspace(start, end, 60) * (1 + 0.01 * k) for k in range(3)],
+              "SPSO": [np.geomspace(start, end * 0.99, 60)] * 3}
+    assert plots.layout_problems(plots.fitness_figure(curves, "U path: best fitness, median "
+                                                      "and range of 3 runs")) == []
+
+
+def _fit_result(n_held, name):
+    from types import SimpleNamespace
+
+    from crawler_sm_adrc.identify.segments import Segment
+
+    rng = np.random.default_rng(1)
+    z = lambda: rng.normal(size=600)  # noqa: E731
+    segs = [Segment(name, 12.5 + 10 * k, 0.01, z(), z(), 0.4 + 0.01 * z(), 0.1 * z(), z(), z(), z(), z(),
+                    held_out=k < n_held) for k in range(n_held + 2)]
+    return SimpleNamespace(segments=segs, sim={"v": [s.v + 0.01 * z() for s in segs],
+                                               "omega": [s.omega - 0.01 * z() for s in segs]})
+
+
+@pytest.mark.parametrize("n_held", [1, 4])
+def test_the_identification_figures_labels_do_not_overlap(n_held, tmp_path):
+    from crawler_sm_adrc.identify import report as identify_report
+
+    result = _fit_result(n_held, "excite_2026-12-23-22-10-33_field_robot_slow_bag")
+    assert plots.layout_problems(identify_report.held_out_figure(result)) == []
+    assert plots.layout_problems(identify_report.residuals_figure(result)) == []
+    files = identify_report.figures(result, tmp_path)
+    assert [f.name for f in files] == ["identify_held_out.png", "identify_residuals.png"]
+
+
+def test_layout_problems_finds_overlaps_and_clipping():
+    plt = plots._pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(4, 2))
+    for ax in axes:
+        ax.set_xlabel("a long label that runs into its neighbour's " * 2)
+    ax.set_ylabel("y")
+    found = plots.layout_problems(fig)
+    assert any("overlaps" in p for p in found) and any("outside the figure" in p for p in found)
+    plt.close(fig)
