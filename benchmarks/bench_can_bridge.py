@@ -17,7 +17,7 @@ Decode throughput, frames/s (feedback frames, checksum and counter checked):
 - the node's receive path: frames put on the virtual bus, python-can's Notifier thread ->
   BridgeCore -> joint_states and wheel_odom published once per left/right pair.
 
-Targets (issue 4): latency median < 1 ms; decode >= 20,000 frames/s. Numbers, never asserts.
+Targets: latency median < 1 ms; decode >= 20,000 frames/s. Numbers, never asserts.
 """
 
 from __future__ import annotations

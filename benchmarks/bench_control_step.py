@@ -1,4 +1,4 @@
-"""Microseconds per control step of one robot: guidance + both SM-ADRC channels (issue 2).
+"""Microseconds per control step of one robot: guidance + both SM-ADRC channels.
 
 Target: median under 50 us on the development machine (the TX2 is several times slower, shares
 its cores with localisation, and the loop runs at 100 Hz = 10 000 us per period). The inputs are

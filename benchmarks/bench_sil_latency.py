@@ -13,7 +13,7 @@ lock-step sim time) and times, per control step (100 Hz of sim time):
   timers; sim_node's stepping thread (plant, sensors, publishing); the recorder's callbacks;
   and the executor's own overhead (process CPU minus all of those).
 
-Targets (issue 3): odom -> track_cmd median < 1 ms, p99 < 5 ms. Numbers, never asserts.
+Targets: odom -> track_cmd median < 1 ms, p99 < 5 ms. Numbers, never asserts.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = "crawler_sm_adrc"
 
-# The outside contract (shared/interfaces.md plus the tools): executable name -> entry point.
+# The executables (docs/interfaces.md, Executables): executable name -> entry point.
 CONSOLE_SCRIPTS = {
     "guidance_node": "crawler_sm_adrc.nodes.guidance_node:main",
     "controller_node": "crawler_sm_adrc.nodes.controller_node:main",

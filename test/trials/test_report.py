@@ -122,7 +122,7 @@ def _parked(sim, seconds):
 
 
 def test_time_parked_at_the_goal_is_not_counted(sim, tmp_path, capsys):
-    """Issue: 23 s parked after the goal gave ITAE 60 against 1.8; the metrics end at the goal."""
+    """23 s parked after the goal would give ITAE 60 against 1.8: the metrics end at the goal."""
     write_sim_bag(tmp_path / "parked", _parked(sim, 20.0), load_waypoints(U_FILE), extras=False)
     run = analysis.analyse(tmp_path / "parked")
     plain = analysis.analyse(tmp_path / "parked", path_file="u")
