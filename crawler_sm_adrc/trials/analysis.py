@@ -82,6 +82,7 @@ class Run:
     missing: dict[str, str]
     goal_tolerance: float = GuidanceParams().goal_tolerance   # m, the rule that ended the metrics
     start_seen: bool = True               # False: the bag starts mid-path or already moving
+    stop: float | None = None             # m from the last pose to the path's end (where it stopped)
     command_limit: float = ControllerConfig().limit   # the controller's per-track limit
     commands: CommandStats | None = None  # saturation and total variation, start to goal
     deadlines: Deadlines | None = None    # the controller's missed periods (its diagnostics)
@@ -303,7 +304,7 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
             path_source = f"topic {topic['path']} ({len(points)} poses)"
         except ValueError as exc:
             notes.append(f"the path on {topic['path']} is unusable ({exc})")
-    errors = m = None
+    errors = m = stop = None
     start_seen = True
     if path is not None:
         s0, start_notes = _start_check(path, ts, x, y, rows)
@@ -323,6 +324,11 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
             notes.append(f"goal reached at t={m['goal_time']:.2f} s (within goal_tolerance "
                          f"{g.goal_tolerance:g} m of the path's end); the {m['after_goal']:.2f} s "
                          f"after it are not in the metrics")
+        stop = float(math.hypot(x[-1] - path.x[-1], y[-1] - path.y[-1]))
+        if e.goal is not None:
+            notes.append(f"the last pose is {100 * stop:.2f} cm from the path's end "
+                         f"({100 * abs(float(e.lateral[-1])):.2f} cm lateral), "
+                         f"{_last_speed(ts, x, y, rows):.3f} m/s: where the robot stopped")
         if m["converged"] is None:
             notes.append(f"never converged (|lateral| < {100 * converge_threshold:g} cm)")
     else:
@@ -330,7 +336,7 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
     run = Run(name=label, bag=bag, source=src, t=ts, x=x, y=y, theta=th, path=path,
               path_source=path_source, errors=errors, metrics=m, tracks={}, disturbance={},
               diagnostics=[], command_unit="V", notes=notes, missing=missing, start_seen=start_seen,
-              goal_tolerance=g.goal_tolerance)
+              goal_tolerance=g.goal_tolerance, stop=stop)
     _side_series(run, topic, clock)
     run.command_limit = _command_limit(params_file, bag, topic["parameter_events"], run.command_unit)
     if "u_left" in run.tracks:
@@ -370,6 +376,16 @@ def _first_speed(t, x, y, rows) -> float | None:
     if k >= len(t) or t[k] <= t[0]:
         return None
     return float(math.hypot(x[k] - x[0], y[k] - y[0]) / (t[k] - t[0]))
+
+
+def _last_speed(t, x, y, rows) -> float:
+    """Speed at the last pose: the message's twist if it carries one, else the displacement
+    over the last 0.5 s."""
+    twist = getattr(rows[-1][1], "twist", None)
+    if twist is not None:
+        return float(math.hypot(twist.twist.linear.x, twist.twist.linear.y))
+    k = max(0, int(np.searchsorted(t, t[-1] - 0.5)) - 1)
+    return float(math.hypot(x[-1] - x[k], y[-1] - y[k]) / (t[-1] - t[k])) if t[-1] > t[k] else 0.0
 
 
 def _side_series(run: Run, topic: dict, clock: _Clock) -> None:

@@ -141,15 +141,16 @@ def markdown(runs: Sequence[Run], failed: Sequence[tuple[str, str]] = (),
         out += [f"## After first convergence (|lateral| < {100 * converge_threshold:g} cm)", "",
                 metrics.format_table([(r.name, r.metrics) for r in ok], "converged").rstrip(), ""]
         out.append("| Run | converged after (s) | ITAE position (m·s²) | duration to goal (s) | "
-                   "after the goal, not counted (s) | samples |")
-        out.append("|---|---|---|---|---|---|")
+                   "after the goal, not counted (s) | last pose from the path's end (cm) | samples |")
+        out.append("|---|---|---|---|---|---|---|")
         for r in ok:
             ct = r.metrics["converge_time"]
             w = r.metrics["whole"]
             goal = "goal not reached" if r.metrics["goal_time"] is None else f"{r.metrics['after_goal']:.2f}"
             itae = f"{w['itae']:.4g}" if r.start_seen else NOT_SEEN
+            stop = "n/a" if r.stop is None else f"{100 * r.stop:.2f}"
             out.append(f"| {r.name} | {'never' if ct is None else f'{ct:.2f}'} | {itae} | "
-                       f"{w['duration']:.2f} | {goal} | {w['samples']} |")
+                       f"{w['duration']:.2f} | {goal} | {stop} | {w['samples']} |")
         out.append("")
         out += _command_section(ok) + _deadline_section(runs)
         if len(ok) > 1:

@@ -140,3 +140,14 @@ def test_command_stats_refuses_bad_input():
     with pytest.raises(ValueError, match="u_left has 1 samples"):
         commands.command_stats([0, 1], [0], [0, 0], 24.0)
     assert commands.command_stats([0.0], [1.0], [1.0], 24.0) is None
+
+
+def test_where_the_robot_stopped_is_shown(sim, tmp_path, capsys):
+    write_sim_bag(tmp_path / "stop", sim, load_waypoints(U_FILE), extras=False)
+    run = analysis.analyse(tmp_path / "stop")
+    end = np.hypot(sim.series["x"][-1] - run.path.x[-1], sim.series["y"][-1] - run.path.y[-1])
+    assert run.stop == pytest.approx(end, abs=1e-9)
+    assert any("where the robot stopped" in n and f"{100 * end:.2f} cm" in n for n in run.notes)
+    report.main([str(tmp_path / "stop"), "-o", str(tmp_path / "o"), "--no-plots"])
+    out = capsys.readouterr().out
+    assert "last pose from the path's end (cm)" in out and f"| {100 * end:.2f} |" in out
