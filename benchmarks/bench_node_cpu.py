@@ -18,6 +18,11 @@ Each node process reports its CPU (user + system, every thread: rclpy, DDS, the 
 period, and the share of one core. The machine-speed loop (loadgen.machine_speed) is printed
 beside each case.
 
+``--callbacks`` times only the nodes' own code of one period instead, without DDS or an
+executor: each node in this process on a sim clock set by hand, its odom callback and its
+step called directly (controller: odom, cmd_vel and the tick; guidance: odom, its step every
+other period at its 50 Hz), thread CPU per 100 Hz period, median and p99 over 2000 periods.
+
 ``--profile NODE`` runs that node under cProfile instead and prints its top functions by own
 time (the profile of one control period: executor, /clock, conversion, parameter gate,
 diagnostics, watchdogs, control clock).
@@ -95,7 +100,7 @@ def child(node: str, executor_kind: str, ns: str, params_file: str, seconds: flo
     prof = None
     if profile:
         import cProfile
-        prof = cProfile.Profile()
+        prof = cProfile.Profile(time.thread_time)   # CPU of the spinning thread, not wall
         prof.enable()
     c0, w0, t0 = time.process_time(), time.monotonic(), clock.now().nanoseconds
     s0 = n.control_clock.steps if node == "controller" else 0
@@ -114,6 +119,77 @@ def child(node: str, executor_kind: str, ns: str, params_file: str, seconds: flo
     executor.shutdown()
     rclpy.try_shutdown()
     print(json.dumps(report), flush=True)
+
+
+def callbacks(periods: int = 2000) -> dict:
+    """Thread CPU [ms] of each node's own callbacks per 100 Hz period (median, p99, mean)."""
+    import math
+    import statistics
+
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+    from rclpy.time import Time
+
+    from crawler_sm_adrc.nodes.base import shutdown_node
+    from crawler_sm_adrc.nodes.controller_node import ControllerNode
+    from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
+
+    per_node = _parameters("sim")
+    ctx = Context()
+    rclpy.init(context=ctx, args=["bench", "--ros-args", "-r", f"__ns:=/cbench_{os.getpid()}",
+                                  "-r", f"/clock:=/cbench_{os.getpid()}/clock"])
+    over = lambda d: [Parameter(k, value=v) for k, v in d.items()]   # noqa: E731
+    g = GuidanceNode(context=ctx, parameter_overrides=over(per_node["guidance_node"]))
+    c = ControllerNode(context=ctx, parameter_overrides=over(per_node["controller_node"]))
+    x0, y0 = per_node["sim_node"]["initial_x"], per_node["sim_node"]["initial_y"]
+    th0 = per_node["sim_node"]["initial_theta"]
+    odom, cmd = Odometry(), TwistStamped()
+    odom.header.frame_id = per_node["guidance_node"].get("path_frame", "odom")
+    cmd.twist.linear.x, cmd.twist.angular.z = 0.3, 0.1
+    T = 10_000_000
+    t = 1_000_000_000_000
+    cost = {"guidance": [], "controller": []}
+    try:
+        for k in range(periods + 50):
+            t += T
+            for n in (g, c):
+                n.get_clock().set_ros_time_override(Time(nanoseconds=t))
+            stamp = t - T // 2        # odom of this period, stamped in its second half
+            odom.header.stamp.sec, odom.header.stamp.nanosec = divmod(stamp, 10**9)
+            s = 0.3 * k * 0.01
+            odom.pose.pose.position.x = x0 + s * math.cos(th0)
+            odom.pose.pose.position.y = y0 + s * math.sin(th0)
+            odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = \
+                math.sin(th0 / 2), math.cos(th0 / 2)
+            odom.twist.twist.linear.x = 0.3
+            c0 = time.thread_time()
+            g._on_odom(odom)
+            if k % 2 == 0:
+                g._step()
+            c1 = time.thread_time()
+            c._on_odom(odom)
+            c._on_cmd(cmd)
+            c._on_tick()
+            c2 = time.thread_time()
+            if k >= 50:
+                cost["guidance"].append(1e3 * (c1 - c0))
+                cost["controller"].append(1e3 * (c2 - c1))
+        steps = c.control_clock.steps
+    finally:
+        shutdown_node(c)
+        shutdown_node(g)
+        ctx.try_shutdown()
+    out = {}
+    for name, v in cost.items():
+        v = sorted(v)
+        out[name] = {"median": statistics.median(v), "p99": v[int(0.99 * len(v))],
+                     "mean": statistics.fmean(v)}
+    out["controller"]["steps"] = steps
+    out["guidance"]["state"] = g._state
+    return out
 
 
 def _spawn(args: list[str], **kw) -> subprocess.Popen:
@@ -169,6 +245,8 @@ def main() -> None:
     ap.add_argument("--executors", nargs="+", default=["single", "events"],
                     choices=("single", "events"))
     ap.add_argument("--clocks", nargs="+", default=["wall", "sim"], choices=("wall", "sim"))
+    ap.add_argument("--callbacks", action="store_true",
+                    help="time the nodes' own callbacks per period, no DDS, no executor")
     ap.add_argument("--profile", default="", choices=("", *NODES))
     ap.add_argument("--child", default="", choices=("", *NODES), help=argparse.SUPPRESS)
     ap.add_argument("--ns", default="", help=argparse.SUPPRESS)
@@ -177,6 +255,16 @@ def main() -> None:
     if opts.child:
         child(opts.child, opts.executors[0], opts.ns, opts.params, opts.seconds,
               opts.profile == opts.child)
+        return
+    if opts.callbacks:
+        speed = machine_speed()
+        r = callbacks()
+        print(f"the nodes' own callbacks per 100 Hz period, thread CPU (machine-speed loop "
+              f"{speed:.2f} s before, {machine_speed():.2f} s after)")
+        for name, v in r.items():
+            print(f"   {name + '_node':16s} median {v['median']:.3f} ms, p99 {v['p99']:.3f} ms, "
+                  f"mean {v['mean']:.3f} ms  " + ", ".join(f"{k} {v[k]}" for k in v
+                                                          if k not in ("median", "p99", "mean")))
         return
     print("CPU per node process (every thread), per 10 ms period of wall time; U path, "
           "sim_node real time in its own process")

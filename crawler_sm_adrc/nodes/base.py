@@ -8,6 +8,7 @@ final zero command); :func:`run_node` is each executable's ``main``.
 
 from __future__ import annotations
 
+import array
 import io
 import signal
 import sys
@@ -34,7 +35,7 @@ from crawler_sm_adrc.nodes.parameters import SHARED_PARAMETERS, ParameterGate, S
 from crawler_sm_adrc.nodes.set_services import WholeSetParameterServices
 from crawler_sm_adrc.nodes.usage import usage_text
 
-__all__ = ["CrawlerNode", "init_context", "labelled_array", "make_executor", "node_main",
+__all__ = ["CrawlerNode", "LabelledArray", "StampedTrackCmd", "init_context", "labelled_array", "make_executor", "node_main",
            "run_node", "shutdown_node", "spin_until_signal", "usage_text", "wait_acked"]
 
 
@@ -53,6 +54,36 @@ def stamped_track_cmd(stamp, left: float, right: float) -> Vector3Stamped:
     msg.header.stamp = stamp
     msg.vector.x, msg.vector.y = float(left), float(right)
     return msg
+
+
+class LabelledArray:
+    """One labelled Float64MultiArray, built once and refilled per publication: a control
+    period then builds no message and no layout (a message is serialised when published, so
+    refilling the same one afterwards changes nothing sent)."""
+
+    def __init__(self, labels: Sequence[str]):
+        self.msg = labelled_array(labels, [0.0] * len(labels))
+        self._n = len(labels)
+
+    def __call__(self, values: Sequence[float]) -> Float64MultiArray:
+        if len(values) != self._n:
+            raise ValueError(f"{len(values)} values for {self._n} labels "
+                             f"{[d.label for d in self.msg.layout.dim]}")
+        self.msg.data = array.array("d", values)   # typed: the setter checks no element
+        return self.msg
+
+
+class StampedTrackCmd:
+    """``track_cmd_stamped`` as :func:`stamped_track_cmd` builds it, one message refilled."""
+
+    def __init__(self):
+        self.msg = Vector3Stamped()
+
+    def __call__(self, stamp_ns: int, left: float, right: float) -> Vector3Stamped:
+        msg = self.msg
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        msg.vector.x, msg.vector.y = float(left), float(right)
+        return msg
 
 
 class CrawlerNode(Node):

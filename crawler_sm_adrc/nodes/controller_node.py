@@ -48,8 +48,7 @@ from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains, ControllerConf
 from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE, load_gains_file
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.interfaces import CHANNELS, DISTURBANCE_LABELS, TIMING_LABELS, TRACK_LABELS
-from crawler_sm_adrc.nodes.base import (CrawlerNode, labelled_array, node_main, stamped_track_cmd,
-                                        wait_acked)
+from crawler_sm_adrc.nodes.base import CrawlerNode, LabelledArray, StampedTrackCmd, node_main, wait_acked
 from crawler_sm_adrc.nodes.parameters import Changes
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, ODOM_SUB_QOS
@@ -145,6 +144,10 @@ class ControllerNode(CrawlerNode):
         self.disturbance_pub = self.create_publisher(Float64MultiArray, I.DISTURBANCE,
                                                      MONITOR_QOS)
         self.timing_pub = self.create_publisher(Float64MultiArray, I.TIMING, MONITOR_QOS)
+        # one message per topic, refilled each period (no message built per step)
+        self._track_msg, self._stamped_msg = LabelledArray(TRACK_LABELS), StampedTrackCmd()
+        self._disturbance_msg = LabelledArray(DISTURBANCE_LABELS)
+        self._timing_msg = LabelledArray(TIMING_LABELS)
         self.create_subscription(Odometry, I.ODOM, self._on_odom, ODOM_SUB_QOS)
         self.create_subscription(TwistStamped, I.CMD_VEL, self._on_cmd, COMMAND_QOS)
         self.create_service(Trigger, "~/reload_gains", self._on_reload_gains)
@@ -164,11 +167,10 @@ class ControllerNode(CrawlerNode):
             self.rejects.reject("odom", f"non-finite twist v={v}, omega={omega}")
             return
         self._v, self._omega = v, omega
-        now = self._node_clock.now()
-        self.odom_watch.feed(now)
+        now_ns = self._node_clock.now().nanoseconds   # the one clock read of this callback
+        self.odom_watch.feed(now_ns)
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self.p.sync_to_odom and stamp:     # unstamped: the tick takes the step
-            now_ns = now.nanoseconds
             next_tick = now_ns + self.timer.time_until_next_call()
             step = self.control_clock.on_odom(stamp, next_tick, now_ns)
             if step is not None:
@@ -208,14 +210,13 @@ class ControllerNode(CrawlerNode):
             self._missed_at = now
         clock = self.control_clock
         if clock.steps % 10 == 1:        # 10 reports a second at 100 Hz
-            self.timing_pub.publish(labelled_array(TIMING_LABELS,
-                                                   (clock.rate_share, clock.missed_share)))
+            self.timing_pub.publish(self._timing_msg((clock.rate_share, clock.missed_share)))
         return self._missed_at is not None and 0 <= now - self._missed_at < 1_000_000_000
 
     def _step(self, step: ControlStep, now: int) -> None:
         self._apply_parameters()   # between two steps: never mid-step
         late = self._account_timing(step, now)
-        reason = self._stale_reason()
+        reason = self._stale_reason(now)
         if reason:
             if self._stopped_for != reason:
                 if self._stopped_for is None:
@@ -223,7 +224,7 @@ class ControllerNode(CrawlerNode):
                     self.get_logger().warning(f"{reason}: zero command, controller reset")
                 self.controller.reset()
                 self._stopped_for = reason
-            self._publish(0.0, 0.0)
+            self._publish(0.0, 0.0, now)
             self.diagnostics.update(Diagnostics.WARN, reason)
             return
         if self._stopped_for is not None:
@@ -231,14 +232,13 @@ class ControllerNode(CrawlerNode):
             self._stopped_for = None
             self._standstill = False
         if self._at_standstill():
-            self._publish(0.0, 0.0)
+            self._publish(0.0, 0.0, now)
             self.diagnostics.update(Diagnostics.OK, "standstill")
             return
         u_l, u_r = self.controller.step(self._v, self._omega, self._v_d, self._omega_d, step.dt)
-        self._publish(u_l, u_r)
+        self._publish(u_l, u_r, now)
         self._steps += 1
-        z3_v, z3_w = self.controller.disturbance
-        self.disturbance_pub.publish(labelled_array(DISTURBANCE_LABELS, (z3_v, z3_w)))
+        self.disturbance_pub.publish(self._disturbance_msg(self.controller.disturbance))
         if late:
             self.diagnostics.update(Diagnostics.WARN, "running, deadline missed")
         else:
@@ -258,8 +258,8 @@ class ControllerNode(CrawlerNode):
             self.get_logger().info(f"{r.change}: leaving standstill, running")
         return r.held
 
-    def _stale_reason(self) -> str | None:
-        odom, cmd = self.odom_watch.stale(), self.cmd_watch.stale()
+    def _stale_reason(self, now: int | None = None) -> str | None:
+        odom, cmd = self.odom_watch.stale(now), self.cmd_watch.stale(now)
         if odom and cmd:
             return "no odom and no cmd_vel"
         if odom:
@@ -268,10 +268,14 @@ class ControllerNode(CrawlerNode):
             return "cmd_vel stale"
         return None
 
-    def _publish(self, u_l: float, u_r: float) -> None:
+    def _publish(self, u_l: float, u_r: float, now: int | None = None) -> None:
+        """track_cmd and track_cmd_stamped, stamped ``now`` (ns on the node clock: the step's
+        time, read once at its start; None: read it here)."""
         self._u = (u_l, u_r)
-        self.track_pub.publish(labelled_array(TRACK_LABELS, self._u))
-        self.track_stamped_pub.publish(stamped_track_cmd(self.get_clock().now().to_msg(), *self._u))
+        if now is None:
+            now = self._node_clock.now().nanoseconds
+        self.track_pub.publish(self._track_msg(self._u))
+        self.track_stamped_pub.publish(self._stamped_msg(now, *self._u))
 
     def _apply_parameters(self) -> None:
         changes = self.parameter_gate.take_pending()

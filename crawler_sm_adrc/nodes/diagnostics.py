@@ -125,26 +125,33 @@ class Watchdog:
 
     Receipt time, not the header stamp: a stamp from another machine's clock would shift the age
     by the clock offset. A clock that jumps back (a bag looping) counts as stale until fed.
+    Times are kept in integer nanoseconds; a caller that read the clock already in this
+    callback passes ``now`` (a Time or ns) instead of a second read.
     """
 
     def __init__(self, clock: Clock, timeout: float):
         self._clock, self.timeout, self._last = clock, float(timeout), None
 
+    def _ns(self, now) -> int:
+        if now is None:
+            return self._clock.now().nanoseconds
+        return now if isinstance(now, int) else now.nanoseconds
+
     def feed(self, now=None) -> None:
-        """A message received now (``now``: the clock's Time, when the caller read it already)."""
-        self._last = self._clock.now() if now is None else now
+        """A message received now (``now``: the clock's Time or ns, when the caller read it)."""
+        self._last = self._ns(now)
 
     def reset(self) -> None:
         self._last = None
 
-    def age(self) -> float:
+    def age(self, now=None) -> float:
         if self._last is None:
             return math.inf
-        age = (self._clock.now() - self._last).nanoseconds * 1e-9
+        age = (self._ns(now) - self._last) * 1e-9
         return age if age >= 0.0 else math.inf
 
-    def stale(self) -> bool:
-        return self.age() > self.timeout
+    def stale(self, now=None) -> bool:
+        return self.age(now) > self.timeout
 
 
 def finite(*values: Any) -> bool:

@@ -43,7 +43,7 @@ from crawler_sm_adrc.core.params import positive, spec
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.interfaces import TIMING_LABELS, TRACKING_ERROR_LABELS as ERROR_LABELS
-from crawler_sm_adrc.nodes.base import CrawlerNode, labelled_array, node_main, wait_acked
+from crawler_sm_adrc.nodes.base import CrawlerNode, LabelledArray, node_main, wait_acked
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, ODOM_SUB_QOS, PATH_QOS
 
@@ -88,7 +88,7 @@ class GuidanceNode(CrawlerNode):
         self.odom_watch = self.watchdog(self.p.odom_timeout)
         self._v = 0.0                  # forward speed of the last good odom
         self._child_frame = ""
-        self._last_step = None         # node-clock time of the last guidance step
+        self._last_step = None         # node-clock time [ns] of the last guidance step
         self._out = None
         self._state = "no path"
         self.last_refusal = ""
@@ -104,6 +104,8 @@ class GuidanceNode(CrawlerNode):
         self.cmd_pub = self.create_publisher(TwistStamped, I.CMD_VEL, COMMAND_QOS)
         self.error_pub = self.create_publisher(Float64MultiArray, I.TRACKING_ERROR,
                                                MONITOR_QOS)
+        # one message per topic, refilled each period (no message built per step)
+        self._cmd_msg, self._error_msg = TwistStamped(), LabelledArray(ERROR_LABELS)
         if waypoints is not None:
             # Latched, as the subscription below: every bag and late rviz gets the reference.
             self.path_pub = self.create_publisher(PathMsg, I.PATH, PATH_QOS)
@@ -114,6 +116,7 @@ class GuidanceNode(CrawlerNode):
         self.create_subscription(Odometry, I.ODOM, self._on_odom, ODOM_SUB_QOS)
         self.create_subscription(Float64MultiArray, I.TIMING, self._on_timing, MONITOR_QOS)
         self.diagnostics.values_fn = self._diagnostic_values
+        self._node_clock = self.get_clock()
         self.timer = self.create_timer(self.period, self._step)
         self.check_unknown_parameters()
 
@@ -213,24 +216,25 @@ class GuidanceNode(CrawlerNode):
     # -- one period
     def _step(self) -> None:
         self._apply_parameters()
-        now = self.get_clock().now()
+        now = self._node_clock.now().nanoseconds    # the one clock read of a period
         if self.guidance is None:
-            self._publish_zero()
+            self._publish_zero(now)
             self.diagnostics.update(Diagnostics.WARN, "no path")
             self.get_logger().warning(
                 f"no path: waiting for one on '{self.path_topic}' (nav_msgs/Path, latched) or "
                 f"set 'path_file'; zero cmd_vel", throttle_duration_sec=_WAITING_LOG)
             return
-        if self.odom_watch.stale():
+        if self.odom_watch.stale(now):
             if self._state != "odom stale":
-                self.get_logger().warning(f"odom stale ({self.odom_watch.age():.3g} s): zero cmd_vel")
+                self.get_logger().warning(f"odom stale ({self.odom_watch.age(now):.3g} s): "
+                                          "zero cmd_vel")
             self._state = "odom stale"
             self._last_step = None     # the reference point waits while the robot is stopped
             self.localiser.reset()     # and the next fix starts the estimate afresh
-            self._publish_zero()
+            self._publish_zero(now)
             self.diagnostics.update(Diagnostics.WARN, "odom stale")
             return
-        t = now.nanoseconds * 1e-9
+        t = now * 1e-9
         x, y, theta = self.localiser.pose(t)
         if not finite(x, y, theta):   # odom flows, but no fix for fix_timeout
             if self._state != "no fix":
@@ -239,24 +243,24 @@ class GuidanceNode(CrawlerNode):
                                           "zero cmd_vel")
             self._state = "no fix"
             self._last_step = None
-            self._publish_zero()
+            self._publish_zero(now)
             self.diagnostics.update(Diagnostics.WARN, "no fix")
             return
         level = self._degrade(t)
         if level == D.STOP:            # the controller misses too many periods: stand still
             self._state = "stopped: controller missing periods"
             self._last_step = None     # the reference point waits
-            self._publish_zero()
+            self._publish_zero(now)
             self.diagnostics.update(Diagnostics.WARN, self._state)
             return
-        dt = self.period if self._last_step is None else (now - self._last_step).nanoseconds * 1e-9
+        dt = self.period if self._last_step is None else (now - self._last_step) * 1e-9
         self._last_step = now
         self.guidance.position_noise = self.localiser.position_std
         out = self.guidance.step(x, y, theta, self._v, min(max(dt, 0.0), 2.0 * self.period))
         self._out = out
-        self._publish_cmd(out.v_d, out.omega_d)
-        self.error_pub.publish(labelled_array(
-            ERROR_LABELS, (out.lateral, out.longitudinal, out.heading, out.progress)))
+        self._publish_cmd(out.v_d, out.omega_d, now)
+        self.error_pub.publish(self._error_msg(
+            (out.lateral, out.longitudinal, out.heading, out.progress)))
         if out.done:
             if self._state != "goal reached":
                 self.get_logger().info(f"goal reached at s = {out.progress:.3f} m of "
@@ -270,15 +274,20 @@ class GuidanceNode(CrawlerNode):
             self._state = "tracking"
             self.diagnostics.update(Diagnostics.OK, self._state)
 
-    def _publish_cmd(self, v_d: float, omega_d: float) -> None:
-        msg = TwistStamped()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = self._child_frame
+    def _publish_cmd(self, v_d: float, omega_d: float, now: int | None = None) -> None:
+        """cmd_vel stamped ``now`` (ns on the node clock: the period's time, read once at its
+        start; None: read it here)."""
+        msg = self._cmd_msg
+        if now is None:
+            now = self._node_clock.now().nanoseconds
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 1_000_000_000)
+        if msg.header.frame_id != self._child_frame:
+            msg.header.frame_id = self._child_frame
         msg.twist.linear.x, msg.twist.angular.z = float(v_d), float(omega_d)
         self.cmd_pub.publish(msg)
 
-    def _publish_zero(self) -> None:
-        self._publish_cmd(0.0, 0.0)
+    def _publish_zero(self, now: int | None = None) -> None:
+        self._publish_cmd(0.0, 0.0, now)
 
     def _apply_parameters(self) -> None:
         changes = self.parameter_gate.take_pending()
