@@ -96,6 +96,16 @@ def child(node: str, executor_kind: str, ns: str, params_file: str, seconds: flo
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
 
+    steps = [0]                 # guidance: its steps are its cmd_vel publications
+    if node == "guidance":
+        publish = n.cmd_pub.publish
+
+        def counted(msg):
+            steps[0] += 1
+            publish(msg)
+
+        n.cmd_pub.publish = counted
+    count = (lambda: n.control_clock.steps) if node == "controller" else (lambda: steps[0])
     spin_for(WARMUP)
     prof = None
     if profile:
@@ -103,17 +113,17 @@ def child(node: str, executor_kind: str, ns: str, params_file: str, seconds: flo
         prof = cProfile.Profile(time.thread_time)   # CPU of the spinning thread, not wall
         prof.enable()
     c0, w0, t0 = time.process_time(), time.monotonic(), clock.now().nanoseconds
-    s0 = n.control_clock.steps if node == "controller" else 0
+    s0, m0 = count(), getattr(n, "missed_steps", 0)
     spin_for(seconds)
     c1, w1, t1 = time.process_time(), time.monotonic(), clock.now().nanoseconds
-    s1 = n.control_clock.steps if node == "controller" else 0
+    s1 = count()
     if prof is not None:
         import pstats
         prof.disable()
         pstats.Stats(prof, stream=sys.stderr).sort_stats("tottime").print_stats(30)
     report = {"cpu": c1 - c0, "wall": w1 - w0, "node_time": (t1 - t0) * 1e-9,
               "steps": s1 - s0, "state": getattr(n, "_state", ""),
-              "missed": getattr(n, "missed_steps", 0)}
+              "missed": getattr(n, "missed_steps", 0) - m0}
     executor.remove_node(n)
     shutdown_node(n)
     executor.shutdown()
@@ -233,7 +243,9 @@ def show(c: dict) -> None:
     for node, r in c["nodes"].items():
         periods = r["wall"] * 100.0
         ms = 1e3 * r["cpu"] / periods
-        extra = f", {r['steps']} steps, {r['missed']} missed" if node == "controller" else ""
+        extra = f", {r['steps']} steps ({1e3 * r['cpu'] / max(r['steps'], 1):.2f} ms each)"
+        if node == "controller":
+            extra += f", {r['missed']} periods missed"
         print(f"   {node + '_node':16s} {ms:5.2f} ms CPU per 10 ms period ({10 * ms:4.1f} % of a "
               f"core) over {r['wall']:.1f} s wall, {r['node_time']:.1f} s node time{extra}; "
               f"state {r['state'] or '-'}")

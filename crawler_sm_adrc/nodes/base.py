@@ -17,6 +17,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
 from rclpy.duration import Duration
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
@@ -109,6 +110,17 @@ class CrawlerNode(Node):
         self.rejects = RejectCounter(self.get_logger())
         self.diagnostics = Diagnostics(self)
         self.clock_sources = ClockSources(self)
+
+    def create_publisher(self, *args, event_callbacks: PublisherEventCallbacks | None = None,
+                         **kwargs):
+        """rclpy's, without the default QoS-event handlers on publishers unless callbacks are
+        given: each handler joins every wait of the executor (two per publisher, about a third
+        of the entities a SingleThreadedExecutor rebuilds its wait set from at each wake-up).
+        An incompatible subscriber is still reported: by its own side (a requested-QoS event)
+        and by this node's subscriptions, which keep theirs."""
+        if event_callbacks is None:
+            event_callbacks = PublisherEventCallbacks(use_default_callbacks=False)
+        return super().create_publisher(*args, event_callbacks=event_callbacks, **kwargs)
 
     def _take_later_plain_values(self) -> None:
         """A plain ``-p name:=value`` after a ``--params-file`` wins over the file's section for
