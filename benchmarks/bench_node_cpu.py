@@ -21,7 +21,9 @@ beside each case.
 ``--callbacks`` times only the nodes' own code of one period instead, without DDS or an
 executor: each node in this process on a sim clock set by hand, its odom callback and its
 step called directly (controller: odom, cmd_vel and the tick; guidance: odom, its step every
-other period at its 50 Hz), thread CPU per 100 Hz period, median and p99 over 2000 periods.
+other period at its 50 Hz), thread CPU per 100 Hz period, median and p99 over 2000 periods;
+and one SingleThreadedExecutor wake-up of each node with nothing ready (the wait set rebuilt
+from its entities, which each wake-up of a period pays before any callback).
 
 ``--profile NODE`` runs that node under cProfile instead and prints its top functions by own
 time (the profile of one control period: executor, /clock, conversion, parameter gate,
@@ -140,6 +142,7 @@ def callbacks(periods: int = 2000) -> dict:
     from geometry_msgs.msg import TwistStamped
     from nav_msgs.msg import Odometry
     from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rclpy.time import Time
 
@@ -188,6 +191,18 @@ def callbacks(periods: int = 2000) -> dict:
                 cost["guidance"].append(1e3 * (c1 - c0))
                 cost["controller"].append(1e3 * (c2 - c1))
         steps = c.control_clock.steps
+        wake = {}
+        for name, n in (("guidance", g), ("controller", c)):   # a wake-up with nothing ready
+            ex = SingleThreadedExecutor(context=ctx)
+            ex.add_node(n)
+            for _ in range(100):
+                ex.spin_once(timeout_sec=0.0)
+            c0 = time.thread_time()
+            for _ in range(1000):
+                ex.spin_once(timeout_sec=0.0)
+            wake[name] = time.thread_time() - c0     # ms per wake-up: s per 1000
+            ex.remove_node(n)
+            ex.shutdown()
     finally:
         shutdown_node(c)
         shutdown_node(g)
@@ -196,7 +211,7 @@ def callbacks(periods: int = 2000) -> dict:
     for name, v in cost.items():
         v = sorted(v)
         out[name] = {"median": statistics.median(v), "p99": v[int(0.99 * len(v))],
-                     "mean": statistics.fmean(v)}
+                     "mean": statistics.fmean(v), "single_executor_wake_ms": round(wake[name], 3)}
     out["controller"]["steps"] = steps
     out["guidance"]["state"] = g._state
     return out

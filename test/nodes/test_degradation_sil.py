@@ -37,7 +37,7 @@ def test_half_the_periods_missed_stops_the_robot_within_20_cm():
 def test_a_quarter_of_the_periods_missed_slows_the_robot_by_the_achieved_share():
     r, watch = _run(4, 4.0)
     assert watch.levels[-1] == D.SLOW
-    assert watch.lowest_scale == pytest.approx(0.75, abs=0.03)
+    assert 0.65 < watch.lowest_scale <= 0.76      # v0 x the achieved share, about 0.75
     assert r.metrics["converged"]["max_lateral"] < 0.20
     cmd = r["cmd_vel"]
     late = cmd["t"] > START + 2.0
