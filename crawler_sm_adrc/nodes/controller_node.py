@@ -48,7 +48,8 @@ from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains, ControllerConf
 from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE, load_gains_file
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.interfaces import CHANNELS, DISTURBANCE_LABELS, TIMING_LABELS, TRACK_LABELS
-from crawler_sm_adrc.nodes.base import CrawlerNode, LabelledArray, StampedTrackCmd, node_main, wait_acked
+from crawler_sm_adrc.nodes.base import (CrawlerNode, LabelledArray, StampedTrackCmd, node_main,
+                                        wait_acked)
 from crawler_sm_adrc.nodes.parameters import Changes
 from crawler_sm_adrc.nodes.diagnostics import Diagnostics, finite
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, ODOM_SUB_QOS
