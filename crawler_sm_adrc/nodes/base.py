@@ -37,7 +37,8 @@ from crawler_sm_adrc.nodes.set_services import WholeSetParameterServices
 from crawler_sm_adrc.nodes.usage import usage_text
 
 __all__ = ["CrawlerNode", "LabelledArray", "StampedTrackCmd", "init_context", "labelled_array",
-           "make_executor", "node_main", "run_node", "shutdown_node", "spin_until_signal", "usage_text", "wait_acked"]
+           "make_executor", "node_main", "run_node", "shutdown_node", "spin_until_signal",
+           "usage_text", "wait_acked"]
 
 
 def labelled_array(labels: Sequence[str], values: Sequence[float]) -> Float64MultiArray:
