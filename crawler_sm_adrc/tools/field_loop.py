@@ -100,7 +100,8 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
         summary = dict(bag=str(bag), driver=driver, sim_time=stack.sim.steps / cfg.rate_hz,
                        wall_time=time.monotonic() - wall0,
                        finished=finished, received=rec.received,
-                       stop_reason=getattr(stack.driver_node, "stop_reason", ""))
+                       stop_reason=getattr(stack.driver_node, "stop_reason", ""),
+                       watch_events=list(getattr(stack.driver_node, "watch_events", [])))
         rec.stop()
     finally:
         stack.close()
@@ -213,6 +214,10 @@ def _parser():
     ap.add_argument("--check-plants", type=int, default=13,
                     help="widened plants of the gate (default 13: the nominal, 6 edges, 6 draws)")
     ap.add_argument("--check-seeds", type=int, default=2, help="terrain seeds of the gate (default 2)")
+    ap.add_argument("--reuse-recordings", action="store_true",
+                    help="identify from the excite and u_trial bags already in --out (a run of the "
+                         "same --robot) instead of recording them again: retune settings compared "
+                         "on the same data")
     return ap
 
 
@@ -270,6 +275,19 @@ class HeldOut:
     stats: dict[str, dict]
     on_robot: object           # tuning.transfer.Verdict of the retune against the shipped gains
     seconds: float
+
+
+def reused_recordings(out: FilePath) -> Recordings:
+    """Step 1 skipped: the bags and their summary of an earlier run into ``out``."""
+    previous = out / "field_loop.json"
+    bags = [out / "excite", out / "u_trial"]
+    missing = [str(b) for b in bags + [previous] if not b.exists()]
+    if missing:
+        raise FileNotFoundError(f"--reuse-recordings: {', '.join(missing)} not found (run the loop "
+                                f"into --out {out} once without it)")
+    summary = json.loads(previous.read_text())["summary"]
+    print(f"field loop: reusing the recordings in {out}", file=sys.stderr)
+    return Recordings([str(b) for b in bags], summary, {})
 
 
 def record_step(out: FilePath, robot: str, excite_mode: str) -> Recordings:
@@ -438,7 +456,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.swarm_seeds, args.terrain_seeds = args.swarm_seeds[:1], args.terrain_seeds[:2]
         args.check_plants, args.check_seeds = 7, 1
     t0 = time.monotonic()
-    rec = record_step(out, args.robot, args.excite_mode)
+    rec = reused_recordings(out) if args.reuse_recordings else record_step(out, args.robot, args.excite_mode)
     ide = identify_step(out, rec.bags, args.robot, rec.bags[1])
     ret = retune_step(out, ide.preset, args)
     if ret is None:

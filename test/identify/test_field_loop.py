@@ -93,3 +93,15 @@ def test_trial_stats_means_and_worst_over_runs():
     assert s["mean_lateral"] == 0.02 and s["max_lateral"] == 0.2
     assert s["conv_mean_lateral"] == 0.004 and s["conv_max_lateral"] == 0.05     # a run never within 5 cm: out
     assert (s["converged"], s["finished"], s["runs"]) == (1, 1, 2)
+
+
+def test_reused_recordings_are_read_from_out_and_missing_ones_are_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="--reuse-recordings: .*excite.*u_trial.*field_loop.json"):
+        field_loop.reused_recordings(tmp_path)
+    for bag in ("excite", "u_trial"):
+        (tmp_path / bag).mkdir()
+    summary = {"excite": {"sim_time": 75.0, "wall_time": 40.0, "received": 9, "stop_reason": ""}}
+    (tmp_path / "field_loop.json").write_text(json.dumps({"summary": summary}))
+    rec = field_loop.reused_recordings(tmp_path)
+    assert rec.bags == [str(tmp_path / "excite"), str(tmp_path / "u_trial")]
+    assert rec.summary == summary and rec.seconds == {}
