@@ -255,17 +255,17 @@ class SilStack:
             ok = wanted <= {s.topic_name for s in self.bag_recorder.subscriptions}
         return ok
 
-    def drive(self, deadline: float | None, tail_steps: int = 0) -> bool:
+    def drive(self, deadline: float | None, tail_steps: int = 0, stall: float | None = None) -> bool:
         """Run the sim until the driver is done (guidance_node: the SIL recorder's end rule),
         then ``tail_steps`` more steps; stop and drain. False if the wall-clock ``deadline``
-        came first."""
+        came first, or ``stall`` wall seconds passed without a sim step."""
         done = (lambda: self.recorder.finished) if self.driver is None else \
             (lambda: self.driver.done(self.driver_node))
         self.sim.start()
-        ok = self.spin_until(done, deadline, 0.05)
+        ok = self.spin_until(done, deadline, 0.05, stall)
         if ok and tail_steps:
             end = self.sim.steps + tail_steps
-            ok = self.spin_until(lambda: self.sim.steps >= end, deadline, 0.05)
+            ok = self.spin_until(lambda: self.sim.steps >= end, deadline, 0.05, stall)
         self.sim.stop()
         self.drain()
         return ok

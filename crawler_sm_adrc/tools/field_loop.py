@@ -47,6 +47,8 @@ from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE
 from crawler_sm_adrc.tuning.fitness import OBJECTIVES
 
 ROBOT = "field_robot_slow"      # config/plant/field_robot_slow.yaml
+STALL = 120.0                   # [s] wall without a sim step: the nodes hang (a busy machine only slows them)
+CONNECT_TIMEOUT = 600.0         # [s] wall for DDS discovery of the run's nodes
 SHIPPED = "config/gains/u_spsma_sim.yaml"
 DEFAULT = DEFAULT_GAINS_FILE   # controller_node's gains_file default: the gains a robot runs unless told
 #: Tolerance per recovered quantity (relative unless said): 10 % on drive and damping,
@@ -60,9 +62,14 @@ TOLERANCE = {"drive_left_per_mass": 0.10, "drive_right_per_mass": 0.10, "damping
 
 def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str = "grass", seed: int = 1,
                gains_file: str = SHIPPED, excite_overrides: dict | None = None, path: str = "u",
-               timeout: float = 600.0) -> dict:
+               timeout: float | None = None, stall: float = STALL) -> dict:
     """One run through the nodes on sim time (sil's SilStack), recorded into ``bag`` by
     crawler_record's node; returns a summary.
+
+    Lock-step: the sim waits for the nodes, so on a busy machine a run takes what it takes (the
+    74 s excitation took 600 s of wall time with the machine-speed loop at 1.4 s). It is ended
+    only by ``stall`` wall seconds without a sim step (a hang) or the wall ``timeout`` (none by
+    default); a run that ended so raises: a truncated recording is not the loop's.
 
     driver: 'excite' (excite_node -> cmd_vel, or track_cmd in voltage mode, from rest at the
     origin) or 'guidance' (guidance_node on ``path``, from the paper's start). The run ends 1 s
@@ -89,13 +96,13 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
         spec = excite_driver(excite, over)
     per_node = node_parameters(cfg, sc, False, {"sim_node": sim})
     wall0 = time.monotonic()
-    deadline = wall0 + timeout
+    deadline = None if timeout is None else wall0 + timeout
     stack = SilStack(cfg, sc, per_node, can=False, executor="single", driver=spec,
                      recorder=lambda ctx: BagRecorderNode(context=ctx, parameter_overrides=over(dict(output=str(bag)))))
     try:
-        if not stack.spin_until(stack.connected, deadline, 0.01):
-            raise TimeoutError(f"nodes did not connect within {timeout:g} s")
-        finished = stack.drive(deadline, tail_steps=100)     # 1 s of zero after the end
+        if not stack.spin_until(stack.connected, wall0 + CONNECT_TIMEOUT, 0.01):
+            raise TimeoutError(f"nodes did not connect within {CONNECT_TIMEOUT:g} s")
+        finished = stack.drive(deadline, tail_steps=100, stall=stall)     # 1 s of zero after the end
         rec = stack.bag_recorder
         summary = dict(bag=str(bag), driver=driver, sim_time=stack.sim.steps / cfg.rate_hz,
                        wall_time=time.monotonic() - wall0,
@@ -105,6 +112,11 @@ def sil_record(bag: FilePath, driver: str, *, plant: str = ROBOT, terrain: str =
         rec.stop()
     finally:
         stack.close()
+    if not finished:
+        why = (f"no sim step for {stall:g} s of wall time" if timeout is None or time.monotonic() < deadline
+               else f"the wall-clock limit of {timeout:g} s")
+        raise TimeoutError(f"the {driver} run into {bag} ended at {summary['sim_time']:.1f} s of sim time "
+                           f"before its end ({why}): the recording is truncated")
     return summary
 
 
@@ -278,16 +290,15 @@ class HeldOut:
 
 
 def reused_recordings(out: FilePath) -> Recordings:
-    """Step 1 skipped: the bags and their summary of an earlier run into ``out``."""
-    previous = out / "field_loop.json"
+    """Step 1 skipped: the bags of an earlier run into ``out`` (and their summary, recordings.json)."""
     bags = [out / "excite", out / "u_trial"]
-    missing = [str(b) for b in bags + [previous] if not b.exists()]
+    missing = [str(b) for b in bags if not b.exists()]
     if missing:
         raise FileNotFoundError(f"--reuse-recordings: {', '.join(missing)} not found (run the loop "
                                 f"into --out {out} once without it)")
-    summary = json.loads(previous.read_text())["summary"]
+    summary = out / "recordings.json"
     print(f"field loop: reusing the recordings in {out}", file=sys.stderr)
-    return Recordings([str(b) for b in bags], summary, {})
+    return Recordings([str(b) for b in bags], json.loads(summary.read_text()) if summary.exists() else {}, {})
 
 
 def record_step(out: FilePath, robot: str, excite_mode: str) -> Recordings:
@@ -304,6 +315,7 @@ def record_step(out: FilePath, robot: str, excite_mode: str) -> Recordings:
         seconds[f"record {name}"] = summary[name]["wall_time"]
         print(f"field loop: recorded {bag} ({summary[name]['sim_time']:.0f} s sim, "
               f"{summary[name]['wall_time']:.0f} s wall)", file=sys.stderr)
+    (out / "recordings.json").write_text(json.dumps(summary, indent=1))
     return Recordings(bags, summary, seconds)
 
 

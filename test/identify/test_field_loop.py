@@ -96,12 +96,13 @@ def test_trial_stats_means_and_worst_over_runs():
 
 
 def test_reused_recordings_are_read_from_out_and_missing_ones_are_named(tmp_path):
-    with pytest.raises(FileNotFoundError, match="--reuse-recordings: .*excite.*u_trial.*field_loop.json"):
+    with pytest.raises(FileNotFoundError, match="--reuse-recordings: .*excite.*u_trial.* not found"):
         field_loop.reused_recordings(tmp_path)
     for bag in ("excite", "u_trial"):
         (tmp_path / bag).mkdir()
+    assert field_loop.reused_recordings(tmp_path).summary == {}
     summary = {"excite": {"sim_time": 75.0, "wall_time": 40.0, "received": 9, "stop_reason": ""}}
-    (tmp_path / "field_loop.json").write_text(json.dumps({"summary": summary}))
+    (tmp_path / "recordings.json").write_text(json.dumps(summary))
     rec = field_loop.reused_recordings(tmp_path)
     assert rec.bags == [str(tmp_path / "excite"), str(tmp_path / "u_trial")]
     assert rec.summary == summary and rec.seconds == {}
