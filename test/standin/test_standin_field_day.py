@@ -92,13 +92,15 @@ def two_busy_loops():
             p.wait()
 
 
+# the open-loop sequence, shortened to 42 s (test_standin_loop.py's)
+SHORT = dict(mode="voltage", step_time=1.5, chirp_time=8.0, prbs_time=14.0)
 # what the fit determines on this robot (the turning parameters are looser: docs/identify.md)
 COMPARED = ("drive_left_per_mass", "drive_right_per_mass", "damping_left_per_mass", "damping_right_per_mass")
 
 
 def _identified(tmp_path, name):
     bag = tmp_path / name
-    s = field_loop.sil_record(bag, "excite", plant=HEAVY, excite_overrides={"mode": "voltage"})
+    s = field_loop.sil_record(bag, "excite", plant=HEAVY, excite_overrides=SHORT)
     assert s["finished"], s
     result, _, _ = identify_tool.run([str(bag)], tmp_path / f"{name}.yaml")
     return result.params
