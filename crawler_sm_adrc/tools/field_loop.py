@@ -14,7 +14,8 @@ recorded by crawler_record's own BagRecorderNode with its default preset:
    (what speeds determine: per-mass drive and damping per track, lag, delay...) with a stated
    tolerance each; the U trial replayed on the identified plant (crawler_identify --validate:
    predicted lateral error and command statistics against the recorded ones);
-3. crawler_tune on the identified preset (and samples of its uncertainty), from the
+3. crawler_tune on the identified preset (and samples of its uncertainty, widened for what a
+   fit cannot see: ``--plant-widen``, on by default), from the
    controller's default gains (controller_node's gains_file default), for the lateral
    (cross-track) error by default (``--objective``: what the check below measures), once per
    swarm seed (``--swarm-seeds``), keeping the run of the lowest training fitness;
@@ -221,8 +222,9 @@ def _parser():
                     help="excitation open loop (track volts, default) or closed loop (speed references)")
     ap.add_argument("--plant-fitness", choices=("mean", "worst"), default="mean",
                     help="how the retune combines its plants (crawler_tune --plant-fitness; default mean)")
-    ap.add_argument("--plant-widen", action="store_true",
-                    help="retune on the widened plant set (crawler_tune --plant-widen)")
+    ap.add_argument("--plant-widen", action=argparse.BooleanOptionalAction, default=True,
+                    help="retune on the widened plant set (crawler_tune --plant-widen; default: on, "
+                         "the retune that transferred to the stand-in robot, docs/identify.md)")
     ap.add_argument("--check-plants", type=int, default=13,
                     help="widened plants of the gate (default 13: the nominal, 6 edges, 6 draws)")
     ap.add_argument("--check-seeds", type=int, default=2, help="terrain seeds of the gate (default 2)")

@@ -106,3 +106,9 @@ def test_reused_recordings_are_read_from_out_and_missing_ones_are_named(tmp_path
     rec = field_loop.reused_recordings(tmp_path)
     assert rec.bags == [str(tmp_path / "excite"), str(tmp_path / "u_trial")]
     assert rec.summary == summary and rec.seconds == {}
+
+
+def test_the_retune_is_widened_by_default_and_can_be_narrowed():
+    """The widened plant set is what transferred to the stand-in robot (docs/identify.md)."""
+    assert field_loop._parser().parse_args([]).plant_widen is True
+    assert field_loop._parser().parse_args(["--no-plant-widen"]).plant_widen is False
