@@ -93,3 +93,22 @@ def test_trial_stats_means_and_worst_over_runs():
     assert s["mean_lateral"] == 0.02 and s["max_lateral"] == 0.2
     assert s["conv_mean_lateral"] == 0.004 and s["conv_max_lateral"] == 0.05     # a run never within 5 cm: out
     assert (s["converged"], s["finished"], s["runs"]) == (1, 1, 2)
+
+
+def test_reused_recordings_are_read_from_out_and_missing_ones_are_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="--reuse-recordings: .*excite.*u_trial.* not found"):
+        field_loop.reused_recordings(tmp_path)
+    for bag in ("excite", "u_trial"):
+        (tmp_path / bag).mkdir()
+    assert field_loop.reused_recordings(tmp_path).summary == {}
+    summary = {"excite": {"sim_time": 75.0, "wall_time": 40.0, "received": 9, "stop_reason": ""}}
+    (tmp_path / "recordings.json").write_text(json.dumps(summary))
+    rec = field_loop.reused_recordings(tmp_path)
+    assert rec.bags == [str(tmp_path / "excite"), str(tmp_path / "u_trial")]
+    assert rec.summary == summary and rec.seconds == {}
+
+
+def test_the_retune_is_widened_by_default_and_can_be_narrowed():
+    """The widened plant set is what transferred to the stand-in robot (docs/identify.md)."""
+    assert field_loop._parser().parse_args([]).plant_widen is True
+    assert field_loop._parser().parse_args(["--no-plant-widen"]).plant_widen is False
