@@ -4,7 +4,8 @@
   phi = 0): the sensor model's fused pose, the localisation filter's prediction and the wheel
   odometry of the CAN bridge use it (the plant integrates eq. 1 with its own slip inside its
   step).
-- :func:`body_twist`: the body twist of two track speeds (eq. 3 inverted).
+- :func:`track_speeds_of_twist` / :func:`body_twist`: the track speeds of a body twist (eq. 3,
+  no slip) and the body twist of two track speeds (eq. 3 inverted).
 - :func:`track_commands` / :func:`channel_commands`: the two channels' commands mixed into the
   two tracks' and back (eq. 10).
 
@@ -39,6 +40,13 @@ def unicycle_one(x, y, theta, v, omega, h):
     course = theta + half
     chord = v * h * (math.sin(half) / half if abs(half) > 1e-4 else 1.0 - half * half / 6.0)
     return x + chord * math.cos(course), y + chord * math.sin(course), theta + 2.0 * half
+
+
+def track_speeds_of_twist(v, omega, b):
+    """(v_left, v_right) of a body twist ``v`` (m/s), ``omega`` (rad/s) on gauge ``b`` (m), without
+    slip (what the encoders read): eq. 3, ``v_l = v - omega b/2``, ``v_r = v + omega b/2``."""
+    d = 0.5 * b
+    return v - omega * d, v + omega * d
 
 
 def body_twist(v_left, v_right, b):

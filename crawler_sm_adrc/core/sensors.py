@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .kinematics import unicycle_step
+from .kinematics import body_twist, unicycle_step
 from .params import load_yaml, positive, spec, validate
 from .terrain import preset_path
 
@@ -166,7 +166,7 @@ class SensorModel:
         if k != self._twist_k:
             nl, nr = self._noise(shape, p.track_speed_noise, 2)
             v_l, v_r = plant.v_left + nl, plant.v_right + nr
-            self._twist = (0.5 * (v_l + v_r), (v_r - v_l) / plant.params.b)   # eq. 3 inverted
+            self._twist = body_twist(v_l, v_r, plant.params.b)   # eq. 3 inverted
             self._twist_k, self._twist_time = k, t
         while self._in_flight and self._in_flight[0][0] + p.pose_latency <= t + 1e-9:
             self._pose_time, self._pose = self._in_flight.popleft()

@@ -29,6 +29,7 @@ import math
 
 import numpy as np
 
+from ..core.kinematics import track_commands
 from ..core.params import positive, spec
 
 PHASES = ("v steps", "omega steps", "v chirp", "omega chirp", "prbs")
@@ -126,7 +127,8 @@ class Excitation:
     def track_volts(self, u_v: float, u_w: float) -> tuple[float, float]:
         """Voltage mode: (left, right) track volts of the channel voltages (eq. 10), clipped."""
         lim = self.p.max_voltage
-        return (min(max(u_v - u_w, -lim), lim), min(max(u_v + u_w, -lim), lim))
+        u_l, u_r = track_commands(u_v, u_w)
+        return (min(max(u_l, -lim), lim), min(max(u_r, -lim), lim))
 
 
 CHANNEL_NAMES = ("v", "omega")

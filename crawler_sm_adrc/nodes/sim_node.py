@@ -36,6 +36,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from crawler_sm_adrc.core.kinematics import body_twist, track_speeds_of_twist
 from crawler_sm_adrc.core.params import SimNodeParams
 from crawler_sm_adrc.core.sensors import SensorModel, load_sensor_params
 from crawler_sm_adrc.core.terrain import Terrain, load_terrain_params
@@ -428,14 +429,14 @@ class SimNode(CrawlerNode):
     def _encoders(self, m) -> None:
         """Track speeds as the encoders read them (eq. 3 from the measured v, omega), and the
         dead reckoning and track travel integrated from them (trapezoid between samples)."""
-        d = 0.5 * self.plant_params.b
-        vl, vr = m.v - m.omega * d, m.v + m.omega * d
+        b = self.plant_params.b
+        vl, vr = track_speeds_of_twist(m.v, m.omega, b)
         if self._enc is not None:
             t_prev, vl0, vr0 = self._enc
             h = m.twist_time - t_prev
             if h > 0.0:
                 ml, mr = 0.5 * (vl0 + vl), 0.5 * (vr0 + vr)
-                v, w = 0.5 * (ml + mr), (mr - ml) / (2.0 * d)
+                v, w = body_twist(ml, mr, b)
                 x, y, th = self._wheel
                 mid = th + 0.5 * w * h
                 self._wheel = [x + v * h * math.cos(mid), y + v * h * math.sin(mid), th + w * h]
@@ -478,8 +479,8 @@ class SimNode(CrawlerNode):
     def _publish_wheel_odom(self, stamp) -> None:
         x, y, th = self._wheel
         _, vl, vr = self._enc
-        self.wheel_pub.publish(self._odometry(self._wheel_msg, stamp, x, y, th, 0.5 * (vl + vr),
-                                              (vr - vl) / self.plant_params.b))
+        v, omega = body_twist(vl, vr, self.plant_params.b)
+        self.wheel_pub.publish(self._odometry(self._wheel_msg, stamp, x, y, th, v, omega))
 
     # -- parameters, diagnostics, shutdown
     def _apply_parameters(self) -> SimNodeParams:

@@ -38,6 +38,7 @@ import numpy as np
 
 from ..core import params as P
 from ..core import simulate
+from ..core.kinematics import channel_commands
 from ..core.metrics import itae_areas
 from ..core.params import ParameterError, as_dict, load_yaml, positive, spec, validate
 from ..core.resources import config_path
@@ -338,7 +339,7 @@ class GainFitness:
             w = self.weights
             J = np.full(n, np.nan)
             if len(t) >= 2:
-                u_v, u_w = 0.5 * (u_r + u_l), 0.5 * (u_r - u_l)        # eq. 10
+                u_v, u_w = channel_commands(u_l, u_r)                  # eq. 10
                 tv = np.sum(np.abs(np.diff(u_v, axis=0)), axis=0) + np.sum(np.abs(np.diff(u_w, axis=0)), axis=0)
                 e = lat if w.objective == "lateral" else np.hypot(lat, lon)
                 J = (_trapezoid_itae(t, e) + w.heading * _trapezoid_itae(t, hdg)

@@ -1,4 +1,4 @@
-"""core/kinematics.py: eq. 1 integrated exactly, eq. 3 inverted, eq. 10 and its inverse."""
+"""core/kinematics.py: eq. 1 integrated exactly, eq. 3 and its inverse, eq. 10 and its inverse."""
 
 import math
 
@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, strategies as st
 
 from crawler_sm_adrc.core.kinematics import (body_twist, channel_commands, track_commands,
-                                             unicycle_one, unicycle_step)
+                                             track_speeds_of_twist, unicycle_one, unicycle_step)
 
 finite = st.floats(-30.0, 30.0, allow_nan=False)
 speed = st.floats(-2.0, 2.0, allow_nan=False)
@@ -24,7 +24,8 @@ def test_eq10_mix_and_unmix_are_inverse(u_v, u_w):
 
 @given(speed, rate, st.floats(0.3, 1.0))
 def test_body_twist_inverts_the_track_speeds_of_a_twist(v, omega, b):
-    v_l, v_r = v - 0.5 * b * omega, v + 0.5 * b * omega
+    v_l, v_r = track_speeds_of_twist(v, omega, b)
+    assert v_r - v_l == pytest.approx(b * omega, abs=1e-12)        # the gauge turns the body
     assert body_twist(v_l, v_r, b) == (pytest.approx(v, abs=1e-12), pytest.approx(omega, abs=1e-12))
 
 
