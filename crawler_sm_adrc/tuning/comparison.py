@@ -1,4 +1,4 @@
-"""The paper's comparison in simulation (Tables 3-6): PSO against SPSO tuning in lockstep, and
+"""The paper's comparison in simulation (Tables 3-6): PSO against SPSO tuning interleaved, and
 gain sets evaluated on held-out terrain seeds, summarised as the paper's tables and eq. 47.
 
 ``crawler_compare`` is the command over these; the field loop evaluates its gains with
@@ -114,9 +114,9 @@ def levels_off(history: np.ndarray, tol: float = 0.01) -> int:
 # ---------------------------------------------------------------------------------- tuning
 
 def tune_path(problem, budget: dict, seed: int, quiet: bool):
-    """Both algorithms, `repeats` runs each, in lockstep. Returns ({alg: [Result]}, interrupted)."""
+    """Both algorithms, `repeats` runs each, interleaved. Returns ({alg: [Result]}, interrupted)."""
     from crawler_sm_adrc.tuning import StopOnInterrupt
-    from crawler_sm_adrc.tuning.lockstep import optimise_lockstep
+    from crawler_sm_adrc.tuning.interleaved import optimise_interleaved
 
     runs, keys = [], []
     for alg, _ in ALGORITHMS:
@@ -140,7 +140,7 @@ def tune_path(problem, budget: dict, seed: int, quiet: bool):
                     bar.set_postfix({a.upper(): f"{best[a]:.4g}" for a, _ in ALGORITHMS}, refresh=False)
                     bar.update(1)
                 return stop.interrupted
-            results = optimise_lockstep(evaluate, runs, callback)
+            results = optimise_interleaved(evaluate, runs, callback)
     finally:
         if bar is not None:
             bar.close()

@@ -15,7 +15,7 @@ from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc.tuning import ChunkedPoolEvaluator, optimise
 from crawler_sm_adrc.tuning.fitness import (FitnessWeights, GainFitness, GainSpace, load_bounds,
                                             turn_horizon)
-from crawler_sm_adrc.tuning.lockstep import optimise_lockstep
+from crawler_sm_adrc.tuning.interleaved import optimise_interleaved
 
 SMA = load_gains_file(config_path("gains", "u_sma.yaml"))
 
@@ -207,7 +207,7 @@ def test_tuning_is_reproducible_from_its_seed_and_respects_bounds(space, scenari
     assert a.history[-1] <= f(space.vector(*SMA)[None, :])[0]  # never worse than the start
 
 
-def test_lockstep_runs_equal_separate_runs(space, scenario):
+def test_interleaved_runs_equal_separate_runs(space, scenario):
     f = GainFitness(scenario, space, seeds=(1,), horizon=1.0)
     runs = [dict(bounds=space.bounds, algorithm=alg, particles=4, iterations=3, seed=s)
             for alg, s in (("pso", 1), ("spso", 1), ("spso", 2))]
@@ -217,7 +217,7 @@ def test_lockstep_runs_equal_separate_runs(space, scenario):
         calls.append(x.shape[0])
         return f(x)
 
-    together = optimise_lockstep(evaluate, runs)
+    together = optimise_interleaved(evaluate, runs)
     assert calls == [12, 12, 12]  # one stacked evaluation per iteration
     for r, res in zip(runs, together):
         alone = optimise(f, **r)
@@ -225,7 +225,7 @@ def test_lockstep_runs_equal_separate_runs(space, scenario):
         np.testing.assert_allclose(res.best_position, alone.best_position, rtol=1e-12)
 
 
-def test_lockstep_propagates_errors():
+def test_interleaved_runs_propagate_errors():
     from crawler_sm_adrc.tuning import Bounds
 
     def bad(x):
@@ -233,7 +233,7 @@ def test_lockstep_propagates_errors():
 
     runs = [dict(bounds=Bounds([0.0], [1.0]), particles=2, iterations=2, seed=s) for s in (1, 2)]
     with pytest.raises(RuntimeError, match="simulator broke"):
-        optimise_lockstep(bad, runs)
+        optimise_interleaved(bad, runs)
 
 
 def test_weights_validated():

@@ -1,4 +1,4 @@
-"""Several swarm runs in lockstep: each iteration, all their swarms are evaluated in ONE call.
+"""Several swarm runs interleaved: each iteration, all their swarms are evaluated in ONE call.
 
 A batched simulation costs nearly the same for 20 or 200 particles (numpy's per-call overhead
 dominates at these sizes), so repeated tuning runs (PSO and SPSO, several seeds: Fig. 6's band)
@@ -71,9 +71,10 @@ class _Rendezvous:
                 self._run()
 
 
-def optimise_lockstep(evaluate: Callable[[np.ndarray], np.ndarray], runs: Sequence[Mapping[str, Any]],
-                      callback: Callable[[int, State], Any] | None = None) -> list[Result]:
-    """Run ``optimise(None, evaluate=..., **runs[i])`` for every i, in lockstep.
+def optimise_interleaved(evaluate: Callable[[np.ndarray], np.ndarray], runs: Sequence[Mapping[str, Any]],
+                         callback: Callable[[int, State], Any] | None = None) -> list[Result]:
+    """Run ``optimise(None, evaluate=..., **runs[i])`` for every i, interleaved
+    iteration by iteration (one ``evaluate`` call for all runs' rows).
 
     runs: keyword arguments of :func:`optimise` per run (bounds, algorithm, particles,
     iterations, seed, init, target, penalty; not objective/evaluate/callback).
@@ -83,11 +84,11 @@ def optimise_lockstep(evaluate: Callable[[np.ndarray], np.ndarray], runs: Sequen
     """
     runs = [dict(r) for r in runs]
     if not runs:
-        raise ValueError("optimise_lockstep: no runs")
+        raise ValueError("optimise_interleaved: no runs")
     for i, r in enumerate(runs):
         clash = {"objective", "evaluate", "callback"} & set(r)
         if clash:
-            raise ValueError(f"optimise_lockstep: run {i} sets {sorted(clash)}; give evaluate/callback here")
+            raise ValueError(f"optimise_interleaved: run {i} sets {sorted(clash)}; give evaluate/callback here")
     meet = _Rendezvous(evaluate, len(runs))
     results: list[Result | None] = [None] * len(runs)
     errors: list[BaseException] = []
