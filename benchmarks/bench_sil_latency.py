@@ -29,7 +29,7 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 from crawler_sm_adrc.core import simulate  # noqa: E402
 from crawler_sm_adrc.core.resources import config_path  # noqa: E402
-from crawler_sm_adrc.sil.run import EXECUTORS, run_sil  # noqa: E402
+from crawler_sm_adrc.sil.run import EXECUTORS, prepare_sil  # noqa: E402
 
 SKIP = 20   # first control steps not timed (start-up)
 
@@ -110,10 +110,11 @@ def pct(values, q):
 
 def run(executor: str, sim_seconds: float, sync: bool) -> None:
     probe = Probe()
-    r = run_sil("u", gains_file=config_path("gains", "u_psma.yaml"), seed=1, timeout=600.0,
-                    executor=executor, sim_config=simulate.SimConfig(t_max=sim_seconds),
-                    instrument=probe.attach,
-                    node_overrides={"controller_node": {"sync_to_odom": sync}})
+    with prepare_sil("u", gains_file=config_path("gains", "u_psma.yaml"), seed=1,
+                     executor=executor, sim_config=simulate.SimConfig(t_max=sim_seconds),
+                     node_overrides={"controller_node": {"sync_to_odom": sync}}) as trial:
+        probe.attach(trial.nodes)
+        r = trial.run(timeout=600.0)
     steps = max(1, probe.last_step - probe.first_step)
     cpu_total = probe.cpu_window[1] - probe.cpu_window[0]
     print(f"\n## executor '{executor}', sync_to_odom {str(sync).lower()}: {r.steps} control steps ({r.sim_time:.1f} s sim) in "

@@ -34,8 +34,8 @@ from crawler_sm_adrc.sil.config import NODE_NAMES, SilConfig, load_config, start
 from crawler_sm_adrc.sil.reference import core_scenario, core_trial, run_core
 
 #: Names of ``sil.run`` (rclpy), loaded when first asked for.
-_ROS_NAMES = ("CAN_SIM_REMAPS", "Driver", "EXECUTORS", "SilResult", "SilStack", "node_parameters",
-              "run_demo_trial", "run_sil")
+_ROS_NAMES = ("CAN_SIM_REMAPS", "Driver", "EXECUTORS", "SilResult", "SilStack", "SilTrial",
+              "node_parameters", "prepare_sil", "run_demo_trial", "run_sil")
 
 __all__ = ["NODE_NAMES", "SilConfig", "core_scenario", "core_trial", "load_config", "run_core",
            "start_pose", *_ROS_NAMES]

@@ -317,11 +317,94 @@ class SilStack:
 # ---------------------------------------------------------------------------------------------
 # The run
 
+def _check_timeouts(timeout, stall_timeout) -> None:
+    for name, value in (("timeout", timeout), ("stall_timeout", stall_timeout)):
+        if value is not None and not (isinstance(value, (int, float)) and value > 0):
+            raise ValueError(f"{name} must be a positive number of seconds or None, got {value!r}")
+    if timeout is None and stall_timeout is None:
+        raise ValueError("timeout and stall_timeout are both None: nothing would end a hung run")
+
+
+class SilTrial:
+    """A SIL trial set up by :func:`prepare_sil`: its nodes exist and nothing runs yet.
+
+    ``nodes`` ({'sim', 'guidance', 'controller', 'recorder': node}, 'can_bridge' too in CAN
+    mode) is there for a caller that watches the run (a benchmark wraps callbacks, a test
+    subscribes or stops a publisher) before :meth:`run` starts it. :meth:`run` runs it once and
+    closes the nodes; :meth:`close` (or ``with``) closes a trial that is not run.
+    """
+
+    def __init__(self, path_name: str, cfg: SilConfig, stack: SilStack, wall0: float):
+        self.path_name, self.cfg, self._stack, self._wall0 = path_name, cfg, stack, wall0
+        self.nodes = stack.named_nodes()
+
+    def __enter__(self) -> "SilTrial":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._stack is not None:
+            stack, self._stack = self._stack, None
+            stack.close()
+
+    def run(self, timeout: float | None = 120.0, stall_timeout: float | None = None) -> SilResult:
+        """Run the trial to its end: ``timeout``: wall seconds since :func:`prepare_sil` began
+        (None: no limit); ``stall_timeout``: wall seconds without a sim step, or without the
+        nodes discovering each other, before the run ends as timed out (None: off): the guard
+        against a hang that a slow or busy machine does not trip."""
+        if self._stack is None:
+            raise RuntimeError("a SilTrial runs once")
+        stack, wall0 = self._stack, self._wall0
+        try:
+            _check_timeouts(timeout, stall_timeout)
+            deadline = None if timeout is None else wall0 + timeout
+            found = deadline if stall_timeout is None else wall0 + stall_timeout
+            if deadline is not None and found is not None:
+                found = min(found, deadline)
+            if not stack.spin_until(stack.connected, found, 0.01):
+                raise TimeoutError(f"SIL nodes did not discover each other within {found - wall0:g} s")
+            sim, recorder = stack.sim, stack.recorder
+            sim.start()
+            timed_out = not stack.spin_until(lambda: recorder.finished, deadline, 0.05, stall_timeout)
+            sim.stop()
+            stack.drain()
+            wall = time.monotonic() - wall0
+            topics = recorder.arrays(origin=sim.p.start_time)
+            done = bool(recorder.done_at is not None and recorder.finished and not recorder.diverged)
+            counts = dict(steps=sim.steps, lockstep_timeouts=sim.lockstep_timeouts,
+                          zero_input_steps=sim.zero_input_steps)
+            can_stats = stack.can_statistics() if stack.can else None
+            diverged = recorder.diverged
+        finally:
+            self.close()
+        return _result(self.path_name, self.cfg, topics, done=done, diverged=diverged,
+                       timed_out=timed_out, wall_time=wall, can=can_stats, **counts)
+
+
+def prepare_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
+                gains_file: str | os.PathLike | None = None, seed: int | None = None, *,
+                terrain: str | None = None, sensors: str | None = None, sim_config=None,
+                node_overrides: Mapping[str, Mapping[str, Any]] | None = None,
+                executor: str = "events", can: bool = False) -> SilTrial:
+    """The nodes of one trial, started and not yet run (:class:`SilTrial`); the arguments are
+    :func:`run_sil`'s. The wall time of the run counts from here."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
+    cfg = load_config(path, params_file, gains_file, seed, terrain, sensors)
+    sc = sim_config if sim_config is not None else simulate.SimConfig()
+    per_node = node_parameters(cfg, sc, can, node_overrides)
+    wall0 = time.monotonic()
+    return SilTrial(str(path), cfg, SilStack(cfg, sc, per_node, can=can, executor=executor), wall0)
+
+
 def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None = None,
             gains_file: str | os.PathLike | None = None, seed: int | None = None,
             timeout: float | None = 120.0, *, terrain: str | None = None, sensors: str | None = None,
             sim_config=None, node_overrides: Mapping[str, Mapping[str, Any]] | None = None,
-            executor: str = "events", instrument=None, can: bool = False,
+            executor: str = "events", can: bool = False,
             stall_timeout: float | None = None) -> SilResult:
     """One trial through the real nodes over DDS: path 'u', 'v' or a waypoint file.
 
@@ -334,52 +417,19 @@ def run_sil(path: str | os.PathLike = "u", params_file: str | os.PathLike | None
     for the whole run (None: no limit); ``stall_timeout``: wall seconds without a sim step, or
     without the nodes discovering each other, before the run ends as timed out (None: off): the
     guard against a hang that a slow or busy machine does not trip;
-    ``executor``: one of :data:`EXECUTORS`; ``instrument``: called with {'sim', 'guidance',
-    'controller', 'recorder': node} once they exist, before the run starts (benchmarks wrap
-    their callbacks there; 'can_bridge' too in CAN mode); ``can``: commands go through
+    ``executor``: one of :data:`EXECUTORS`; ``can``: commands go through
     can_bridge_node, a virtual CAN bus and the simulated M8 board (the package docstring), with
     can_bridge_node's section of the YAML under the run's settings (virtual bus, sim_board,
     the plant's track gauge, ``tx_rate_hz`` half the control rate: below it, the bridge sends
     exactly one frame per track_cmd in lock-step, which keeps a run deterministic).
+    A caller that watches the nodes while they run uses :func:`prepare_sil` and
+    :meth:`SilTrial.run` instead.
     """
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    for name, value in (("timeout", timeout), ("stall_timeout", stall_timeout)):
-        if value is not None and not (isinstance(value, (int, float)) and value > 0):
-            raise ValueError(f"{name} must be a positive number of seconds or None, got {value!r}")
-    if timeout is None and stall_timeout is None:
-        raise ValueError("timeout and stall_timeout are both None: nothing would end a hung run")
-    if executor not in EXECUTORS:
-        raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
-    cfg = load_config(path, params_file, gains_file, seed, terrain, sensors)
-    sc = sim_config if sim_config is not None else simulate.SimConfig()
-    per_node = node_parameters(cfg, sc, can, node_overrides)
-    wall0 = time.monotonic()
-    deadline = None if timeout is None else wall0 + timeout
-    stack = SilStack(cfg, sc, per_node, can=can, executor=executor)
-    try:
-        if instrument is not None:
-            instrument(stack.named_nodes())
-        found = deadline if stall_timeout is None else wall0 + stall_timeout
-        if deadline is not None and found is not None:
-            found = min(found, deadline)
-        if not stack.spin_until(stack.connected, found, 0.01):
-            raise TimeoutError(f"SIL nodes did not discover each other within {found - wall0:g} s")
-        sim, recorder = stack.sim, stack.recorder
-        sim.start()
-        timed_out = not stack.spin_until(lambda: recorder.finished, deadline, 0.05, stall_timeout)
-        sim.stop()
-        stack.drain()
-        wall = time.monotonic() - wall0
-        topics = recorder.arrays(origin=sim.p.start_time)
-        done = bool(recorder.done_at is not None and recorder.finished and not recorder.diverged)
-        counts = dict(steps=sim.steps, lockstep_timeouts=sim.lockstep_timeouts,
-                      zero_input_steps=sim.zero_input_steps)
-        can_stats = stack.can_statistics() if can else None
-        diverged = recorder.diverged
-    finally:
-        stack.close()
-    return _result(str(path), cfg, topics, done=done, diverged=diverged, timed_out=timed_out,
-                   wall_time=wall, can=can_stats, **counts)
+    _check_timeouts(timeout, stall_timeout)
+    trial = prepare_sil(path, params_file, gains_file, seed, terrain=terrain, sensors=sensors,
+                        sim_config=sim_config, node_overrides=node_overrides, executor=executor,
+                        can=can)
+    return trial.run(timeout, stall_timeout)
 
 
 def _result(path_name: str, cfg: SilConfig, topics, **run) -> SilResult:

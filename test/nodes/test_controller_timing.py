@@ -21,7 +21,7 @@ from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.nodes.controller_node import ControllerNode
 from crawler_sm_adrc.nodes.guidance_node import GuidanceNode
 from crawler_sm_adrc.nodes.qos import COMMAND_QOS, MONITOR_QOS, STATE_PUB_QOS
-from crawler_sm_adrc.sil.run import run_sil
+from crawler_sm_adrc.sil.run import prepare_sil
 
 P = 10_000_000                      # ns: the controller's period at 100 Hz
 GAINS = str(config_path("gains", "u_spsma.yaml"))
@@ -92,18 +92,14 @@ def test_coarse_clock_and_odom_at_any_phase_give_one_step_per_period(harness, si
 def test_lock_step_sil_synchronised_to_odom_no_false_deadline_missed():
     """The lock-step SIL with sync_to_odom (the robot's setting): one controller step per sim
     step, never a missed period, and /diagnostics never says "deadline missed"."""
-    seen, nodes = [], {}
-
-    def instrument(named):
-        nodes.update(named)
-        named["recorder"].create_subscription(DiagnosticArray, "/diagnostics",
-                                              lambda m: seen.append(m), 200)
-
-    r = run_sil("u", gains_file=GAINS, seed=1, timeout=None, stall_timeout=60.0,
-                sim_config=simulate.SimConfig(t_max=3.0), instrument=instrument,
-                node_overrides={"controller_node": {"sync_to_odom": True},
-                                "sim_node": {"lockstep_timeout": 30.0}})
-    ctrl = nodes["controller"]
+    seen = []
+    with prepare_sil("u", gains_file=GAINS, seed=1, sim_config=simulate.SimConfig(t_max=3.0),
+                     node_overrides={"controller_node": {"sync_to_odom": True},
+                                     "sim_node": {"lockstep_timeout": 30.0}}) as trial:
+        trial.nodes["recorder"].create_subscription(DiagnosticArray, "/diagnostics",
+                                                    lambda m: seen.append(m), 200)
+        ctrl = trial.nodes["controller"]
+        r = trial.run(timeout=None, stall_timeout=60.0)
     assert r.lockstep_timeouts == 0
     assert ctrl.missed_steps == 0 and ctrl.control_clock.clock_jumps == 0
     assert ctrl.control_clock.odom_steps > 0.9 * ctrl.control_clock.steps

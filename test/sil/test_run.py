@@ -11,7 +11,7 @@ from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.sil.config import load_config
 from crawler_sm_adrc.sil.reference import run_core
-from crawler_sm_adrc.sil.run import run_demo_trial, run_sil
+from crawler_sm_adrc.sil.run import prepare_sil, run_demo_trial, run_sil
 
 GAINS = config_path("gains", "u_psma.yaml")   # a gain set that finishes the U path in the core
 # Lock-step waits this long (wall) for the controller before stepping on: a busy machine can
@@ -125,8 +125,9 @@ def test_bad_arguments_are_refused_before_any_node_starts(kwargs, message):
 def test_a_run_that_stops_stepping_ends_as_timed_out_after_the_stall_timeout():
     """The hang guard counts wall time without a sim step, not the run's length: a controller
     that stops answering holds sim_node (lock-step, patient) and the run ends timed out."""
-    def mute_after_100(nodes):
-        pub = nodes["controller"].track_pub
+    t0 = time.monotonic()
+    with prepare_sil("u", gains_file=GAINS, seed=1, node_overrides=PATIENT) as trial:
+        pub = trial.nodes["controller"].track_pub
         publish, sent = pub.publish, []
 
         def publish_100(msg):
@@ -134,8 +135,6 @@ def test_a_run_that_stops_stepping_ends_as_timed_out_after_the_stall_timeout():
                 sent.append(1)
                 publish(msg)
         pub.publish = publish_100
-    t0 = time.monotonic()
-    r = run_sil("u", gains_file=GAINS, seed=1, timeout=None, stall_timeout=3.0,
-                node_overrides=PATIENT, instrument=mute_after_100)
+        r = trial.run(timeout=None, stall_timeout=3.0)
     assert r.timed_out and not r.done and 90 <= r.steps <= 101, r.steps
     assert time.monotonic() - t0 >= 3.0
