@@ -2,7 +2,8 @@
 optional packages, files it must not overwrite, and Ctrl-C.
 
 * :func:`parser`: argparse without prefix matching (``--particle 3`` is an error, not
-  ``--particles``); unknown flags are errors (argparse's own).
+  ``--particles``); unknown flags are errors (argparse's own). :func:`int_at_least`,
+  :data:`positive_int`, :data:`non_negative_int`: the integer argument types the tools share.
 * :func:`split_ros_args`: ROS arguments (``--ros-args ... [--]``, several blocks allowed, as rcl
   reads them) apart from the tool's own. A tool that starts no ROS node ignores them with one
   line saying so (:func:`ignore_ros_args`), so ``ros2 run`` and launch files may pass them.
@@ -64,6 +65,24 @@ class CommandLineError(ValueError):
 def parser(prog: str, description: str, **kwargs) -> argparse.ArgumentParser:
     """An ArgumentParser for a tool: no abbreviations of long options."""
     return argparse.ArgumentParser(prog=prog, description=description, allow_abbrev=False, **kwargs)
+
+
+def int_at_least(lo: int, what: str) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``lo``, with a message naming what was expected."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a {what} integer, got {text!r}") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"must be a {what} integer, got {value}")
+        return value
+    return parse
+
+
+#: argparse types of the tools' counts (particles, iterations, workers) and seeds.
+positive_int = int_at_least(1, "positive")
+non_negative_int = int_at_least(0, "non-negative")
 
 
 def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:

@@ -20,7 +20,7 @@ def _check_fields(instance) -> None:
     params.validate), so a bad gain can never reach the equations."""
     problems = []
     for f in dataclasses.fields(instance):
-        _, problem = params._check(f, getattr(instance, f.name))
+        _, problem = params.check_field(f, getattr(instance, f.name))
         if problem:
             problems.append(f"'{f.name}' {problem}")
     if problems:

@@ -42,7 +42,7 @@ def _field_type(f: dataclasses.Field):
     return {"float": float, "int": int, "bool": bool, "str": str}.get(t, object)
 
 
-def _check(f: dataclasses.Field, value: Any) -> tuple[Any, str | None]:
+def check_field(f: dataclasses.Field, value: Any) -> tuple[Any, str | None]:
     """Coerce ``value`` to the field's type and check its range; return (value, problem)."""
     kind = _field_type(f)
     m = f.metadata
@@ -96,7 +96,7 @@ def validate(cls: type[T], values: Mapping[str, Any], *, where: str = "",
     out = {}
     for name, f in fields.items():
         if name in values:
-            value, problem = _check(f, values[name])
+            value, problem = check_field(f, values[name])
             if problem:
                 problems.append(f"'{name}' {problem}")
             out[name] = value

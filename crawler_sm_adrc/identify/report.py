@@ -12,14 +12,14 @@ from typing import Sequence
 import numpy as np
 
 from ..core.plant import PlantParams
-from ..trials.plots import _pyplot, _save
+from ..trials.plots import pyplot, save_figure
 from .fit import BURN_IN, FitResult, per_mass
 
 UNITS = {"v": "m/s", "omega": "rad/s"}
 
 
 def figures(result: FitResult, out: FilePath, shown: int = 4) -> list[FilePath]:
-    plt = _pyplot()
+    plt = pyplot()
     out.mkdir(parents=True, exist_ok=True)
     held = [j for j, s in enumerate(result.segments) if s.held_out][:shown] or [0]
     files = []
@@ -36,7 +36,7 @@ def figures(result: FitResult, out: FilePath, shown: int = 4) -> list[FilePath]:
             ax.set_xlabel(f"t (s), {s.source}")
     axes[0][0].legend(fontsize=7)
     fig.suptitle("Held-out segments: measured vs simulated (grey: burn-in)")
-    files.append(_save(fig, out / "identify_held_out.png"))
+    files.append(save_figure(fig, out / "identify_held_out.png"))
     fig, axes = plt.subplots(2, 2, figsize=(9, 5))
     burn = int(round(BURN_IN / result.segments[0].dt))
     for r, ch in enumerate(("v", "omega")):
@@ -49,7 +49,7 @@ def figures(result: FitResult, out: FilePath, shown: int = 4) -> list[FilePath]:
         axes[r][1].set_xlabel(f"{ch} residual ({UNITS[ch]})")
     axes[1][0].set_xlabel("t (s)")
     fig.suptitle("Residuals (measured - simulated), all segments")
-    files.append(_save(fig, out / "identify_residuals.png"))
+    files.append(save_figure(fig, out / "identify_residuals.png"))
     return files
 
 

@@ -35,8 +35,9 @@ import importlib
 import re
 import sys
 import time
+import types
 from pathlib import Path as FilePath
-from typing import Any
+from typing import Any, Mapping
 
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -514,6 +515,17 @@ class BagRecorderNode(CrawlerNode):
             except OSError as exc:
                 self.failed = f"write failed: {exc}"
                 self._abandon()
+
+    @property
+    def recording_topics(self) -> Mapping[str, tuple[Any, QoSProfile]]:
+        """The topics subscribed for recording, read-only: resolved name -> (subscription, its
+        QoS). On a QoS switch the new subscription shows here once it has taken over."""
+        return types.MappingProxyType(self._subs)
+
+    @property
+    def qos_switches(self) -> frozenset[str]:
+        """The topics whose subscription is being replaced by one of the publishers' QoS."""
+        return frozenset(self._pending)
 
     def lost(self) -> int:
         return sum(st.lost for st in self.stats.values())

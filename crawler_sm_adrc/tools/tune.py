@@ -36,21 +36,8 @@ from crawler_sm_adrc.tuning.problem import (evaluated_on, evaluator, header, mak
 PROG = "crawler_tune"
 
 
-def _int_at_least(lo: int, what: str):
-    """An argparse type: an integer >= ``lo``, with a message naming what was expected."""
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a {what} integer, got {text!r}") from None
-        if value < lo:
-            raise argparse.ArgumentTypeError(f"must be a {what} integer, got {value}")
-        return value
-    return parse
-
-
-_positive_int = _int_at_least(1, "positive")
-_seed = _int_at_least(0, "non-negative")
+#: crawler_compare's parser takes these two under these names
+_positive_int, _seed = cli.positive_int, cli.non_negative_int
 
 
 def _horizon(text: str):
@@ -65,7 +52,7 @@ def _horizon(text: str):
 def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[int] = (1,),
                           plants: bool = False) -> None:
     """Options shared with crawler_compare: what is simulated and how a particle is scored."""
-    ap.add_argument("--terrain-seeds", type=_seed, nargs="+", default=list(default_seeds), metavar="SEED",
+    ap.add_argument("--terrain-seeds", type=cli.non_negative_int, nargs="+", default=list(default_seeds), metavar="SEED",
                     help="terrain (and sensor-noise) seeds of the fitness, which is the mean over them "
                          f"(default: {' '.join(map(str, default_seeds))})")
     ap.add_argument("--bounds", default=None, help="bounds YAML (default: config/tuning/bounds.yaml, "
@@ -78,7 +65,7 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
                         help="plant presets under config/plant or YAML files (crawler_identify's "
                              "plant/<name>.yaml); with several the fitness "
                              "combines them (--plant-fitness) (default: default)")
-        ap.add_argument("--plant-samples", type=_int_at_least(0, "non-negative"), default=0, metavar="N",
+        ap.add_argument("--plant-samples", type=cli.non_negative_int, default=0, metavar="N",
                         help="N plants per preset instead: its nominal and N-1 draws from the "
                              "uncertainty crawler_identify wrote in its header (default: 0, none)")
         ap.add_argument("--plant-fitness", choices=("mean", "worst"), default="mean",
@@ -89,7 +76,7 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
         ap.add_argument("--family", default=None, metavar="FAMILY",
                         help="tune over a plant family instead of --plant/--terrain: first_day "
                              "(config/tuning/first_day_family.yaml) or a YAML file (docs/tuning.md)")
-        ap.add_argument("--family-samples", type=_int_at_least(3, "at least 3"), default=8, metavar="N",
+        ap.add_argument("--family-samples", type=cli.int_at_least(3, "at least 3"), default=8, metavar="N",
                         help="--family: members tuned on, its nominal, slowest and liveliest corners "
                              "first (default: 8)")
         ap.add_argument("--no-step-penalty", action="store_true",
@@ -101,7 +88,7 @@ def add_problem_arguments(ap: argparse.ArgumentParser, default_seeds: Sequence[i
     ap.add_argument("--sensors", default="default",
                     help="sensor preset under config/sensors, e.g. rtk (10 Hz fixes, late, pose held "
                          "between fixes), or a YAML file (default: default)")
-    ap.add_argument("--workers", type=_positive_int, default=None,
+    ap.add_argument("--workers", type=cli.positive_int, default=None,
                     help="worker processes (default: all cores; 1 evaluates in this process)")
     ap.add_argument("--cluster", default=None, metavar="ADDRESS",
                     help="evaluate on the Dask cluster whose scheduler is at ADDRESS (tcp://HOST:PORT) "
@@ -143,10 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="spso: the paper's improved PSO; pso: classic PSO, Clerc's constants; cmaes: "
                          "CMA-ES, --particles candidates per generation (the 'cmaes' extra; "
                          "docs/tuning.md) (default: spso)")
-    ap.add_argument("--particles", type=_positive_int, default=100, help="swarm size (default: 100)")
-    ap.add_argument("--iterations", type=_positive_int, default=200,
+    ap.add_argument("--particles", type=cli.positive_int, default=100, help="swarm size (default: 100)")
+    ap.add_argument("--iterations", type=cli.positive_int, default=200,
                     help="iterations (CMA-ES: generations) (default: 200)")
-    ap.add_argument("--seed", type=_seed, default=1, help="the swarm's random seed (default: 1)")
+    ap.add_argument("--seed", type=cli.non_negative_int, default=1, help="the swarm's random seed (default: 1)")
     ap.add_argument("--start", type=_start_file, default=None, metavar="FILE",
                     help="gains of the first particle and of every untuned field: a gains file, "
                          "e.g. the running node's gains_file (relative: the current directory, "
@@ -164,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "first --plant (tuning/transfer.py); when it does not beat them, --output holds "
                          "GAINS (its header says why) and the retune goes beside it, "
                          "<output>_retune_not_better.yaml")
-    ap.add_argument("--against-plants", type=_positive_int, default=None, metavar="N",
+    ap.add_argument("--against-plants", type=cli.positive_int, default=None, metavar="N",
                     help="plants of the --against check: the nominal, the widening's edges and draws "
                          "(default 13)")
     ap.add_argument("--no-early-stop", dest="early_stop", action="store_false",

@@ -12,7 +12,8 @@ from typing import Mapping, Sequence
 import numpy as np
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the file-only Agg backend (imported on first use: an optional package)."""
     import matplotlib
 
     matplotlib.use("Agg")  # files only: no display on the robot or in CI
@@ -21,11 +22,12 @@ def _pyplot():
     return plt
 
 
-def _save(fig, file) -> FilePath:
+def save_figure(fig, file) -> FilePath:
+    """Write ``fig`` to ``file`` (its directory made), close it, return the path."""
     file = FilePath(file)
     file.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(file, dpi=110)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return file
 
 
@@ -88,7 +90,7 @@ def trajectories(path_xy: tuple[np.ndarray, np.ndarray], runs: Mapping[str, tupl
                  finished: Mapping[str, bool] | None = None) -> FilePath:
     """Figs. 9a/11a: reference path and each run's (x, y), a start marker, zoom insets on the
     start and on the turn (where the runs differ), the legend outside the data."""
-    plt = _pyplot()
+    plt = pyplot()
     fig = plt.figure(figsize=(11, 6))
     grid = fig.add_gridspec(2, 2, width_ratios=(1.7, 1.0))
     ax = fig.add_subplot(grid[:, 0])
@@ -121,7 +123,7 @@ def trajectories(path_xy: tuple[np.ndarray, np.ndarray], runs: Mapping[str, tupl
     handles, labels = ax.get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
-    return _save(fig, file)
+    return save_figure(fig, file)
 
 
 def errors(runs: Mapping[str, Mapping[str, np.ndarray]], file, title: str = "Tracking errors",
@@ -132,7 +134,7 @@ def errors(runs: Mapping[str, Mapping[str, np.ndarray]], file, title: str = "Tra
     that did not finish (``finished[name]`` False) is dotted, named so, and cut at the longest
     finished run's time.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
     rows = (("lateral", "lateral error (cm)", 100.0), ("heading", "yaw error (rad)", 1.0),
             ("longitudinal", "longitudinal error (cm)", 100.0))
@@ -158,7 +160,7 @@ def errors(runs: Mapping[str, Mapping[str, np.ndarray]], file, title: str = "Tra
     _legend_outside(fig, axes[0])
     axes[-1].set_xlabel("t (s)")
     fig.tight_layout()
-    return _save(fig, file)
+    return save_figure(fig, file)
 
 
 def tracks(runs: Mapping[str, Mapping[str, np.ndarray]], file, command_unit: str = "V",
@@ -169,7 +171,7 @@ def tracks(runs: Mapping[str, Mapping[str, np.ndarray]], file, command_unit: str
     ``runs[name]`` holds ``t``, ``v_left``, ``v_right`` (m/s) and optionally ``u_left``,
     ``u_right`` (volts, or m/s in speed mode) and ``t_cmd`` if commands have their own times.
     """
-    plt = _pyplot()
+    plt = pyplot()
     n = max(1, len(runs))
     fig, axes = plt.subplots(n, 2, figsize=(11, 1.9 * n + 1.0), sharex=True, squeeze=False)
     for row, (name, r) in zip(axes, runs.items()):
@@ -194,7 +196,7 @@ def tracks(runs: Mapping[str, Mapping[str, np.ndarray]], file, command_unit: str
     _legend_outside(fig, axes[0][1])
     fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, file)
+    return save_figure(fig, file)
 
 
 def deviation(values) -> np.ndarray:
@@ -209,7 +211,7 @@ def disturbance(runs: Mapping[str, Mapping[str, np.ndarray]], file,
                 finished: Mapping[str, bool] | None = None) -> FilePath:
     """The NLESO's z3 for the linear and angular channels over time, as the deviation from each
     run's mean (its offset, mostly the b0 mismatch, is in the legend)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
     for name, r in runs.items():
         for ax, key in zip(axes, ("z3_v", "z3_w")):
@@ -230,7 +232,7 @@ def disturbance(runs: Mapping[str, Mapping[str, np.ndarray]], file,
         _legend_outside(fig, ax, fontsize=7)
     fig.text(0.01, 0.01, Z3_CAPTION, fontsize=7.5, wrap=True, va="bottom")
     fig.tight_layout(rect=(0, 0.06, 1, 1))
-    return _save(fig, file)
+    return save_figure(fig, file)
 
 
 def disturbance_map(path_xy: tuple[np.ndarray, np.ndarray], x: np.ndarray, y: np.ndarray,
@@ -240,7 +242,7 @@ def disturbance_map(path_xy: tuple[np.ndarray, np.ndarray], x: np.ndarray, y: np
     colour map centred on 0 (red: more disturbance than on average, blue: less)."""
     from matplotlib.colors import TwoSlopeNorm
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 6.5))
     ax.plot(path_xy[0], path_xy[1], "k--", lw=1.0, label="reference path")
     v = np.asarray(value, dtype=float)
@@ -262,13 +264,13 @@ def disturbance_map(path_xy: tuple[np.ndarray, np.ndarray], x: np.ndarray, y: np
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), ncol=2, fontsize=8, frameon=False)
     fig.text(0.01, 0.01, Z3_CAPTION, fontsize=7.5, wrap=True, va="bottom")
     fig.tight_layout(rect=(0, 0.07, 1, 1))
-    return _save(fig, file)
+    return save_figure(fig, file)
 
 
 def fitness_curves(curves: Mapping[str, Sequence[np.ndarray]], file,
                    title: str = "Best fitness per iteration") -> FilePath:
     """Fig. 6: best fitness vs iteration, median and min-max band over repeated tuning runs."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for name, runs in curves.items():
         arr = np.vstack([np.asarray(r, dtype=float) for r in runs])
@@ -283,4 +285,4 @@ def fitness_curves(curves: Mapping[str, Sequence[np.ndarray]], file,
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend()
-    return _save(fig, file)
+    return save_figure(fig, file)

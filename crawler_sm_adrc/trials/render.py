@@ -26,7 +26,7 @@ def diagnostics_timeline(runs: Sequence[Run], file, title: str = "Diagnostics le
     """One row per (run, status name): markers coloured by level (OK/WARN/ERROR/STALE)."""
     from crawler_sm_adrc.trials import plots
 
-    plt = plots._pyplot()
+    plt = plots.pyplot()
     rows = sorted({(r.name, d[1]) for r in runs for d in r.diagnostics})
     fig, ax = plt.subplots(figsize=(9, max(2.5, 0.45 * len(rows) + 1.5)))
     colours = {0: "tab:green", 1: "tab:orange", 2: "tab:red", 3: "tab:gray"}
@@ -45,7 +45,7 @@ def diagnostics_timeline(runs: Sequence[Run], file, title: str = "Diagnostics le
     if rows:
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))   # outside the data
     fig.tight_layout()
-    return plots._save(fig, file)
+    return plots.save_figure(fig, file)
 
 
 def figures(runs: Sequence[Run], out: FilePath) -> list[FilePath]:

@@ -102,7 +102,7 @@ class GainSpace:
                     continue
                 for end, value in (("low", lo), ("high", hi)):
                     # each end must itself be a valid gain (k > 0, 0 < gamma < 1, ...)
-                    _, problem = P._check(_FIELDS[name], value)
+                    _, problem = P.check_field(_FIELDS[name], value)
                     if problem:
                         problems.append(f"{label}: {end} {problem}")
                 dims.append((ch, name, lo, hi))

@@ -120,8 +120,8 @@ def test_records_what_was_published_and_service_sessions(graph, tmp_path):
         offered = {c.topic: c.ext.offered_qos_profiles[0] for c in iter_connections(tmp_path / "b")}
         assert offered["/path"].durability.name == "TRANSIENT_LOCAL"
         assert offered["/odom"].reliability.name == "BEST_EFFORT"
-        assert rec._subs["/odom"][1].reliability == ReliabilityPolicy.BEST_EFFORT
-        assert rec._subs["/track_cmd"][1].reliability == ReliabilityPolicy.RELIABLE
+        assert rec.recording_topics["/odom"][1].reliability == ReliabilityPolicy.BEST_EFFORT
+        assert rec.recording_topics["/track_cmd"][1].reliability == ReliabilityPolicy.RELIABLE
         # a second session: a new bag, which still holds the latched path
         assert call(True).message.endswith(str(tmp_path / "b_2"))
         assert "already recording" in call(True).message
@@ -213,7 +213,7 @@ def test_preset_topics_are_subscribed_at_once_with_the_qos_of_the_nodes(graph, t
         Parameter("output", value=str(tmp_path / "b")), Parameter("graph_period", value=0.05)])
     ex.add_node(rec)
     try:
-        first = dict(rec._subs)                 # before any publisher of these topics exists
+        first = dict(rec.recording_topics)      # before any publisher of these topics exists
         assert {"/path", "/odom", "/cmd_vel", "/track_cmd", "/joint_states", "/wheel_odom",
                 "/guidance/tracking_error", "/controller/disturbance", "/ground_truth",
                 "/diagnostics", "/parameter_events"} <= set(first)
@@ -227,7 +227,7 @@ def test_preset_topics_are_subscribed_at_once_with_the_qos_of_the_nodes(graph, t
         end = time.monotonic() + 0.5                # several graph refreshes with the publisher
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.01)
-        assert rec._subs["/odom"][0] is first["/odom"][0] and not rec._pending  # no QoS switch
+        assert rec.recording_topics["/odom"][0] is first["/odom"][0] and not rec.qos_switches  # no QoS switch
         rec.stop()
         assert [m.pose.pose.position.x for _, m in read_bag(tmp_path / "b").messages["/odom"]] == \
             [0.005 * k for k in range(50)]
@@ -244,9 +244,9 @@ def test_parameter_events_are_recorded_without_the_preset(graph, tmp_path):
         Parameter("extra_topics", value="/imu")])
     ex.add_node(rec)
     try:
-        assert set(rec._subs) == {"/parameter_events"}      # /imu: no publisher, type unknown yet
+        assert set(rec.recording_topics) == {"/parameter_events"}      # /imu: no publisher, type unknown yet
         node.declare_parameter("gain", 1.0)
-        spin_until(ex, lambda: rec._subs["/parameter_events"][0].get_publisher_count() > 0)
+        spin_until(ex, lambda: rec.recording_topics["/parameter_events"][0].get_publisher_count() > 0)
         node.set_parameters([Parameter("gain", value=2.0)])
         spin_until(ex, lambda: rec.writer.counts.get("/parameter_events", 0) >= 2)  # declared, set
     finally:
@@ -414,7 +414,7 @@ def test_sil_run_recorded_and_reported(tmp_path, monkeypatch):
         # subscriptions (a volatile publisher drops what it sends before that) and vice versa.
         def heard(t):
             name = f"{ns}/{t}"
-            return (name in rec._subs and rec._subs[name][0].get_publisher_count() > 0
+            return (name in rec.recording_topics and rec.recording_topics[name][0].get_publisher_count() > 0
                     and any(i.node_name == recorder_node.NAME for i in self.node.get_subscriptions_info_by_topic(name)))
         if not (matched(self) and all(heard(t) for t in sil_topics)):
             return False

@@ -105,3 +105,14 @@ def test_ctrl_c_and_a_missing_package_are_one_line_anywhere(capsys):
                            ("raise cli.MissingDependency(\"t needs the Python package 'q'\")", "needs the Python package 'q'")):
         r = _run(None, code=f"import sys; sys.argv = ['tool']\nfrom crawler_sm_adrc import cli\n{raise_it}")
         assert r.returncode != 0 and text in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_the_shared_integer_types_accept_their_range_and_name_what_was_expected():
+    import argparse
+    assert cli.positive_int("3") == 3 and cli.non_negative_int("0") == 0
+    for parse, text, message in ((cli.positive_int, "0", "must be a positive integer, got 0"),
+                                 (cli.non_negative_int, "-1", "must be a non-negative integer"),
+                                 (cli.int_at_least(3, "at least 3"), "2", "at least 3 integer"),
+                                 (cli.positive_int, "2.5", "expected a positive integer, got '2.5'")):
+        with pytest.raises(argparse.ArgumentTypeError, match=message):
+            parse(text)
