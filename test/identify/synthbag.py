@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "trials"))
-from bagfixtures import TS, T, _time, header, labelled, odometry  # noqa: E402
-
-from crawler_sm_adrc.trials.bagwrite import BagWriter, qos  # noqa: E402
+from bagfixtures import TS, T, _time, header, labelled, odometry
+from crawler_sm_adrc.trials.bagwrite import BagWriter, qos
 
 
 def joints(t, vl, vr, il, ir) -> bytes:

@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "trials"))
-from bagfixtures import TS, T, header, labelled, odometry  # noqa: E402
-
-from crawler_sm_adrc.identify import data  # noqa: E402
-from crawler_sm_adrc.identify.bagcolumns import read_columns  # noqa: E402
-from crawler_sm_adrc.trials.bagread import read_bag  # noqa: E402
-from crawler_sm_adrc.trials.bagwrite import BagWriter, qos  # noqa: E402
+from bagfixtures import TS, T, header, labelled, odometry
+from crawler_sm_adrc.identify import data
+from crawler_sm_adrc.identify.bagcolumns import read_columns
+from crawler_sm_adrc.trials.bagread import read_bag
+from crawler_sm_adrc.trials.bagwrite import BagWriter, qos
 
 
 def _joints(t, names, vel, eff):

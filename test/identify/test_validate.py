@@ -5,22 +5,18 @@ said."""
 from __future__ import annotations
 
 import dataclasses
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "trials"))
-from bagfixtures import TS, T, header, write_sim_bag  # noqa: E402
-
-from crawler_sm_adrc.core import simulate  # noqa: E402
-from crawler_sm_adrc.core.gainfile import load_gains_file  # noqa: E402
-from crawler_sm_adrc.core.paths import u_waypoints  # noqa: E402
-from crawler_sm_adrc.core.plant import load_plant_params  # noqa: E402
-from crawler_sm_adrc.core.resources import config_path  # noqa: E402
-from crawler_sm_adrc.identify import validate  # noqa: E402
-from crawler_sm_adrc.identify.fit import IdentifyError  # noqa: E402
+from bagfixtures import TS, T, header, write_sim_bag
+from crawler_sm_adrc.core import simulate
+from crawler_sm_adrc.core.gainfile import load_gains_file
+from crawler_sm_adrc.core.paths import u_waypoints
+from crawler_sm_adrc.core.plant import load_plant_params
+from crawler_sm_adrc.core.resources import config_path
+from crawler_sm_adrc.identify import validate
+from crawler_sm_adrc.identify.fit import IdentifyError
 
 GAINS = "config/gains/u_spsma_sim.yaml"
 
