@@ -201,6 +201,11 @@ class VelocityController:
         """``(z3_v, z3_w)``: the two ESOs' total-disturbance estimates."""
         return self.linear.disturbance, self.angular.disturbance
 
+    @property
+    def stacked(self) -> Channel | None:
+        """A batch's one :class:`Channel` of 2N rows (linear rows first); None for one robot."""
+        return self._stacked
+
 
 def _stack_halves(linear: dict, angular: dict) -> ValidatedGains:
     """Two channels' validated gain arrays (N,) -> one stacked set (2N,), linear rows first."""

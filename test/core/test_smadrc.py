@@ -567,3 +567,11 @@ def test_reset_restarts_the_observer_at_the_measurement():
     assert ctrl.disturbance == (0.0, 0.0) and ctrl.linear.sliding_integral == 0.0
     assert ctrl.step(0.4, -0.1, 0.5, 0.2) == fresh.step(0.4, -0.1, 0.5, 0.2)
     assert ctrl.linear.z1 == pytest.approx(0.4) and ctrl.angular.z1 == pytest.approx(-0.1)
+
+
+def test_a_batch_runs_one_stacked_channel_linear_rows_first():
+    assert VelocityController().stacked is None
+    ctrl = VelocityController(linear={"k1": np.array([100.0, 110.0])}, angular={"k1": 300.0},
+                              shape=(2,))
+    assert ctrl.stacked.shape == (4,)
+    assert ctrl.stacked.gains["k1"].tolist() == [100.0, 110.0, 300.0, 300.0]
