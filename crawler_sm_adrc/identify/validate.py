@@ -151,7 +151,7 @@ def bag_gains(run):
     linear.* / angular.* in the bag's /parameter_events (declared or set while recording), else
     the ``gains_file`` its /diagnostics name (relative: against the package share). None when
     the bag holds neither."""
-    from .. import interfaces as I
+    from ..core import resources
     from ..core.gainfile import gains_from_parameters, load_gains_file
 
     flat: dict[str, float] = {}
@@ -176,7 +176,7 @@ def bag_gains(run):
     if len(set(files)) > 1:
         raise ValueError(f"{run.name}: controller_node changed gains_file during the trial "
                          f"({sorted(set(files))}): one trial, one set of gains")
-    path = I.resolve_parameter_file(files[0])
+    path = resources.resolve_parameter_file(files[0])
     return load_gains_file(path), f"gains_file {files[0]} (the bag's /diagnostics)"
 
 
