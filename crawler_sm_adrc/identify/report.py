@@ -12,7 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from ..core.plant import PlantParams
-from ..trials.plots import _pyplot, _save
+from ..trials.plots import pyplot, save_figure
 from .fit import BURN_IN, FitResult, per_mass
 
 UNITS = {"v": "m/s", "omega": "rad/s"}
@@ -20,8 +20,8 @@ UNITS = {"v": "m/s", "omega": "rad/s"}
 
 def figures(result: FitResult, out: FilePath, shown: int = 4) -> list[FilePath]:
     out.mkdir(parents=True, exist_ok=True)
-    return [_save(held_out_figure(result, shown), out / "identify_held_out.png"),
-            _save(residuals_figure(result), out / "identify_residuals.png")]
+    return [save_figure(held_out_figure(result, shown), out / "identify_held_out.png"),
+            save_figure(residuals_figure(result), out / "identify_residuals.png")]
 
 
 def _short(name: str, width: int = 28) -> str:
@@ -33,7 +33,7 @@ def held_out_figure(result: FitResult, shown: int = 4):
     """Measured vs simulated v and omega of up to ``shown`` held-out segments, one column each:
     the segment's source as the column's title, t on the bottom row only, so no label of a
     panel runs into its neighbour's."""
-    plt = _pyplot()
+    plt = pyplot()
     held = [j for j, s in enumerate(result.segments) if s.held_out][:shown] or [0]
     fig, axes = plt.subplots(2, len(held), figsize=(max(6.0, 3.6 * len(held)), 5.5), squeeze=False,
                              sharex="col")
@@ -59,7 +59,7 @@ def held_out_figure(result: FitResult, shown: int = 4):
 
 def residuals_figure(result: FitResult):
     """Residuals (measured - simulated) of all segments over time, and their histograms."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(9, 5.5))
     burn = int(round(BURN_IN / result.segments[0].dt))
     for r, ch in enumerate(("v", "omega")):

@@ -95,7 +95,7 @@ def test_the_identification_figures_labels_do_not_overlap(n_held, tmp_path):
 
 
 def test_layout_problems_finds_overlaps_and_clipping():
-    plt = plots._pyplot()
+    plt = plots.pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(4, 2))
     for ax in axes:
         ax.set_xlabel("a long label that runs into its neighbour's " * 2)
