@@ -1,8 +1,8 @@
 """crawler_compare: the paper's comparison (Tables 3-6, Figs. 6, 9-12) reproduced in simulation.
 
 For each path (U, V): tune the gains with classic PSO and with SPSO (same budget, same seeds,
-both starting from the pre-optimisation gains of Tables 3/5; several repeated runs each, run in
-lockstep so their swarms share one batched simulation per iteration); then evaluate SMA (the
+both starting from the pre-optimisation gains of Tables 3/5; several repeated runs each,
+interleaved so that their swarms share one batched simulation per iteration); then evaluate SMA (the
 untuned gains), PSMA (PSO-tuned) and SPSMA (SPSO-tuned), and for reference the paper's own PSMA
 and SPSMA gains, on held-out terrain seeds never used in tuning, over the whole path. Prints the
 paper's table (mean ± standard deviation over the held-out seeds) and the improvements of
@@ -53,16 +53,16 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--paths", nargs="+", default=["u", "v"], help="paths to compare (default: u v)")
     ap.add_argument("--quick", action="store_true", help="tiny budget for tests: "
                     + ", ".join(f"{k} {v}" for k, v in QUICK.items()))
-    ap.add_argument("--particles", type=tune_tool._positive_int, default=None,
+    ap.add_argument("--particles", type=cli.positive_int, default=None,
                     help=f"swarm size per run (default {FULL['particles']})")
-    ap.add_argument("--iterations", type=tune_tool._positive_int, default=None,
+    ap.add_argument("--iterations", type=cli.positive_int, default=None,
                     help=f"iterations per run (default {FULL['iterations']})")
-    ap.add_argument("--repeats", type=tune_tool._positive_int, default=None,
+    ap.add_argument("--repeats", type=cli.positive_int, default=None,
                     help=f"tuning runs per algorithm, seeds seed..seed+repeats-1 (default {FULL['repeats']})")
-    ap.add_argument("--seed", type=tune_tool._seed, default=1, help="first swarm seed (default 1)")
-    ap.add_argument("--held-out", type=tune_tool._positive_int, default=None,
+    ap.add_argument("--seed", type=cli.non_negative_int, default=1, help="first swarm seed (default 1)")
+    ap.add_argument("--held-out", type=cli.positive_int, default=None,
                     help=f"held-out terrain seeds for the table (default {FULL['held_out']})")
-    ap.add_argument("--held-out-start", type=tune_tool._seed, default=101,
+    ap.add_argument("--held-out-start", type=cli.non_negative_int, default=101,
                     help="first held-out seed (default 101); must not overlap --terrain-seeds")
     ap.add_argument("--out", default="out/compare", help="figures, tables, CSV (default out/compare)")
     ap.add_argument("--gains-dir", default=None,

@@ -36,10 +36,6 @@ from crawler_sm_adrc.tuning.problem import (evaluated_on, evaluator, header, mak
 PROG = "crawler_tune"
 
 
-#: crawler_compare's parser takes these two under these names
-_positive_int, _seed = cli.positive_int, cli.non_negative_int
-
-
 def _horizon(text: str):
     if text == "auto":
         return "auto"
