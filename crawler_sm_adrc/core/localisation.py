@@ -34,6 +34,7 @@ from collections import deque
 
 import numpy as np
 
+from .fix_noise import FixNoiseEstimate
 from .kinematics import unicycle_step
 from .params import as_dict, positive, spec, validate
 from .xp import namespace, wrap_angle
@@ -45,8 +46,13 @@ class LocalisationParams:
 
     mode: str = spec("filter", choices=("filter", "direct"), doc="filter: predict between fixes "
                      "from the twist and weight each fix (Kalman); direct: odom's pose as it comes")
-    fix_noise: float = positive(0.02, unit="m", doc="R: expected std of x and y of a fix")
-    fix_heading_noise: float = positive(0.02, unit="rad", doc="R: expected std of theta of a fix")
+    fix_noise: float = positive(0.02, unit="m", doc="R: expected std of x and y of a fix (until "
+                                "the fixes have shown theirs: noise_window)")
+    fix_heading_noise: float = positive(0.02, unit="rad", doc="R: expected std of theta of a fix "
+                                        "(likewise)")
+    noise_window: float = spec(20.0, unit="s", lo=0.0, hi=600.0, doc="R estimated from the fixes "
+                               "of the last this many seconds (the innovations' lag-1 "
+                               "autocovariance); 0: R is fix_noise and fix_heading_noise")
     drift_along: float = positive(0.01, unit="m/sqrt(s)", doc="Q: growth of the std of the "
                                   "prediction along the robot's heading, std after 1 s (track "
                                   "skid reads as speed, encoder noise)")
@@ -100,6 +106,19 @@ class Localiser:
     def params(self, params: LocalisationParams) -> None:
         """New parameters from the next message on (the estimate is kept)."""
         self._params = validate(LocalisationParams, as_dict(params), where="LocalisationParams")
+        if hasattr(self, "noise"):
+            self.noise.window = self._params.noise_window
+
+    @property
+    def fix_variances(self):
+        """R in use: (variance of x and y, variance of theta) of a fix, the configured
+        ``fix_noise``/``fix_heading_noise`` squared, or blended with what the fixes of the
+        last ``noise_window`` showed (core/fix_noise.py)."""
+        p = self._params
+        R, R_th = _sq(p.fix_noise), _sq(p.fix_heading_noise)
+        if p.noise_window > 0.0:
+            R, R_th = self.noise.variances(R, R_th)
+        return R, R_th
 
     def reset(self) -> None:
         """Forget the estimate, its history and the counters."""
@@ -114,14 +133,17 @@ class Localiser:
         self.fix_t = -math.inf        # when the last fix was taken
         self.fixes = 0
         self.old_fixes = 0            # refused: taken before the kept history
+        self.noise = FixNoiseEstimate(self._params.noise_window)   # R from the fixes
 
     # ---- outputs -------------------------------------------------------------------------
     @property
     def position_std(self) -> float:
         """Expected std of the lateral position guidance is given (m): the filter's across the
         heading after its last fix, or the fix's own in 'direct' mode."""
-        if self._params.mode == "direct" or not math.isfinite(self.P_cross_fix):
+        if self._params.mode == "direct":
             return self._params.fix_noise
+        if not math.isfinite(self.P_cross_fix):
+            return math.sqrt(self.fix_variances[0])
         return math.sqrt(self.P_cross_fix)
 
     def fix_age(self, t: float) -> float:
@@ -171,8 +193,10 @@ class Localiser:
         p = self._params
         t = stamp - p.fix_latency
         self.x, self.t, self.fix_t = z, t, t
-        self.P_along = self.P_cross = _sq(p.fix_noise)                        # P = R
-        self.P_theta = _sq(p.fix_heading_noise)
+        R, R_th = self.fix_variances
+        self.P_along = self.P_cross = R                                       # P = R
+        self.P_theta = R_th
+        self.noise.break_chain()
         self.P_cross_fix = self.P_cross
         self._history.append((t, *z))
         self._predict(stamp)
@@ -215,7 +239,7 @@ class Localiser:
         if x_f is None:
             self.old_fixes += 1
             return
-        R, R_th = _sq(p.fix_noise), _sq(p.fix_heading_noise)
+        R, R_th = self.fix_variances
         S_a, S_c, S_th = self.P_along + R, self.P_cross + R, self.P_theta + R_th   # S = H P H' + R
         K_a, K_c, K_th = self.P_along / S_a, self.P_cross / S_c, self.P_theta / S_th  # K = P H' S^-1
         xp = namespace(z[0], z[1], z[2], x_f[2])
@@ -230,6 +254,12 @@ class Localiser:
         self.P_along, self.P_cross, self.P_theta = ((1.0 - K_a) * self.P_along, (1.0 - K_c) * self.P_cross,
                                                     (1.0 - K_th) * self.P_theta)  # P = (I - K H) P
         self.P_cross_fix = self.P_cross
+        if new is True:
+            self.noise.add(t_fix, (y_x, y_y, y_th),
+                           (z[0] - corrected[0], z[1] - corrected[1], wrap_angle(xp, z[2] - corrected[2])),
+                           x_f[2])
+        else:
+            self.noise.break_chain()
         # Latency compensation: the motion predicted since t_fix, moved with the corrected pose.
         move = _rigid(x_f, corrected)
         self.x = move(self.x)

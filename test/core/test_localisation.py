@@ -130,10 +130,13 @@ def test_direct_mode_passes_odom_through():
     assert loc.position_std == LocalisationParams().fix_noise
 
 
-def test_a_swarm_equals_single_robots():
-    robots = [Circle(0.5, 0.2), Circle(0.4, -0.1), Circle(0.6, 0.0)]
+@pytest.mark.parametrize("copies", [False, True])
+def test_a_swarm_equals_single_robots(copies):
+    """Each robot of a swarm as if alone: with R as set, or (R from the fixes, which a swarm
+    pools) for copies of one robot with the same fixes."""
+    robots = [Circle(0.5, 0.2)] * 3 if copies else [Circle(0.5, 0.2), Circle(0.4, -0.1), Circle(0.6, 0.0)]
     rng = np.random.default_rng(3)
-    p = params(fix_latency=0.04)
+    p = params(fix_latency=0.04, noise_window=10.0 if copies else 0.0)
     one = [Localiser(p) for _ in robots]
     swarm = Localiser(p)
     held = None
@@ -141,6 +144,7 @@ def test_a_swarm_equals_single_robots():
         t = 0.02 * k
         if k % 5 == 0:
             held = [tuple(a + 0.02 * rng.standard_normal() for a in r.pose(t)) for r in robots]
+            held = held[:1] * 3 if copies else held
         for loc, r, h in zip(one, robots, held):
             loc.odometry(t, *h, r.v, r.omega)
         swarm.odometry(t, *(np.array(a) for a in zip(*held)), np.array([r.v for r in robots]),
@@ -164,3 +168,46 @@ def test_bad_input_and_inconsistent_parameters_are_named():
         Localiser().odometry(0.0, math.nan, 0.0, 0.0, 0.0, 0.0)
     with pytest.raises(ParameterError, match="'history'.*'fix_latency'"):
         params(history=0.1, fix_latency=0.2)
+
+
+def skidding_fixes(loc, seconds, noise, heading_noise, *, skid=0.05, fix_rate=20.0, odom_rate=100.0,
+                   seed=0, t0=0.0, robot=Circle(0.5, 0.3)):
+    """A robot on a circle whose odometry reads ``skid`` too fast (the prediction drifts); the
+    fixes with the given noise, held between fixes, as odom carries them."""
+    rng = np.random.default_rng(seed)
+    held = None
+    for k in range(int(round(seconds * odom_rate))):
+        t = t0 + k / odom_rate
+        if k % int(round(odom_rate / fix_rate)) == 0:
+            x, y, th = robot.pose(t)
+            held = (x + noise * rng.standard_normal(), y + noise * rng.standard_normal(),
+                    th + heading_noise * rng.standard_normal())
+        loc.odometry(t, *held, (1.0 + skid) * robot.v, robot.omega)
+    return t
+
+
+@pytest.mark.parametrize("noise,heading_noise", [(0.01, 0.01), (0.03, 0.005)])
+def test_R_converges_to_the_noise_the_fixes_show(noise, heading_noise):
+    """Set to 2 cm / 0.02 rad, R tends to the fixes' own noise within its window, although the
+    odometry's skid makes the prediction drift (that drift is not counted as fix noise)."""
+    loc = Localiser()
+    assert [math.sqrt(r) for r in loc.fix_variances] == [0.02, 0.02]      # the configured prior
+    skidding_fixes(loc, 30.0, noise, heading_noise)
+    R, R_th = loc.fix_variances
+    assert math.sqrt(R) == pytest.approx(noise, rel=0.1)
+    assert math.sqrt(R_th) == pytest.approx(heading_noise, rel=0.15)
+    assert loc.position_std < math.sqrt(R)
+
+
+def test_R_follows_a_change_of_the_fixes_noise_within_its_window():
+    loc = Localiser(params(noise_window=10.0))
+    t = skidding_fixes(loc, 20.0, 0.01, 0.01)
+    assert math.sqrt(loc.fix_variances[0]) == pytest.approx(0.01, rel=0.2)
+    skidding_fixes(loc, 10.0, 0.03, 0.01, t0=t + 0.01, seed=1)     # the window now holds only these
+    assert math.sqrt(loc.fix_variances[0]) == pytest.approx(0.03, rel=0.2)
+
+
+def test_with_no_window_R_is_the_configured_noise():
+    loc = Localiser(params(noise_window=0.0, fix_noise=0.015))
+    skidding_fixes(loc, 10.0, 0.01, 0.01)
+    assert loc.fix_variances == (0.015 ** 2, 0.02 ** 2)
