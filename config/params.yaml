@@ -57,8 +57,11 @@
     # localisation.mode: filter         # 'filter': predict from the odom twist between fixes,
                                # weight each new fix (Kalman); 'direct': odom's pose as it comes
                                # (set 'direct' when odom's pose already fuses odometry)
-    # localisation.fix_noise: 0.02      # [m] > 0: R, expected std of x and y of a fix
-    # localisation.fix_heading_noise: 0.02  # [rad] > 0: R, expected std of theta of a fix
+    # localisation.fix_noise: 0.02      # [m] > 0: R, expected std of x and y of a fix, until
+                               # the fixes have shown theirs (noise_window)
+    # localisation.fix_heading_noise: 0.02  # [rad] > 0: R, expected std of theta of a fix (likewise)
+    # localisation.noise_window: 20.0   # [s] 0..600: R estimated from the fixes of the last this
+                               # many seconds (diagnostics: fix_noise_in_use); 0 = R as set above
     # localisation.drift_along: 0.01    # [m/sqrt(s)] > 0: Q, std the prediction gains in 1 s along
                                # the heading (track skid; raise it on a robot that skids more)
     # localisation.drift_cross: 0.01    # [m/sqrt(s)] > 0: ... across the heading (slip angle)

@@ -312,6 +312,8 @@ class GuidanceNode(CrawlerNode):
                   "refused_paths": self.rejects.counts.get("path", 0),
                   "fixes": self.localiser.fixes, "refused_old_fixes": self.localiser.old_fixes,
                   "position_std": self.localiser.position_std,
+                  "fix_noise_in_use": math.sqrt(self.localiser.fix_variances[0]),
+                  "fix_heading_noise_in_use": math.sqrt(self.localiser.fix_variances[1]),
                   "controller_timing": self.degradation.level(self.get_clock().now().nanoseconds
                                                               * 1e-9),
                   "controller_missed_share": self.degradation.missed_share,
