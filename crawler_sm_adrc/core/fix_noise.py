@@ -14,11 +14,15 @@ the simplest case of autocovariance least squares (Odelson, Rajamani and Rawling
 Automatica 42, 2006). The innovations' own covariance (``P + R``, Mehra 1970) would count the
 odometry's bias as fix noise, and trust the fixes less exactly when the prediction drifts.
 
-The estimate starts from the configured noise and moves linearly to the window's estimate over
-the first ``PRIOR_FIXES`` differences (2 s at 20 Hz: the estimate's std is then about 15 % of
-the noise's); after that it is the window's alone. A window shorter than ``PRIOR_FIXES`` fix
-periods keeps part of the configured noise. A swarm (arrays) pools its robots: they share one
-sensor model, and one R keeps one P for the whole swarm (core/localisation.py).
+The configured noise is a prior worth ``PRIOR_FIXES`` differences: R is the blend
+``(n0 R0 + N R_window) / (n0 + N)`` with N the differences seen since the start (the window's
+estimate stands for all of them), n0 = ``PRIOR_FIXES``. With the right prior this keeps the
+estimate's own scatter out of the filter (20 s at 10 Hz hold only 200 differences; their R
+scatters by about 12 %); a wrong one fades: at 20 Hz it weighs 20 % after 20 s, 8 % after
+1 min, 2 % after 4 min.
+
+A swarm (arrays) pools its robots: they share one sensor model, and one R keeps one P for the
+whole swarm (core/localisation.py).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from collections import deque
 
 import numpy as np
 
-PRIOR_FIXES = 40      # the configured R fades out over this many fixes
+PRIOR_FIXES = 100     # the configured R weighs as much as this many fixes' differences
 FLOOR = 1e-4 ** 2     # R stays > 0 (noiseless fixes: trusted almost fully), as simulate's floor
 
 
@@ -51,6 +55,7 @@ class FixNoiseEstimate:
         self._d: deque = deque()       # (t, d along, d across, d theta) of the window, oldest first
         self._sum = 0.0                # sum of the window's d (per component)
         self._lag = 0.0                # sum of d_k d_(k-1) over its consecutive pairs
+        self.seen = 0                  # differences since the start
         self.break_chain()
 
     def add(self, t: float, innovation, residual, heading) -> None:
@@ -68,6 +73,7 @@ class FixNoiseEstimate:
         if self._d:
             self._lag = self._lag + d * self._d[-1][1]
         self._d.append((t, d))
+        self.seen += 1
         self._sum = self._sum + d
         while self._d[0][0] < t - self.window:        # running sums: no pass over the window
             _, old = self._d.popleft()
@@ -81,7 +87,7 @@ class FixNoiseEstimate:
 
     def variances(self, R_pos: float, R_theta: float):
         """(R of x and y, R of theta): the window's estimate blended with the configured
-        ``R_pos``, ``R_theta``: theirs at the start, the window's from ``PRIOR_FIXES`` pairs on."""
+        ``R_pos``, ``R_theta`` (weight ``PRIOR_FIXES`` against the differences seen)."""
         n = len(self._d) - 1                          # consecutive pairs
         if n < 2:
             return R_pos, R_theta
@@ -92,6 +98,6 @@ class FixNoiseEstimate:
         if lag1.ndim > 1:
             lag1 = lag1.mean(axis=-1)                 # a swarm: pooled
         est_pos, est_th = 0.5 * (lag1[0] + lag1[1]), lag1[2]
-        w = min(1.0, n / PRIOR_FIXES)
+        w = self.seen / (self.seen + PRIOR_FIXES)
         return (max(FLOOR, float((1 - w) * R_pos + w * est_pos)),
                 max(FLOOR, float((1 - w) * R_theta + w * est_th)))

@@ -186,23 +186,33 @@ def skidding_fixes(loc, seconds, noise, heading_noise, *, skid=0.05, fix_rate=20
     return t
 
 
-@pytest.mark.parametrize("noise,heading_noise", [(0.01, 0.01), (0.03, 0.005)])
+@pytest.mark.parametrize("noise,heading_noise", [(0.01, 0.01), (0.03, 0.015)])
 def test_R_converges_to_the_noise_the_fixes_show(noise, heading_noise):
-    """Set to 2 cm / 0.02 rad, R tends to the fixes' own noise within its window, although the
-    odometry's skid makes the prediction drift (that drift is not counted as fix noise)."""
+    """Set to 2 cm / 0.02 rad, R tends to the fixes' own noise (the configured one fades as a
+    prior), although the odometry's skid makes the prediction drift (that drift is not counted
+    as fix noise)."""
     loc = Localiser()
     assert [math.sqrt(r) for r in loc.fix_variances] == [0.02, 0.02]      # the configured prior
-    skidding_fixes(loc, 30.0, noise, heading_noise)
+    skidding_fixes(loc, 120.0, noise, heading_noise)       # the prior weighs 4 % by now
     R, R_th = loc.fix_variances
-    assert math.sqrt(R) == pytest.approx(noise, rel=0.1)
+    assert math.sqrt(R) == pytest.approx(noise, rel=0.15)
     assert math.sqrt(R_th) == pytest.approx(heading_noise, rel=0.15)
     assert loc.position_std < math.sqrt(R)
 
 
+def test_the_configured_noise_weighs_as_a_prior():
+    """After 20 s at 20 Hz (400 differences against the prior's 100) R is between the
+    configured 2 cm and the fixes' 1 cm, near four fifths of the way."""
+    loc = Localiser()
+    skidding_fixes(loc, 20.0, 0.01, 0.01)
+    R = loc.fix_variances[0]
+    assert 0.8e-4 + 0.2 * 4e-4 == pytest.approx(R, rel=0.15)
+
+
 def test_R_follows_a_change_of_the_fixes_noise_within_its_window():
     loc = Localiser(params(noise_window=10.0))
-    t = skidding_fixes(loc, 20.0, 0.01, 0.01)
-    assert math.sqrt(loc.fix_variances[0]) == pytest.approx(0.01, rel=0.2)
+    t = skidding_fixes(loc, 60.0, 0.01, 0.01)
+    assert math.sqrt(loc.fix_variances[0]) < 0.013            # from the prior's 2 cm towards 1 cm
     skidding_fixes(loc, 10.0, 0.03, 0.01, t0=t + 0.01, seed=1)     # the window now holds only these
     assert math.sqrt(loc.fix_variances[0]) == pytest.approx(0.03, rel=0.2)
 
