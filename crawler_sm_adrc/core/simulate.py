@@ -6,7 +6,9 @@ guidance every ``guidance_every`` periods (50 Hz) on the pose of the localisatio
 message), odometry arrives at the sensor model's rates, and the plant delays each command by its
 control delay. A run is deterministic for its seeds. :func:`run` drives one robot with Python floats (the same code path
 as the nodes); :func:`run_batch` drives N robots at once with arrays (the tuner's swarm); both
-evaluate the same equations of the core, so a batch of N equals N single runs to rounding.
+evaluate the same equations of the core, so a batch of N equals N single runs to rounding
+(with R as set, as :func:`matching_localisation` sets it: R estimated from the fixes,
+``noise_window`` > 0, is pooled over a batch).
 """
 
 from __future__ import annotations
@@ -72,13 +74,14 @@ def make_path(spec_: str | Path) -> Path:
 
 def matching_localisation(sensors: SensorParams) -> LocalisationParams:
     """The localisation filter told the truth about the sensors: their noise and latency as
-    R and ``fix_latency``; 'direct' for a pose carried forward by the twist (``pose_hold``
-    false: that localiser already fuses odometry). The rest: LocalisationParams' defaults."""
+    R and ``fix_latency`` (R known, so none estimated: ``noise_window`` 0, and a batch equals
+    its single runs); 'direct' for a pose carried forward by the twist (``pose_hold`` false:
+    that localiser already fuses odometry). The rest: LocalisationParams' defaults."""
     floor = 1e-4    # a noiseless preset: R must stay > 0 (the fix is then trusted almost fully)
     return validate(LocalisationParams, dict(
         mode="filter" if sensors.pose_hold else "direct",
         fix_noise=max(sensors.pose_noise, floor), fix_heading_noise=max(sensors.heading_noise, floor),
-        fix_latency=sensors.pose_latency), where="localisation matching the sensors")
+        noise_window=0.0, fix_latency=sensors.pose_latency), where="localisation matching the sensors")
 
 
 def make_scenario(path: str | Path = "u", *, plant: str | PlantParams | StandinParams = "default",
