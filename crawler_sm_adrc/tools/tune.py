@@ -132,8 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=cli.non_negative_int, default=1, help="the swarm's random seed (default: 1)")
     ap.add_argument("--start", type=_start_file, default=None, metavar="FILE",
                     help="gains of the first particle and of every untuned field: a gains file, "
-                         "e.g. the running node's gains_file (relative: the current directory, "
-                         "else the package share, as the node reads it), or a `ros2 param dump` "
+                         "e.g. controller_node's gains_file on the robot (relative: the current "
+                         "directory, else the package share, as the node reads it), or a `ros2 param dump` "
                          "of controller_node (default: the path's pre-optimisation gains, "
                          "config/gains/<u|v>_sma.yaml; u_sma for a file)")
     ap.add_argument("--output", default=None,
