@@ -17,7 +17,9 @@ only a stopped particle's own value is a lower bound (``Evaluation.lower_bound``
 
 The terms run one after another in this process (the bound then knows every earlier term); over
 a pool each worker runs a contiguous group of terms with the other groups taken as zero
-(:func:`pool_bounded`), which is exact too, with a weaker bound.
+(:func:`pool_bounded`), which is exact too, with a weaker bound. A term that is not a path run
+(a plant family's step penalty, non-negative: :mod:`.family`) runs whole on the particles not
+yet stopped; its periods are not counted in ``robot_steps``.
 """
 
 from __future__ import annotations
@@ -141,6 +143,12 @@ def evaluate_bounded(fitness, X, threshold, only: Sequence[int] | None = None):
     done_steps = full_steps = 0
     for j in (range(len(terms)) if only is None else only):
         term = terms[j]
+        if not hasattr(term, "scenario"):
+            # not a path run (a family's step penalty, non-negative): whole, on the particles
+            # still going; a stopped particle's bound holds without it
+            if todo.size:
+                parts[j][todo] = term(X[todo])
+            continue
         full_steps += n * horizon_steps(term)
         if todo.size == 0:
             continue

@@ -65,6 +65,25 @@ def test_early_stopping_gives_the_same_run_bitwise(engine, algorithm, robust):
     assert all(0.0 <= s.steps_saved < 1.0 for s in states)
 
 
+def test_a_family_with_its_step_penalty_stops_early_exactly():
+    """The step penalty is not a path run: it runs whole on the particles not yet stopped, and a
+    stopped particle's value stays a lower bound of the fitness with it."""
+    problem = make_problem("v", family="first_day", family_samples=3, horizon=3.0, workers=1, engine="numpy")
+    f = problem.fitness
+    x = _swarm(problem, n=8)
+    full = f(x)
+    ev = f.bounded(x, np.full(len(x), np.median(full)))
+    exact = ~ev.lower_bound
+    assert ev.lower_bound.any() and exact.any()
+    assert np.array_equal(ev.values[exact], full[exact])
+    assert np.all(ev.values[ev.lower_bound] <= full[ev.lower_bound])
+    assert 0 < ev.robot_steps <= ev.full_robot_steps
+    kw = dict(algorithm="spso", particles=6, iterations=2, seed=5, init=problem.init)
+    plain = optimise(f, problem.space.bounds, **kw)
+    early = optimise(f, problem.space.bounds, early_stop=True, **kw)
+    assert np.array_equal(plain.best_position, early.best_position) and plain.best_fitness == early.best_fitness
+
+
 def test_term_groups_cover_every_term_once():
     for count in (1, 2, 5, 16):
         for workers in (1, 2, 3, 20):
