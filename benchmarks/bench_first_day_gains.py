@@ -33,16 +33,16 @@ def machine_speed() -> float:
     return time.perf_counter() - t
 
 
-def tracking(dirs, plant: str, seeds, workers: int):
+def tracking(dirs, plant: str, seeds, workers: int, names=NAMES):
     print(f"\n## Tracking on plant '{plant}', terrain grass, held-out seeds {seeds[0]}..{seeds[-1]} "
           "(cm, mean over seeds; B vs A in %)\n")
     print("| path | gains | A avg lat conv | B avg lat conv | change | A avg pos conv | B avg pos conv | change "
           "| A avg lat whole | B avg lat whole | change | B reached end |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for path in ("u", "v"):
-        sets = {f"{tag}:{n}": load_gains_file(d / f"{n}.yaml") for tag, d in zip("AB", dirs) for n in NAMES}
+        sets = {f"{tag}:{n}": load_gains_file(d / f"{n}.yaml") for tag, d in zip("AB", dirs) for n in names}
         trials = evaluate_sets(path, dict(plant=plant), sets, seeds, workers)
-        for n in NAMES:
+        for n in names:
             a, b = summarise(trials[f"A:{n}"], "converged"), summarise(trials[f"B:{n}"], "converged")
             aw, bw = summarise(trials[f"A:{n}"]), summarise(trials[f"B:{n}"])
             cells = []
@@ -52,20 +52,20 @@ def tracking(dirs, plant: str, seeds, workers: int):
             print(f"| {path.upper()} | {n} | " + " | ".join(cells) + f" | {bw['done']}/{len(seeds)} |")
 
 
-def steps(dirs):
+def steps(dirs, names=NAMES):
     print("\n## Worst step over the first-day family's corners (% of the step)\n")
     print("| gains | set | v overshoot | v 2nd peak | omega overshoot | omega 2nd peak |")
     print("|---|---|---|---|---|---|")
     cases = corners(load_family("first_day"))
     for tag, d in zip("AB", dirs):
-        sets = [load_gains_file(d / f"{n}.yaml") for n in NAMES]
+        sets = [load_gains_file(d / f"{n}.yaml") for n in names]
         lin, ang = stack_gains([s[0] for s in sets]), stack_gains([s[1] for s in sets])
-        worst = {ch: np.zeros((2, len(NAMES))) for ch in CHANNEL_STEPS}
+        worst = {ch: np.zeros((2, len(names))) for ch in CHANNEL_STEPS}
         for _, plant, terrain in cases:
-            for ch, m in step_check(plant, lin, ang, terrain=load_terrain_params(terrain), shape=len(NAMES),
+            for ch, m in step_check(plant, lin, ang, terrain=load_terrain_params(terrain), shape=len(names),
                                     engine="compiled").items():
                 worst[ch] = np.maximum(worst[ch], [m.overshoot, m.ringing])
-        for j, n in enumerate(NAMES):
+        for j, n in enumerate(names):
             print(f"| {n} | {tag} | " + " | ".join(f"{100 * worst[ch][k, j]:.1f}" for ch in CHANNEL_STEPS
                                                    for k in (0, 1)) + " |")
 
@@ -79,14 +79,16 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=101)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--no-steps", action="store_true")
+    ap.add_argument("--names", nargs="+", default=list(NAMES), choices=NAMES, metavar="NAME",
+                    help=f"gain files compared (default: all of {', '.join(NAMES)})")
     args = ap.parse_args()
     print(f"machine speed (sum(range(10_000_000))): {machine_speed():.3f} s")
     t0 = time.perf_counter()
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     for plant in args.plant:
-        tracking((args.a, args.b), plant, seeds, args.workers)
+        tracking((args.a, args.b), plant, seeds, args.workers, args.names)
     if not args.no_steps:
-        steps((args.a, args.b))
+        steps((args.a, args.b), args.names)
     print(f"\n{time.perf_counter() - t0:.0f} s; machine speed at the end: {machine_speed():.3f} s")
 
 
