@@ -89,7 +89,7 @@ def test_shipped_gains_ring_on_the_heavy_slow_stand_in_only():
     """On the heavy, slow robot the 0.6 rad/s step overshoots by more than half, and the
     encoders' yaw rate (what the controller and crawler_excite's limit see) passes the
     0.9 rad/s limit; on the nominal one neither."""
-    limit = 0.9              # config/excite.yaml's max_turn_rate before the probe; 1.5 x the step
+    limit = 0.9              # 1.5 x the 0.6 rad/s step: an overshoot of more than half
     measured, true = _first_omega_step(HEAVY)
     assert measured > limit and true > limit, (measured, true)
     measured, true = _first_omega_step(NOMINAL)
