@@ -29,6 +29,8 @@ PYTHON_DEPENDENCIES = {
     # --cluster only (tuning/cluster.py): Debian's and Ubuntu's package of Dask's distributed
     "distributed": ("distributed", "python3-distributed"),
     "numba": ("numba", "python3-numba"),      # the `fast` extra: the tuner's compiled controller
+    # crawler_tune --algorithm cmaes only (the `cmaes` extra): rosdistro has no key, pip only
+    "cmaes": ("cmaes", None),
 }
 
 
@@ -52,7 +54,7 @@ def exec_depends() -> set[str]:
 def setup_requirements() -> set[str]:
     text = (REPO / "setup.py").read_text()
     install = re.search(r"install_requires=\[(.*?)\]", text, re.S).group(1)
-    extras = "".join(re.search(rf'"{name}": \[(.*?)\]', text, re.S).group(1) for name in ("tools", "cluster", "fast"))
+    extras = "".join(re.search(rf'"{name}": \[(.*?)\]', text, re.S).group(1) for name in ("tools", "cluster", "fast", "cmaes"))
     return {re.split(r"[<>=!~ ]", r)[0] for r in re.findall(r'"([^"]+)"', install + extras)}
 
 
@@ -62,7 +64,8 @@ def test_every_imported_module_is_declared_in_setup_py_and_package_xml():
         if module in PYTHON_DEPENDENCIES:
             pip, key = PYTHON_DEPENDENCIES[module]
             assert pip in reqs, f"'{module}' is imported: add '{pip}' to setup.py (install_requires or extras)"
-            assert key in keys, f"'{module}' is imported: add <exec_depend>{key}</exec_depend> to package.xml"
+            assert key is None or key in keys, \
+                f"'{module}' is imported: add <exec_depend>{key}</exec_depend> to package.xml"
         else:   # a ROS package (rclpy, the message packages): its own rosdep key
             assert module in keys, (f"'{module}' is imported but not an exec_depend in package.xml "
                                     f"(a Python package? map it in PYTHON_DEPENDENCIES)")
