@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from loadgen import busy_loops, machine_speed  # noqa: E402
 from crawler_sm_adrc.core import simulate  # noqa: E402
 from crawler_sm_adrc.core.resources import config_path  # noqa: E402
-from crawler_sm_adrc.sil.run import run_sil  # noqa: E402
+from crawler_sm_adrc.sil.run import prepare_sil  # noqa: E402
 from crawler_sm_adrc.sil.starve import starved_run  # noqa: E402
 
 GAINS = str(config_path("gains", "u_spsma.yaml"))
@@ -75,8 +75,9 @@ def busy(seeds, rtf: float) -> None:
             with busy_loops(loops):
                 speed = machine_speed()
                 watch = Watch()
-                r = run_sil("u", gains_file=GAINS, seed=seed, timeout=None, stall_timeout=60.0,
-                            node_overrides=over, instrument=watch.attach)
+                with prepare_sil("u", gains_file=GAINS, seed=seed, node_overrides=over) as trial:
+                    watch.attach(trial.nodes)
+                    r = trial.run(timeout=None, stall_timeout=60.0)
                 rows[loops] = _show(f"seed {seed}, {loops} busy loops", r, watch,
                                     (speed + machine_speed()) / 2)
         print(f"   seed {seed}: loaded / quiet mean lateral {rows[2]['mean'] / rows[0]['mean']:.2f}x")

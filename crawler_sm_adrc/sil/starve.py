@@ -13,11 +13,12 @@ from __future__ import annotations
 
 from crawler_sm_adrc.core import degradation as D
 from crawler_sm_adrc.core import simulate
-from crawler_sm_adrc.sil.run import SilResult, run_sil
+from crawler_sm_adrc.sil.run import SilResult, prepare_sil
+
 
 class Watch:
     """What guidance and the controller did in a run: levels reached, lowest speed scale, the
-    share of periods the controller missed (``attach`` is run_sil's ``instrument``)."""
+    share of periods the controller missed (``attach`` takes a prepared trial's nodes)."""
 
     def __init__(self):
         self.levels: list[str] = []       # each level guidance was at, in the order first seen
@@ -70,17 +71,15 @@ def starve(controller, every: int, start: float) -> None:
 
 def starved_run(path: str, every: int, start: float, *, sim_config=None,
                 **run_kwargs) -> tuple[SilResult, Watch]:
-    """A lock-step :func:`run_sil` of ``path`` with the controller starved as :func:`starve`
+    """A lock-step SIL run (:func:`~crawler_sm_adrc.sil.run.prepare_sil`) of ``path`` with the controller starved as :func:`starve`
     says (its steps on the tick: ``sync_to_odom`` false, the SIL's own setting)."""
     watch = Watch()
-
-    def instrument(nodes):
-        watch.attach(nodes)
-        starve(nodes["controller"], every, start)
-
     overrides = dict(run_kwargs.pop("node_overrides", None) or {})
     overrides["controller_node"] = {**overrides.get("controller_node", {}), "sync_to_odom": False}
-    r = run_sil(path, sim_config=sim_config or simulate.SimConfig(), node_overrides=overrides,
-                instrument=instrument, timeout=run_kwargs.pop("timeout", None),
-                stall_timeout=run_kwargs.pop("stall_timeout", 60.0), **run_kwargs)
+    timeout, stall = run_kwargs.pop("timeout", None), run_kwargs.pop("stall_timeout", 60.0)
+    with prepare_sil(path, sim_config=sim_config or simulate.SimConfig(), node_overrides=overrides,
+                     **run_kwargs) as trial:
+        watch.attach(trial.nodes)
+        starve(trial.nodes["controller"], every, start)
+        r = trial.run(timeout, stall)
     return r, watch
