@@ -103,15 +103,16 @@ def end_to_end(path, particles, iterations, rounds):
         p.fitness(np.stack([p.init, p.init]))          # compile / warm outside the timing
     histories = {}
     print(f"\nend to end: SPSO {particles} x {iterations}, path {path}, one process")
-    print("| round | engine | s | s / iteration | robot-steps saved | machine speed (s) |")
-    print("|---|---|---|---|---|---|")
+    print("| round | engine | s | s / iteration | robot-steps saved | machine speed (s) | load average (1 min) |")
+    print("|---|---|---|---|---|---|---|")
     for r in range(1, rounds + 1):
         for name, engine, early in (ways if r % 2 else ways[::-1]):
             speed = machine_speed()
             el, res = timed_run(problems[engine], particles, iterations, early)
             histories.setdefault(name, res.history)
             saved = "-" if res.steps_saved is None else f"{res.steps_saved:.1%}"
-            print(f"| {r} | {name} | {el:.1f} | {el / iterations:.3f} | {saved} | {speed:.3f} |", flush=True)
+            print(f"| {r} | {name} | {el:.1f} | {el / iterations:.3f} | {saved} | {speed:.3f} | "
+                  f"{os.getloadavg()[0]:.1f} |", flush=True)
     same = all(np.array_equal(histories["compiled"], h) for k, h in histories.items() if k != "numpy")
     print(f"compiled with and without early stopping: same history bitwise: {same}")
 
@@ -129,8 +130,10 @@ def field_day(particles, iterations, workers):
     problem.fitness(np.stack([problem.init, problem.init]))
     print(f"\nfield-day retune: SPSO {particles} x {iterations}, 8 plant samples x 2 terrain seeds, "
           f"{problem.fitness.engine} engine")
-    print("| evaluation | s | s / iteration | robot-steps saved | machine speed (s) |")
-    print("|---|---|---|---|---|")
+    print(f"every plant of a terrain seed in one batch: "
+          f"{getattr(problem.fitness, 'stacked', lambda: False)()}")
+    print("| evaluation | s | s / iteration | robot-steps saved | machine speed (s) | load average (1 min) |")
+    print("|---|---|---|---|---|---|")
     one = make_problem("u", plant=[robot], plant_samples=8, terrain_seeds=(1, 2), objective="lateral",
                        workers=1)
     cases = [("1 process", one, False), ("1 process, early stopping", one, True)]
@@ -145,7 +148,8 @@ def field_day(particles, iterations, workers):
             if pool is not None:
                 pool.close()
         saved = "-" if res.steps_saved is None else f"{res.steps_saved:.1%}"
-        print(f"| {name} | {el:.1f} | {el / iterations:.2f} | {saved} | {speed:.3f} |", flush=True)
+        print(f"| {name} | {el:.1f} | {el / iterations:.2f} | {saved} | {speed:.3f} | "
+              f"{os.getloadavg()[0]:.1f} |", flush=True)
 
 
 def main(argv=None):

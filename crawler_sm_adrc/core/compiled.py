@@ -77,6 +77,16 @@ def _require():
         raise RuntimeError("the compiled path needs numba: pip install 'crawler_sm_adrc[fast]'")
 
 
+#: The state columns of one robot in :class:`CompiledPlant`'s array.
+PLANT_STATE = ("x", "y", "theta", "v", "omega", "lag_left", "lag_right", "v_left", "v_right", "F_c",
+               "M_c", "phi", "factor_left", "factor_right", "F_left", "F_right", "Fi_left",
+               "Fi_right", "u_left", "u_right", "nonfinite_commands")
+#: Their indices, by name (numba reads module integers as constants).
+(AT_X, AT_Y, AT_THETA, AT_V, AT_OMEGA, AT_LAG_LEFT, AT_LAG_RIGHT, AT_V_LEFT, AT_V_RIGHT, AT_F_C,
+ AT_M_C, AT_PHI, AT_FACTOR_LEFT, AT_FACTOR_RIGHT, AT_F_LEFT, AT_F_RIGHT, AT_FI_LEFT, AT_FI_RIGHT,
+ AT_U_LEFT, AT_U_RIGHT, AT_NONFINITE_COMMANDS) = range(len(PLANT_STATE))
+
+
 if AVAILABLE:
     _drop_stale_cache()
 
@@ -292,34 +302,45 @@ if AVAILABLE:
             out[3, i] = 1.0 if rejected else 0.0
 
     @numba.njit(cache=True)
-    def _plant_step(P, ring, pos, cmd, lookup, effect, imp, skid, scale, n_sub, c, cmax, d, active):
-        """``CrawlerPlant.step`` for every robot (motor model, voltage mode, on terrain): P (N,
+    def _plant_step(state, ring, pos, cmd, lookup, E, IMP, SK, SC, n_sub, C, CMAX, D, active):
+        """``CrawlerPlant.step`` for every robot (motor model, voltage mode, on terrain): state (N,
         PLANT_STATE, in that order), ring (N, delay, 2) of the delayed commands (the oldest at ``pos``), cmd
-        (2, N); the terrain's ``lookup`` (table, cells, inv_cell, offset, top) and ``effect``
-        constants; ``imp``: eq. 6's impulses before the terrain's scale. A robot not ``active``
-        (N,) holds its state."""
+        (2, N); the terrain's ``lookup`` (table, cells, inv_cell, offset, top); per robot (a row
+        each, so robots of several plants share one call) the terrain's ``effect`` constants E
+        (N, 9), eq. 6's impulses before the terrain's scale IMP (N, 2), skid SK, drive scales SC
+        (N, 2), :func:`robot_substeps`' constants C (N, 13), command limit CMAX, half gauge D. A
+        robot not ``active`` (N,) holds its state."""
         table, cells, inv_cell, offset, top = lookup
-        for i in range(P.shape[0]):
+        for i in range(state.shape[0]):
             if not active[i]:
                 continue
-            ul, ur, bad = clean_command(cmd[0, i], cmd[1, i], cmax)
+            ul, ur, bad = clean_command(cmd[0, i], cmd[1, i], CMAX[i])
             if bad:
-                P[i, 20] += 1.0                  # PLANT_STATE's nonfinite_commands
+                state[i, AT_NONFINITE_COMMANDS] += 1.0
             if ring.shape[1]:                    # the command of delay periods ago takes effect
                 ul, ur, ring[i, pos, 0], ring[i, pos, 1] = ring[i, pos, 0], ring[i, pos, 1], ul, ur
-            x, y, theta, v, omega = P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4]
+            x, y, theta = state[i, AT_X], state[i, AT_Y], state[i, AT_THETA]
+            v, omega = state[i, AT_V], state[i, AT_OMEGA]
             f = fields_at(table, cells, inv_cell, offset, top, x, y)
-            F_c, M_c, resist, phi, k = effects_of(SCALAR, f[0], f[1], f[2], theta, v, omega, *effect)
-            imp_v, imp_w, k_l, k_r = robot_ground(resist, k[0], k[1], imp[0], imp[1], skid)
+            F_c, M_c, resist, phi, k = effects_of(SCALAR, f[0], f[1], f[2], theta, v, omega,
+                                                  E[i, 0], E[i, 1], E[i, 2], E[i, 3], E[i, 4],
+                                                  E[i, 5], E[i, 6], E[i, 7], E[i, 8])
+            imp_v, imp_w, k_l, k_r = robot_ground(resist, k[0], k[1], IMP[i, 0], IMP[i, 1], SK[i])
+            c = (C[i, 0], C[i, 1], C[i, 2], C[i, 3], C[i, 4], C[i, 5], C[i, 6], C[i, 7], C[i, 8],
+                 C[i, 9], C[i, 10], C[i, 11], C[i, 12])
             (x, y, theta, v, omega, lag_l, lag_r, F_l, F_r, Fi_l, Fi_r, u_l, u_r) = robot_substeps(
-                SCALAR, n_sub, ul, ur, P[i, 5], P[i, 6], x, y, theta, v, omega, k_l, k_r, F_c,
-                M_c, phi, imp_v, imp_w, scale[0], scale[1], c)
-            vt_l, vt_r = track_speeds(v, omega, d, k_l, k_r)
-            P[i, 0], P[i, 1], P[i, 2], P[i, 3], P[i, 4] = x, y, theta, v, omega
-            P[i, 5], P[i, 6] = lag_l, lag_r
-            P[i, 7], P[i, 8], P[i, 9], P[i, 10], P[i, 11] = vt_l, vt_r, F_c, M_c, phi
-            P[i, 12], P[i, 13], P[i, 14], P[i, 15], P[i, 16] = k_l, k_r, F_l, F_r, Fi_l
-            P[i, 17], P[i, 18], P[i, 19] = Fi_r, u_l, u_r
+                SCALAR, n_sub, ul, ur, state[i, AT_LAG_LEFT], state[i, AT_LAG_RIGHT], x, y, theta,
+                v, omega, k_l, k_r, F_c, M_c, phi, imp_v, imp_w, SC[i, 0], SC[i, 1], c)
+            vt_l, vt_r = track_speeds(v, omega, D[i], k_l, k_r)
+            state[i, AT_X], state[i, AT_Y], state[i, AT_THETA] = x, y, theta
+            state[i, AT_V], state[i, AT_OMEGA] = v, omega
+            state[i, AT_LAG_LEFT], state[i, AT_LAG_RIGHT] = lag_l, lag_r
+            state[i, AT_V_LEFT], state[i, AT_V_RIGHT] = vt_l, vt_r
+            state[i, AT_F_C], state[i, AT_M_C], state[i, AT_PHI] = F_c, M_c, phi
+            state[i, AT_FACTOR_LEFT], state[i, AT_FACTOR_RIGHT] = k_l, k_r
+            state[i, AT_F_LEFT], state[i, AT_F_RIGHT] = F_l, F_r
+            state[i, AT_FI_LEFT], state[i, AT_FI_RIGHT] = Fi_l, Fi_r
+            state[i, AT_U_LEFT], state[i, AT_U_RIGHT] = u_l, u_r
 
     @numba.njit(cache=True)
     def _guidance_step(k, px, py, rows, window, X, dt, G, active, out):
@@ -427,12 +448,6 @@ class CompiledController:
         return out[0], out[1]
 
 
-#: The state columns of one robot in :class:`CompiledPlant`'s array.
-PLANT_STATE = ("x", "y", "theta", "v", "omega", "lag_left", "lag_right", "v_left", "v_right", "F_c",
-               "M_c", "phi", "factor_left", "factor_right", "F_left", "F_right", "Fi_left",
-               "Fi_right", "u_left", "u_right", "nonfinite_commands")
-
-
 def plant_supported(plant: "_plant.CrawlerPlant") -> str | None:
     """None if :class:`CompiledPlant` runs this (batched) plant's configuration, else why not."""
     if plant.params.model != "motor" or plant.input_mode != "voltage":
@@ -461,14 +476,20 @@ class CompiledPlant:
         self._ref, self.params, self.shape, self.dt = ref, ref.params, ref.shape, ref.dt
         self.terrain, self.input_mode = ref.terrain, input_mode
         k = ref._k
-        self._imp = (float(k.imp_v), float(k.imp_w))
-        self._c = ref._one_robot_constants()
+        n = self.shape[0]
+        rows = lambda values: np.tile(np.asarray(values, dtype=float), (n, 1))  # noqa: E731
         self._lookup = ref.terrain.lookup_constants()
-        self._effect = ref.terrain.effect_constants(ref._body)
-        self._scale = tuple(float(s) for s in ref._scale)
-        self._skid, self._cmax, self._d = float(ref._skid), float(ref._cmd_max), float(ref._d)
-        self._P = np.zeros((self.shape[0], len(PLANT_STATE)))
+        # the plant's constants, one row per robot (stack() joins robots of several plants)
+        self._E = rows(ref.terrain.effect_constants(ref._body))
+        self._IMP = rows((float(k.imp_v), float(k.imp_w)))
+        self._SC = rows(tuple(float(s) for s in ref._scale))
+        self._C = rows(ref._one_robot_constants())
+        self._SK, self._CMAX, self._D = (np.full(n, float(v)) for v in (ref._skid, ref._cmd_max, ref._d))
+        self._state = np.zeros((self.shape[0], len(PLANT_STATE)))
         self._ring = np.zeros((self.shape[0], ref.params.delay_steps, 2))
+        self._substeps = ref.params.substeps
+        #: The track gauge b the encoders' twist is computed with (one per robot after stack()).
+        self.gauge = float(ref.params.b)
         self._cmd = np.empty((2, self.shape[0]))
         self.resist_scale = self.external = None
         #: Which robots are simulated (a stopped robot holds its state).
@@ -479,22 +500,44 @@ class CompiledPlant:
         """As :meth:`plant.CrawlerPlant.reset` (which computes the state)."""
         r = self._ref
         r.reset(x, y, theta, v, omega)
-        P = self._P
-        P[:] = 0.0
+        state = self._state
+        state[:] = 0.0
         for name, value in (("x", r.x), ("y", r.y), ("theta", r.theta), ("v", r.v),
                             ("omega", r.omega), ("lag_left", r._lag[0]), ("lag_right", r._lag[1]),
                             ("v_left", r.v_left), ("v_right", r.v_right), ("F_left", r._F[0]),
                             ("F_right", r._F[1]), ("Fi_left", r._Fi[0]), ("Fi_right", r._Fi[1]),
                             ("u_left", r._u[0]), ("u_right", r._u[1])):
-            P[:, PLANT_STATE.index(name)] = value
+            state[:, PLANT_STATE.index(name)] = value
         for j, cmd in enumerate(r._buffer):
             self._ring[:, j, 0], self._ring[:, j, 1] = cmd[0], cmd[1]
         self._pos = 0
         self.t, self.steps = 0.0, 0
 
+    @classmethod
+    def stack(cls, plants: "list[CompiledPlant]") -> "CompiledPlant":
+        """One plant of the robots of ``plants`` in order (each already reset; the same terrain,
+        period, sub-steps and delay): each robot keeps its own plant's constants, so one call
+        per period runs them all with the arithmetic each would get alone."""
+        first = plants[0]
+        for p in plants[1:]:
+            if (p.terrain is not first.terrain or p.dt != first.dt or p._ring.shape[1:] != first._ring.shape[1:]
+                    or p.params.substeps != first.params.substeps or p._pos != first._pos):
+                raise ValueError("CompiledPlant.stack: the plants must share terrain, period, "
+                                 "substeps and delay")
+        out = object.__new__(cls)
+        out.__dict__.update(first.__dict__)
+        out.shape = (sum(p.shape[0] for p in plants),)
+        for name in ("_state", "_ring", "_E", "_IMP", "_SC", "_C", "_SK", "_CMAX", "_D", "active"):
+            out.__dict__[name] = np.ascontiguousarray(np.concatenate([p.__dict__[name] for p in plants]))
+        out._cmd = np.empty((2, out.shape[0]))
+        out.gauge = np.concatenate([np.full(p.shape[0], float(p.gauge)) for p in plants])
+        out.params, out._ref = None, None        # several plants: no one params or reference
+        out._substeps = first.params.substeps
+        return out
+
     def _column(name):
         j = PLANT_STATE.index(name)
-        return property(lambda self: self._P[:, j].copy(), doc=f"{name} of each robot")
+        return property(lambda self: self._state[:, j].copy(), doc=f"{name} of each robot")
 
     x, y, theta, v, omega = _column("x"), _column("y"), _column("theta"), _column("v"), _column("omega")
     v_left, v_right, phi = _column("v_left"), _column("v_right"), _column("phi")
@@ -506,16 +549,16 @@ class CompiledPlant:
     @property
     def nonfinite_commands(self):
         """Per robot: steps whose command had a NaN/inf, replaced by 0."""
-        return self._P[:, PLANT_STATE.index("nonfinite_commands")].astype(np.int64)
+        return self._state[:, AT_NONFINITE_COMMANDS].astype(np.int64)
 
     def step(self, u_left, u_right):
         """Advance one control period under the command ``(u_left, u_right)`` (volts)."""
         if self.resist_scale is not None or self.external is not None:
             raise ValueError("CompiledPlant: no resist_scale or external (use CrawlerPlant)")
         self._cmd[0], self._cmd[1] = u_left, u_right
-        _plant_step(self._P, self._ring, self._pos, self._cmd, self._lookup, self._effect,
-                    self._imp, self._skid, self._scale, self.params.substeps, self._c,
-                    self._cmax, self._d, self.active)
+        _plant_step(self._state, self._ring, self._pos, self._cmd, self._lookup, self._E, self._IMP,
+                    self._SK, self._SC, self._substeps, self._C, self._CMAX, self._D,
+                    self.active)
         if self._ring.shape[1]:
             self._pos = (self._pos + 1) % self._ring.shape[1]
         self.steps += 1

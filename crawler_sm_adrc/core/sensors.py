@@ -77,6 +77,13 @@ class Odometry(NamedTuple):
 _BLOCK = 1024   # normals drawn at a time (SensorModel._normals)
 
 
+def track_gauge(plant):
+    """The track gauge b of the plant's robots: its ``gauge`` where it has one (a compiled plant
+    joining robots of several plants has one per robot), else its parameters' b."""
+    gauge = getattr(plant, "gauge", None)
+    return plant.params.b if gauge is None else gauge
+
+
 class SensorModel:
     """``SensorModel(params, seed, shape)``: :meth:`measure` ``(t, plant)`` gives an :class:`Odometry`.
 
@@ -166,7 +173,7 @@ class SensorModel:
         if k != self._twist_k:
             nl, nr = self._noise(shape, p.track_speed_noise, 2)
             v_l, v_r = plant.v_left + nl, plant.v_right + nr
-            self._twist = (0.5 * (v_l + v_r), (v_r - v_l) / plant.params.b)   # eq. 3 inverted
+            self._twist = (0.5 * (v_l + v_r), (v_r - v_l) / track_gauge(plant))   # eq. 3 inverted
             self._twist_k, self._twist_time = k, t
         while self._in_flight and self._in_flight[0][0] + p.pose_latency <= t + 1e-9:
             self._pose_time, self._pose = self._in_flight.popleft()

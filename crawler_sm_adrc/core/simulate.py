@@ -187,129 +187,204 @@ def _stack(a, b, out):
     return out
 
 
-def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: int, shape,
-          record=None, engine="numpy", stop=None):
-    """The closed loop, once for floats (shape None) and arrays (shape (N,)); ``engine``: how a
-    batch runs its guidance, controller, plant and the localisation filter's prediction, 'numpy'
-    or 'compiled' (:mod:`.compiled`); ``stop``: see :func:`run_batch`."""
-    sc, cfg = scenario, scenario.sim
-    dt = sc.controller.dt
-    keys = _series_keys(record)
+@dataclasses.dataclass
+class _Parts:
+    """The loop's parts for one run or a batch, reset to the scenario's start."""
+
+    plant: Any
+    sensors: Any
+    localiser: Any
+    guidance: Any
+    controller: Any
+    truth: Any            # one robot: the second guidance of the true pose; a batch: None
+    compiled: bool        # a batch on the compiled engine (its parts take an ``active`` mask)
+
+
+def _parts(sc: Scenario, linear, angular, terrain_seed: int, sensor_seed: int, shape, engine,
+           plants) -> _Parts:
+    """Terrain, plant, sensors, localisation, guidance and controller of ``engine`` (see
+    :func:`_loop`), at the start pose."""
+    cfg, dt = sc.sim, sc.controller.dt
     terrain = Terrain(sc.terrain, seed=terrain_seed)
     plant = make_robot(sc.plant, terrain, dt, shape=shape, input_mode=sc.controller.output_mode)
     controller_type = VelocityController
     if engine == "compiled" and shape is not None:
         from . import compiled            # numba: the `fast` extra
         controller_type = compiled.CompiledController
-        if compiled.plant_supported(plant) is None:     # else the numpy plant, as the same equations
+        if plants is not None:          # blocks of robots on their own plants, one call per period
+            blocks = []
+            for params in plants:
+                blocks.append(compiled.CompiledPlant(params, terrain, dt, shape=(shape[0] // len(plants),),
+                                                     input_mode=sc.controller.output_mode))
+                blocks[-1].reset(*start_pose(sc), v=cfg.initial_speed)
+            plant = compiled.CompiledPlant.stack(blocks)
+        elif compiled.plant_supported(plant) is None:     # else the numpy plant, as the same equations
             plant = compiled.CompiledPlant(sc.plant, terrain, dt, shape=shape,
                                            input_mode=sc.controller.output_mode)
     elif engine not in ("numpy", "compiled"):
         raise ValueError(f"engine must be 'numpy' or 'compiled', got {engine!r}")
+    if plants is not None and (engine != "compiled" or shape[0] % len(plants)):
+        raise ValueError("plants: the compiled engine only, the same number of robots on each")
     x0, y0, th0 = start_pose(sc)
-    plant.reset(x0, y0, th0, v=cfg.initial_speed)
+    if plants is None:
+        plant.reset(x0, y0, th0, v=cfg.initial_speed)
+    is_compiled = controller_type is not VelocityController
     sensors = (SensorModel if shape is None else _CommonNoiseSensors)(sc.sensors, seed=sensor_seed, shape=shape)
-    localiser = (Localiser(sc.localisation) if controller_type is VelocityController
-                 else Localiser(sc.localisation, motion=compiled.unicycle_many))
-    guidance = (compiled.CompiledGuidance if controller_type is not VelocityController
-                else Guidance)(sc.path, sc.guidance)
+    localiser = (Localiser(sc.localisation, motion=compiled.unicycle_many) if is_compiled
+                 else Localiser(sc.localisation))
+    guidance = (compiled.CompiledGuidance if is_compiled else Guidance)(sc.path, sc.guidance)
     controller = controller_type(_gains_for(linear, shape), _gains_for(angular, shape),
                                  sc.controller, shape=shape)
-    n_steps = int(round(cfg.t_max / dt))
-    rows = {k: [] for k in keys}
     # Truth projection: a second guidance, used only for its errors of the true pose. In a batch
     # both are ONE guidance over 2N robots (rows :N measured pose, N: true pose): a step's cost
     # is numpy's per-call overhead, so one call over 2N robots costs about half of two over N.
+    truth = None
     if shape is None:
         truth = Guidance(sc.path, sc.guidance)
     else:
-        n = shape[0]
-        guidance.reset(np.zeros(2 * n))
-        both = [np.empty(2 * n) for _ in range(5)]       # x, y, theta, v, phi of the 2N robots
-        lower, upper = slice(0, n), slice(n, 2 * n)
-    g = tr = u_l = u_r = m = None
-    sources = {   # series name -> its value now (read after the controller, before the plant step)
+        guidance.reset(np.zeros(2 * shape[0]))
+    return _Parts(plant, sensors, localiser, guidance, controller, truth, is_compiled)
+
+
+class _Now:
+    """The loop's latest values the recorder reads: odometry ``m``, guidance ``g`` of the
+    measured pose, ``tr`` of the true pose, the commands ``u_l``, ``u_r``."""
+
+    m = g = tr = u_l = u_r = None
+
+
+def _sources(parts: _Parts, now: _Now) -> dict:
+    """Series name -> its value now (read after the controller, before the plant step)."""
+    plant, controller = parts.plant, parts.controller
+    return {
         "x": lambda: plant.x, "y": lambda: plant.y, "theta": lambda: plant.theta,
-        "v": lambda: plant.v, "omega": lambda: plant.omega, "x_meas": lambda: m.x,
-        "y_meas": lambda: m.y, "theta_meas": lambda: m.theta, "v_meas": lambda: m.v,
-        "omega_meas": lambda: m.omega, "v_d": lambda: g.v_d, "omega_d": lambda: g.omega_d,
-        "u_left": lambda: u_l, "u_right": lambda: u_r, "v_left": lambda: plant.v_left,
+        "v": lambda: plant.v, "omega": lambda: plant.omega, "x_meas": lambda: now.m.x,
+        "y_meas": lambda: now.m.y, "theta_meas": lambda: now.m.theta, "v_meas": lambda: now.m.v,
+        "omega_meas": lambda: now.m.omega, "v_d": lambda: now.g.v_d, "omega_d": lambda: now.g.omega_d,
+        "u_left": lambda: now.u_l, "u_right": lambda: now.u_r, "v_left": lambda: plant.v_left,
         "v_right": lambda: plant.v_right, "z3_v": lambda: controller.linear.disturbance,
-        "z3_w": lambda: controller.angular.disturbance, "guidance_lateral": lambda: g.lateral,
-        "guidance_longitudinal": lambda: g.longitudinal, "guidance_heading": lambda: g.heading,
-        "progress": lambda: g.progress, "lateral": lambda: tr.lateral,
-        "longitudinal": lambda: tr.longitudinal, "heading": lambda: tr.heading}
-    done_at = None if shape is None else np.full(shape, np.inf)
-    diverged = False if shape is None else np.zeros(shape, dtype=bool)
-    any_done = False
-    stopped = False
+        "z3_w": lambda: controller.angular.disturbance, "guidance_lateral": lambda: now.g.lateral,
+        "guidance_longitudinal": lambda: now.g.longitudinal, "guidance_heading": lambda: now.g.heading,
+        "progress": lambda: now.g.progress, "lateral": lambda: now.tr.lateral,
+        "longitudinal": lambda: now.tr.longitudinal, "heading": lambda: now.tr.heading}
+
+
+def _guide(parts: _Parts, now: _Now, t: float, dt_g: float, both) -> None:
+    """Guidance on the localiser's pose (``now.g``) and on the true pose (``now.tr``); ``both``:
+    a batch's 5 arrays (2N,) x, y, theta, v, phi of the measured then the true robots."""
+    plant, m = parts.plant, now.m
+    est_x, est_y, est_theta = parts.localiser.pose(t)
+    parts.guidance.position_noise = parts.localiser.position_std
+    if parts.truth is not None:
+        now.g = parts.guidance.step(est_x, est_y, est_theta, m.v, dt_g)
+        now.tr = parts.truth.step(plant.x, plant.y, plant.theta, plant.v, dt_g, plant.phi)
+        return
+    x, y, theta, v, phi = (_stack(a, b, o) for a, b, o in zip(
+        (est_x, est_y, est_theta, m.v, 0.0), (plant.x, plant.y, plant.theta, plant.v, plant.phi), both))
+    gt = parts.guidance.step(x, y, theta, v, dt_g, phi)
+    n = both[0].shape[0] // 2
+    now.g = GuidanceOutput(*(f[:n] for f in gt))
+    now.tr = GuidanceOutput(*(f[n:] for f in gt))
+
+
+class _SingleEnd:
+    """One robot's end of run: it left the path, or it finished and stopped (or settled)."""
+
+    def __init__(self, cfg: SimConfig):
+        self.cfg, self.done_at, self.diverged, self.stopped = cfg, None, False, False
+
+    def ended(self, t, guided, tr, plant, active) -> bool:
+        cfg = self.cfg
+        if not math.isfinite(tr.lateral) or abs(tr.lateral) > cfg.diverge_distance:
+            self.diverged = True
+            return True
+        if tr.done and self.done_at is None:
+            self.done_at = t
+        if self.done_at is not None and (abs(plant.v) < cfg.stop_speed or t - self.done_at >= cfg.settle_time):
+            self.stopped = True
+            return True
+        return False
+
+    def done(self):
+        return bool(self.stopped and not self.diverged)
+
+
+class _BatchEnd:
+    """A batch's end of run: every robot finished and stopped (or settled), left the path, or
+    was stopped by the tuner."""
+
+    def __init__(self, cfg: SimConfig, shape):
+        self.cfg, self.any_done = cfg, False
+        self.done_at, self.diverged = np.full(shape, np.inf), np.zeros(shape, dtype=bool)
+
+    def ended(self, t, guided, tr, plant, active) -> bool:
+        cfg = self.cfg
+        if guided:       # the truth errors change only when guidance has run
+            # not |lat| <= d: true for a NaN or infinite error as well as for |lat| > d
+            self.diverged |= ~(np.abs(tr.lateral) <= cfg.diverge_distance)
+            self.any_done = self.any_done or bool(tr.done.any())
+        if self.any_done:     # before any robot is done, done_at stays inf and none is finished
+            self.done_at = np.where(tr.done & ~np.isfinite(self.done_at), t, self.done_at)
+            finished = np.isfinite(self.done_at) & ((np.abs(plant.v) < cfg.stop_speed)
+                                                    | (t - self.done_at >= cfg.settle_time))
+            return bool(np.all(finished | self.diverged | (False if active is None else ~active)))
+        return bool(guided and self.diverged.all())
+
+    def done(self):
+        return np.isfinite(self.done_at) & ~self.diverged
+
+
+def _settle(parts: _Parts, active, ended) -> bool:
+    """Clear the robots the tuner's ``stop`` hook ``ended`` from ``active`` (the compiled parts
+    then skip them); True once none is left."""
+    if ended is None or not ended.any():
+        return False
+    active &= ~ended
+    if parts.compiled:
+        parts.controller.active = parts.plant.active = active
+        parts.guidance.active = np.concatenate((active, active))
+    return not active.any()
+
+
+def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: int, shape,
+          record=None, engine="numpy", stop=None, plants=None):
+    """The closed loop, once for floats (shape None) and arrays (shape (N,)); ``engine``: how a
+    batch runs its guidance, controller, plant and the localisation filter's prediction, 'numpy'
+    or 'compiled' (:mod:`.compiled`); ``stop``, ``plants``: see :func:`run_batch`."""
+    sc, cfg = scenario, scenario.sim
+    dt = sc.controller.dt
+    keys = _series_keys(record)
+    parts = _parts(sc, linear, angular, terrain_seed, sensor_seed, shape, engine, plants)
+    plant, sensors, localiser = parts.plant, parts.sensors, parts.localiser
+    n_steps = int(round(cfg.t_max / dt))
+    rows = {k: [] for k in keys}
+    both = None if shape is None else [np.empty(2 * shape[0]) for _ in range(5)]
+    now = _Now()
+    sources = _sources(parts, now)
+    end = _SingleEnd(cfg) if shape is None else _BatchEnd(cfg, shape)
     active = None if stop is None else np.ones(shape, dtype=bool)
     steps_done = 0
     for k in range(n_steps):
         t = k * dt
         reading = sensors.measure(t, plant)
-        if reading is not m:      # a new odom message
-            m = reading
+        if reading is not now.m:      # a new odom message
+            now.m = m = reading
             localiser.odometry(m.stamp, m.x, m.y, m.theta, m.v, m.omega)
         guided = k % cfg.guidance_every == 0
         if guided:
-            dt_g = 0.0 if k == 0 else dt * cfg.guidance_every
-            est_x, est_y, est_theta = localiser.pose(t)
-            guidance.position_noise = localiser.position_std
-            if shape is None:
-                g = guidance.step(est_x, est_y, est_theta, m.v, dt_g)
-                tr = truth.step(plant.x, plant.y, plant.theta, plant.v, dt_g, plant.phi)
-            else:
-                x, y, theta, v, phi = (_stack(a, b, o) for a, b, o in zip(
-                    (est_x, est_y, est_theta, m.v, 0.0), (plant.x, plant.y, plant.theta, plant.v, plant.phi),
-                    both))
-                gt = guidance.step(x, y, theta, v, dt_g, phi)
-                g = GuidanceOutput(*(f[lower] for f in gt))
-                tr = GuidanceOutput(*(f[upper] for f in gt))
-        u_l, u_r = controller.step(m.v, m.omega, g.v_d, g.omega_d)
+            _guide(parts, now, t, 0.0 if k == 0 else dt * cfg.guidance_every, both)
+        now.u_l, now.u_r = parts.controller.step(now.m.v, now.m.omega, now.g.v_d, now.g.omega_d)
         for key, row in rows.items():
             row.append(sources[key]())      # only the requested series are looked up
         steps_done = k + 1
-        plant.step(u_l, u_r)
-        if stop is not None:
-            ended = stop(rows, steps_done)
-            if ended is not None and ended.any():
-                active &= ~ended
-                if controller_type is not VelocityController:   # compiled: skip their work
-                    controller.active = plant.active = active
-                    guidance.active = np.concatenate((active, active))
-                if not active.any():
-                    break
-        # End of run: finished and stopped (or settled long enough), or left the path.
-        if shape is None:
-            if not math.isfinite(tr.lateral) or abs(tr.lateral) > cfg.diverge_distance:
-                diverged = True
-                break
-            if tr.done and done_at is None:
-                done_at = t
-            if done_at is not None and (abs(plant.v) < cfg.stop_speed or t - done_at >= cfg.settle_time):
-                stopped = True
-                break
-        else:
-            if guided:       # the truth errors change only when guidance has run
-                # not |lat| <= d: true for a NaN or infinite error as well as for |lat| > d
-                diverged |= ~(np.abs(tr.lateral) <= cfg.diverge_distance)
-                any_done = any_done or bool(tr.done.any())
-            if any_done:     # before any robot is done, done_at stays inf and none is finished
-                done_at = np.where(tr.done & ~np.isfinite(done_at), t, done_at)
-                finished = np.isfinite(done_at) & ((np.abs(plant.v) < cfg.stop_speed)
-                                                   | (t - done_at >= cfg.settle_time))
-                if np.all(finished | diverged | (False if active is None else ~active)):
-                    break
-            elif guided and diverged.all():
-                break
+        plant.step(now.u_l, now.u_r)
+        if stop is not None and _settle(parts, active, stop(rows, steps_done)):
+            break
+        if end.ended(t, guided, now.tr, plant, active):
+            break
     t_arr = np.arange(steps_done) * dt
     series = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
-    if shape is None:
-        done = bool(stopped and not diverged)
-    else:
-        done = np.isfinite(done_at) & ~diverged
-    return SimResult(t=t_arr, series=series, done=done, diverged=diverged)
+    return SimResult(t=t_arr, series=series, done=end.done(), diverged=end.diverged)
 
 
 def run(scenario: Scenario, linear: ChannelGains | None = None, angular: ChannelGains | None = None,
@@ -325,7 +400,7 @@ def run_batch(scenario: Scenario, linear: Mapping[str, np.ndarray] | ChannelGain
               angular: Mapping[str, np.ndarray] | ChannelGains | None, n: int, *,
               terrain_seed: int = 0, sensor_seed: int = 0,
               record: Sequence[str] | None = None,
-              engine: str = "numpy", stop=None) -> SimResult:
+              engine: str = "numpy", stop=None, plants=None) -> SimResult:
     """N robots at once (arrays (N,)): each with its own gains, all on the same ground.
 
     Gains: a ChannelGains (all robots alike) or a mapping field -> array (N,). Series have
@@ -339,7 +414,11 @@ def run_batch(scenario: Scenario, linear: Mapping[str, np.ndarray] | ChannelGain
     their count; returns None or a mask (N,) of robots whose result is settled: the compiled
     engine stops simulating them (their later samples are zeros), and the run ends once every
     robot is stopped (the early stopping of the tuner, :mod:`crawler_sm_adrc.tuning.early`).
+    ``plants``: PlantParams of equal blocks of the N robots (the compiled engine; the scenario's
+    plant is then unused): each block runs its own plant, in one batch, with the arithmetic of a
+    batch of that plant alone (the tuner's robust set, :mod:`crawler_sm_adrc.tuning.robust`).
     """
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ParameterError(f"run_batch: n must be a positive integer, got {n!r}")
-    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),), record, engine, stop)
+    return _loop(scenario, linear, angular, terrain_seed, sensor_seed, (int(n),), record, engine, stop,
+                 plants)

@@ -113,11 +113,11 @@ class TermStop:
             self.partial[beyond] = partial[beyond]
         return ended
 
-    def robot_steps(self, rows: int) -> int:
-        """Periods simulated for the first ``rows`` robots (the compiled engine skips stopped
+    def robot_steps(self, rows: int, start: int = 0) -> int:
+        """Periods simulated for robots start..start + rows (the compiled engine skips stopped
         robots; numpy runs the whole batch until its last robot stops)."""
         if self.term.engine == "compiled":
-            return int(np.minimum(self.stopped_at[:rows], self.last).sum())
+            return int(np.minimum(self.stopped_at[start:start + rows], self.last).sum())
         return rows * self.last
 
 
@@ -125,11 +125,19 @@ def horizon_steps(term) -> int:
     return int(round(term.scenario.sim.t_max / term.scenario.controller.dt))
 
 
+def _groups(fitness) -> list[list[int]]:
+    """The terms run as one batch each (``fitness.term_groups()``, else each term alone)."""
+    groups = getattr(fitness, "term_groups", None)
+    return groups() if groups is not None else [[j] for j in range(len(fitness.terms()))]
+
+
 def evaluate_bounded(fitness, X, threshold, only: Sequence[int] | None = None):
     """The terms' fitness arrays of particles X (P, D) under early stopping against ``threshold``
     (P,): ``(parts, lower_bound, robot_steps, full_robot_steps)``, ``parts`` one (P,) array per
     term of ``fitness.terms()`` (zeros for a term not in ``only`` or not run for a stopped
     particle), so ``fitness.combine(parts)`` is the fitness (a lower bound where ``lower_bound``).
+    The terms run in batches of ``fitness.term_groups()`` (several plants in one batch: their
+    robots are blocks of X; the bound then has their running values together).
     """
     X = np.asarray(X, dtype=float)
     threshold = np.asarray(threshold, dtype=float)
@@ -139,27 +147,37 @@ def evaluate_bounded(fitness, X, threshold, only: Sequence[int] | None = None):
     lower = np.zeros(n, dtype=bool)
     todo = np.arange(n)
     done_steps = full_steps = 0
-    for j in (range(len(terms)) if only is None else only):
-        term = terms[j]
-        full_steps += n * horizon_steps(term)
+    chosen = None if only is None else set(only)
+    for group in _groups(fitness):
+        group = [j for j in group if chosen is None or j in chosen]
+        if not group:
+            continue
+        steps = horizon_steps(terms[group[0]])
+        full_steps += n * steps * len(group)
         if todo.size == 0:
             continue
         # a batch of one robot sums its series in another order (numpy's pairwise sum): two rows
         rows = todo if todo.size >= 2 else np.concatenate((todo, todo))
+        m, r = todo.size, rows.size
         known = [p[rows] for p in parts]
 
-        def bound(partial, j=j, known=known):
+        def bound(partial, group=group, known=known, r=r):
             trial = list(known)
-            trial[j] = partial
-            return fitness.combine(trial)
+            for b, j in enumerate(group):
+                trial[j] = partial[b * r:(b + 1) * r]
+            return np.tile(fitness.combine(trial), len(group))
 
-        stop = TermStop(term, bound, threshold[rows], horizon_steps(term))
-        values = term(X[rows], stop=stop)
-        values = np.where(stop.lower_bound, stop.partial, values)
-        m = todo.size
-        parts[j][todo] = values[:m]
-        done_steps += stop.robot_steps(m)
-        out = stop.lower_bound[:m]
+        stop = TermStop(terms[group[0]], bound, np.tile(threshold[rows], len(group)), steps)
+        if len(group) == 1:
+            results = [terms[group[0]](X[rows], stop=stop)]
+        else:
+            results = fitness.run_terms(group, X[rows], stop=stop)
+        for b, (j, values) in enumerate(zip(group, results)):
+            block = slice(b * r, (b + 1) * r)
+            parts[j][todo] = np.where(stop.lower_bound[block], stop.partial[block], values)[:m]
+            done_steps += stop.robot_steps(m, b * r)
+        # a particle's robots stop together on its bound (but one that left the path before)
+        out = stop.lower_bound.reshape(len(group), r).any(axis=0)[:m]
         lower[todo[out]] = True
         todo = todo[~out]
     return parts, lower, done_steps, full_steps

@@ -29,7 +29,8 @@ import numpy as np
 from ..core.params import ParameterError
 from ..core.plant import PlantParams, load_plant_params
 from ..core.terrain import preset_path
-from .fitness import GainFitness
+from ..core import simulate
+from .fitness import SCORED_SERIES, GainFitness
 from .parallel import _call, _ignore_sigint
 
 COMBINE = ("mean", "worst")
@@ -178,7 +179,64 @@ class RobustFitness:
         return stack.mean(axis=0) if self.combine_mode == "mean" else stack.max(axis=0)
 
     def __call__(self, X) -> np.ndarray:
-        return self.combine([t(X) for t in self.terms()])
+        X = np.asarray(X, dtype=float)
+        groups = self.term_groups()
+        if len(groups) == len(self.terms()):
+            return self.combine([t(X) for t in self.terms()])
+        parts = [None] * len(self.terms())
+        for group in groups:
+            for j, values in zip(group, self.run_terms(group, X)):
+                parts[j] = values
+        return self.combine(parts)
+
+    def stacked(self) -> bool:
+        """True when one batch runs every plant of a terrain seed: the compiled engine, and the
+        plants' scenarios alike but for the plant (sub-steps and delay too)."""
+        if self.engine != "compiled" or len(self.fitnesses) < 2:
+            return False
+        if getattr(self, "_stacked", None) is None:
+            self._stacked = self._alike()
+        return self._stacked
+
+    def _alike(self) -> bool:
+        first = self.fitnesses[0]
+        a = first.scenario
+        for f in self.fitnesses:
+            b = f.scenario
+            if (f.seeds != first.seeds or f.horizon != first.horizon or f.weights != first.weights
+                    or f.penalty != first.penalty or f.space is not first.space and f.space.dims != first.space.dims
+                    or any(getattr(a, k) != getattr(b, k) for k in ("controller", "guidance", "sim", "sensors",
+                                                                    "localisation", "terrain"))
+                    or not (np.array_equal(a.path.x, b.path.x) and np.array_equal(a.path.y, b.path.y))
+                    or compiled_plant_unsupported(b)
+                    or (b.plant.delay_steps, b.plant.substeps) != (a.plant.delay_steps, a.plant.substeps)):
+                return False
+        return True
+
+    def term_groups(self) -> list[list[int]]:
+        """The terms (indices of :meth:`terms`) run as one batch: every plant of a seed when
+        :meth:`stacked` (the per-period cost is then shared by the plants), else each alone."""
+        per, plants = len(self.seeds), len(self.fitnesses)
+        if not self.stacked():
+            return [[j] for j in range(per * plants)]
+        return [[p * per + s for p in range(plants)] for s in range(per)]
+
+    def run_terms(self, group: Sequence[int], X, stop=None) -> list[np.ndarray]:
+        """Each term's fitness of X for a group of :meth:`term_groups`; ``stop``: the early
+        stopping hook of the group's batch (its robots are the group's terms' blocks of X)."""
+        terms = self.terms()
+        if len(group) == 1:
+            return [terms[group[0]](X, stop=stop)]
+        per = len(self.seeds)
+        first = self.fitnesses[0]
+        seed = terms[group[0]].seeds[0]
+        n = X.shape[0]
+        linear, angular = self.space.arrays(np.tile(X, (len(group), 1)))
+        res = simulate.run_batch(first.scenario, linear, angular, n * len(group), terrain_seed=seed,
+                                 sensor_seed=seed, record=SCORED_SERIES, engine="compiled", stop=stop,
+                                 plants=[self.fitnesses[j // per].scenario.plant for j in group])
+        return [self.fitnesses[j // per].score(_block(res, b * n, (b + 1) * n))
+                for b, j in enumerate(group)]
 
     def bounded(self, X, threshold):
         """As :meth:`GainFitness.bounded`, over every (plant, seed) term."""
@@ -231,6 +289,23 @@ class RobustPoolEvaluator:
         if self._executor is not None:
             self._executor.shutdown(wait=True)
             self._executor = None
+
+
+def _block(res: simulate.SimResult, a: int, b: int) -> simulate.SimResult:
+    """Robots a..b of a batch's result, laid out as a batch of their own."""
+    return simulate.SimResult(t=res.t, series={k: np.ascontiguousarray(v[:, a:b]) for k, v in res.series.items()},
+                              done=res.done[a:b], diverged=res.diverged[a:b])
+
+
+def compiled_plant_unsupported(scenario) -> bool:
+    """True unless the compiled plant runs this scenario's plant (core.compiled.plant_supported)."""
+    from ..core import compiled
+    from ..core.plant import CrawlerPlant
+    from ..core.terrain import Terrain
+
+    plant = CrawlerPlant(scenario.plant, Terrain(scenario.terrain, seed=0), scenario.controller.dt,
+                         shape=(1,), input_mode=scenario.controller.output_mode)
+    return compiled.plant_supported(plant) is not None
 
 
 def plant_lines(labels: Sequence[str]) -> list[str]:

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from crawler_sm_adrc.core import compiled
+from crawler_sm_adrc.core.resources import config_path
 from crawler_sm_adrc.tuning import optimise
 from crawler_sm_adrc.tuning.early import term_groups
 from crawler_sm_adrc.tuning.problem import make_problem
@@ -11,8 +12,19 @@ from crawler_sm_adrc.tuning.problem import make_problem
 ENGINES = ["numpy"] + (["compiled"] if compiled.AVAILABLE else [])
 
 
-def _problem(engine, robust=False):
-    kw = dict(plant=["default", "field_robot_slow"]) if robust else {}
+def _identified(folder):
+    """field_robot_slow with the uncertainty lines crawler_identify writes (for --plant-samples)."""
+    f = folder / "identified.yaml"
+    f.write_text("#   rel_std m 0.05\n#   rel_std tau 0.2\n#   rel_std drive_left 0.06\n"
+                 + config_path("plant", "field_robot_slow.yaml").read_text())
+    return str(f)
+
+
+def _problem(engine, robust=False, folder=None):
+    if robust == "samples":        # samples of one plant: the same delay, one batch per seed
+        kw = dict(plant=[_identified(folder)], plant_samples=2)
+    else:
+        kw = dict(plant=["default", "field_robot_slow"]) if robust else {}
     return make_problem("u", horizon=6.0, terrain_seeds=(1, 2) if robust else (1,), engine=engine,
                         workers=1, **kw)
 
@@ -25,9 +37,9 @@ def _swarm(problem, n=10, seed=3):
 
 
 @pytest.mark.parametrize("engine", ENGINES)
-@pytest.mark.parametrize("robust", [False, True])
-def test_bounded_values_equal_or_bound_the_full_fitness(engine, robust):
-    problem = _problem(engine, robust)
+@pytest.mark.parametrize("robust", [False, True, "samples"])
+def test_bounded_values_equal_or_bound_the_full_fitness(engine, robust, tmp_path):
+    problem = _problem(engine, robust, tmp_path)
     f = problem.fitness
     x = _swarm(problem)
     full = f(x)
@@ -47,9 +59,9 @@ def test_bounded_values_equal_or_bound_the_full_fitness(engine, robust):
 
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("algorithm", ["spso", "pso"])
-@pytest.mark.parametrize("robust", [False, True])
-def test_early_stopping_gives_the_same_run_bitwise(engine, algorithm, robust):
-    problem = _problem(engine, robust)
+@pytest.mark.parametrize("robust", [False, True, "samples"])
+def test_early_stopping_gives_the_same_run_bitwise(engine, algorithm, robust, tmp_path):
+    problem = _problem(engine, robust, tmp_path)
     kw = dict(algorithm=algorithm, particles=8, iterations=4, seed=5, init=problem.init)
     states = []
     plain = optimise(problem.fitness, problem.space.bounds, **kw)
@@ -77,3 +89,20 @@ def test_early_stop_needs_a_bounded_objective():
 
     with pytest.raises(ValueError, match="bounded"):
         optimise(lambda x: x.sum(axis=1), Bounds([0.0], [1.0]), early_stop=True, iterations=1)
+
+
+@pytest.mark.skipif(not compiled.AVAILABLE, reason="numba (the fast extra) not installed")
+def test_a_robust_set_in_one_batch_per_seed_equals_its_terms_bitwise(tmp_path):
+    from crawler_sm_adrc.tuning.robust import RobustFitness
+
+    problem = _problem("compiled", robust="samples", folder=tmp_path)
+    f = problem.fitness
+    assert f.stacked() and f.term_groups() == [[0, 2], [1, 3]]
+    x = _swarm(problem, n=6)
+    alone = RobustFitness.combine(f, [t(x) for t in f.terms()])
+    assert np.array_equal(f(x), alone)
+    threshold = np.full(len(x), np.median(alone))
+    ev = f.bounded(x, threshold)
+    exact = ~ev.lower_bound
+    assert ev.lower_bound.any() and np.array_equal(ev.values[exact], alone[exact])
+    assert np.all((ev.values[ev.lower_bound] > threshold[0]) & (ev.values[ev.lower_bound] <= alone[ev.lower_bound]))
