@@ -21,7 +21,8 @@ def run_past_the_goal(path_file, standstill: str) -> dict:
     """A short straight run that goes on for LINGER s once the SIL run would have ended."""
     cfg = load_config(str(path_file), None, GAINS, 1, None)
     sc = simulate.SimConfig(t_max=30.0)
-    per_node = node_parameters(cfg, sc, False, {"controller_node": {"standstill": standstill}})
+    per_node = node_parameters(cfg, sc, False, {"controller_node": {"standstill": standstill},
+                                                "sim_node": {"end_at_goal": False}})   # linger
     stack = SilStack(cfg, sc, per_node, can=False, executor="single")
     try:
         deadline = time.monotonic() + 150.0
