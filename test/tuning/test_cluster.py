@@ -27,7 +27,10 @@ from crawler_sm_adrc.tuning import cluster as cluster_mod  # noqa: E402
 from crawler_sm_adrc.tuning.cluster import Cluster, ClusterError, ClusterEvaluator, LocalCluster  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
-RUN = ["u", "--particles", "4", "--iterations", "3", "--horizon", "0.5", "--quiet", "--terrain-seeds", "1", "2"]
+#: without early stopping (a cluster runs without it): the CSV's swarm medians are then exact,
+#: not the lower bounds early stopping leaves in them, and compare row for row
+RUN = ["u", "--particles", "4", "--iterations", "3", "--horizon", "0.5", "--quiet", "--terrain-seeds", "1", "2",
+       "--no-early-stop"]
 pytestmark = pytest.mark.timeout(300)
 
 
@@ -126,7 +129,8 @@ def test_scenario_by_chunk_tasks_equal_one_call(local_cluster):
 
 
 def test_a_worker_killed_mid_iteration_is_replaced_and_the_run_is_not_corrupted(local_cluster, tmp_path):
-    args = ["u", "--particles", "4", "--iterations", "12", "--horizon", "2.0", "--quiet", "--terrain-seeds", "1", "2"]
+    args = ["u", "--particles", "4", "--iterations", "12", "--horizon", "2.0", "--quiet", "--terrain-seeds", "1", "2",
+            "--no-early-stop"]   # as on the cluster: exact medians in the CSV
     clean = tmp_path / "clean.yaml"
     assert tune.main([*args, "--workers", "1", "--output", str(clean)]) == 0
     out = tmp_path / "killed.yaml"
