@@ -90,7 +90,9 @@ def node_parameters(cfg: SilConfig, sc: simulate.SimConfig, can: bool,
     sim = {"publish_clock": True, "lockstep": True, "real_time_factor": 0.0,
            "dt": 1.0 / cfg.rate_hz, "initial_x": x0, "initial_y": y0, "initial_theta": th0,
            "initial_speed": float(sc.initial_speed),
-           "output_mode": str(cfg.controller.get("output_mode", "voltage"))}
+           "output_mode": str(cfg.controller.get("output_mode", "voltage")),
+           # the run's end is the library's (the core's rule, or a driver's and its tail steps)
+           "end_at_goal": False}
     for k in ("terrain_seed", "sensor_seed", "terrain", "sensors"):
         if k in cfg.sim:
             sim[k] = cfg.sim[k]
