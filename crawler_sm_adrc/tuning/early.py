@@ -128,12 +128,9 @@ def horizon_steps(term) -> int:
 
 
 def _groups(fitness) -> list[list[int]]:
-    """The terms run as one batch each (``fitness.term_groups()``, else each term alone); a term
-    no group names (a family's step penalty) runs alone, after them."""
+    """The terms run as one batch each (``fitness.term_groups()``, else each term alone)."""
     groups = getattr(fitness, "term_groups", None)
-    out = groups() if groups is not None else []
-    named = {j for g in out for j in g}
-    return out + [[j] for j in range(len(fitness.terms())) if j not in named]
+    return groups() if groups is not None else [[j] for j in range(len(fitness.terms()))]
 
 
 def evaluate_bounded(fitness, X, threshold, only: Sequence[int] | None = None):

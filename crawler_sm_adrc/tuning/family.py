@@ -199,6 +199,16 @@ class FamilyFitness(RobustFitness):
         """The plants' (plant, seed) terms, then the step penalty's (a pool runs it as a task)."""
         return super().terms() + ([self.step_penalty] if self.step_penalty is not None else [])
 
+    def term_groups(self) -> list[list[int]]:
+        """The members' groups, then the step penalty alone (it is not a path run)."""
+        groups = super().term_groups()
+        return groups + ([[len(super().terms())]] if self.step_penalty is not None else [])
+
+    def run_terms(self, group, X, stop=None) -> list[np.ndarray]:
+        if self.step_penalty is not None and list(group) == [len(super().terms())]:
+            return [self.step_penalty(X)]
+        return super().run_terms(group, X, stop=stop)
+
     def combine(self, parts) -> np.ndarray:
         n = len(super().terms())
         out = super().combine(parts[:n])

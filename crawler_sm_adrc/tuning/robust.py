@@ -183,14 +183,10 @@ class RobustFitness:
         groups = self.term_groups()
         if len(groups) == len(self.terms()):
             return self.combine([t(X) for t in self.terms()])
-        terms = self.terms()
-        parts = [None] * len(terms)
+        parts = [None] * len(self.terms())
         for group in groups:
             for j, values in zip(group, self.run_terms(group, X)):
                 parts[j] = values
-        for j in range(len(terms)):       # a term no group names (a family's step penalty)
-            if parts[j] is None:
-                parts[j] = terms[j](X)
         return self.combine(parts)
 
     def stacked(self) -> bool:
