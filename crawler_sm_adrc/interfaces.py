@@ -50,6 +50,21 @@ TIMING_LABELS = ("rate_share", "missed_share")
 JOINTS = ("left_track", "right_track")
 
 # --------------------------------------------------------------------------------------------
+# The robot's own end of a run: guidance_node's status on /diagnostics
+
+#: guidance_node's diagnostics message once its goal latch (on the measured pose) has fired. The
+#: one rule that ends a trial: sim_node's end_at_goal, the SIL's collector, the bag report and
+#: crawler_identify --validate all take the run's end from it (core/simulate.py from the same latch).
+GOAL_REACHED = "goal reached"
+
+
+def guidance_status_name(namespace: str = "") -> str:
+    """The DiagnosticStatus name of guidance_node in ``namespace`` (its fully qualified name
+    without the leading '/', as nodes/diagnostics.py names a node's status)."""
+    return (namespace.rstrip("/") + "/guidance_node").lstrip("/")
+
+
+# --------------------------------------------------------------------------------------------
 # Frames (defaults of the nodes' odom_frame / base_frame parameters)
 
 ODOM_FRAME = "odom"

@@ -92,6 +92,9 @@ def write_sim_bag(path, result, waypoints=None, *, storage="mcap", truth=True, o
         return c[name]
 
     ns = lambda tt: int(round(tt * 1e9))  # noqa: E731
+    # guidance_node's "goal reached": the run's own goal latch (the measured pose's), if it fired
+    goal = getattr(result, "goal_time", None)
+    goal_k = None if goal is None else int(np.searchsorted(t, goal))
     if waypoints is not None:
         w.write(topic("/path", "nav_msgs/msg/Path", [qos(durability="transient_local", depth=1)]),
                 ns(t0 - 0.5), path_msg(t0 - 0.5, waypoints))
@@ -110,10 +113,12 @@ def write_sim_bag(path, result, waypoints=None, *, storage="mcap", truth=True, o
                     labelled(("left", "right"), (s["u_left"][k], s["u_right"][k])))
             w.write(topic("/controller/disturbance", "std_msgs/msg/Float64MultiArray"), ns(tk),
                     labelled(("linear", "angular"), (s["z3_v"][k], s["z3_w"][k])))
-            if k % 100 == 0:
+            at_goal = goal_k is not None and k >= goal_k
+            if k % 100 == 0 or k == goal_k:      # every second, and at once on the goal
                 level = 0 if abs(s["lateral"][k]) < 0.1 else 1
                 w.write(topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"), ns(tk),
-                        diagnostics(tk, "guidance_node", level, "tracking"))
+                        diagnostics(tk, "guidance_node", level, "goal reached" if at_goal else "tracking"))
+            if k % 100 == 0:
                 n_missed = int(np.searchsorted(missed, k, side="right"))
                 late = bool(np.any((missed <= k) & (missed > k - 100)))
                 w.write(topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"), ns(tk),

@@ -133,6 +133,8 @@ class SimResult:
     For a batch every series has shape (steps, N); for one run, (steps,).
     ``lateral/longitudinal/heading`` are the errors of the TRUE pose (as a report computes them
     from ground truth); ``guidance_*`` are what guidance saw from the measured pose.
+    ``goal_time``: when the robot's own goal latch fired (guidance on the measured pose, as
+    guidance_node reports "goal reached"), s; None if never (a batch: an array, inf where never).
     """
 
     t: np.ndarray
@@ -140,6 +142,7 @@ class SimResult:
     done: Any
     diverged: Any
     metrics: Any = None
+    goal_time: Any = None
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.t if key == "t" else self.series[key]
@@ -392,7 +395,8 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
             break
     t_arr = np.arange(steps_done) * dt
     series = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
-    return SimResult(t=t_arr, series=series, done=end.done(), diverged=end.diverged)
+    return SimResult(t=t_arr, series=series, done=end.done(), diverged=end.diverged,
+                     goal_time=end.done_at)
 
 
 def run(scenario: Scenario, linear: ChannelGains | None = None, angular: ChannelGains | None = None,

@@ -13,7 +13,9 @@ simulation predicts with what was recorded (trials/analysis.py):
 - the track commands: their RMS (V), the share at saturation (≥ 98 % of ``u_max``, either
   track) and their total variation per second (|Δu_v| + |Δu_ω| summed, V/s: the chatter).
 
-Each over the same window: from the first pose to the goal (the guidance's rule). A statistic
+Each over the same window: from the first pose to the robot's own goal (guidance_node's "goal
+reached" in the bag's /diagnostics; the replay's guidance latch on its measured pose), so time
+parked at the end counts on neither side. A statistic
 is consistent when the recorded value is within its tolerance of the predicted mean
 (:class:`Tolerance`); the model is consistent when all are.
 """
@@ -88,7 +90,7 @@ class Validation:
                  f"Trial `{self.bag}` replayed on `{self.preset}` (core simulator, the gains controller_node "
                  f"ran with, the bag's path, the recorded start: {100 * self.start[0]:+.1f} cm off the path, "
                  f"heading {math.degrees(self.start[1]):+.1f}°), terrain seeds {self.seeds}. Window: first "
-                 "pose to goal. Tolerances: identify/validate.py `Tolerance`.", "",
+                 "pose to the robot's own goal (guidance_node's 'goal reached'; the replay's latch). Tolerances: identify/validate.py `Tolerance`.", "",
                  "| statistic | recorded | predicted (mean) | predicted range | within |", "|---|---|---|---|---|"]
         for k in STATS:
             lo, hi = self.spread[k]
@@ -225,6 +227,9 @@ def validate(trial_bag, preset, *, seeds: Sequence[int] = (1, 2, 3), terrain: st
     notes: list[str] = [f"gains: {source}"]
     goal = run.metrics.get("goal_time") if run.metrics else None
     t_end = float(run.t[0]) + float(goal) if goal is not None else float(run.t[-1])   # goal_time: from the first pose
+    if goal is None:
+        notes.append("the recorded trial never reached the goal (no 'goal reached' from guidance_node): "
+                     "its window runs to the bag's end")
     recorded = _loop_stats(run.t, run.errors["lateral"], run.tracks["t_cmd"], run.tracks["u_left"],
                            run.tracks["u_right"], plant.u_max, t_end)
     offset, heading, start_notes = recorded_start(run.path, run.x[0], run.y[0], run.theta[0])
@@ -233,12 +238,15 @@ def validate(trial_bag, preset, *, seeds: Sequence[int] = (1, 2, 3), terrain: st
                                 sim=dict(initial_offset=offset, initial_heading=heading))
     dt = sc.controller.dt
     per_seed = []
+    # The pose the recorded errors are of: the truth in a SIL bag (ground_truth), else the measured one.
+    pose = ("x", "y", "theta") if run.source.rsplit("/", 1)[-1] == "ground_truth" else \
+        ("x_meas", "y_meas", "theta_meas")
     for s in seeds:
         r = simulate.run(sc, *gains, terrain_seed=s, sensor_seed=s)
-        x, y, th = r.series["x"], r.series["y"], r.series["theta"]
-        e = metrics.path_errors(run.path, r.t, x, y, th, params=sc.guidance)
-        end = float(r.t[e.goal]) if e.goal is not None else float(r.t[-1])
-        if e.goal is None:
+        e = metrics.path_errors(run.path, r.t, *(r.series[k] for k in pose), params=sc.guidance)
+        # the end of the window: the robot's own goal latch, as the recorded trial's (trials/analysis)
+        end = float(r.goal_time) if r.goal_time is not None else float(r.t[-1])
+        if r.goal_time is None:
             notes.append(f"replay on terrain seed {s} does not reach the goal")
         # a command acts in the period after it is computed: stamped at the period's end
         per_seed.append(_loop_stats(r.t, e.lateral, r.t + dt, r.series["u_left"], r.series["u_right"],

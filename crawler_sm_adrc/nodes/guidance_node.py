@@ -262,10 +262,10 @@ class GuidanceNode(CrawlerNode):
         self.error_pub.publish(self._error_msg(
             (out.lateral, out.longitudinal, out.heading, out.progress)))
         if out.done:
-            if self._state != "goal reached":
+            if self._state != I.GOAL_REACHED:
                 self.get_logger().info(f"goal reached at s = {out.progress:.3f} m of "
                                        f"{self.guidance.path.length:.3f} m: zero cmd_vel")
-            self._state = "goal reached"
+            self._state = I.GOAL_REACHED
             self.diagnostics.update(Diagnostics.OK, self._state)
         elif level == D.SLOW:
             self._state = "slow: controller missing periods"

@@ -53,7 +53,6 @@ _RECORDER = "crawler_record"   # the recorder node wait_for_recorder waits for
 #: created with these at its start).
 _RECORDED = (I.ODOM, I.GROUND_TRUTH, I.JOINT_STATES, I.TRACK_CMD, I.CMD_VEL)
 _RECORDER_SETTLE = 0.5    # s wall after the recorder is seen: the other nodes discover it too
-_GOAL = "goal reached"    # guidance_node's diagnostics message at the goal
 _REST_SPEED, _REST_YAW_RATE = 0.002, 0.005   # m/s, rad/s: the robot counts as at rest below both
 _REST_HOLD = 0.5          # s sim at rest after the goal: the run has ended
 _GOAL_SETTLE = 5.0        # s sim after the goal: the run ends even if the robot still creeps
@@ -103,7 +102,7 @@ class SimNode(CrawlerNode):
         self.skipped_steps = 0          # real-time mode: periods given up when over a period late
         self.real_time_start: float | None = None
         self.run_ended = False                # end_at_goal: goal reached and at rest
-        self._goal_status = (self.get_namespace().rstrip("/") + "/guidance_node").lstrip("/")
+        self._goal_status = I.guidance_status_name(self.get_namespace())
         self._goal_t_ns: int | None = None    # sim time at which guidance reported the goal
         self._rest_since_ns: int | None = None
         self.next_step_at: float | None = None   # real-time mode: wall time of the next step
@@ -194,7 +193,7 @@ class SimNode(CrawlerNode):
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             if status.name == self._goal_status:
-                if status.message != _GOAL:
+                if status.message != I.GOAL_REACHED:
                     self._goal_t_ns = None        # a new path: tracking again
                 elif self._goal_t_ns is None:
                     self._goal_t_ns = self._t_ns()

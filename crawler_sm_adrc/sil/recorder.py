@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -47,7 +48,10 @@ CAN_TOPICS = {"motor_input": I.BOARD_MOTOR_INPUT, "sim_wheel_odom": SIM_WHEEL_OD
 
 class SilCollector:
     """A node that subscribes to what the nodes publish and decides when the run ends: as
-    core/simulate.py ends one (its :class:`SimConfig`), from the true pose on ground_truth."""
+    core/simulate.py ends one (its :class:`SimConfig`). The goal is the robot's own: guidance_node's
+    "goal reached" on /diagnostics (its latch on the measured pose, which may stop a localisation
+    error short of the true end); at rest or ``settle_time`` after it, the run is over. Left the
+    path is the true pose's lateral error (ground_truth)."""
 
     def __init__(self, context, cfg: SilConfig, sim_config, guidance: GuidanceParams,
                  can: bool = False):
@@ -76,6 +80,9 @@ class SilCollector:
             msg_type, callback = on_message.get(
                 key, (Float64MultiArray, lambda m, k=key: self._array(k, m)))
             self.node.create_subscription(msg_type, topic, callback, qos, event_callbacks=quiet)
+        self._goal_status = I.guidance_status_name(self.node.get_namespace())
+        self.node.create_subscription(DiagnosticArray, I.DIAGNOSTICS, self._diagnostics, qos,
+                                      event_callbacks=quiet)
 
     def _odom(self, key, msg) -> tuple:
         row = (I.stamp_seconds(msg.header.stamp),) + tuple(I.odom_state(msg))
@@ -95,12 +102,17 @@ class SilCollector:
         # The end of a run, as core/simulate.py decides it.
         if not math.isfinite(e.lateral) or abs(e.lateral) > c.diverge_distance:
             self.diverged = self.finished = True
-        elif e.done and self.done_at is None:
-            self.done_at = t
         if self.done_at is not None and (abs(v) < c.stop_speed or t - self.done_at >= c.settle_time):
             self.finished = True
         if t - self._t_first >= c.t_max:
             self.finished = True
+
+    def _diagnostics(self, msg) -> None:
+        if self.done_at is not None:
+            return
+        for status in msg.status:
+            if status.name == self._goal_status and status.message == I.GOAL_REACHED:
+                self.done_at = I.stamp_seconds(msg.header.stamp)   # guidance_node's sim time
 
     def _cmd_vel(self, msg) -> None:
         self.rows["cmd_vel"].append((I.stamp_seconds(msg.header.stamp), msg.twist.linear.x,

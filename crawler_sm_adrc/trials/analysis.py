@@ -313,19 +313,22 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
         e = metrics.path_errors(path, ts, x, y, th, params=g, s_hint=s0)
         errors = {"lateral": e.lateral, "longitudinal": e.longitudinal, "heading": e.heading,
                   "progress": e.progress}
+        goal, goal_notes = _goal(bag, topic["diagnostics"], src, ts, e)
+        notes += goal_notes
         m = metrics.tracking_metrics(ts, e.lateral, e.longitudinal, e.heading,
-                                     converge_threshold=converge_threshold, goal=e.goal)
+                                     converge_threshold=converge_threshold, goal=goal)
         prog = e.progress
         end = float(np.nanmax(prog)) if np.isfinite(prog).any() else 0.0
-        if e.goal is None:
+        if goal is None:
             notes.append(f"the run ends {path.length - end:.2f} m before the path's end "
-                         f"({end:.2f} of {path.length:.2f} m): cut short?")
+                         f"({end:.2f} of {path.length:.2f} m) and the robot never reported the "
+                         f"goal: cut short?")
         elif m["after_goal"] > 0.0:
             notes.append(f"goal reached at t={m['goal_time']:.2f} s (within goal_tolerance "
                          f"{g.goal_tolerance:g} m of the path's end); the {m['after_goal']:.2f} s "
                          f"after it are not in the metrics")
         stop = float(math.hypot(x[-1] - path.x[-1], y[-1] - path.y[-1]))
-        if e.goal is not None:
+        if goal is not None:
             notes.append(f"the last pose is {100 * stop:.2f} cm from the path's end "
                          f"({100 * abs(float(e.lateral[-1])):.2f} cm lateral), "
                          f"{_last_speed(ts, x, y, rows):.3f} m/s: where the robot stopped")
@@ -345,6 +348,34 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
                                      run.command_limit, run.command_unit, t_start=float(ts[0]),
                                      t_end=None if goal is None else float(ts[0]) + goal)
     return run
+
+
+def _goal(bag, diagnostics_topic, pose_topic, ts, e) -> tuple[int | None, list[str]]:
+    """(index of the first pose at the goal, notes): the robot's own goal, guidance_node's
+    "goal reached" on /diagnostics (its latch on the pose it measured, the rule that ended the
+    run), the guidance_node of the pose topic's namespace; without its statuses in the bag, the
+    same latch run here on the trajectory's poses (``e``, metrics.path_errors)."""
+    ns = pose_topic.rsplit("/", 1)[0]
+    want = I.guidance_status_name(ns)
+    reports, names = [], set()
+    for _, msg in bag.messages.get(diagnostics_topic, []) if diagnostics_topic else []:
+        for st in msg.status:
+            if st.name.rsplit("/", 1)[-1] == "guidance_node":
+                names.add(st.name)
+                if st.name == want and st.message == I.GOAL_REACHED:
+                    reports.append(_stamp(msg.header))
+    if want not in names:
+        why = (f"no {want} status in the bag's diagnostics" if not names else
+               f"the diagnostics hold {', '.join(sorted(names))}, not {want}")
+        return e.goal, [f"{why}: the goal is guidance's latch (goal_tolerance) on {pose_topic}"]
+    after = [t for t in reports if t >= ts[0]]
+    if not after:
+        return None, [f"{want} never reported '{I.GOAL_REACHED}'"]
+    k = int(np.searchsorted(ts, after[0]))
+    note = f"the goal is where {want} reported '{I.GOAL_REACHED}' (t={after[0] - ts[0]:.2f} s)"
+    if e.goal is None:
+        note += f": {pose_topic} itself never came within goal_tolerance of the path's end"
+    return min(k, len(ts) - 1), [note]
 
 
 def _start_check(path: Path, t, x, y, rows) -> tuple[float, list[str]]:

@@ -294,7 +294,8 @@ class RobustPoolEvaluator:
 def _block(res: simulate.SimResult, a: int, b: int) -> simulate.SimResult:
     """Robots a..b of a batch's result, laid out as a batch of their own."""
     return simulate.SimResult(t=res.t, series={k: np.ascontiguousarray(v[:, a:b]) for k, v in res.series.items()},
-                              done=res.done[a:b], diverged=res.diverged[a:b])
+                              done=res.done[a:b], diverged=res.diverged[a:b],
+                              goal_time=None if res.goal_time is None else res.goal_time[a:b])
 
 
 def compiled_plant_unsupported(scenario) -> bool:

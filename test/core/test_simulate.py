@@ -37,6 +37,10 @@ def test_trial_reaches_the_end_and_stops(runs, path):
     assert abs(r.series["v"][-1]) < 0.05
     sc = simulate.make_scenario(path)
     assert r.series["progress"][-1] > sc.path.length - 0.1
+    # the run's end is the robot's own latch (guidance on the measured pose), then rest
+    k = int(np.searchsorted(r.t, r.goal_time))
+    assert r.t[k] == r.goal_time and 0.0 <= r.t[-1] - r.goal_time <= sc.sim.settle_time
+    assert r.series["progress"][k] > sc.path.length - sc.guidance.goal_tolerance - 0.05
 
 
 @pytest.mark.parametrize("path", ["u", "v"])
@@ -80,6 +84,8 @@ def test_batch_equals_single_runs(sensors):
         for key in ("x", "y", "theta", "u_left", "u_right", "z3_v", "lateral"):
             np.testing.assert_allclose(batch.series[key][:n, i], single.series[key], rtol=1e-9, atol=1e-9,
                                        err_msg=f"robot {i}, {key}")
+        want = np.inf if single.goal_time is None else single.goal_time
+        assert batch.goal_time[i] == want, f"robot {i}: the goal latch's time"
     assert isinstance(ChannelGains(), ChannelGains)
 
 

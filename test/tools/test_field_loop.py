@@ -42,15 +42,13 @@ def test_quick_field_loop_writes_every_artefact(tmp_path):
         assert rec[q]["ok"], rec[q]
     assert set(data["stats"]) == {"default v_spsma_sim", "shipped u_spsma_sim", "pre-tuning u_sma", "retuned",
                                   "recommended"}
-    # the U trial replayed on the identified plant, its five statistics judged; the replay's
-    # command activity is not yet the SIL's on this robot (docs/identify.md, the field loop), so
-    # the verdict is checked as reported, not as consistent
+    # the U trial replayed on the identified plant, its five statistics judged over the same
+    # window (first pose to the robot's own goal report): the identified plant reproduces it
     v = data["validation"]
     assert set(v["within"]) == {"conv_mean_lateral", "conv_max_lateral", "command_rms", "saturation", "command_tv"}
-    assert v["within"]["conv_max_lateral"] and v["within"]["saturation"], v
+    assert all(v["within"].values()), v
     md = (tmp_path / "field_loop.md").read_text()
-    assert ("**Consistent**" in md) != ("**Not consistent**" in md)
-    assert ("**Consistent**" in md) == all(v["within"].values())
+    assert "**Consistent**" in md and "**Not consistent**" not in md
     assert "Validation: the recorded trial replayed" in (tmp_path / "identify_report" / "identify.md").read_text()
     # the gate: the recommendation is the retune only where it beat the shipped gains on the
     # identified plant widened (7 plants in --quick), else the shipped gains, said in one line

@@ -46,13 +46,16 @@ def bags(sim, tmp_path_factory):
     return d, slower
 
 
-def _core(result, true_pose=True):
+def _core(result, true_pose=True, robot_goal=False):
+    """The core's metrics of the bag's pose; ``robot_goal``: ending where the robot's own latch
+    fired (the bag's guidance_node "goal reached"), else at the latch on that pose."""
     s = result.series
     k = "" if true_pose else "_meas"
     t = T0 + result.t
     e = metrics.path_errors(RefPath(load_waypoints(U_FILE)), t, s["x" + k], s["y" + k], s["theta" + k],
                             params=GuidanceParams())
-    return metrics.tracking_metrics(t, e.lateral, e.longitudinal, e.heading, goal=e.goal)
+    goal = int(np.searchsorted(result.t, result.goal_time)) if robot_goal else e.goal
+    return metrics.tracking_metrics(t, e.lateral, e.longitudinal, e.heading, goal=goal)
 
 
 def _close(a: dict, b: dict):
@@ -67,7 +70,7 @@ def _close(a: dict, b: dict):
 def test_numbers_equal_core_metrics(sim, bags, bag, kw):
     run = analysis.analyse(bags[0] / bag, **kw)
     assert run.source == "/ground_truth"
-    _close(run.metrics, _core(sim))
+    _close(run.metrics, _core(sim, robot_goal=bag == "mcap"))   # mcap: with guidance_node's diagnostics
     # and the true-pose errors the simulator logged itself (at its guidance steps; it steps
     # the projection at the guidance period and with the terrain slope: sub-micron apart)
     np.testing.assert_allclose(run.errors["lateral"][::2], sim.series["lateral"][::2], atol=1e-5)
@@ -88,7 +91,7 @@ def test_cli_tables_csv_improvement_and_figures(sim, bags, tmp_path, capsys):
     assert rc == 0
     assert "## Whole run, start to goal (Tables 4/6)" in text and "## After first convergence" in text
     assert "The metrics end at the goal" in text
-    base, other = _core(sim), _core(slower)
+    base, other = _core(sim, robot_goal=True), _core(slower)
     expected_row = "| mcap | " + " | ".join(f"{base['whole'][k] * s:.2f}" for k, _, s in metrics.TABLE_COLUMNS)
     assert expected_row in text
     assert "errors from **/ground_truth**" in text

@@ -30,7 +30,7 @@ def _clipped(sim, limit):
     series = dict(sim.series)
     for k in ("u_left", "u_right"):
         series[k] = np.clip(series[k], -limit, limit)
-    return simulate.SimResult(t=sim.t, series=series, done=True, diverged=False)
+    return simulate.SimResult(t=sim.t, series=series, done=True, diverged=False, goal_time=sim.goal_time)
 
 
 def _params_with_limit(tmp_path, u_max):
