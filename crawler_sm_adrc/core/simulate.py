@@ -44,6 +44,10 @@ class SimConfig:
     settle_time: float = spec(3.0, unit="s", lo=0.0, doc="at most this long after the goal to stop")
     diverge_distance: float = positive(1.5, unit="m", doc="|lateral error| beyond this: the run "
                                        "has left the path and ends as diverged")
+    command_latency: int = spec(0, lo=0, hi=10, doc="control periods between the controller's step and "
+                                "the plant receiving its command, beyond the plant's own delay: 0 as "
+                                "the paper's loop and the lock-step SIL run; 1 as the nodes run in real "
+                                "time (odom of period k gives the command the plant takes in period k+1)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -374,6 +378,9 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
     sources = _sources(parts, now)
     end = _SingleEnd(cfg) if shape is None else _BatchEnd(cfg, shape)
     active = None if stop is None else np.ones(shape, dtype=bool)
+    # the commands in flight (command_latency): at rest, the plant takes zero until the first arrives
+    zero = 0.0 if shape is None else np.zeros(shape)
+    in_flight = [(zero, zero)] * cfg.command_latency
     steps_done = 0
     for k in range(n_steps):
         t = k * dt
@@ -388,7 +395,11 @@ def _loop(scenario: Scenario, linear, angular, terrain_seed: int, sensor_seed: i
         for key, row in rows.items():
             row.append(sources[key]())      # only the requested series are looked up
         steps_done = k + 1
-        plant.step(now.u_l, now.u_r)
+        if in_flight:
+            in_flight.append((np.copy(now.u_l), np.copy(now.u_r)) if shape else (now.u_l, now.u_r))
+            plant.step(*in_flight.pop(0))
+        else:
+            plant.step(now.u_l, now.u_r)
         if stop is not None and _settle(parts, active, stop(rows, steps_done)):
             break
         if end.ended(t, guided, now.g, now.tr, plant, active):

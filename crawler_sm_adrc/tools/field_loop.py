@@ -23,6 +23,12 @@ recorded by crawler_record's own BagRecorderNode with its default preset:
    widened for what a fit cannot see (delay ±1 period, lag x0.5-2, drives ±20 %); when it does
    not beat them there, or the identified plant did not reproduce the trial, one line says so
    and u_recommended.yaml holds the shipped gains (the retune beside it, u_retuned.yaml);
+The recordings run in lock-step (the sim waits for the nodes); the robot runs them in real time,
+where a command computed from period k's odom reaches the plant in period k+1. So steps 3-5 judge
+the loop as deployed: ``--deploy-latency`` periods (default 1) more delay on the identified plant
+(identified_deployed.yaml), and that command latency on the true robot (core/simulate.py's
+``command_latency``; 0 judges the loop as it was recorded).
+
 5. on held-out terrain seeds, on the TRUE robot: the default gains against the retuned ones,
    the recommended ones (and the shipped U gains, the tuner's usual start): lateral error over
    the whole run and after first convergence, mean and max, runs finished; the retune judged
@@ -145,13 +151,34 @@ def excite_driver(excite: dict, over):
 
 
 def held_out_trials(plant: str, gains: dict[str, str], seeds: Sequence[int], path: str = "u",
-                    terrain: str = "grass") -> dict[str, list[dict]]:
+                    terrain: str = "grass", latency: int = 0) -> dict[str, list[dict]]:
     """Core trials of each gain file on ``plant`` (:func:`~crawler_sm_adrc.tuning.transfer.run_rows`):
     lateral error over the whole run and after first convergence (core/metrics.py: from the
-    first sample within 5 cm), mean and max, and whether the run finished."""
+    first sample within 5 cm), mean and max, and whether the run finished; ``latency``: the
+    loop's command latency (periods)."""
     from crawler_sm_adrc.tuning.transfer import run_rows
 
-    return {label: run_rows(plant, file, seeds, path, terrain) for label, file in gains.items()}
+    return {label: run_rows(plant, file, seeds, path, terrain, latency=latency) for label, file in gains.items()}
+
+
+def deployed_preset(preset: FilePath, latency: int) -> FilePath:
+    """The identified plant as the nodes will run it in real time: ``latency`` periods more of
+    command delay than the lock-step recordings showed (a period of loop latency is a period of
+    delay, bit for bit: test/core/test_simulate.py), written beside it with its uncertainty."""
+    import re
+
+    if latency == 0:
+        return preset
+    text = preset.read_text()
+    found = re.search(r"^delay_steps: (\d+)", text, flags=re.M)
+    if found is None:
+        raise ValueError(f"{preset}: no delay_steps line to add the deployment latency to")
+    delay = int(found.group(1)) + latency
+    out = preset.with_name(f"{preset.stem}_deployed.yaml")
+    out.write_text(f"# {preset.name} with {latency} period(s) more delay: the nodes' real-time latency "
+                   f"over the lock-step recordings (crawler_demo --field-loop --deploy-latency)\n"
+                   + text[:found.start()] + f"delay_steps: {delay}" + text[found.end():])
+    return out
 
 
 def trial_stats(rows: Sequence[dict]) -> dict:
@@ -228,6 +255,11 @@ def _parser():
     ap.add_argument("--check-plants", type=int, default=13,
                     help="widened plants of the gate (default 13: the nominal, 6 edges, 6 draws)")
     ap.add_argument("--check-seeds", type=int, default=2, help="terrain seeds of the gate (default 2)")
+    ap.add_argument("--deploy-latency", type=_latency, default=1, metavar="PERIODS",
+                    help="control periods of latency the nodes add when they run in real time, over "
+                         "the lock-step recordings (default 1): the retune and the gate run on the "
+                         "identified plant with that much more delay, the held-out check runs the true "
+                         "robot with it (0: judge the loop as it was recorded)")
     ap.add_argument("--reuse-recordings", action="store_true",
                     help="identify from the excite and u_trial bags already in --out (a run of the "
                          "same --robot) instead of recording them again: retune settings compared "
@@ -369,7 +401,7 @@ def retune_step(out: FilePath, preset: FilePath, args) -> Retuned | None:
     return Retuned(tuned, runs, fitness, kept, argv, time.monotonic() - t)
 
 
-def gate_step(out: FilePath, retuned: Retuned, identified: Identified, args) -> Gate:
+def gate_step(out: FilePath, retuned: Retuned, identified: Identified, deployed: FilePath, args) -> Gate:
     """The retune must beat the shipped gains on the identified plant widened (tuning/transfer.py),
     and the identified plant must reproduce the recorded trial, or the shipped gains are kept."""
     from crawler_sm_adrc.core.resources import config_path
@@ -378,7 +410,7 @@ def gate_step(out: FilePath, retuned: Retuned, identified: Identified, args) -> 
     t = time.monotonic()
     shipped = config_path("gains", "u_spsma_sim.yaml")
     verdict, cases = transfer.check_against(
-        retuned.file, shipped, str(identified.preset), tuned_seeds=args.terrain_seeds, seed=1000,
+        retuned.file, shipped, str(deployed), tuned_seeds=args.terrain_seeds, seed=1000,
         plants=args.check_plants, seeds=args.check_seeds, path="u")
     verdict.line = verdict.line.replace(str(shipped), SHIPPED)
     if verdict.recommend and not identified.validation.consistent:
@@ -392,7 +424,7 @@ def gate_step(out: FilePath, retuned: Retuned, identified: Identified, args) -> 
     return Gate(verdict, cases, recommended, where, verdict.line, time.monotonic() - t)
 
 
-def held_out_step(robot: str, retuned: Retuned, gate: Gate, seeds: Sequence[int]) -> HeldOut:
+def held_out_step(robot: str, retuned: Retuned, gate: Gate, seeds: Sequence[int], latency: int = 0) -> HeldOut:
     from crawler_sm_adrc.core.resources import config_path, resolve
     from crawler_sm_adrc.tuning import transfer
 
@@ -402,7 +434,7 @@ def held_out_step(robot: str, retuned: Retuned, gate: Gate, seeds: Sequence[int]
              "pre-tuning u_sma": str(config_path("gains", "u_sma.yaml")), "retuned": str(retuned.file)}
     if len(retuned.runs) > 1:
         gains.update({f"retuned, swarm seed {seed}": str(run) for seed, run in retuned.runs.items()})
-    trials = held_out_trials(robot, gains, seeds)
+    trials = held_out_trials(robot, gains, seeds, latency=latency)
     # the recommendation is one of the two: its runs are theirs
     trials["recommended"] = trials["retuned" if gate.verdict.recommend else "shipped u_spsma_sim"]
     stats = {label: trial_stats(rows) for label, rows in trials.items()}
@@ -440,7 +472,8 @@ def summary_lines(args, rec: Recordings, ide: Identified, ret: Retuned, gate: Ga
            "after convergence in cm, each plant over its terrain seeds (mean of means, largest max):", ""]
     md += transfer.case_table(gate.cases)
     base = held.stats[next(iter(held.stats))]
-    md += ["", f"## Held-out terrain seeds {args.held_out} on the true robot (U path, grass)", "",
+    md += ["", f"## Held-out terrain seeds {args.held_out} on the true robot (U path, grass, "
+           f"{args.deploy_latency} period(s) of real-time command latency)", "",
            f"The retune against the shipped gains there, by the gate's rule per seed: {held.on_robot.line}.", "",
            "Lateral error in cm: whole run (the 20 cm start offset included), and after first "
            "convergence (from the first sample within 5 cm, core/metrics.py); max after convergence "
@@ -454,6 +487,16 @@ def summary_lines(args, rec: Recordings, ide: Identified, ret: Retuned, gate: Ga
                   f"{s['mean_lateral'] / base['mean_lateral'] - 1:+.1%} | "
                   f"{s['conv_mean_lateral'] / base['conv_mean_lateral'] - 1:+.1%} |")
     return md
+
+
+def _latency(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= 10:
+        raise argparse.ArgumentTypeError(f"a whole number of control periods 0-10, got {text!r}")
+    return value
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -472,11 +515,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.monotonic()
     rec = reused_recordings(out) if args.reuse_recordings else record_step(out, args.robot, args.excite_mode)
     ide = identify_step(out, rec.bags, args.robot, rec.bags[1])
-    ret = retune_step(out, ide.preset, args)
+    # the recordings ran in lock-step; the robot will run the nodes in real time
+    deployed = deployed_preset(ide.preset, args.deploy_latency)
+    ret = retune_step(out, deployed, args)
     if ret is None:
         return 1
-    gate = gate_step(out, ret, ide, args)
-    held = held_out_step(args.robot, ret, gate, args.held_out)
+    gate = gate_step(out, ret, ide, deployed, args)
+    held = held_out_step(args.robot, ret, gate, args.held_out, latency=args.deploy_latency)
     times = {**rec.seconds, "identify and validate": ide.seconds, "retune": ret.seconds, "gate": gate.seconds,
              "held-out check": held.seconds, "total": time.monotonic() - t0}
     md = summary_lines(args, rec, ide, ret, gate, held)

@@ -63,14 +63,16 @@ CHECK_PLANTS, CHECK_SEEDS = 13, 2
 
 
 def run_rows(plant, gains_file, seeds: Sequence[int], path: str = "u", terrain: str = "grass",
-             sensors: str = "default") -> list[dict]:
+             sensors: str = "default", latency: int = 0) -> list[dict]:
     """One row per terrain seed (the sensor seed alike) of ``gains_file`` on ``plant`` (a preset
     or PlantParams), core simulator: lateral error over the whole run and after convergence,
-    mean and max (NaN when never within 5 cm), and whether it finished."""
+    mean and max (NaN when never within 5 cm), and whether it finished. ``latency``: the loop's
+    command latency in periods (SimConfig.command_latency: 1 as the nodes run in real time)."""
     from ..core import simulate
     from ..core.gainfile import load_gains_file
 
-    sc = simulate.make_scenario(path, plant=plant, terrain=terrain, sensors=sensors)
+    sc = simulate.make_scenario(path, plant=plant, terrain=terrain, sensors=sensors,
+                                sim=dict(command_latency=latency))
     lin, ang = load_gains_file(gains_file)
     rows = []
     for s in seeds:

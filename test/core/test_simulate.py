@@ -132,3 +132,30 @@ def test_bad_scenario_input_is_named():
         simulate.make_scenario("u", sim={"nosuchfield": 1.0})
     with pytest.raises(ParameterError, match="n must be"):
         simulate.run_batch(simulate.make_scenario("u"), None, None, 0)
+
+
+@pytest.mark.parametrize("engine", ["single", "numpy", "compiled"])
+def test_a_period_of_command_latency_is_a_period_more_of_plant_delay(engine):
+    """command_latency (the nodes' real-time hop) delays every command by whole periods, the
+    same as the plant's own delay line: latency 1 on delay d is delay d + 1, bit for bit."""
+    if engine == "compiled":
+        pytest.importorskip("numba")
+    late = simulate.make_scenario("u", sim={"t_max": 5.0, "command_latency": 1})
+    base = simulate.make_scenario("u", sim={"t_max": 5.0})
+    longer = dataclasses.replace(base, plant=dataclasses.replace(base.plant, delay_steps=base.plant.delay_steps + 1))
+    if engine == "single":
+        a = simulate.run(late, *SMA["u"], terrain_seed=2, sensor_seed=2)
+        b = simulate.run(longer, *SMA["u"], terrain_seed=2, sensor_seed=2)
+        c = simulate.run(base, *SMA["u"], terrain_seed=2, sensor_seed=2)
+    else:
+        lin, ang = (stack_gains([g, g]) for g in SMA["u"])
+        a, b, c = (simulate.run_batch(sc, lin, ang, 2, terrain_seed=2, sensor_seed=2, engine=engine)
+                   for sc in (late, longer, base))
+    for key in ("x", "y", "theta", "u_left", "u_right"):
+        np.testing.assert_array_equal(a.series[key], b.series[key], err_msg=key)
+    assert not np.array_equal(a.series["x"], c.series["x"])
+
+
+def test_command_latency_is_a_whole_number_of_periods():
+    with pytest.raises(ParameterError, match="command_latency"):
+        simulate.make_scenario("u", sim={"command_latency": -1})

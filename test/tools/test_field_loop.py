@@ -7,6 +7,7 @@ of the full run are in docs/identify.md.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 
@@ -115,3 +116,25 @@ def test_the_retune_is_widened_by_default_and_can_be_narrowed():
     """The widened plant set is what transferred to the stand-in robot (docs/identify.md)."""
     assert field_loop._parser().parse_args([]).plant_widen is True
     assert field_loop._parser().parse_args(["--no-plant-widen"]).plant_widen is False
+
+
+def test_the_deployed_plant_has_the_real_time_latency_as_delay(tmp_path):
+    """Lock-step recordings show no loop latency; the deployed plant adds it to the identified
+    delay and keeps the uncertainty crawler_tune --plant-samples reads."""
+    from crawler_sm_adrc.core.resources import config_path
+    from crawler_sm_adrc.identify.preset import read_uncertainty
+
+    preset = tmp_path / "identified.yaml"
+    base = config_path("plant", "field_robot_slow.yaml").read_text()
+    preset.write_text("# uncertainty, read by crawler_tune --plant-samples:\n#   rel_std tau 0.01\n" + base)
+    assert field_loop.deployed_preset(preset, 0) == preset
+    deployed = field_loop.deployed_preset(preset, 2)
+    assert deployed.name == "identified_deployed.yaml"
+    a, b = load_plant_params(preset), load_plant_params(deployed)
+    assert b.delay_steps == a.delay_steps + 2
+    assert dataclasses.replace(b, delay_steps=a.delay_steps) == a
+    assert read_uncertainty(deployed) == read_uncertainty(preset) == {"tau": 0.01}
+    assert field_loop._parser().parse_args([]).deploy_latency == 1
+    for bad in ("-1", "1.5", "11"):
+        with pytest.raises(SystemExit):
+            field_loop._parser().parse_args(["--deploy-latency", bad])
