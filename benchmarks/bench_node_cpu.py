@@ -6,8 +6,8 @@
 sim_node runs in a process of its own in real-time mode on the U path (the robot and its
 localisation: odom at 100 Hz); guidance_node and controller_node each run in a process of
 their own, as ``ros2 launch`` runs them, with the package's parameters, in the given executor
-('single': what each node's executable spins, SingleThreadedExecutor; 'events': rclpy's
-EventsExecutor). Two clocks:
+('events': rclpy's EventsExecutor, what each node's executable spins by default; 'single':
+its SingleThreadedExecutor, ``--executor single``). Two clocks:
 
 - wall: no /clock, every node on the wall clock (as on the robot);
 - sim: sim_node publishes /clock at 100 Hz (real-time factor 1, no lock-step) and every node

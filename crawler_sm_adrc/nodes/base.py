@@ -250,11 +250,18 @@ def make_executor(kind: str, context=None, threads: int | None = None):
     raise ValueError(f"executor must be 'multi', 'single' or 'events', got {kind!r}")
 
 
-def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, **node_kwargs) -> int:
+#: The executor a node executable spins (``--executor``): rclpy's EventsExecutor costs about
+#: half the CPU per control period of the SingleThreadedExecutor (benchmarks/bench_node_cpu.py).
+EXECUTABLE_EXECUTORS = ("events", "single")
+
+
+def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, *,
+             executor: str = "events", **node_kwargs) -> int:
     """Entry point body: init, build the node, spin until a signal, shut down. Exit code.
 
     A node that cannot start (invalid parameter, unreadable file) logs why and returns 1;
-    arguments rcl cannot parse give 2.
+    arguments rcl cannot parse give 2. ``executor``: one of :data:`EXECUTABLE_EXECUTORS`
+    (:func:`make_executor`).
     """
     try:
         init_context(args, one_node=True, signal_handler_options=SignalHandlerOptions.NO)
@@ -268,7 +275,7 @@ def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, *
             rclpy.logging.get_logger(getattr(node_cls, "NAME", node_cls.__name__)).fatal(
                 f"cannot start: {exc}")
             return 1
-        spin_until_signal([node])
+        spin_until_signal([node], make_executor(executor, context=node.context))
         return 0
     finally:
         if rclpy.ok():
@@ -277,8 +284,9 @@ def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, *
 
 def node_main(node_cls, args: Sequence[str], **node_kwargs) -> int:
     """A node executable's ``main``: ``--help`` prints its usage and exits 0 without starting
-    anything (no rcl, no bus); a flag that is neither ROS's (``--ros-args ... [--]``)
-    nor ``--help`` is refused (exit 2), never passed over; otherwise :func:`run_node`."""
+    anything (no rcl, no bus); ``--executor`` picks what it spins; a flag that is neither ROS's
+    (``--ros-args ... [--]``) nor one of these is refused (exit 2), never passed over;
+    otherwise :func:`run_node`."""
     import argparse
 
     from crawler_sm_adrc import cli
@@ -286,13 +294,18 @@ def node_main(node_cls, args: Sequence[str], **node_kwargs) -> int:
     own, _ros = cli.split_ros_args(args[1:])
     module = sys.modules.get(node_cls.__module__)
     doc = (module.__doc__ or "").strip().split("\n\n", 1)[0] if module else ""
-    ap = cli.parser(node_cls.NAME, doc, usage=f"{node_cls.NAME} [-h] [--ros-args ... [--]]",
+    ap = cli.parser(node_cls.NAME, doc,
+                    usage=f"{node_cls.NAME} [-h] [--executor {{{','.join(EXECUTABLE_EXECUTORS)}}}] "
+                          "[--ros-args ... [--]]",
                     epilog=usage_text(node_cls), formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--executor", choices=EXECUTABLE_EXECUTORS, default="events",
+                    help="what the node spins: rclpy's EventsExecutor (default; about half the CPU "
+                         "per control period) or its SingleThreadedExecutor")
     try:
-        ap.parse_args(own)
+        opts = ap.parse_args(own)
     except SystemExit as exc:   # --help (0) or an unknown argument (2): argparse said why
         return int(exc.code or 0)
-    return run_node(node_cls, args, **node_kwargs)
+    return run_node(node_cls, args, executor=opts.executor, **node_kwargs)
 
 
 def wait_acked(publisher, timeout: float = 0.3) -> bool:

@@ -81,7 +81,8 @@ def _main(args) -> int:
     params = [Parameter(k, value=float(v) if isinstance(v, int) and not isinstance(v, bool)
                         and k in ("split_duration", "split_size", "flush_period") else v)
               for k, v in overrides.items()]
-    return run_node(BagRecorderNode, argv, parameter_overrides=params)
+    # its loss figures were measured on the SingleThreadedExecutor (docs/record_report.md)
+    return run_node(BagRecorderNode, argv, executor="single", parameter_overrides=params)
 
 
 if __name__ == "__main__":
