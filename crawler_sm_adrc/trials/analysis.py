@@ -324,8 +324,7 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
                          f"({end:.2f} of {path.length:.2f} m) and the robot never reported the "
                          f"goal: cut short?")
         elif m["after_goal"] > 0.0:
-            notes.append(f"goal reached at t={m['goal_time']:.2f} s (within goal_tolerance "
-                         f"{g.goal_tolerance:g} m of the path's end); the {m['after_goal']:.2f} s "
+            notes.append(f"goal reached at t={m['goal_time']:.2f} s; the {m['after_goal']:.2f} s "
                          f"after it are not in the metrics")
         stop = float(math.hypot(x[-1] - path.x[-1], y[-1] - path.y[-1]))
         if goal is not None:

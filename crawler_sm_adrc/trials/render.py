@@ -9,6 +9,7 @@ from typing import Sequence
 
 import numpy as np
 
+from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core import metrics
 from crawler_sm_adrc.trials import commands, paper
 from crawler_sm_adrc.trials.analysis import (IMPROVED, LEVELS, NOT_SEEN, TOPICS, Run, hold, improvements,
@@ -133,10 +134,11 @@ def markdown(runs: Sequence[Run], failed: Sequence[tuple[str, str]] = (),
         else:
             table += "\nThe paper's Tables 4/6 are of its U and V paths: not shown for this path."
         out += ["## Whole run, start to goal (Tables 4/6)", "",
-                f"The metrics end at the goal: the first pose whose projection is within "
-                f"goal_tolerance ({' / '.join(sorted(tol))} m) of the path's end, guidance's own "
-                f"rule; time parked after it is not counted. A bag that starts mid-path or with "
-                f"the robot moving shows '{NOT_SEEN}'.", "",
+                f"The metrics end at the goal: where guidance_node reported '{I.GOAL_REACHED}' "
+                f"(its latch on the pose it measured: within goal_tolerance "
+                f"{' / '.join(sorted(tol))} m of the path's end), or, in a bag without its "
+                f"statuses, the first pose the same rule latches on; time parked after it is not "
+                f"counted. A bag that starts mid-path or with the robot moving shows '{NOT_SEEN}'.", "",
                 table.rstrip(), ""]
         out += [f"## After first convergence (|lateral| < {100 * converge_threshold:g} cm)", "",
                 metrics.format_table([(r.name, r.metrics) for r in ok], "converged").rstrip(), ""]
