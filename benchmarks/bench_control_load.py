@@ -113,7 +113,7 @@ def run_case(executor_kind: str, load: int, fifo: int = 0) -> dict:
             p, q, tw = msg.pose.pose, msg.pose.pose.orientation, msg.twist.twist
             t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
             th = 2.0 * math.atan2(q.z, q.w)
-            if not ctrl._steps or state.get("finished"):
+            if not ctrl.control_steps or state.get("finished"):
                 return                                  # from the controller's first step
             dt = t - rows[-1][0] if rows else 0.0
             rows.append((t, p.position.x, p.position.y, th))
@@ -133,7 +133,7 @@ def run_case(executor_kind: str, load: int, fifo: int = 0) -> dict:
             for st in msg.status:
                 for kv in st.values:
                     if kv.key == "zero_input_steps" and "sim_node" in st.name:
-                        if ctrl._steps and "zero_first" not in state:   # once the command flows
+                        if ctrl.control_steps and "zero_first" not in state:   # once the command flows
                             state["zero_first"] = int(kv.value)
                         state["zero_last"] = int(kv.value)
 
@@ -163,7 +163,7 @@ def run_case(executor_kind: str, load: int, fifo: int = 0) -> dict:
     periods = np.diff(np.asarray(wall[50:])) * 1e3
     return dict(load=load, fifo=fifo, speed=speed, metrics=m["whole"], periods=periods, late=ctrl.late_steps,
                 missed=ctrl.missed_steps, longest=ctrl.longest_step_gap, stale=ctrl.stale_stops,
-                guidance_stale=state.get("guidance_stale", 0), steps=ctrl._steps,
+                guidance_stale=state.get("guidance_stale", 0), steps=ctrl.control_steps,
                 zero_input=state.get("zero_last", 0) - state.get("zero_first", 0),
                 done="done_at" in state and not state.get("diverged"), duration=a[-1, 0] - a[0, 0])
 

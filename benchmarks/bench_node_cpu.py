@@ -213,7 +213,7 @@ def callbacks(periods: int = 2000) -> dict:
         out[name] = {"median": statistics.median(v), "p99": v[int(0.99 * len(v))],
                      "mean": statistics.fmean(v), "single_executor_wake_ms": round(wake[name], 3)}
     out["controller"]["steps"] = steps
-    out["guidance"]["state"] = g._state
+    out["guidance"]["state"] = g.status
     return out
 
 

@@ -198,6 +198,8 @@ class ControllerNode(CrawlerNode):
                           doc="steps taken after a period that got none")
     missed_steps = property(lambda self: self.control_clock.missed_periods,
                             doc="periods without a step")
+    control_steps = property(lambda self: self._steps,
+                             doc="steps that ran the controller (not a stale or standstill zero)")
     coalesced_odom = property(lambda self: self.control_clock.queued_odom,
                               doc="odom that queued up behind a stall (no step of its own)")
 
@@ -277,6 +279,11 @@ class ControllerNode(CrawlerNode):
             now = self._node_clock.now().nanoseconds
         self.track_pub.publish(self._track_msg(self._u))
         self.track_stamped_pub.publish(self._stamped_msg(now, *self._u))
+
+    def republish_held_command(self) -> None:
+        """track_cmd again with the last command sent: what a motor board does when no new
+        command comes (it holds the last one), for a period this node skipped."""
+        self.track_pub.publish(self._track_msg(self._u))
 
     def _apply_parameters(self) -> None:
         changes = self.parameter_gate.take_pending()

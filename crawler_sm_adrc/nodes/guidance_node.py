@@ -120,6 +120,12 @@ class GuidanceNode(CrawlerNode):
         self.timer = self.create_timer(self.period, self._step)
         self.check_unknown_parameters()
 
+    speed_scale = property(lambda self: self._speed_scale,
+                           doc="the factor on v0 in use (1: none; degradation slows on missed periods)")
+    path_file_message = property(lambda self: self._file_path_msg,
+                                 doc="the path this node published from path_file (None: no file)")
+    status = property(lambda self: self._state, doc="what guidance is doing, as its diagnostics say it")
+
     def _path_message(self, waypoints) -> PathMsg:
         """The waypoints as given (not resampled) in ``path_frame``, stamped now."""
         msg = PathMsg()

@@ -527,6 +527,11 @@ class BagRecorderNode(CrawlerNode):
         return types.MappingProxyType(self._subs)
 
     @property
+    def parameter_snapshots(self) -> frozenset[str]:
+        """The nodes whose parameters this bag holds or has asked for."""
+        return frozenset(self._snapshots)
+
+    @property
     def qos_switches(self) -> frozenset[str]:
         """The topics whose subscription is being replaced by one of the publishers' QoS."""
         return frozenset(self._pending)

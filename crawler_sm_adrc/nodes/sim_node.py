@@ -158,6 +158,18 @@ class SimNode(CrawlerNode):
         """Seconds of simulated run (steps * dt): the core simulator's t."""
         return self.steps * self._dt_ns * 1e-9
 
+    @property
+    def held_command(self) -> tuple[float, float]:
+        """The track command (left, right) the plant applies until the next one comes."""
+        with self._cv:
+            return self._cmd
+
+    @property
+    def commands_taken(self) -> int:
+        """Good track_cmd messages taken so far (the rejected ones are in ``rejects``)."""
+        with self._cv:
+            return self._cmd_seq
+
     def _t_ns(self) -> int:
         return self._t0_ns + self.steps * self._dt_ns
 

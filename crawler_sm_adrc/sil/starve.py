@@ -34,7 +34,7 @@ class Watch:
             level = degrade(t)
             if level not in self.levels:
                 self.levels.append(level)
-            self.lowest_scale = min(self.lowest_scale, 0.0 if level == D.STOP else g._speed_scale)
+            self.lowest_scale = min(self.lowest_scale, 0.0 if level == D.STOP else g.speed_scale)
             return level
 
         g._degrade = watched
@@ -62,7 +62,7 @@ def starve(controller, every: int, start: float) -> None:
     def starved_tick(grid_ns: int, now_ns: int):
         k = now_ns // period
         if now_ns >= start_ns and k % every == 0 and clock.last_slot is not None:
-            controller.track_pub.publish(controller._track_msg(controller._u))   # board holds it
+            controller.republish_held_command()
             return None
         return on_tick(grid_ns, now_ns)
 

@@ -330,7 +330,7 @@ def test_odom_of_the_coming_step_is_used_at_once_and_the_tick_then_passes(harnes
         harness.spin_for(0.02)
         assert len(loop.track) == n + 1           # one step per period, early or at the tick
         plant.step(*I.unpack_array(loop.track[-1], ("left", "right")), DT)
-    assert node._steps == 25
+    assert node.control_steps == 25
 
 
 def test_a_late_tick_gives_one_step_counted_late_and_queued_odom_no_burst(harness, sim_clock):

@@ -40,8 +40,8 @@ def test_a_quarter_of_the_periods_missed_slows_the_robot_by_the_achieved_share()
     assert 0.65 < watch.lowest_scale <= 0.76      # v0 x the achieved share, about 0.75
     assert r.metrics["converged"]["max_lateral"] < 0.20
     g = watch.nodes["guidance"]
-    assert g.guidance.params.v0 == pytest.approx(0.5 * g._speed_scale)
-    assert 0.65 < g._speed_scale <= 0.76
+    assert g.guidance.params.v0 == pytest.approx(0.5 * g.speed_scale)
+    assert 0.65 < g.speed_scale <= 0.76
     assert r["cmd_vel"]["v_d"][-1] < 0.5 * 0.8      # the speed follows the scaled v0
 
 

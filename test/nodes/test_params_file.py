@@ -175,7 +175,7 @@ def test_a_plain_p_after_the_params_file_wins_over_the_nodes_section(ros_run):
     node = ros_run(GuidanceNode, "--ros-args", "--params-file", str(PARAMS), "-p",
                    f"path_file:={path}")
     assert node.get_parameter("path_file").value == path
-    assert node._file_path_msg is not None and node.get_parameter("rate_hz").value == 50.0
+    assert node.path_file_message is not None and node.get_parameter("rate_hz").value == 50.0
     node.destroy_node()
     # before the file: the file's section comes later and wins, as rcl orders two values
     node = ros_run(GuidanceNode, "--ros-args", "-p", f"path_file:={path}",

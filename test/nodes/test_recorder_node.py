@@ -268,15 +268,15 @@ def test_a_bag_holds_the_parameters_of_nodes_started_before_it(graph, tmp_path):
         Parameter("extra_topics", value="/imu")])
     ex.add_node(rec)
     try:
-        spin_until(ex, lambda: "/test_publisher" in rec._snapshots and rec.writer.counts.get("/parameter_events", 0))
-        spin_until(ex, lambda: rec._subs["/parameter_events"][0].get_publisher_count() > 0)
+        spin_until(ex, lambda: "/test_publisher" in rec.parameter_snapshots and rec.writer.counts.get("/parameter_events", 0))
+        spin_until(ex, lambda: rec.recording_topics["/parameter_events"][0].get_publisher_count() > 0)
         node.set_parameters([Parameter("rate_hz", value=50.0)])      # one event received
         spin_until(ex, lambda: rec.writer.counts.get("/parameter_events", 0) >= 2)
         late = Node("late_node", context=ctx)          # received its events, then asked
         ex.add_node(late)
         late.declare_parameter("gain", 1.0)
         own = lambda: rec.writer.counts["/parameter_events"] - rec.stats["/parameter_events"].received  # noqa: E731
-        spin_until(ex, lambda: "/late_node" in rec._snapshots and own() >= 2)   # both answers written
+        spin_until(ex, lambda: "/late_node" in rec.parameter_snapshots and own() >= 2)   # both answers written
         ex.remove_node(late)
         late.destroy_node()
         # the recorder's own message is written, not received: it is no loss, nor a negative one

@@ -151,12 +151,12 @@ def test_nonfinite_or_malformed_track_cmd_is_ignored_and_counted(harness):
     pub = harness.node.create_publisher(Float64MultiArray, "track_cmd", COMMAND_QOS)
     assert harness.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
     pub.publish(command(3.0, 3.0))
-    assert harness.spin_until(lambda: sim._cmd_seq == 1, 5.0)
+    assert harness.spin_until(lambda: sim.commands_taken == 1, 5.0)
     for k, bad in enumerate((command(float("nan"), 1.0), Float64MultiArray(data=[1.0]),
                              command(float("inf"), 0.0))):
         pub.publish(bad)            # one at a time: the command QoS keeps only the newest
         assert harness.spin_until(lambda: sim.rejects.counts.get("track_cmd", 0) == k + 1, 5.0)
-    assert sim._cmd == (3.0, 3.0) and sim._cmd_seq == 1
+    assert sim.held_command == (3.0, 3.0) and sim.commands_taken == 1
 
 
 def test_bad_parameters_are_refused_with_their_names(harness):
