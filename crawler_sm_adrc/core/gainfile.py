@@ -19,7 +19,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.core.smadrc import GAIN_NAMES, ChannelGains
 from crawler_sm_adrc.interfaces import CHANNELS
 
@@ -37,19 +37,19 @@ def gains_from_parameters(flat: Mapping[str, Any], *, where: str = "gains",
     out = []
     for ch in CHANNELS:
         try:
-            out.append(P.validate(ChannelGains, P.sub_mapping(flat, ch), where=f"{where}: {ch}",
-                                  require_all=require_all))
-        except P.ParameterError as exc:
+            out.append(param_specs.validate(ChannelGains, param_specs.sub_mapping(flat, ch),
+                                            where=f"{where}: {ch}", require_all=require_all))
+        except param_specs.ParameterError as exc:
             problems.append(str(exc))
     if problems:
-        raise P.ParameterError("; ".join(problems))
+        raise param_specs.ParameterError("; ".join(problems))
     return out[0], out[1]
 
 
 def load_gains_file(path: str | Path, node_name: str = NODE) -> tuple[ChannelGains, ChannelGains]:
     """Both channels' gains from a ROS-parameter YAML file (section ``node_name``, or ``/**``)."""
     where = f"gains file '{path}'"
-    flat = P.ros_parameters(P.load_yaml(path), node_name, where=where)
+    flat = param_specs.ros_parameters(param_specs.load_yaml(path), node_name, where=where)
     return gains_from_parameters(flat, where=where)
 
 
@@ -57,7 +57,7 @@ def load_running_gains(path: str | Path, node_name: str = NODE) -> tuple[Channel
     """Both channels' gains from a gains file or from a ``ros2 param dump`` of the node (its
     other parameters are not gains and are passed over; every gain must still be there)."""
     where = f"gains file '{path}'"
-    flat = P.ros_parameters(P.load_yaml(path), node_name, where=where)
+    flat = param_specs.ros_parameters(param_specs.load_yaml(path), node_name, where=where)
     return gains_from_parameters({k: v for k, v in flat.items()
                                   if k.split(".", 1)[0] in CHANNELS and "." in k}, where=where)
 

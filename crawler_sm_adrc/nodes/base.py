@@ -28,7 +28,7 @@ from geometry_msgs.msg import Vector3Stamped
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from crawler_sm_adrc import interfaces
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.nodes.diagnostics import ClockSources, Diagnostics, RejectCounter, Watchdog
 from crawler_sm_adrc.nodes.command_line import (StartupArguments, context_arguments,
                                                 init_context, unknown_parameter_message)
@@ -163,8 +163,8 @@ class CrawlerNode(Node):
         if mine:
             message = unknown_parameter_message(self.get_name(), mine, known)
             if self.startup.unknown_parameters == "error":
-                raise P.ParameterError(f"{message}; to start anyway, set "
-                                       f"unknown_parameters: warn")
+                raise param_specs.ParameterError(f"{message}; to start anyway, set "
+                                                 f"unknown_parameters: warn")
             self.get_logger().warning(message)
         if others:
             self.get_logger().warning(f"parameters given to every node, not used by this one: "
@@ -271,7 +271,7 @@ def run_node(node_cls: Callable[..., Node], args: Sequence[str] | None = None, *
     try:
         try:
             node = node_cls(**node_kwargs)
-        except (P.ParameterError, ValueError, OSError, InvalidParameterValueException) as exc:
+        except (param_specs.ParameterError, ValueError, OSError, InvalidParameterValueException) as exc:
             rclpy.logging.get_logger(getattr(node_cls, "NAME", node_cls.__name__)).fatal(
                 f"cannot start: {exc}")
             return 1

@@ -43,7 +43,7 @@ from std_srvs.srv import SetBool
 from crawler_sm_adrc.canbus.bridge import JOINT_NAMES, BridgeCore, BridgeParams, Level, SendGrid
 from crawler_sm_adrc.canbus.bus import BusSupervisor
 from crawler_sm_adrc.canbus.codec import FeedbackFrame, M8Codec
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.core.params import spec
 from crawler_sm_adrc.interfaces import TRACK_LABELS
 from crawler_sm_adrc import interfaces as I
@@ -207,11 +207,11 @@ class CanBridgeNode(CrawlerNode):
     def _check(self, groups) -> None:
         p, n = groups["bridge"], groups["node"]
         if p.cmd_timeout < 1.0 / p.tx_rate_hz:
-            raise P.ParameterError(f"{self.NAME}: 'cmd_timeout' ({p.cmd_timeout} s) is shorter than "
-                                   f"one TX period ({1.0 / p.tx_rate_hz:g} s)")
+            raise param_specs.ParameterError(f"{self.NAME}: 'cmd_timeout' ({p.cmd_timeout} s) is shorter than "
+                                             f"one TX period ({1.0 / p.tx_rate_hz:g} s)")
         if n.sim_board and p.interface != "virtual":
-            raise P.ParameterError(f"{self.NAME}: 'sim_board' needs interface 'virtual' (the board "
-                                   f"shares the bridge's in-process bus), got '{p.interface}'")
+            raise param_specs.ParameterError(f"{self.NAME}: 'sim_board' needs interface 'virtual' (the board "
+                                             f"shares the bridge's in-process bus), got '{p.interface}'")
 
     def _apply_parameters(self) -> None:
         changes = self.parameter_gate.take_pending()

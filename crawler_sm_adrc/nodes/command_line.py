@@ -24,7 +24,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import rclpy
 import yaml
 
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.nodes.diagnostics import format_value
 
 #: rcl flags followed by a value (after ``--ros-args``)
@@ -115,16 +115,16 @@ class StartupArguments:
     def _file_sections(self, path: str, node_name: str) -> list[tuple[str, dict[str, Any]]]:
         """(section key, flat values) of each section of ``path`` that applies to the node."""
         try:
-            doc = P.load_yaml(path)
-        except P.ParameterError:
+            doc = param_specs.load_yaml(path)
+        except param_specs.ParameterError:
             return []          # rcl read it already, or refused to start
         if not isinstance(doc, Mapping):
             return []
         out = []
-        for key in [k for k in doc if str(k).strip() == "/**"] + P.own_sections(doc, node_name):
+        for key in [k for k in doc if str(k).strip() == "/**"] + param_specs.own_sections(doc, node_name):
             section = doc[key].get("ros__parameters") if isinstance(doc[key], Mapping) else None
             if isinstance(section, Mapping):
-                out.append((str(key), P.flatten(section)))
+                out.append((str(key), param_specs.flatten(section)))
         return out
 
     def own_names(self, node_name: str) -> dict[str, str]:
@@ -137,7 +137,7 @@ class StartupArguments:
                 for key, flat in self._file_sections(rule[1], node_name):
                     if key.strip() != "/**":
                         out.update({n: f"{rule[1]} section '{key}'" for n in flat})
-            elif rule[0] == "node" and P.section_matches(rule[1], node_name):
+            elif rule[0] == "node" and param_specs.section_matches(rule[1], node_name):
                 out[rule[2]] = f"-p {rule[1]}:{rule[2]}"
             elif rule[0] == "plain" and rule[3]:
                 out[rule[1]] = f"-p {rule[1]}"
@@ -151,7 +151,7 @@ class StartupArguments:
             if rule[0] == "file":
                 for _key, flat in self._file_sections(rule[1], node_name):
                     last.update({n: ("file", v) for n, v in flat.items()})
-            elif rule[0] == "node" and P.section_matches(rule[1], node_name):
+            elif rule[0] == "node" and param_specs.section_matches(rule[1], node_name):
                 last[rule[2]] = ("node", rule[3])
             elif rule[0] == "plain":
                 last[rule[1]] = ("plain", rule[2])
@@ -163,7 +163,7 @@ class StartupArguments:
         ns, _, short = node_name.rpartition("/")
         out = []
         for node, name, value in self.targeted:
-            if node.strip("/") == short and not P.section_matches(node, node_name):
+            if node.strip("/") == short and not param_specs.section_matches(node, node_name):
                 text = value if isinstance(value, str) else format_value(value)
                 out.append(f"-p {node}:{name}:={text} does not apply to "
                            f"{node_name}: rcl matches '-p node:name:=' with the full name "

@@ -39,7 +39,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.core import resources
 from crawler_sm_adrc.core.control_clock import ControlClock, ControlStep
 from crawler_sm_adrc.core.params import positive, spec
@@ -115,7 +115,7 @@ class ControllerNode(CrawlerNode):
             self._warn_replaced_gains(linear, angular)
             result = self.set_parameters_atomically(self._gain_parameters(linear, angular))
             if not result.successful:
-                raise P.ParameterError(result.reason)
+                raise param_specs.ParameterError(result.reason)
             self.parameter_gate.take_pending()
         self.parameter_gate.add_check(self._check_gains_file)
         self.add_pre_set_parameters_callback(self._gains_set_directly)
@@ -311,17 +311,17 @@ class ControllerNode(CrawlerNode):
         period = 1.0 / p.rate_hz
         for name in ("odom_timeout", "cmd_timeout"):
             if getattr(p, name) < period:
-                raise P.ParameterError(f"{self.NAME}: '{name}' ({getattr(p, name)} s) is shorter than "
-                                       f"one control period ({period:g} s)")
+                raise param_specs.ParameterError(f"{self.NAME}: '{name}' ({getattr(p, name)} s) is shorter than "
+                                                 f"one control period ({period:g} s)")
 
     # -- gains files and services
     def _read_gains_file(self, value: str) -> tuple[ChannelGains, ChannelGains]:
         if not value:
-            raise P.ParameterError("parameter 'gains_file' is empty: no file to read")
+            raise param_specs.ParameterError("parameter 'gains_file' is empty: no file to read")
         try:
             path = resources.resolve_parameter_file(value)
         except OSError as exc:
-            raise P.ParameterError(f"cannot resolve gains_file '{value}': {exc}") from exc
+            raise param_specs.ParameterError(f"cannot resolve gains_file '{value}': {exc}") from exc
         return load_gains_file(path, self.get_fully_qualified_name())
 
     def _gains_source(self) -> str:
@@ -351,7 +351,7 @@ class ControllerNode(CrawlerNode):
         if self._file_gains is None or self._file_gains[0] != current:
             try:
                 self._file_gains = (current, *self._read_gains_file(current))
-            except P.ParameterError:          # unreadable now: it is not what runs either
+            except param_specs.ParameterError:          # unreadable now: it is not what runs either
                 return [*parameters, Parameter("gains_file", Parameter.Type.STRING, "")]
         in_file = {p.name: p.value for p in self._gain_parameters(*self._file_gains[1:])}
         if all(p.name not in in_file or p.value == in_file[p.name] for p in gains):
@@ -384,7 +384,7 @@ class ControllerNode(CrawlerNode):
         default gains_file's), for ``--help``; {} when that file cannot be read."""
         try:
             linear, angular = load_gains_file(resources.resolve_parameter_file(DEFAULT_GAINS_FILE))
-        except (P.ParameterError, OSError):
+        except (param_specs.ParameterError, OSError):
             return {}
         return {p.name: (p.value, f"gains_file '{DEFAULT_GAINS_FILE}'")
                 for p in cls._gain_parameters(linear, angular)}
@@ -398,11 +398,11 @@ class ControllerNode(CrawlerNode):
         value = self.get_parameter("gains_file").value
         try:
             if not value:
-                raise P.ParameterError("gains_file is '': the gains that run are the linear.* / "
-                                       "angular.* parameters; set gains_file to load a file")
+                raise param_specs.ParameterError("gains_file is '': the gains that run are the linear.* / "
+                                                 "angular.* parameters; set gains_file to load a file")
             linear, angular = self._read_gains_file(value)
             self._file_gains = (value, linear, angular)     # what the file holds now
-        except P.ParameterError as exc:
+        except param_specs.ParameterError as exc:
             response.success, response.message = False, f"refused, gains unchanged: {exc}"
             self.get_logger().warning(f"reload_gains {response.message}")
             return response

@@ -35,7 +35,7 @@ from nav_msgs.msg import Path as PathMsg
 from std_msgs.msg import Float64MultiArray
 
 from crawler_sm_adrc.core import degradation as D
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.core import resources
 from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
 from crawler_sm_adrc.core.localisation import Localiser, LocalisationParams
@@ -318,8 +318,8 @@ class GuidanceNode(CrawlerNode):
     def _check_timeout(self, groups) -> None:
         p = groups["node"]
         if p.odom_timeout < 1.0 / p.rate_hz:
-            raise P.ParameterError(f"{self.NAME}: 'odom_timeout' ({p.odom_timeout} s) is shorter "
-                                   f"than one period ({1.0 / p.rate_hz:g} s)")
+            raise param_specs.ParameterError(f"{self.NAME}: 'odom_timeout' ({p.odom_timeout} s) is shorter "
+                                             f"than one period ({1.0 / p.rate_hz:g} s)")
 
     def _diagnostic_values(self):
         values = {"odom_age": self.odom_watch.age(), "paths_accepted": self.paths_accepted,

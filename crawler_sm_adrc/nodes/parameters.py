@@ -36,7 +36,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.nodes.diagnostics import format_value
 
 #: Parameters rclpy's Node declares itself (read from the given values like any other).
@@ -51,7 +51,7 @@ SHARED_PARAMETERS = ("odom_frame", "base_frame", "output_mode")
 class StartupParams:
     """What every node of the package does with the parameters it was given at start."""
 
-    unknown_parameters: str = P.spec(
+    unknown_parameters: str = param_specs.spec(
         "error", choices=("error", "warn"),
         doc="a parameter the node does not have, given to it alone (its own section of a params "
             "file, '-p node:name:=', a plain '-p' of its executable), a typo such as "
@@ -152,7 +152,7 @@ class ParameterGate:
         key = prefix if key is None else key
         if key in self._groups:
             raise ValueError(f"parameter group '{key}' declared twice")
-        rows = [r for r in P.describe(cls) if r["name"] not in exclude]
+        rows = [r for r in param_specs.describe(cls) if r["name"] not in exclude]
         read_only = {r["name"] for r in rows} if read_only is True else set(read_only or ())
         fixed = {f.name: getattr(base, f.name) for f in dataclasses.fields(cls)
                  if f.name in exclude} if base is not None else {}
@@ -174,7 +174,7 @@ class ParameterGate:
                 given[field] = float(value) if ros_type is Parameter.Type.DOUBLE \
                     and isinstance(value, int) and not isinstance(value, bool) else value
         # The core's check first, so a bad startup value gets the same message as a bad set.
-        instance = P.validate(cls, {**fixed, **defaults, **given}, where=self._where(prefix))
+        instance = param_specs.validate(cls, {**fixed, **defaults, **given}, where=self._where(prefix))
         for row in rows:
             field = row["name"]
             name = f"{prefix}.{field}" if prefix else field
@@ -183,7 +183,7 @@ class ParameterGate:
                                        descriptor_for(row, read_only=field in read_only),
                                        ignore_override=True)
             except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-                raise P.ParameterError(f"{node.get_name()}: parameter '{name}': {exc}") from exc
+                raise param_specs.ParameterError(f"{node.get_name()}: parameter '{name}': {exc}") from exc
         with self._lock:
             self._groups[key] = cls
             self._prefix[key] = prefix
@@ -241,17 +241,17 @@ class ParameterGate:
                         self._node.get_parameter(name).value
             base = self._applied[key]
             try:
-                out[key] = P.validate(cls, values, where=self._where(self._prefix[key]), base=base)
-            except P.ParameterError as exc:
+                out[key] = param_specs.validate(cls, values, where=self._where(self._prefix[key]), base=base)
+            except param_specs.ParameterError as exc:
                 problems.append(str(exc))
         if not problems:
             for check in self._checks:
                 try:
                     check(out)
-                except (P.ParameterError, ValueError) as exc:
+                except (param_specs.ParameterError, ValueError) as exc:
                     problems.append(str(exc))
         if problems:
-            raise P.ParameterError("; ".join(problems))
+            raise param_specs.ParameterError("; ".join(problems))
         return out
 
     # -- the three rclpy callbacks
@@ -276,7 +276,7 @@ class ParameterGate:
             changes = {**(self._batch or {}), **owned}
             try:
                 self.candidate(changes)
-            except P.ParameterError as exc:
+            except param_specs.ParameterError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
@@ -307,7 +307,7 @@ class ParameterGate:
             self._pending.clear()
             try:
                 new = self.candidate({})
-            except P.ParameterError as exc:  # cannot happen after validation; never half-apply
+            except param_specs.ParameterError as exc:  # cannot happen after validation; never half-apply
                 self._node.get_logger().error(f"parameter apply refused: {exc}")
                 return None
             diffs, groups = [], {}

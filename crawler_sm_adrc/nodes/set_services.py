@@ -19,7 +19,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_parameters
 
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.nodes.parameters import SHARED_PARAMETERS, ParameterGate
 
 
@@ -55,7 +55,7 @@ def refuse_reason(node: Node, gate: ParameterGate, parameters: Sequence[Paramete
     if not problems and changes:
         try:
             gate.candidate(changes)
-        except P.ParameterError as exc:
+        except param_specs.ParameterError as exc:
             problems.append(str(exc))
     return "; ".join(problems) or None
 

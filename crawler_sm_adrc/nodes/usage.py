@@ -6,7 +6,7 @@ from __future__ import annotations
 import textwrap
 from typing import Any, Iterable, Mapping
 
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.nodes.parameters import StartupParams, range_text
 
 
@@ -15,7 +15,7 @@ def parameter_rows(groups: Iterable[tuple[str, type, Iterable[str]]]) -> list[di
     excluded fields), as the node declares them), with its ROS name as ``name``."""
     rows = []
     for prefix, cls, exclude in groups:
-        for row in P.describe(cls):
+        for row in param_specs.describe(cls):
             if row["name"] not in set(exclude):
                 rows.append({**row, "name": f"{prefix}.{row['name']}" if prefix else row["name"]})
     return rows

@@ -8,7 +8,7 @@ import os
 from pathlib import Path as FilePath
 from typing import Any, Mapping
 
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.core import resources
 from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.gainfile import DEFAULT_GAINS_FILE
@@ -43,8 +43,8 @@ class SilConfig:
 def _section(doc, node: str, where: str) -> dict[str, Any]:
     """``node``'s parameters as rcl would give them (its section over ``/**``), flat."""
     try:
-        return P.ros_parameters(doc, node, where=where)
-    except P.ParameterError:
+        return param_specs.ros_parameters(doc, node, where=where)
+    except param_specs.ParameterError:
         if isinstance(doc, Mapping) and "/**" not in doc and node not in doc:
             return {}
         raise
@@ -61,10 +61,10 @@ def _own_section(doc, node: str) -> dict[str, Any]:
     """``node``'s own sections (flat, in the file's order), without ``/**`` (which rcl matches
     anyway): every key that matches the node in any namespace ('/**/controller_node')."""
     out: dict[str, Any] = {}
-    for key in P.own_sections(doc, "/" + node):
+    for key in param_specs.own_sections(doc, "/" + node):
         section = doc[key]
         if isinstance(section, Mapping) and isinstance(section.get("ros__parameters"), Mapping):
-            out.update(P.flatten(section["ros__parameters"]))
+            out.update(param_specs.flatten(section["ros__parameters"]))
     return out
 
 
@@ -78,17 +78,19 @@ def load_config(path: str | os.PathLike = "u", params_file: str | os.PathLike | 
     takes it."""
     pf = FilePath(params_file).expanduser().resolve() if params_file else config_path("params.yaml")
     where = str(pf)
-    doc = P.load_yaml(pf)
+    doc = param_specs.load_yaml(pf)
     g_flat = _section(doc, "guidance_node", where)
     c_flat = _section(doc, "controller_node", where)
     s_flat = _section(doc, "sim_node", where)
-    guidance = P.validate(GuidanceParams, pick(GuidanceParams, g_flat), where=f"{where}: guidance_node")
-    path_params = P.validate(PathParams, pick(PathParams, g_flat, "path"), where=f"{where}: guidance_node")
+    guidance = param_specs.validate(GuidanceParams, pick(GuidanceParams, g_flat),
+                                    where=f"{where}: guidance_node")
+    path_params = param_specs.validate(PathParams, pick(PathParams, g_flat, "path"),
+                                       where=f"{where}: guidance_node")
     path_file = resources.resolve_path_file(path)
     track = Path(load_waypoints(path_file), spacing=path_params.spacing, smooth=path_params.smooth)
     rate = float(c_flat.get("rate_hz", 100.0))
     if not (math.isfinite(rate) and rate > 0):
-        raise P.ParameterError(f"{where}: controller_node rate_hz must be > 0, got {rate!r}")
+        raise param_specs.ParameterError(f"{where}: controller_node rate_hz must be > 0, got {rate!r}")
     controller = {k: v for k, v in c_flat.items() if not k.startswith(("/", "use_sim_time"))}
     if gains_file is not None:
         controller["gains_file"] = str(resources.find_file(gains_file, "gains file"))
@@ -104,8 +106,8 @@ def load_config(path: str | os.PathLike = "u", params_file: str | os.PathLike | 
     if sensors is not None:
         sim["sensors"] = str(sensors)
     truth = simulate.matching_localisation(load_sensor_params(sim.get("sensors", "default")))
-    localisation = P.validate(LocalisationParams, pick(LocalisationParams, g_flat, "localisation"),
-                              base=truth, where=f"{where}: guidance_node")
+    localisation = param_specs.validate(LocalisationParams, pick(LocalisationParams, g_flat, "localisation"),
+                                        base=truth, where=f"{where}: guidance_node")
     return SilConfig(params_file=pf, path_file=path_file, path=track, guidance=guidance,
                      localisation=localisation,
                      gains_file=resolve(g) if g else None, sim=sim, controller=controller,

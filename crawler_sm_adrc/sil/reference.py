@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc.core.params import SimNodeParams
@@ -20,9 +20,9 @@ def core_scenario(path: str | os.PathLike = "u", params_file: str | os.PathLike 
     nodes read: the same path file, presets, seeds, gains, guidance and localisation
     parameters and control period as :func:`~crawler_sm_adrc.sil.run.run_sil`."""
     cfg = load_config(path, params_file, gains_file, seed, terrain, sensors)
-    s = P.validate(SimNodeParams, pick(SimNodeParams, cfg.sim), where=f"{cfg.params_file}: sim_node")
-    controller = P.validate(ControllerConfig, {**pick(ControllerConfig, cfg.controller),
-                                               "dt": 1.0 / cfg.rate_hz},
+    s = param_specs.validate(SimNodeParams, pick(SimNodeParams, cfg.sim), where=f"{cfg.params_file}: sim_node")
+    controller = param_specs.validate(ControllerConfig, {**pick(ControllerConfig, cfg.controller),
+                                                         "dt": 1.0 / cfg.rate_hz},
                             where=f"{cfg.params_file}: controller_node")
     linear, angular = load_gains_file(cfg.gains_file) if cfg.gains_file else (None, None)
     scenario = simulate.make_scenario(cfg.path, plant=s.plant, terrain=s.terrain, sensors=s.sensors,

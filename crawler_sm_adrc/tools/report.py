@@ -13,7 +13,7 @@ import sys
 from pathlib import Path as FilePath
 from typing import Sequence
 
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 cli.require("crawler_report", "rosbags")   # the `tools` extra: one line, not a traceback
 from crawler_sm_adrc.trials.analysis import ReportError, analyse, reference_path  # noqa: E402
 from crawler_sm_adrc.trials.bagread import BagError  # noqa: E402
@@ -53,7 +53,7 @@ def _main(argv) -> int:
     if opts.path_file is not None:
         try:
             reference_path(opts.path_file, opts.params_file)   # a bad file: said once, up front
-        except (ReportError, P.ParameterError) as exc:
+        except (ReportError, param_specs.ParameterError) as exc:
             print(f"crawler_report: error: {exc}", file=sys.stderr)
             return 2
     names = opts.names or _unique([FilePath(b).name or str(b) for b in opts.bags])
@@ -63,7 +63,7 @@ def _main(argv) -> int:
             runs.append(analyse(bag, name=name, path_file=opts.path_file, params_file=opts.params_file,
                                 v0=opts.v0, namespace=opts.namespace,
                                 converge_threshold=opts.converge_threshold))
-        except (BagError, ReportError, P.ParameterError) as exc:
+        except (BagError, ReportError, param_specs.ParameterError) as exc:
             failed.append((name, str(exc)))
             print(f"crawler_report: error: {exc}", file=sys.stderr)
         else:

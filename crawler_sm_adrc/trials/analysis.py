@@ -23,7 +23,7 @@ import yaml
 
 from crawler_sm_adrc import interfaces as I
 from crawler_sm_adrc.core import metrics, paths
-from crawler_sm_adrc.core import params as P, resources
+from crawler_sm_adrc.core import params as param_specs, resources
 from crawler_sm_adrc.core.guidance import GuidanceParams
 from crawler_sm_adrc.core.paths import Path, PathParams, load_waypoints
 from crawler_sm_adrc.core.smadrc import ControllerConfig
@@ -195,8 +195,8 @@ def _guidance_parameters(params_file, bag: Bag, events: str | None, v0: float | 
     p_vals = {k[5:]: v for k, v in flat.items() if k.startswith("path.") and k[5:] in p_names}
     if v0 is not None:
         g_vals["v0"] = v0
-    g = P.validate(GuidanceParams, g_vals, where="guidance parameters")
-    pp = P.validate(PathParams, p_vals, where="path parameters")
+    g = param_specs.validate(GuidanceParams, g_vals, where="guidance parameters")
+    pp = param_specs.validate(PathParams, p_vals, where="path parameters")
     used = [k for k in from_bag if k in g_names or (k.startswith("path.") and k[5:] in p_names)]
     if used:
         notes.append("guidance parameters from the bag's parameter events: "
@@ -500,8 +500,8 @@ def controller_limit(params_file, unit: str) -> float:
     key = "speed_max" if unit == "m/s" else "u_max"
     pf = FilePath(params_file) if params_file else config_path("params.yaml")
     try:
-        value = P.ros_parameters(P.load_yaml(pf), "controller_node", where=str(pf)).get(key)
-    except P.ParameterError:
+        value = param_specs.ros_parameters(param_specs.load_yaml(pf), "controller_node", where=str(pf)).get(key)
+    except param_specs.ParameterError:
         value = None
     default = ControllerConfig(output_mode="speed" if unit == "m/s" else "voltage").limit
     return float(value) if isinstance(value, (int, float)) and value > 0 else default
@@ -579,8 +579,8 @@ def reference_path(path_file, params_file=None) -> Path:
     when it cannot be one (missing, empty, a single point, ...)."""
     f = report_path_file(path_file)
     try:
-        pp = P.validate(PathParams, {k[5:]: v for k, v in _parameter_file(params_file).items()
-                                     if k.startswith("path.")}, where="path parameters")
+        pp = param_specs.validate(PathParams, {k[5:]: v for k, v in _parameter_file(params_file).items()
+                                               if k.startswith("path.")}, where="path parameters")
         return Path(load_waypoints(f), spacing=pp.spacing, smooth=pp.smooth)
     except ValueError as exc:
         raise ReportError(f"--path-file '{path_file}': {exc}") from None
@@ -588,8 +588,8 @@ def reference_path(path_file, params_file=None) -> Path:
 
 def _parameter_file(params_file) -> dict:
     pf = FilePath(params_file) if params_file else config_path("params.yaml")
-    doc = P.load_yaml(pf)          # an unreadable file is an error (ParameterError) ...
+    doc = param_specs.load_yaml(pf)          # an unreadable file is an error (ParameterError) ...
     try:
-        return P.ros_parameters(doc, "guidance_node", where=str(pf))
-    except P.ParameterError:       # ... a file without a guidance_node section is not
+        return param_specs.ros_parameters(doc, "guidance_node", where=str(pf))
+    except param_specs.ParameterError:       # ... a file without a guidance_node section is not
         return {}

@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import re
 
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 
 STATS_FILE = "recorder_stats.yaml"
 PRESET = "config/record_topics.yaml"
@@ -76,7 +76,7 @@ _TYPE = re.compile(r"^[A-Za-z_]\w*/msg/[A-Za-z_]\w*$")
 
 def load_preset(file) -> list[TopicSpec]:
     """The topic list of a preset YAML; ValueError naming every bad entry."""
-    doc = P.load_yaml(file)
+    doc = param_specs.load_yaml(file)
     entries = doc.get("topics") if isinstance(doc, dict) else None
     if not isinstance(entries, list):
         raise ValueError(f"{file}: expected a 'topics' list")

@@ -36,7 +36,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..core import params as P
+from ..core import params as param_specs
 from ..core import simulate
 from ..core.kinematics import channel_commands
 from ..core.metrics import itae_areas
@@ -102,7 +102,7 @@ class GainSpace:
                     continue
                 for end, value in (("low", lo), ("high", hi)):
                     # each end must itself be a valid gain (k > 0, 0 < gamma < 1, ...)
-                    _, problem = P.check_field(_FIELDS[name], value)
+                    _, problem = param_specs.check_field(_FIELDS[name], value)
                     if problem:
                         problems.append(f"{label}: {end} {problem}")
                 dims.append((ch, name, lo, hi))

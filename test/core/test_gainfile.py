@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from crawler_sm_adrc.core import gainfile as G
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.core.smadrc import ChannelGains
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -36,7 +36,7 @@ def test_dump_then_load_round_trips(k1, b0, gamma):
 
 def test_gain_parameters_refuse_strays_and_name_every_problem():
     flat = {f"{ch}.{n}": 1.0 for ch in ("linear", "angular") for n in ("k1", "k2")}
-    with pytest.raises(P.ParameterError) as e:
+    with pytest.raises(param_specs.ParameterError) as e:
         G.gains_from_parameters({**flat, "use_sim_time": True, "linear.kk": 2.0}, where="f")
     msg = str(e.value)
     assert "only linear.* and angular.*" in msg and "use_sim_time" in msg
@@ -58,9 +58,9 @@ def test_a_dump_of_the_node_gives_its_gains_and_a_preset_loader_names_a_gains_fi
     dump = tmp_path / "dump.yaml"
     dump.write_text(yaml.dump({"/robot1/controller_node": {"ros__parameters": section}}))
     assert load_running_gains(dump, "/robot1/controller_node") == G.load_gains_file(gains)
-    with pytest.raises(P.ParameterError, match="only linear.* and angular.*"):
+    with pytest.raises(param_specs.ParameterError, match="only linear.* and angular.*"):
         G.load_gains_file(dump, "/robot1/controller_node")    # a gains file stays strict
-    with pytest.raises(P.ParameterError) as exc:
+    with pytest.raises(param_specs.ParameterError) as exc:
         load_plant_params(gains)
     assert "a ROS parameter file (sections ['/**/controller_node'], a gains file)" in str(exc.value)
     assert "missing parameter" not in str(exc.value)

@@ -10,7 +10,7 @@ import pytest
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
 
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.nodes.base import CrawlerNode
 
 
@@ -18,10 +18,10 @@ from crawler_sm_adrc.nodes.base import CrawlerNode
 class Demo:
     """A parameter set shaped like the core's: ranges, a choice, an int, a cross-field check."""
 
-    k1: float = P.positive(1.0, unit="1/s", doc="first gain")
-    k2: float = P.spec(2.0, lo=0.0, hi=10.0, doc="second gain")
-    mode: str = P.spec("voltage", choices=("voltage", "speed"), doc="output")
-    n: int = P.spec(3, lo=1, doc="count")
+    k1: float = param_specs.positive(1.0, unit="1/s", doc="first gain")
+    k2: float = param_specs.spec(2.0, lo=0.0, hi=10.0, doc="second gain")
+    mode: str = param_specs.spec("voltage", choices=("voltage", "speed"), doc="output")
+    n: int = param_specs.spec(3, lo=1, doc="count")
 
     def __post_init__(self):
         if self.k2 < self.k1:
@@ -55,7 +55,7 @@ def test_declare_uses_dataclass_defaults_descriptors_and_overrides(harness):
 
 
 def test_invalid_startup_value_names_the_field(harness):
-    with pytest.raises(P.ParameterError, match=r"demo: linear: 'k1' must be > 0.0"):
+    with pytest.raises(param_specs.ParameterError, match=r"demo: linear: 'k1' must be > 0.0"):
         DemoNode(context=harness.context, parameter_overrides=[Parameter("linear.k1", value=-1.0)])
 
 
@@ -139,6 +139,6 @@ def test_given_values_no_group_takes_are_named_and_dropped(harness):
 def test_an_unknown_parameter_given_to_the_node_alone_refuses_to_start(harness):
     node = harness.add(DemoNode(context=harness.context, parameter_overrides=[
         Parameter("linear.kk1", value=2.0)]))
-    with pytest.raises(P.ParameterError, match=r"unknown parameter: 'linear.kk1' "
+    with pytest.raises(param_specs.ParameterError, match=r"unknown parameter: 'linear.kk1' "
                        r"\(parameter_overrides; did you mean 'linear.k1'\?\).*unknown_parameters: warn"):
         node.check_unknown_parameters()

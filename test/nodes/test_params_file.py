@@ -21,7 +21,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from std_srvs.srv import Trigger
 
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.core.gainfile import load_gains_file
 from crawler_sm_adrc.core.smadrc import GAIN_NAMES
 from crawler_sm_adrc.nodes.controller_node import ControllerNode
@@ -160,7 +160,7 @@ def test_a_name_given_to_every_node_only_warns():
 
 
 def test_a_typo_in_a_plain_p_of_a_node_executable_refuses_to_start(ros_run):
-    with pytest.raises(P.ParameterError) as exc:
+    with pytest.raises(param_specs.ParameterError) as exc:
         ros_run(ControllerNode, "--ros-args", "-p", "cmd_timout:=0.3")
     assert "unknown parameter: 'cmd_timout' (-p cmd_timout; did you mean 'cmd_timeout'?)" \
         in str(exc.value) and "unknown_parameters: warn" in str(exc.value)
@@ -207,14 +207,14 @@ def test_the_params_yaml_header_names_the_forms_that_work_in_a_namespace():
 
 # -- pure helpers, no ROS graph
 def test_section_matching_follows_rcl():
-    m = P.section_matches
+    m = param_specs.section_matches
     assert m("/**", "/robot1/controller_node") and m("/**/controller_node", "/controller_node")
     assert m("/**/controller_node", "/a/b/controller_node") and m("controller_node", "/controller_node")
     assert not m("controller_node", "/robot1/controller_node")
     assert m("/*/controller_node", "/robot1/controller_node") and not m("/*/controller_node", "/controller_node")
     assert not m("/**/controller_node", "/robot1/guidance_node")
-    doc = P.load_yaml(PARAMS)
-    flat = P.ros_parameters(doc, "/robot1/controller_node")
+    doc = param_specs.load_yaml(PARAMS)
+    flat = param_specs.ros_parameters(doc, "/robot1/controller_node")
     assert flat["cmd_timeout"] == 0.5 and flat["output_mode"] == "voltage" and "gains_file" not in flat
 
 
