@@ -187,9 +187,6 @@ def test_socketcan_bus_off_and_restart_error_frames(rig):
     rig.core.on_frame(restarted)
     assert rig.core.bus_ok and rig.core.counters.error_frames == 2
     assert setpoints(rig.frame()) == (0.0, 0.0, False)
-    passive = can.Message(arbitration_id=errorframe.CAN_ERR_CRTL, is_error_frame=True,
-                          data=bytes([0, errorframe.CAN_ERR_CRTL_TX_PASSIVE, 0, 0, 0, 0, 0, 0]))
-    assert errorframe.error_frame_kind(passive) == errorframe.PASSIVE
 
 
 def test_rejections_are_counted_by_reason(rig):

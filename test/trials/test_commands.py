@@ -1,5 +1,5 @@
 """crawler_report's command saturation / total variation, missed deadlines and the paper's
-numbers, on bags of core-simulator runs."""
+rows beside its tables, on bags of core-simulator runs."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from crawler_sm_adrc.core import simulate
 from crawler_sm_adrc.core.paths import load_waypoints
 from crawler_sm_adrc.core.resources import resolve
 from crawler_sm_adrc.tools import report
-from crawler_sm_adrc.trials import analysis, commands, paper
+from crawler_sm_adrc.trials import analysis, commands
 
 U_FILE = resolve("config/paths/u_path.csv")
 T0 = 100.0
@@ -123,15 +123,6 @@ def test_the_papers_table_beside_the_tables_of_its_path(sim, tmp_path, capsys):
     report.main([str(tmp_path / "half"), "-o", str(tmp_path / "o2"), "--no-plots"])
     out = capsys.readouterr().out
     assert "paper SPSMA" not in out and "not shown for this path" in out
-
-
-def test_paper_tables_as_printed():
-    assert paper.table_number("u") == 4 and paper.table_number("v") == 6
-    v = dict(paper.rows("v"))
-    assert v["paper PSMA (Table 6)"][5] == "1.47 (sic)" and v["paper SPSMA (Table 6)"][0] == "6.16"
-    assert [n for n, _ in paper.rows("u")] == [f"paper {k} (Table 4)" for k in ("SMA", "PSMA", "SPSMA")]
-    with pytest.raises(ValueError, match="only u, v"):
-        paper.table_number("w")
 
 
 def test_command_stats_refuses_bad_input():

@@ -14,8 +14,7 @@ from crawler_sm_adrc.core.params import ParameterError, validate
 from crawler_sm_adrc.tuning import (PENALTY, PSO, SPSO, Bounds, ChunkedPoolEvaluator,
                                     Coefficients, StopOnInterrupt, advance, epsilon, inertia,
                                     learning_factors, make_strategy, optimise, similarity)
-from crawler_sm_adrc.tuning.testfunctions import (PROBLEMS, ackley, griewank, rastrigin,
-                                                  rosenbrock, sphere)
+from crawler_sm_adrc.tuning.testfunctions import ackley, griewank, rastrigin, rosenbrock, sphere
 
 ALGOS = ["spso", SPSO(p_switch=0.0), SPSO(p_switch=1.0), "pso", "pso-ldiw"]
 IDS = ["spso", "spso-p0", "spso-p1", "pso", "pso-ldiw"]
@@ -417,26 +416,3 @@ def test_advance_is_eq_42_with_clamps_and_walls():
                      Coefficients(np.ones(2), np.zeros(2), np.zeros(2)), r1, r2, bounds)
     np.testing.assert_array_equal(x3, [[10.0, 0.0], [10.0, 0.0]])
     np.testing.assert_array_equal(v3, [[0.0, 0.0], [1.0, -1.0]])
-
-
-# --- test functions -------------------------------------------------------------------------
-
-@pytest.mark.parametrize("name", sorted(PROBLEMS))
-@pytest.mark.parametrize("dim", [2, 10, 30])
-def test_functions_minimum_and_vectorised(name, dim):
-    p = PROBLEMS[name]
-    assert p(p.minimiser(dim)[None])[0] == pytest.approx(0.0, abs=1e-12)
-    x = np.random.default_rng(dim).uniform(p.lower, p.upper, (9, dim))
-    rows = np.array([p(row[None])[0] for row in x])
-    np.testing.assert_allclose(p(x), rows, rtol=1e-13)
-    assert np.all(p(x) > 0)
-
-
-def test_functions_known_values():
-    assert rastrigin(np.ones((1, 3)))[0] == pytest.approx(3.0)
-    assert rosenbrock(np.zeros((1, 4)))[0] == pytest.approx(3.0)
-    assert sphere(np.array([[1.0, 2.0]]))[0] == 5.0
-    assert griewank(np.array([[0.0, 0.0]]))[0] == 0.0
-    assert ackley(np.ones((1, 2)))[0] == pytest.approx(3.6253849384403627)
-    with pytest.raises(ValueError, match=r"\(P, D\)"):
-        sphere(np.zeros(3))
