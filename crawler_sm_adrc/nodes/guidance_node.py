@@ -35,7 +35,7 @@ from nav_msgs.msg import Path as PathMsg
 from std_msgs.msg import Float64MultiArray
 
 from crawler_sm_adrc.core import degradation as D
-from crawler_sm_adrc.core import params as P
+from crawler_sm_adrc.core import params as param_specs
 from crawler_sm_adrc.core import resources
 from crawler_sm_adrc.core.guidance import Guidance, GuidanceParams
 from crawler_sm_adrc.core.localisation import Localiser, LocalisationParams
@@ -119,6 +119,12 @@ class GuidanceNode(CrawlerNode):
         self._node_clock = self.get_clock()
         self.timer = self.create_timer(self.period, self._step)
         self.check_unknown_parameters()
+
+    speed_scale = property(lambda self: self._speed_scale,
+                           doc="the factor on v0 in use (1: none; degradation slows on missed periods)")
+    path_file_message = property(lambda self: self._file_path_msg,
+                                 doc="the path this node published from path_file (None: no file)")
+    status = property(lambda self: self._state, doc="what guidance is doing, as its diagnostics say it")
 
     def _path_message(self, waypoints) -> PathMsg:
         """The waypoints as given (not resampled) in ``path_frame``, stamped now."""
@@ -312,8 +318,8 @@ class GuidanceNode(CrawlerNode):
     def _check_timeout(self, groups) -> None:
         p = groups["node"]
         if p.odom_timeout < 1.0 / p.rate_hz:
-            raise P.ParameterError(f"{self.NAME}: 'odom_timeout' ({p.odom_timeout} s) is shorter "
-                                   f"than one period ({1.0 / p.rate_hz:g} s)")
+            raise param_specs.ParameterError(f"{self.NAME}: 'odom_timeout' ({p.odom_timeout} s) is shorter "
+                                             f"than one period ({1.0 / p.rate_hz:g} s)")
 
     def _diagnostic_values(self):
         values = {"odom_age": self.odom_watch.age(), "paths_accepted": self.paths_accepted,
