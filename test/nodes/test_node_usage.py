@@ -96,3 +96,19 @@ def test_the_help_lists_what_a_running_node_declares(harness):
                     if n not in ("use_sim_time", "start_type_description_service")
                     and not n.startswith("qos_overrides.")}
         assert declared == listed, cls.NAME
+
+
+def test_the_executor_is_chosen_on_the_command_line(monkeypatch):
+    """Each executable spins the EventsExecutor unless ``--executor single`` is given before
+    ``--ros-args``; another value is refused with the choices named, starting nothing."""
+    from crawler_sm_adrc.nodes import base
+
+    chosen = []
+    monkeypatch.setattr(base, "run_node", lambda cls, args, executor, **kw: chosen.append((executor, args)) or 0)
+    assert base.node_main(ControllerNode, ["controller_node", "--ros-args", "-p", "rate_hz:=50.0"]) == 0
+    assert base.node_main(ControllerNode, ["controller_node", "--executor", "single"]) == 0
+    assert [c[0] for c in chosen] == ["events", "single"]
+    assert chosen[0][1] == ["controller_node", "--ros-args", "-p", "rate_hz:=50.0"]   # rcl gets it all
+    out = _run("guidance_node", "--executor", "multi")
+    assert out.returncode == 2 and "invalid choice: 'multi' (choose from 'events', 'single')" in out.stderr
+    assert "[INFO]" not in out.stderr + out.stdout
