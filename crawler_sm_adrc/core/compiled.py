@@ -3,8 +3,9 @@
 Nothing here restates an equation or a control flow: numba compiles the core's own functions as
 they are, with the scalar namespace :data:`xp.SCALAR` as their ``xp``: the SM-ADRC equations and
 the channel's period, rejection and commit (``smadrc.channel_propose``, ``channel_commit``) and
-the two-track clamp (``track_commands``); the plant's and terrain's one-robot period
-(``plant.robot_substeps`` and what it calls, ``terrain.fields_at``, ``effects_of``); guidance
+the two-track clamp (``track_commands``) with eq. 10's mix (``kinematics.track_commands``); the
+plant's and terrain's one-robot period (``plant.robot_substeps`` and what it calls,
+``terrain.fields_at``, ``effects_of``); guidance
 with its nearest-point search (``guidance.guidance_one``, ``paths.project_one``); the
 localisation filter's prediction (``kinematics.unicycle_one``). The numpy classes call the same
 functions on floats and on arrays. For that the namespace is given a numba type whose methods are
@@ -210,6 +211,9 @@ if AVAILABLE:
     channel_period = _compile(smadrc.channel_period, "_guarded_period")   # floats give inf here
     channel_propose = _compile(smadrc.channel_propose)
     channel_commit = _compile(smadrc.channel_commit)
+    # eq. 10's mix under the name smadrc imports it by; the clamp then takes the name
+    # track_commands (the name the loops below call)
+    mix_tracks = _compile(_kinematics.track_commands, "mix_tracks")
     track_commands = _compile(smadrc.track_commands)
 
     _phi1 = _compile(_plant._phi1)

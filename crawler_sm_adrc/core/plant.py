@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from . import xp as _xp
-from .kinematics import channel_commands
+from .kinematics import channel_commands, track_commands
 from .params import load_yaml, positive, spec, validate
 from .terrain import Body, Terrain, preset_path
 
@@ -412,7 +412,7 @@ class CrawlerPlant:
         if p.model == "first_order":
             u_v = (c["F_f"] / p.m * xp.sign(v) - p.a1 * v) / p.b1
             u_w = (c["M_mu"] / p.J * xp.sign(omega) - p.a2 * omega) / p.b2
-            return u_v - u_w, u_v + u_w
+            return track_commands(u_v, u_w)                                  # eq. 10
         i_l, i_r = self._steady_currents(v, omega)
         f = 1.0 + self._skid
         return (p.Ra * i_l + c["K_e"] * f * (v - omega * d),

@@ -27,6 +27,7 @@ from .channel import (Channel, SCALAR, _guarded_period, channel_commit, channel_
 from .channel_params import (GAIN_NAMES, ChannelGains, ControllerConfig,  # noqa: F401
                              ValidatedGains, stack_gains, validated_gains)
 from .eso import _where, eso2, fal, nleso  # noqa: F401
+from .kinematics import track_commands as mix_tracks
 from .params import ParameterError  # noqa: F401
 from .sliding_mode import (control, nlsef, nlsef_first_order, sfal, sfal_inverse,  # noqa: F401
                            sliding_rate, smooth_sign)
@@ -48,7 +49,8 @@ def track_commands(xp, u_v, u_w, rejected, U, neg_U):
                                    xp.logical_or(u_v_a != u_v, u_w_a != u_w))
     else:
         saturated = (u_v_a != u_v) | (u_w_a != u_w)
-    return u_v_a - u_w_a, u_v_a + u_w_a, u_v_a, u_w_a, saturated
+    u_l, u_r = mix_tracks(u_v_a, u_w_a)                        # eq. 10
+    return u_l, u_r, u_v_a, u_w_a, saturated
 
 
 

@@ -29,6 +29,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from ..core.kinematics import channel_commands
 from ..core.metrics import itae_areas
 
 #: The running fitness is brought up to date (and stops decided) every this many control periods.
@@ -90,7 +91,7 @@ class TermStop:
         lat = block["lateral"]
         e = lat if self.lateral_only else np.hypot(lat, block["longitudinal"])
         u_l, u_r = block["u_left"], block["u_right"]
-        u_v, u_w = 0.5 * (u_r + u_l), 0.5 * (u_r - u_l)        # eq. 10, as fitness.score
+        u_v, u_w = channel_commands(u_l, u_r)                  # eq. 10, as fitness.score
         parts = (itae_areas(t, e, 0.0), itae_areas(t, block["heading"], 0.0),
                  np.abs(np.diff(u_v, axis=0)), np.abs(np.diff(u_w, axis=0)))
         for j, p in enumerate(parts):
