@@ -36,7 +36,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from crawler_sm_adrc.core.kinematics import body_twist, track_speeds_of_twist
+from crawler_sm_adrc.core.kinematics import body_twist, track_speeds_of_twist, unicycle_one
 from crawler_sm_adrc.core.params import SimNodeParams
 from crawler_sm_adrc.core.sensors import SensorModel, load_sensor_params
 from crawler_sm_adrc.core.terrain import Terrain, load_terrain_params
@@ -84,7 +84,7 @@ class SimNode(CrawlerNode):
         self._dt_ns = int(round(p.dt * 1e9))
         self._t0_ns = int(round(p.start_time * 1e9)) if p.publish_clock else 0
         self.steps = 0                        # plant steps taken; sim time = start_time + steps * dt
-        self._wheel = [p.initial_x, p.initial_y, p.initial_theta]   # dead-reckoned pose
+        self._wheel = (p.initial_x, p.initial_y, p.initial_theta)   # dead-reckoned pose
         self._travel = [0.0, 0.0]             # track travel (m) for joint positions
         self._last_meas = None                    # the sensor model's last reading
         self._enc = None                          # (time, v_left, v_right) of the encoders
@@ -439,7 +439,9 @@ class SimNode(CrawlerNode):
 
     def _encoders(self, m) -> None:
         """Track speeds as the encoders read them (eq. 3 from the measured v, omega), and the
-        dead reckoning and track travel integrated from them (trapezoid between samples)."""
+        dead reckoning and track travel integrated from them: each track at its mean speed
+        between samples (trapezoid), the pose on the arc of that mean twist (eq. 1, as the CAN
+        bridge's wheel odometry integrates it)."""
         b = self.plant_params.b
         vl, vr = track_speeds_of_twist(m.v, m.omega, b)
         if self._enc is not None:
@@ -448,9 +450,7 @@ class SimNode(CrawlerNode):
             if h > 0.0:
                 ml, mr = 0.5 * (vl0 + vl), 0.5 * (vr0 + vr)
                 v, w = body_twist(ml, mr, b)
-                x, y, th = self._wheel
-                mid = th + 0.5 * w * h
-                self._wheel = [x + v * h * math.cos(mid), y + v * h * math.sin(mid), th + w * h]
+                self._wheel = unicycle_one(*self._wheel, v, w, h)
                 self._travel[0] += ml * h
                 self._travel[1] += mr * h
         self._enc = (m.twist_time, vl, vr)
