@@ -16,6 +16,7 @@ from typing import Sequence
 import numpy as np
 
 from crawler_sm_adrc.core import metrics
+from crawler_sm_adrc.core.kinematics import channel_commands
 from crawler_sm_adrc.tuning.cluster import Cluster
 from crawler_sm_adrc.tuning.problem import evaluator
 
@@ -31,7 +32,7 @@ def held_out_trial(task):
     sc = simulate.make_scenario(path_arg, **presets)
     res = simulate.run(sc, linear, angular, terrain_seed=seed, sensor_seed=seed)
     s = res.series
-    u_w = 0.5 * (s["u_right"] - s["u_left"])
+    _, u_w = channel_commands(s["u_left"], s["u_right"])                # eq. 10
     dur = max(float(res.t[-1]), sc.controller.dt)
     keep = ("t", "x", "y", "lateral", "longitudinal", "heading")
     return dict(metrics=res.metrics, done=bool(res.done), diverged=bool(res.diverged),
