@@ -29,6 +29,8 @@ from typing import Sequence
 
 import numpy as np
 
+from ..core.kinematics import channel_commands
+
 #: The statistics compared, with their units for the report.
 STATS = {"conv_mean_lateral": "cm", "conv_max_lateral": "cm", "command_rms": "V",
          "saturation": "%", "command_tv": "V/s"}
@@ -125,7 +127,7 @@ def command_stats(t, u_left, u_right, u_max: float) -> dict[str, float]:
     t, ul, ur = (np.asarray(a, dtype=float) for a in (t, u_left, u_right))
     if len(t) < 2:
         return dict(command_rms=math.nan, saturation=math.nan, command_tv=math.nan)
-    uv, uw = 0.5 * (ur + ul), 0.5 * (ur - ul)
+    uv, uw = channel_commands(ul, ur)
     tv = float(np.abs(np.diff(uv)).sum() + np.abs(np.diff(uw)).sum())
     duration = float(t[-1] - t[0])
     return dict(command_rms=float(np.sqrt(np.mean(0.5 * (ul ** 2 + ur ** 2)))),
