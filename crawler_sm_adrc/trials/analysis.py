@@ -236,6 +236,35 @@ def recorder_notes(bag_path) -> list[str]:
     return [f"recorder: {sum(lost.values())} message(s) LOST ({detail}; {received} received)"]
 
 
+@dataclasses.dataclass
+class Trajectory:
+    """The poses a report is computed from: the ``source`` topic's messages (``rows``), their
+    receive times ``tb`` and header stamps ``t`` (s), and the pose."""
+
+    source: str
+    tb: np.ndarray
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    rows: np.ndarray
+
+    def since(self, k0: int) -> "Trajectory":
+        """The poses from index ``k0`` on."""
+        return Trajectory(self.source, self.tb[k0:], self.t[k0:], self.x[k0:], self.y[k0:],
+                          self.theta[k0:], self.rows[k0:])
+
+
+@dataclasses.dataclass
+class PathMetrics:
+    """What the report computes against the reference path (all None without one)."""
+
+    errors: dict | None = None
+    metrics: dict | None = None
+    stop: float | None = None      # m: the last pose from the path's end
+    start_seen: bool = True
+
+
 def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=None,
             v0: float | None = None, namespace: str | None = None,
             converge_threshold: float = 0.05) -> Run:
@@ -247,16 +276,48 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
         raise ReportError(f"{bag_path}: empty bag (no messages"
                           + (f"; topics {sorted(bag.types)})" if bag.types else ")"))
     notes = list(bag.notes) + recorder_notes(bag_path)
+    topic = find_topics(bag, bag_path, namespace)
+    missing = {k: CONSEQUENCE[k] for k, v in topic.items() if v is None}
+    if path_file is not None:
+        missing.pop("path", None)
+    traj = trajectory(bag, topic, bag_path, notes)
+    clock = _Clock(traj.tb, traj.t)
+    g, pp = _guidance_parameters(params_file, bag, topic["parameter_events"], v0, notes)
+    path, path_source, traj = bag_reference_path(bag, topic, path_file, pp, traj, clock, bag_path, notes)
+    pm = PathMetrics() if path is None else path_metrics(bag, topic, path, traj, g, converge_threshold,
+                                                         notes)
+    if path is None:
+        notes.append("no reference path: no metrics (give --path-file); figures without it")
+    run = Run(name=label, bag=bag, source=traj.source, t=traj.t, x=traj.x, y=traj.y, theta=traj.theta,
+              path=path, path_source=path_source, errors=pm.errors, metrics=pm.metrics, tracks={},
+              disturbance={}, diagnostics=[], command_unit="V", notes=notes, missing=missing,
+              start_seen=pm.start_seen, goal_tolerance=g.goal_tolerance, stop=pm.stop)
+    _side_series(run, topic, clock)
+    run.command_limit = _command_limit(params_file, bag, topic["parameter_events"], run.command_unit)
+    if "u_left" in run.tracks:
+        goal = pm.metrics["goal_time"] if pm.metrics else None
+        t0 = float(traj.t[0])
+        run.commands = command_stats(run.tracks["t_cmd"], run.tracks["u_left"], run.tracks["u_right"],
+                                     run.command_limit, run.command_unit, t_start=t0,
+                                     t_end=None if goal is None else t0 + goal)
+    return run
+
+
+def find_topics(bag, bag_path, namespace: str | None) -> dict[str, str | None]:
+    """The bag's topic of each :data:`TOPICS` key (None where it has none); two of one kind are
+    an error that asks for ``--namespace``."""
     topic: dict[str, str | None] = {}
     for key, rel in TOPICS.items():
         found = [t for t in bag.find(rel, namespace) if bag.count(t)]
         if len(found) > 1:
             raise ReportError(f"{bag_path}: several '{rel}' topics {found}: pick one with --namespace")
         topic[key] = found[0] if found else None
-    missing = {k: CONSEQUENCE[k] for k, v in topic.items() if v is None}
-    if path_file is not None:
-        missing.pop("path", None)
-    # The trajectory: ground truth if recorded, else the measured pose.
+    return topic
+
+
+def trajectory(bag, topic, bag_path, notes: list[str]) -> Trajectory:
+    """Ground truth if recorded, else the measured pose; its longest stretch of monotonic stamps
+    (receive times where it has no stamps), said in ``notes``."""
     src = topic["ground_truth"] if topic["ground_truth"] and bag.count(topic["ground_truth"]) >= 2 \
         else topic["odom"]
     if src is None or bag.count(src) < 2:
@@ -272,81 +333,73 @@ def analyse(bag_path, *, name: str | None = None, path_file=None, params_file=No
     y = np.array([m.pose.pose.position.y for _, m in rows])
     th = np.array([I.yaw_from_quaternion(m.pose.pose.orientation) for _, m in rows])
     keep = _monotonic(ts, src, notes)
-    tb, ts, x, y, th = tb[keep], ts[keep], x[keep], y[keep], th[keep]
-    rows = rows[keep]
-    clock = _Clock(tb, ts)
-    notes.insert(0, f"trajectory from {src} ({len(ts)} poses, {ts[-1] - ts[0]:.2f} s)")
-    # The reference path.
-    g, pp = _guidance_parameters(params_file, bag, topic["parameter_events"], v0, notes)
-    path, path_source = None, "none"
+    traj = Trajectory(src, tb[keep], ts[keep], x[keep], y[keep], th[keep], rows[keep])
+    notes.insert(0, f"trajectory from {src} ({len(traj.t)} poses, {traj.t[-1] - traj.t[0]:.2f} s)")
+    return traj
+
+
+def bag_reference_path(bag, topic, path_file, pp: PathParams, traj: Trajectory, clock, bag_path,
+                       notes: list[str]) -> tuple[Path | None, str, Trajectory]:
+    """(the reference path, where it came from, the poses it applies to): ``path_file``, else the
+    bag's last ``path`` message (and only the poses after it, when the path changed)."""
     if path_file is not None:
         f = report_path_file(path_file)
         try:
-            path, path_source = Path(load_waypoints(f), spacing=pp.spacing, smooth=pp.smooth), f"file {f}"
+            return Path(load_waypoints(f), spacing=pp.spacing, smooth=pp.smooth), f"file {f}", traj
         except ValueError as exc:
             raise ReportError(f"--path-file '{path_file}': {exc}") from None
-    elif topic["path"]:
-        msgs = bag.messages[topic["path"]]
-        distinct = {tuple((p.pose.position.x, p.pose.position.y) for p in m.poses) for _, m in msgs}
-        t_path, last = msgs[-1]
-        if len(distinct) > 1:
-            notes.append(f"{len(distinct)} different paths on {topic['path']}: using the last one "
-                         f"and the poses after it arrived")
-            start = float(clock(t_path * 1e-9))
-            k0 = int(np.searchsorted(ts, start))
-            if len(ts) - k0 < 2:
-                raise ReportError(f"{bag_path}: fewer than 2 poses after the last path arrived")
-            tb, ts, x, y, th = tb[k0:], ts[k0:], x[k0:], y[k0:], th[k0:]
-            rows = rows[k0:]
-        points = [(p.pose.position.x, p.pose.position.y) for p in last.poses]
-        try:
-            path = Path(points, spacing=pp.spacing, smooth=pp.smooth)
-            path_source = f"topic {topic['path']} ({len(points)} poses)"
-        except ValueError as exc:
-            notes.append(f"the path on {topic['path']} is unusable ({exc})")
-    errors = m = stop = None
-    start_seen = True
-    if path is not None:
-        s0, start_notes = _start_check(path, ts, x, y, rows)
-        notes += start_notes
-        start_seen = not start_notes
-        e = metrics.path_errors(path, ts, x, y, th, params=g, s_hint=s0)
-        errors = {"lateral": e.lateral, "longitudinal": e.longitudinal, "heading": e.heading,
-                  "progress": e.progress}
-        goal, goal_notes = _goal(bag, topic["diagnostics"], src, ts, e)
-        notes += goal_notes
-        m = metrics.tracking_metrics(ts, e.lateral, e.longitudinal, e.heading,
-                                     converge_threshold=converge_threshold, goal=goal)
-        prog = e.progress
-        end = float(np.nanmax(prog)) if np.isfinite(prog).any() else 0.0
-        if goal is None:
-            notes.append(f"the run ends {path.length - end:.2f} m before the path's end "
-                         f"({end:.2f} of {path.length:.2f} m) and the robot never reported the "
-                         f"goal: cut short?")
-        elif m["after_goal"] > 0.0:
-            notes.append(f"goal reached at t={m['goal_time']:.2f} s; the {m['after_goal']:.2f} s "
-                         f"after it are not in the metrics")
-        stop = float(math.hypot(x[-1] - path.x[-1], y[-1] - path.y[-1]))
-        if goal is not None:
-            notes.append(f"the last pose is {100 * stop:.2f} cm from the path's end "
-                         f"({100 * abs(float(e.lateral[-1])):.2f} cm lateral), "
-                         f"{_last_speed(ts, x, y, rows):.3f} m/s: where the robot stopped")
-        if m["converged"] is None:
-            notes.append(f"never converged (|lateral| < {100 * converge_threshold:g} cm)")
-    else:
-        notes.append("no reference path: no metrics (give --path-file); figures without it")
-    run = Run(name=label, bag=bag, source=src, t=ts, x=x, y=y, theta=th, path=path,
-              path_source=path_source, errors=errors, metrics=m, tracks={}, disturbance={},
-              diagnostics=[], command_unit="V", notes=notes, missing=missing, start_seen=start_seen,
-              goal_tolerance=g.goal_tolerance, stop=stop)
-    _side_series(run, topic, clock)
-    run.command_limit = _command_limit(params_file, bag, topic["parameter_events"], run.command_unit)
-    if "u_left" in run.tracks:
-        goal = m["goal_time"] if m else None
-        run.commands = command_stats(run.tracks["t_cmd"], run.tracks["u_left"], run.tracks["u_right"],
-                                     run.command_limit, run.command_unit, t_start=float(ts[0]),
-                                     t_end=None if goal is None else float(ts[0]) + goal)
-    return run
+    if not topic["path"]:
+        return None, "none", traj
+    msgs = bag.messages[topic["path"]]
+    distinct = {tuple((p.pose.position.x, p.pose.position.y) for p in m.poses) for _, m in msgs}
+    t_path, last = msgs[-1]
+    if len(distinct) > 1:
+        notes.append(f"{len(distinct)} different paths on {topic['path']}: using the last one "
+                     f"and the poses after it arrived")
+        k0 = int(np.searchsorted(traj.t, float(clock(t_path * 1e-9))))
+        if len(traj.t) - k0 < 2:
+            raise ReportError(f"{bag_path}: fewer than 2 poses after the last path arrived")
+        traj = traj.since(k0)
+    points = [(p.pose.position.x, p.pose.position.y) for p in last.poses]
+    try:
+        return (Path(points, spacing=pp.spacing, smooth=pp.smooth),
+                f"topic {topic['path']} ({len(points)} poses)", traj)
+    except ValueError as exc:
+        notes.append(f"the path on {topic['path']} is unusable ({exc})")
+        return None, "none", traj
+
+
+def path_metrics(bag, topic, path: Path, traj: Trajectory, g: GuidanceParams, converge_threshold: float,
+                 notes: list[str]) -> PathMetrics:
+    """The errors along ``path`` (guidance's own rules), the paper's metrics from the first pose to
+    the goal (:func:`_goal`), where the robot stopped; what is odd about them in ``notes``."""
+    ts, x, y, rows = traj.t, traj.x, traj.y, traj.rows
+    s0, start_notes = _start_check(path, ts, x, y, rows)
+    notes += start_notes
+    e = metrics.path_errors(path, ts, x, y, traj.theta, params=g, s_hint=s0)
+    errors = {"lateral": e.lateral, "longitudinal": e.longitudinal, "heading": e.heading,
+              "progress": e.progress}
+    goal, goal_notes = _goal(bag, topic["diagnostics"], traj.source, ts, e)
+    notes += goal_notes
+    m = metrics.tracking_metrics(ts, e.lateral, e.longitudinal, e.heading,
+                                 converge_threshold=converge_threshold, goal=goal)
+    prog = e.progress
+    end = float(np.nanmax(prog)) if np.isfinite(prog).any() else 0.0
+    if goal is None:
+        notes.append(f"the run ends {path.length - end:.2f} m before the path's end "
+                     f"({end:.2f} of {path.length:.2f} m) and the robot never reported the "
+                     f"goal: cut short?")
+    elif m["after_goal"] > 0.0:
+        notes.append(f"goal reached at t={m['goal_time']:.2f} s; the {m['after_goal']:.2f} s "
+                     f"after it are not in the metrics")
+    stop = float(math.hypot(x[-1] - path.x[-1], y[-1] - path.y[-1]))
+    if goal is not None:
+        notes.append(f"the last pose is {100 * stop:.2f} cm from the path's end "
+                     f"({100 * abs(float(e.lateral[-1])):.2f} cm lateral), "
+                     f"{_last_speed(ts, x, y, rows):.3f} m/s: where the robot stopped")
+    if m["converged"] is None:
+        notes.append(f"never converged (|lateral| < {100 * converge_threshold:g} cm)")
+    return PathMetrics(errors, m, stop, not start_notes)
 
 
 def _goal(bag, diagnostics_topic, pose_topic, ts, e) -> tuple[int | None, list[str]]:
