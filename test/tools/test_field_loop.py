@@ -29,6 +29,9 @@ def test_quick_field_loop_writes_every_artefact(tmp_path):
     p = load_plant_params(tmp_path / "identified.yaml")
     assert p.drive_left < p.drive_right                # the weak left track is seen
     load_gains_file(tmp_path / "u_retuned.yaml")
+    # judged as deployed (--deploy-latency 1): tuned on the identified delay + 1 period
+    assert load_plant_params(tmp_path / "identified_deployed.yaml").delay_steps == p.delay_steps + 1
+    assert "--plant " + str(tmp_path / "identified_deployed.yaml") in (tmp_path / "u_retuned.yaml").read_text()
     # --quick retunes once (swarm seed 1), and that run is the one kept
     assert (tmp_path / "u_retuned.yaml").read_text() == (tmp_path / "u_retuned_seed1.yaml").read_text()
     data = json.loads((tmp_path / "field_loop.json").read_text())
@@ -71,6 +74,7 @@ def test_quick_field_loop_writes_every_artefact(tmp_path):
     assert start.endswith("v_spsma_sim.yaml")          # retuned from the controller's default gains
     assert "J = ITAE(lateral error)" in (tmp_path / "u_retuned.yaml").read_text()   # tuned for cross-track
     assert "Field loop" in (tmp_path / "field_loop.md").read_text()
+    assert "1 period(s) of real-time command latency" in (tmp_path / "field_loop.md").read_text()
 
 
 def test_the_kept_retune_is_read_from_its_history(tmp_path):
