@@ -33,7 +33,10 @@ from ..core.kinematics import channel_commands
 from ..core.metrics import itae_areas
 
 #: The running fitness is brought up to date (and stops decided) every this many control periods.
-CHECK_EVERY = 10
+#: When it runs changes what is saved, never the result: every 10 periods saved 6.5 % of the
+#: robot-steps of a U swarm and cost 9 % more time in the fold than it saved; every 50, 6.0 % and
+#: no cost (docs/tuning.md).
+CHECK_EVERY = 50
 
 
 class Evaluation(NamedTuple):
