@@ -92,7 +92,8 @@ class Validation:
                  f"Trial `{self.bag}` replayed on `{self.preset}` (core simulator, the gains controller_node "
                  f"ran with, the bag's path, the recorded start: {100 * self.start[0]:+.1f} cm off the path, "
                  f"heading {math.degrees(self.start[1]):+.1f}°), terrain seeds {self.seeds}. Window: first "
-                 "pose to the robot's own goal (guidance_node's 'goal reached'; the replay's latch). Tolerances: identify/validate.py `Tolerance`.", "",
+                 "pose to the robot's own goal (guidance_node's 'goal reached'; the replay's latch). "
+                 "Tolerances: identify/validate.py `Tolerance`.", "",
                  "| statistic | recorded | predicted (mean) | predicted range | within |", "|---|---|---|---|---|"]
         for k in STATS:
             lo, hi = self.spread[k]

@@ -23,16 +23,16 @@ recorded by crawler_record's own BagRecorderNode with its default preset:
    widened for what a fit cannot see (delay ±1 period, lag x0.5-2, drives ±20 %); when it does
    not beat them there, or the identified plant did not reproduce the trial, one line says so
    and u_recommended.yaml holds the shipped gains (the retune beside it, u_retuned.yaml);
+5. on held-out terrain seeds, on the TRUE robot: the default gains against the retuned ones,
+   the recommended ones (and the shipped U gains, the tuner's usual start): lateral error over
+   the whole run and after first convergence, mean and max, runs finished; the retune judged
+   against the shipped gains per seed by the gate's rule.
+
 The recordings run in lock-step (the sim waits for the nodes); the robot runs them in real time,
 where a command computed from period k's odom reaches the plant in period k+1. So steps 3-5 judge
 the loop as deployed: ``--deploy-latency`` periods (default 1) more delay on the identified plant
 (identified_deployed.yaml), and that command latency on the true robot (core/simulate.py's
 ``command_latency``; 0 judges the loop as it was recorded).
-
-5. on held-out terrain seeds, on the TRUE robot: the default gains against the retuned ones,
-   the recommended ones (and the shipped U gains, the tuner's usual start): lateral error over
-   the whole run and after first convergence, mean and max, runs finished; the retune judged
-   against the shipped gains per seed by the gate's rule.
 
 Each step is a function returning a small dataclass (record_step ... held_out_step).
 Everything lands in ``--out`` with a summary (field_loop.md). docs/identify.md.
@@ -158,7 +158,8 @@ def held_out_trials(plant: str, gains: dict[str, str], seeds: Sequence[int], pat
     loop's command latency (periods)."""
     from crawler_sm_adrc.tuning.transfer import run_rows
 
-    return {label: run_rows(plant, file, seeds, path, terrain, latency=latency) for label, file in gains.items()}
+    return {label: run_rows(plant, file, seeds, path, terrain, latency=latency)
+            for label, file in gains.items()}
 
 
 def deployed_preset(preset: FilePath, latency: int) -> FilePath:
